@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 from conftest import random_grasp, random_wrench
@@ -108,6 +110,11 @@ def test_fast_geometry_and_figures_equal_the_library_constructors(rng):
     assert plan.objective == pytest.approx(ref.objective, rel=1e-12)
 
 
+# DAQP is not a declared dependency (qpsolvers' optional solver): its cases skip when it is absent
+_HAS_DAQP = importlib.util.find_spec("daqp") is not None
+DAQP = pytest.param("qp:daqp", marks=pytest.mark.skipif(not _HAS_DAQP, reason="daqp not installed"))
+
+
 def _socp_and_qp(rng, backend, n, **kw):
     pairs = []
     for _ in range(n):
@@ -120,7 +127,7 @@ def _socp_and_qp(rng, backend, n, **kw):
     return pairs
 
 
-@pytest.mark.parametrize("backend", ["qp", "qp:proxqp"])
+@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", DAQP])
 def test_qp_plans_are_slip_safe_for_the_conic_surface_and_in_equilibrium(rng, backend):
     pairs = _socp_and_qp(rng, backend, 25)
     solved = [(s, q) for s, q in pairs if q.status == "optimal"]
@@ -205,7 +212,7 @@ def test_bad_grasp_raises_value_error():
 # -- QP reliability over many random grasps ------------------------------------------------------
 
 
-@pytest.mark.parametrize("backend", ["qp", "qp:proxqp"])
+@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", DAQP])
 def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
     """>= 100 random grasps (2-8 mixed contacts) whose SOCP is feasible: the QP always plans.
 
@@ -229,10 +236,11 @@ def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
         assert qp.objective >= socp.objective * (1 - 1e-6)
 
 
-def test_persistent_qp_across_geometry_updates(rng):
-    """One OSQP object re-used tick after tick (new geometry and wrench): every plan safe."""
+@pytest.mark.parametrize("backend", ["qp", DAQP])
+def test_persistent_qp_across_geometry_updates(rng, backend):
+    """One OSQP / DAQP object re-used tick after tick (new geometry and wrench): every plan safe."""
     grasp = random_grasp(rng, 4, model="soft")
-    planner = ForcePlanner(grasp, backend="qp")
+    planner = ForcePlanner(grasp, backend=backend)
     reference = ForcePlanner(grasp, tie_break=False)
     for _ in range(30):
         P, N = _moved(rng, grasp)
@@ -295,6 +303,8 @@ def test_lowered_torque_limit_binds_in_both(salisbury_grasp):
         assert abs(plan.joint_torques[j]) == pytest.approx(limits[j], rel=1e-5)  # on the limit
         assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-6))
     # the QP backend honours the lowered limit too
-    qp = ForcePlanner(grasp, backend="qp", hand=tight, q=q).solve(HAND_WRENCH)
-    assert qp.status == "optimal", qp.info
-    assert np.all(np.abs(qp.joint_torques) <= limits * (1 + 1e-9)) and qp.is_slip_safe(tol=0.0)
+    for backend in ("qp", "qp:daqp") if _HAS_DAQP else ("qp",):
+        qp = ForcePlanner(grasp, backend=backend, hand=tight, q=q).solve(HAND_WRENCH)
+        assert qp.status == "optimal", qp.info
+        assert "fallback_solver" not in qp.info, qp.info
+        assert np.all(np.abs(qp.joint_torques) <= limits * (1 + 1e-9)) and qp.is_slip_safe(tol=0.0)

@@ -1,15 +1,26 @@
-"""A QP counterpart of plan_forces' min-max SOCP: persistent OSQP / ProxQP, or any qpsolvers solver.
+"""A QP counterpart of plan_forces' min-max SOCP: persistent OSQP / DAQP / ProxQP, or any qpsolvers solver.
 
 Backend strings (ForcePlanner(backend=...)) and the path each takes
 -------------------------------------------------------------------
 * ``"qp"`` or ``"qp:osqp"``: one ``osqp.OSQP`` object, set up once with the
-  fixed sparsity pattern below; every tick overwrites only the numeric values
-  of the grip-transform (and torque) block of A (``update(Ax=...)``) and the
-  bounds l, u (the wrench, torque limits), and OSQP starts from the previous
+  fixed sparsity pattern below; every tick writes Gs (and Ts) straight into
+  their pre-computed positions of A's CSC data and overwrites the wrench (and
+  torque-limit) entries of l, u, then ``update(Ax=..., l=..., u=...)`` (OSQP
+  re-factorises its KKT matrix, ~40 us), and OSQP starts from the previous
   tick's primal and dual solution (warm start, on by default in OSQP).  Per-call
   qpsolvers setup (matrix conversion, KKT setup and factorisation, settings
   parsing) was ~10x the cost of the solve itself, hence this path.  OSQP's
   C-level printing is off (``verbose=False``).
+* ``"qp:daqp"``: one ``daqp.Model`` (DAQP, a dual active-set solver for small
+  dense QPs), set up once; the rows that bound a single variable (f_n, delta')
+  are given to it as simple bounds, every other row as a general constraint,
+  the 6 equilibrium rows as equalities.  Every tick writes Gs (and Ts) into the
+  dense constraint matrix and the wrench into the bounds and calls
+  ``update(A=..., bupper=..., blower=..., sense=...)`` and ``solve()``; passing
+  ``sense`` every tick starts each solve from the empty active set (a cold
+  start: plans do not depend on the previous tick).  The answer is the exact
+  QP optimum (no polishing or tolerance involved): on the benchmark's 4-soft-
+  contact ticks ~35 active-set iterations, ~40 us in C, the fastest path.
 * ``"qp:proxqp"``: one ``proxsuite.proxqp.dense.QP`` (dense: the problem has
   a few dozen variables), ``init`` once, then ``update(A=..., b=..., l=..., u=...)``
   and a warm start from the previous result every tick; same reason.
@@ -20,8 +31,11 @@ Backend strings (ForcePlanner(backend=...)) and the path each takes
 Formulation (the same for every path)
 -------------------------------------
 Variables z = [x (scaled local contact vector, c = scale * x), delta' (k; the slip
-distance over a reference distance d_ref), s (soft contacts: s >= |m / K'|),
-shortfall' (contacts with beta > 0)].
+distance over a reference distance d_ref), s (soft contacts: s >= |m / K'|)].
+
+* Rank: Gs Gs' is Cholesky-factorised every tick; a grip transform whose factor
+  has a diagonal ratio below ``RANK_TOL`` (or no factor) is reported
+  ``infeasible`` ("rank < 6") without calling a solver.
 
 * Equilibrium: Gs x = -w as equality rows; after the solve x is projected
   onto Gs x = -w exactly (x -= Gs' (Gs Gs')^-1 (Gs x + w), a change of the
@@ -43,23 +57,33 @@ shortfall' (contacts with beta > 0)].
   the min-max): each active contact with beta > 0 is asked to keep its slip
   distance at the single-finger optimum of eq. 4 / eq. 12, delta* =
   sqrt(beta/alpha) sqrt(mu / c) (c = N/K' soft, sqrt(mu^2+1) point; the largest
-  distance when alpha = 0), as a soft requirement delta/delta* + shortfall' >= 1,
-  shortfall' >= 0, and never to drop below MIN_DISTANCE_FRACTION * delta* (a
-  lower bound, relaxed to the floor and the QP re-solved only when it makes the
-  problem infeasible: beta/delta explodes near the floor); the QP minimises
+  distance when alpha = 0), as a soft requirement, and never to drop below
+  MIN_DISTANCE_FRACTION * delta* (a lower bound, relaxed to the floor and the
+  QP re-solved only when it makes the problem infeasible: beta/delta explodes
+  near the floor); the QP minimises
 
-      sum_active alpha_i^2 (f_n,i - F_nom,i)^2 + SHORTFALL_WEIGHT sum_i (beta_i/delta*_i shortfall'_i)^2
+      sum_active alpha_i^2 (f_n,i - F_nom,i)^2 + SHORTFALL_WEIGHT sum_i (beta_i/delta*_i (1 - delta'_i))^2
       + regularization sum_j (w_j (x_j - nominal_j))^2
 
   (the last term is the second stage's distance from the nominal plan, w_j =
-  1/F_crush; it makes the plan unique and the QP strongly convex).  The first
-  term is eq. 1 squared; the second is the first-order growth of beta/delta
-  below delta*, squared.  Min-max written with t linear and tangent cuts of
+  1/F_crush; it makes the plan unique).  The first term is eq. 1 squared; the
+  second is the first-order growth of beta/delta below delta*, squared.  Min-max
+  written with t linear and tangent cuts of
   beta/delta was tried: OSQP and ProxQP do not converge on that nearly-LP (they
   hit the iteration limit or report it infeasible), so this backend gives up
   exact min-max for a well-conditioned QP.  The plan's reported objective is
   eq. 3 evaluated exactly (graspopt.analytic via ForcePlan); the benchmark and
   the tests measure the loss against the SOCP.
+  With delta'_i = delta_i / delta*_i (contacts with beta > 0), delta' is only
+  bounded from above, by the distance the polygon rows allow, so at the optimum
+  delta' = min(1, distance / delta*) and the second term is SHORTFALL_WEIGHT
+  (beta/delta* shortfall')^2 with shortfall' = max(0, 1 - distance / delta*):
+  the same optimum as an explicit shortfall' variable with delta' + shortfall'
+  >= 1, shortfall' >= 0 (the earlier formulation, whose 2 rows and 1 variable per
+  contact cost OSQP ~40% more iterations).  ``info["shortfall"]`` reports
+  max(0, 1 - delta').  delta' and s also get a tiny pull (``regularization``)
+  so that the QP is strongly convex in every variable (ADMM converges faster,
+  DAQP needs a positive definite Hessian).
 """
 
 from __future__ import annotations
@@ -109,6 +133,11 @@ FALLBACK_SOLVER = "clarabel"
 #: OSQP statuses whose iterate is checked and used: solved, solved inaccurate, iteration limit.
 #: The check (:meth:`QPBackend._accept`) is on the true limits, not the solver's word.
 _OSQP_USABLE = (1, 2, 7)
+#: Gs is taken as rank-deficient when the Cholesky factor of Gs Gs' has a diagonal ratio below this
+#: (about cond(Gs) > 1e7; an exactly rank-deficient Gs gives ~1e-8 in floating point).
+RANK_TOL = 1e-7
+#: DAQP's infinity.
+_DAQP_INF = 1e30
 
 
 class QPBackend(Backend):
@@ -137,6 +166,7 @@ class QPBackend(Backend):
         self.regularization = float(regularization)
         self.options = {**DEFAULT_QP_OPTIONS.get(solver, {}), **(solver_options or {})}
         self._qpsolvers = qpsolvers
+        self._has_fallback = solver != FALLBACK_SOLVER and FALLBACK_SOLVER in qpsolvers.available_solvers
         self._build()
         self._persistent: Any = None
         Gs0 = np.zeros((6, layout.n_vars)) if Gs is None else np.asarray(Gs, dtype=float)
@@ -144,6 +174,8 @@ class QPBackend(Backend):
             self._setup_osqp(Gs0)
         elif solver == "proxqp":
             self._setup_proxqp(Gs0)
+        elif solver == "daqp":
+            self._setup_daqp(Gs0)
 
     # -- the QP, built once ------------------------------------------------------------------
     def _build(self) -> None:
@@ -164,10 +196,7 @@ class QPBackend(Backend):
         s_of = -np.ones(k, dtype=np.int64)
         s_of[L.soft] = n + k + np.arange(int(L.soft.sum()))
         n_z = n + k + int(L.soft.sum())
-        sh_of = -np.ones(k, dtype=np.int64)
-        sh_of[required] = n_z + np.arange(int(required.sum()))
-        n_z += int(required.sum())
-        self.n_z, self.i_d, self.s_of, self.sh_of = n_z, i_d, s_of, sh_of
+        self.n_z, self.i_d, self.s_of = n_z, i_d, s_of
         rows: list[dict[int, float]] = []
         lo: list[float] = []
         hi: list[float] = []
@@ -203,9 +232,6 @@ class QPBackend(Backend):
             if required[i]:
                 guard_rows.append(row({int(i_d[i]): 1.0}, max(floor, MIN_DISTANCE_FRACTION), inf))
                 guard_relaxed.append(floor)
-                sh = int(sh_of[i])
-                row({int(i_d[i]): 1.0, sh: 1.0}, 1.0, inf)
-                row({sh: 1.0}, 0.0, inf)
             else:
                 row({int(i_d[i]): 1.0}, floor, inf)
         self.torque_rows = np.arange(len(rows), len(rows) + self.n_torque)
@@ -226,8 +252,12 @@ class QPBackend(Backend):
         pattern[:6, :n] = True
         pattern[self.torque_rows, :n] = True
         self.pattern = pattern
+        #: rows that are plain variable bounds (one entry, 1.0): f_n and delta' (DAQP takes them as bounds)
+        self.bound_rows = np.array([r for r, e in enumerate(rows) if len(e) == 1 and list(e.values()) == [1.0]],
+                                   dtype=np.int64)
+        self.bound_var = np.array([next(iter(rows[r])) for r in self.bound_rows], dtype=np.int64)
         # objective 1/2 z'Pz + q'z: alpha^2 (f_n - F_nom)^2 on active contacts,
-        # SHORTFALL_WEIGHT (beta/d* sh')^2, regularization (w (x - nominal))^2 (all doubled: 1/2 z'Pz)
+        # SHORTFALL_WEIGHT (beta/d* (1 - delta'))^2, regularization (w (x - nominal))^2 (all doubled)
         P = np.zeros(n_z)
         q = np.zeros(n_z)
         act = L.active
@@ -235,15 +265,25 @@ class QPBackend(Backend):
         q[fn[act]] -= 2.0 * L.alpha[act] ** 2 * L.f_nom[act]
         P[:n] += 2.0 * self.regularization * L.weight**2
         q[:n] -= 2.0 * self.regularization * L.weight**2 * L.nominal
-        P[sh_of[required]] += 2.0 * SHORTFALL_WEIGHT * (L.beta[required] / d_star[required]) ** 2
+        # delta' is only bounded above by the distance the polygon rows allow, so at the optimum
+        # delta' = min(1, that distance / d*) and the term is SHORTFALL_WEIGHT (beta/d* shortfall')^2
+        w_sh = 2.0 * SHORTFALL_WEIGHT * (L.beta[required] / d_star[required]) ** 2
+        P[i_d[required]] += w_sh
+        q[i_d[required]] -= w_sh
         # s (>= |m/K'|, a force) like x; delta' towards 1: both otherwise free, a tiny pull
-        # makes the QP strongly convex in every variable (ADMM converges much faster)
+        # makes the QP strongly convex in every variable
         P[s_of[L.soft]] += 2.0 * self.regularization * L.weight[L.offsets[L.soft] + 3] ** 2
         P[i_d] += 2.0 * self.regularization
         q[i_d] -= 2.0 * self.regularization
         self.P_diag, self.q = P, q
         self._l, self._u = self.l0.copy(), self.u0.copy()
         self._A = A.copy()
+        self._lim: FloatArray | None = None
+        # index arrays of the acceptance check
+        o = L.offsets
+        self._ix_t1, self._ix_t2, self._ix_fn = o, o + 1, o + 2
+        self._ix_m = o[L.soft] + 3 if L.soft.any() else None
+        self._mu_soft = L.mu[L.soft]
 
     def _fill(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> None:
         n = self.layout.n_vars
@@ -255,6 +295,7 @@ class QPBackend(Backend):
             lim = np.where(np.isfinite(limits), limits * (1.0 - BOUND_MARGIN), np.inf)
             self._l[self.torque_rows] = -lim
             self._u[self.torque_rows] = lim
+            self._lim = lim
 
     # -- persistent solvers ------------------------------------------------------------------
     def _setup_osqp(self, Gs0: FloatArray) -> None:
@@ -262,14 +303,21 @@ class QPBackend(Backend):
 
         self._fill(Gs0, np.zeros(6), None, None)
         r, c = np.nonzero(self.pattern.T)  # column-major: CSC data order
-        self._csc = (c, r)
         A = sp.csc_matrix((self._A[c, r], (c, r)), shape=(self.m, self.n_z))
         A.sort_indices()
         assert A.nnz == len(r)
+        # position of each (row, column) of A in A.data: Gs and Ts are written straight into Ax
+        pos = np.full((self.m, self.n_z), -1, dtype=np.int64)
+        pos[c, r] = np.arange(len(r))
+        n = self.layout.n_vars
+        self._ax = A.data.copy()
+        self._ax_gs = pos[:6, :n].ravel()
+        self._ax_ts = pos[self.torque_rows, :n].ravel()
+        self._lf, self._uf = self._finite(self._l), self._finite(self._u)
         P = sp.triu(sp.diags(self.P_diag), format="csc")
         solver = osqp.OSQP()
         settings = dict(self.options)
-        solver.setup(P, self.q, A, self._finite(self._l), self._finite(self._u), **settings)
+        solver.setup(P, self.q, A, self._lf, self._uf, **settings)
         self._persistent = solver
 
     def _setup_proxqp(self, Gs0: FloatArray) -> None:
@@ -291,20 +339,81 @@ class QPBackend(Backend):
         self._persistent = qp
         self._prox = proxsuite
 
+    def _setup_daqp(self, Gs0: FloatArray) -> None:
+        import daqp
+
+        self._fill(Gs0, np.zeros(6), None, None)
+        # DAQP: the plain-bound rows as simple bounds on z, every other row general
+        general = np.setdiff1d(np.arange(self.m), self.bound_rows)
+        self._dq_rows = general
+        self._dq_torque = np.searchsorted(general, self.torque_rows)
+        lb = np.full(self.n_z, -_DAQP_INF)
+        ub = np.full(self.n_z, _DAQP_INF)
+        np.maximum.at(lb, self.bound_var, self.l0[self.bound_rows])
+        np.minimum.at(ub, self.bound_var, self.u0[self.bound_rows])
+        self._dq_lb0 = lb
+        self._dq_guard = np.searchsorted(self.bound_rows, self.guard_rows)
+        self._dq_guard_var = self.bound_var[self._dq_guard]
+        self._dq_A = np.ascontiguousarray(self._A[general])
+        self._dq_bu = np.concatenate([ub, self._finite(self._u[general], _DAQP_INF)])
+        self._dq_bl = np.concatenate([lb, self._finite(self._l[general], _DAQP_INF)])
+        self._dq_sense = np.zeros(self.n_z + len(general), dtype=np.int32)
+        self._dq_sense[self.n_z:self.n_z + 6] = 5  # equality rows
+        model = daqp.Model()
+        model.setup(np.diag(self.P_diag), self.q, self._dq_A, self._dq_bu, self._dq_bl, self._dq_sense)
+        settings = {key: v for key, v in self.options.items() if key in model.settings}
+        if settings:
+            model.settings = settings
+        self._persistent = model
+
     @staticmethod
     def _finite(v: FloatArray, big: float = 1e20) -> FloatArray:
         return np.clip(v, -big, big)
 
-    def _run_osqp(self, first: bool) -> FloatArray | None:
+    def _run_osqp(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None) -> FloatArray | None:
         solver = self._persistent
+        lf, uf = self._lf, self._uf
         if first:
-            solver.update(Ax=self._A[self._csc], l=self._finite(self._l), u=self._finite(self._u))
+            self._ax[self._ax_gs] = Gs.ravel()
+            np.negative(w, out=lf[:6])
+            uf[:6] = lf[:6]
+            if self._lim is not None and Ts is not None:
+                self._ax[self._ax_ts] = Ts.ravel()
+                lim = np.minimum(self._lim, 1e20)
+                uf[self.torque_rows] = lim
+                lf[self.torque_rows] = -lim
+            if len(self.guard_rows):
+                lf[self.guard_rows] = self.l0[self.guard_rows]
+            solver.update(Ax=self._ax, l=lf, u=uf)
         else:
-            solver.update(l=self._finite(self._l), u=self._finite(self._u))
+            lf[self.guard_rows] = self.guard_relaxed
+            solver.update(l=lf, u=uf)  # l alone fails OSQP's data validation
         res = solver.solve(raise_error=False)
         if res.info.status_val not in _OSQP_USABLE:
             return None
-        return np.asarray(res.x, dtype=float)
+        return res.x  # type: ignore[no-any-return]
+
+    def _run_daqp(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None) -> FloatArray | None:
+        model = self._persistent
+        nz = self.n_z
+        A, bu, bl = self._dq_A, self._dq_bu, self._dq_bl
+        if first:
+            A[:6, : self.layout.n_vars] = Gs
+            np.negative(w, out=bu[nz:nz + 6])
+            bl[nz:nz + 6] = bu[nz:nz + 6]
+            if self._lim is not None and Ts is not None:
+                A[self._dq_torque, : self.layout.n_vars] = Ts
+                lim = np.minimum(self._lim, _DAQP_INF)
+                bu[nz + self._dq_torque] = lim
+                bl[nz + self._dq_torque] = -lim
+            if len(self.guard_rows):
+                bl[self._dq_guard_var] = self._dq_lb0[self._dq_guard_var]
+            model.update(A=A, bupper=bu, blower=bl, sense=self._dq_sense)
+        else:
+            bl[self._dq_guard_var] = np.maximum(self.guard_relaxed, -_DAQP_INF)
+            model.update(blower=bl, sense=self._dq_sense)
+        x, _fval, flag, _info = model.solve()
+        return x if flag == 1 else None  # type: ignore[no-any-return]
 
     def _run_proxqp(self, first: bool) -> FloatArray | None:
         qp = self._persistent
@@ -340,16 +449,19 @@ class QPBackend(Backend):
             return None
         return np.asarray(sol.x, dtype=float)
 
-    def _run(self, first: bool, fallback: bool = False) -> FloatArray | None:
+    def _run(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None,
+             fallback: bool = False) -> FloatArray | None:
         if fallback:
             z = self._run_qpsolvers(FALLBACK_SOLVER)
         elif self.solver == "osqp":
-            z = self._run_osqp(first)
+            z = self._run_osqp(first, Gs, w, Ts)
+        elif self.solver == "daqp":
+            z = self._run_daqp(first, Gs, w, Ts)
         elif self.solver == "proxqp":
             z = self._run_proxqp(first)
         else:
             z = self._run_qpsolvers()
-        if z is None or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
+        if z is None or z.shape != (self.n_z,) or not np.isfinite(z).all():
             return None
         return z
 
@@ -365,62 +477,60 @@ class QPBackend(Backend):
             info["error"] = f"{type(exc).__name__}: {exc}"
             return BackendResult(None, "solver_error", info)
 
-    def _accept(self, z: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None,
-                limits: FloatArray | None) -> FloatArray | None:
+    def _accept(self, z: FloatArray, Gs: FloatArray, GG: FloatArray, w: FloatArray,
+                Ts: FloatArray | None, limits: FloatArray | None) -> FloatArray | None:
         """Project x onto Gs x = -w exactly; None unless the plan then meets the TRUE limits.
 
         True limits: strictly inside the conic limit surface (eq. 9 / eq. 7) at every
         contact, f_min <= f_n <= F_crush and |T x| <= limits.  The polygon rows are not
         checked: they are an inner approximation, so a plan may cross one by the
         solver's tolerance and still be safe; what is returned is checked against the
-        surfaces it must respect.
+        surfaces it must respect.  ``GG`` is Gs Gs'.
         """
         L = self.layout
-        n = L.n_vars
-        x = z[:n]
-        x = x - Gs.T @ np.linalg.solve(Gs @ Gs.T, Gs @ x + w)
-        o = L.offsets
-        f_n = x[o + 2]
+        x = z[: L.n_vars]
+        x = x - Gs.T @ np.linalg.solve(GG, Gs @ x + w)
+        f_n = x[self._ix_fn]
         radius = L.mu * f_n
-        if L.soft.any():
-            radius[L.soft] -= L.mu[L.soft] * np.abs(x[o[L.soft] + 3])
-        if not np.all(np.hypot(x[o], x[o + 1]) < radius):
+        if self._ix_m is not None:
+            radius[L.soft] -= self._mu_soft * np.abs(x[self._ix_m])
+        if not (np.hypot(x[self._ix_t1], x[self._ix_t2]) < radius).all():
             return None
-        if np.any(f_n < L.f_min) or np.any(f_n > L.f_crush):
+        if (f_n < L.f_min).any() or (f_n > L.f_crush).any():
             return None
-        if Ts is not None and limits is not None and np.any(np.abs(Ts @ x) > limits):
+        if Ts is not None and limits is not None and (np.abs(Ts @ x) > limits).any():
             return None
-        z = z.copy()
-        z[:n] = x
-        return z
+        return x
 
     def _solve(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None,
                limits: FloatArray | None, info: dict[str, object]) -> BackendResult:
-        S = np.linalg.svd(Gs, compute_uv=False)
-        if S[-1] <= 1e-10 * S[0]:
+        # rank check on the Cholesky factor of Gs Gs' (the projection in _accept needs Gs Gs')
+        GG = Gs @ Gs.T
+        try:
+            d = np.linalg.cholesky(GG).diagonal()
+        except np.linalg.LinAlgError:
+            d = np.zeros(1)
+        if not d.min() > RANK_TOL * d.max():
             info["reason"] = "the grip transform has rank < 6"
             return BackendResult(None, "infeasible", info)
         self._fill(Gs, w, Ts, limits)
         guarded = len(self.guard_rows) > 0
-        tries = [False]
-        if self.solver != FALLBACK_SOLVER and FALLBACK_SOLVER in self._qpsolvers.available_solvers:
-            tries.append(True)
-        z = None
-        for fallback in tries:
+        z = x = None
+        for fallback in ((False, True) if self._has_fallback else (False,)):
             if fallback:
                 info["fallback_solver"] = FALLBACK_SOLVER
             if guarded:
                 self._l[self.guard_rows] = self.l0[self.guard_rows]
-            z = self._run(first=True, fallback=fallback)
-            z = None if z is None else self._accept(z, Gs, w, Ts, limits)
-            if z is None and guarded:
+            z = self._run(True, Gs, w, Ts, fallback)
+            x = None if z is None else self._accept(z, Gs, GG, w, Ts, limits)
+            if x is None and guarded:
                 self._l[self.guard_rows] = self.guard_relaxed
                 info["guard_dropped"] = True
-                z = self._run(first=False, fallback=fallback)
-                z = None if z is None else self._accept(z, Gs, w, Ts, limits)
-            if z is not None:
+                z = self._run(False, Gs, w, Ts, fallback)
+                x = None if z is None else self._accept(z, Gs, GG, w, Ts, limits)
+            if x is not None:
                 break
-        if z is None:
+        if x is None or z is None:
             return BackendResult(None, "infeasible", info)
-        info["shortfall"] = z[self.sh_of[self.required]].copy()
-        return BackendResult(z[: self.layout.n_vars].copy(), "optimal", info)
+        info["shortfall"] = np.maximum(0.0, 1.0 - z[self.i_d[self.required]])
+        return BackendResult(x, "optimal", info)
