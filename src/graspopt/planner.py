@@ -76,6 +76,11 @@ STAGE2_RTOLS = (2e-7, 5e-7)
 STAGE2_ATOL = 1e-9
 #: A second-stage plan is accepted only if its true max eps is within this of t*.
 STAGE2_ACCEPT = 1e-6
+#: ForcePlanner's one-solve tie-break: the objective t + w_tb R(x) with w_tb this times
+#: :func:`eps_scale` (R as in the second stage).  Measured on 68 random feasible grasps
+#: (2-8 mixed contacts): max eps then exceeds the pure min-max optimum by at most
+#: ~4e-7 relative (at 2e-3: up to 7e-6, growing as the weight squared).
+TIE_BREAK_WEIGHT = 2e-4
 
 
 def torsion_scale(grasp: Grasp) -> NDArray[np.float64]:
@@ -231,6 +236,27 @@ def nominal_plan(grasp: Grasp) -> tuple[NDArray[np.float64], NDArray[np.float64]
         nominal[j + 2] = contact.f_nom
         weight[j : j + contact.dim] = 1.0 / contact.f_crush
     return nominal, weight
+
+
+def eps_scale(grasp: Grasp) -> float:
+    """A typical size of eps (eq. 3) for the grasp, to scale the tie-break weight.
+
+    max over active contacts of alpha F_ref + beta eps_s(F_ref, no friction load),
+    F_ref = F_nom (F_crush where F_nom = 0); 1.0 when no active contact has a weight.
+    """
+    sizes = [0.0]
+    for c in grasp.contacts:
+        if c.active:
+            f_ref = c.f_nom if c.f_nom > 0 else c.f_crush
+            # eps_s unloaded: N / (K' mu F) soft (eq. 10), sqrt(mu^2+1) / (mu F) point (eq. 2)
+            sizes.append(c.alpha * f_ref + c.beta * c.slip_norm / (c.mu * f_ref))
+    scale = max(sizes)
+    return scale if scale > 0 else 1.0
+
+
+def tie_break_weight(grasp: Grasp) -> float:
+    """w_tb of ForcePlanner's one-solve tie-break t + w_tb R(x): TIE_BREAK_WEIGHT * eps_scale."""
+    return TIE_BREAK_WEIGHT * eps_scale(grasp)
 
 
 def _nominal_distance(grasp: Grasp, x: cp.Variable) -> cp.Expression:

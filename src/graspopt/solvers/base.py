@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt.grasp import Grasp
-from graspopt.planner import distance_floor, nominal_plan, torsion_scale
+from graspopt.planner import distance_floor, nominal_plan, tie_break_weight, torsion_scale
 
 __all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED"]
 
@@ -49,6 +49,7 @@ class Layout:
     scale: FloatArray  # planner.torsion_scale (n_vars,)
     nominal: FloatArray  # planner.nominal_plan (scaled x)
     weight: FloatArray  # planner.nominal_plan weights (n_vars,)
+    tie_break_weight: float  # planner.tie_break_weight
 
     @classmethod
     def from_grasp(cls, grasp: Grasp) -> Layout:
@@ -68,7 +69,7 @@ class Layout:
             f_crush=arr([c.f_crush for c in cs]), f_min=arr([c.f_min for c in cs]),
             alpha=arr([c.alpha for c in cs]), beta=arr([c.beta for c in cs]),
             floor=arr([distance_floor(c) for c in cs]), scale=torsion_scale(grasp),
-            nominal=nominal, weight=weight,
+            nominal=nominal, weight=weight, tie_break_weight=tie_break_weight(grasp),
         )
 
     @property

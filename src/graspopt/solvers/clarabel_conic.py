@@ -7,6 +7,12 @@ alpha_i |f_n - F_nom| + u_i <= t), written as Clarabel's
 
     minimise 1/2 z'Pz + q'z   s.t.  A z + s = b,  s in K,   z = [x, delta, u, (t | e)]
 
+with P = 0 except for "minmax" with the tie-break, where 1/2 z'Pz + q'z = t +
+w_tb R(x) + const: R is plan_forces' second-stage distance from the nominal plan
+and w_tb = :func:`graspopt.planner.tie_break_weight` is small enough that max eps
+stays within ~4e-7 of the min-max optimum, so one interior-point solve gives a
+unique plan where plan_forces needs two (docs/theory.md, "One-solve tie-break").
+
 The sparsity pattern of A is fixed when the backend is built; a tick only
 overwrites the numeric values of the grip-transform block (and the torque
 block with a hand) and the wrench in b, then calls ``solver.update`` (Clarabel
@@ -24,41 +30,33 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from graspopt.planner import (
-    CLARABEL_OPTIONS,
-    PLAN_OPTIONS,
-    STAGE2_ACCEPT,
-    STAGE2_ATOL,
-    STAGE2_RTOLS,
-)
+from graspopt.planner import CLARABEL_OPTIONS, PLAN_OPTIONS, STAGE2_ACCEPT, STAGE2_ATOL
 from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, Layout
 
-__all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_settings", "STAGE_ONE_OPTIONS", "STAGE_TWO_OPTIONS"]
+__all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
 
 FloatArray = NDArray[np.float64]
 
-#: Stage one alone (tie_break=False, and "sum" / "min_normal"): gaps and feasibility to
-#: 1e-9 without iterative refinement of the KKT solves.  Measured on random grasps
-#: (2-8 contacts): the refinement is ~40% of Clarabel's time on these tiny problems;
-#: without it t* agrees with plan_forces' (1e-10, refined) to ~4e-8 relative on
-#: well-posed grasps, and Clarabel reports "Solved" on every tick, where 1e-10 ends
-#: "AlmostSolved" on 10-30% of them (the same t*, flagged optimal_inaccurate).  A
-#: min-max plan whose true max eps exceeds t* by more than STAGE2_ACCEPT (near-slip
-#: grasps, eps ~ 20 and up) is re-solved with REFINED_OPTIONS (plan_forces' settings).
-STAGE_ONE_OPTIONS: dict[str, float | bool] = {
+#: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT
+#: solves.  Measured on random grasps (2-8 contacts): the refinement is ~40% of
+#: Clarabel's time on these tiny problems; without it the optimum agrees with
+#: plan_forces' (1e-10, refined) to ~4e-8 relative on well-posed grasps, and Clarabel
+#: reports "Solved" on every tick, where 1e-10 ends "AlmostSolved" on 10-30% of them.
+#: A min-max plan whose true max eps exceeds the solver's bound t by more than
+#: planner.STAGE2_ACCEPT (near-slip grasps, eps ~ 20 and up) is re-solved as
+#: REFINE_TRIES says and the best plan kept.
+SOLVE_OPTIONS: dict[str, float | bool] = {
     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "iterative_refinement_enable": False,
 }
-#: Stage one before the tie-break: plan_forces' 1e-10 (the thin second stage at level
-#: t* (1 + 2e-7) needs t* that accurate; 1e-9 can be 2e-7 low on near-slip grasps),
-#: still without refinement.
-STAGE_ONE_TIE_BREAK_OPTIONS: dict[str, float | bool] = {**PLAN_OPTIONS, "iterative_refinement_enable": False}
-#: plan_forces' stage-one settings, for the re-solve above.
+#: plan_forces' stage-one settings.
 REFINED_OPTIONS: dict[str, float | bool] = dict(PLAN_OPTIONS)
-#: Stage two, tried in this order at each level (planner.STAGE2_RTOLS): the thin
-#: level set needs the refined solves more often, so the fast try comes first and
-#: plan_forces' own two settings follow when it fails or its plan is refused.
-STAGE_TWO_OPTIONS: tuple[dict[str, float | bool], ...] = (
-    {**PLAN_OPTIONS, "iterative_refinement_enable": False}, PLAN_OPTIONS, CLARABEL_OPTIONS,
+#: The re-solves of a plan whose true max eps exceeds its bound, in order: (balance the
+#: 1/delta cones at the last solution?, settings).  On a near-slip test grasp (eps ~ 1e3,
+#: slip margins ~ 1e-8 N) the first solve was 40x off; the re-balanced 1e-9 solve left a
+#: contact 1e-12 N outside its surface and the default-balance, refined 1e-8 solve was
+#: within 2e-7 of plan_forces.
+REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
+    (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS),
 )
 
 #: Clarabel status -> the status string cvxpy (hence plan_forces) reports for it.
@@ -99,7 +97,6 @@ class _Structure:
     t_rows: NDArray[np.int64]  # b rows of the torque limits (2 nv)
     bal_pos: NDArray[np.int64]  # rotated-cone entries: (u row0, delta row0, u row2, delta row2) per cone
     bal_contacts: NDArray[np.int64]
-    level_row: int  # b row of t <= level (stage two), -1 if none
 
 
 class _Builder:
@@ -123,7 +120,7 @@ class _Builder:
 
 
 class ClarabelBackend(Backend):
-    """Direct Clarabel for objectives "minmax" (with optional tie-break stage), "sum", "min_normal"."""
+    """Direct Clarabel for objectives "minmax" (with or without the tie-break), "sum", "min_normal"."""
 
     name = "clarabel"
 
@@ -165,10 +162,17 @@ class ClarabelBackend(Backend):
                     q[self.u_of[i]] = 1.0
         else:
             q[L.fn_index] = 1.0
+        n_p = 0
+        if self.tie_break:
+            # t + w_tb sum_j (weight_j (x_j - nominal_j))^2 = t + 1/2 x'Px + q'x + const
+            w2 = L.tie_break_weight * L.weight**2
+            q[:n] -= 2.0 * w2 * L.nominal
+            n_p = n
         self.q1 = q
-        self.P1 = sp.csc_matrix((nz, nz))
+        diag = 2.0 * L.tie_break_weight * L.weight**2 if self.tie_break else np.zeros(0)
+        self.P1 = sp.csc_matrix((diag, (np.arange(n_p), np.arange(n_p))), shape=(nz, nz))
         default_balance = np.where(L.alpha > 0, 1.0 / np.sqrt(np.where(L.alpha > 0, L.alpha, 1.0)), 1.0)
-        self.s1 = self._structure(level=False)
+        self.s1 = self._structure()
         self.A1 = self.s1.A.data.copy()
         self._set_balance(self.s1, self.A1, default_balance)
         if Gs is None:
@@ -176,28 +180,13 @@ class ClarabelBackend(Backend):
         self._fill(self.s1, self.A1, self.s1.b, Gs, np.zeros(6), None, None)
         self.solver1 = clarabel.DefaultSolver(
             self.P1, self.q1, self._matrix(self.s1, self.A1), self.s1.b, self.s1.cones,
-            clarabel_settings(STAGE_ONE_TIE_BREAK_OPTIONS if self.tie_break else STAGE_ONE_OPTIONS),
+            clarabel_settings(SOLVE_OPTIONS),
         )
-        self._refined1: clarabel.DefaultSolver | None = None
-        self.s2: _Structure | None = None
-        self.solvers2: dict[int, clarabel.DefaultSolver] = {}
-        if self.tie_break:
-            self.s2 = self._structure(level=True)
-            self.A2 = self.s2.A.data.copy()
-            w2 = L.weight**2
-            self.P2 = sp.csc_matrix(
-                (2.0 * w2, (np.arange(n), np.arange(n))), shape=(nz, nz)
-            )
-            self.q2 = np.zeros(nz)
-            self.q2[:n] = -2.0 * w2 * L.nominal
-            self._set_balance(self.s2, self.A2, default_balance)
-            self._fill(self.s2, self.A2, self.s2.b, Gs, np.zeros(6), None, None)
-            self.s2.b[self.s2.level_row] = 1.0
-            self._stage_two_solver(0)
+        self._refined: dict[int, clarabel.DefaultSolver] = {}
         self.last_iterations = 0
 
     # -- structure ---------------------------------------------------------------------------
-    def _structure(self, *, level: bool) -> _Structure:
+    def _structure(self) -> _Structure:
         L = self.layout
         n = L.n_vars
         bld = _Builder()
@@ -226,7 +215,6 @@ class ClarabelBackend(Backend):
                 j, si = int(L.offsets[i]), int(self.s_of[i])
                 bld.row([(j + 3, 1.0), (si, -1.0)], 0.0)
                 bld.row([(j + 3, -1.0), (si, -1.0)], 0.0)
-        level_row = -1
         if self.objective == "minmax":
             t = self.i_t
             bld.row([(t, -1.0)], 0.0)
@@ -240,8 +228,6 @@ class ClarabelBackend(Backend):
                     bld.row([(int(fn[i]), -a), *u, (t, -1.0)], -a * float(L.f_nom[i]))
                 else:
                     bld.row([*u, (t, -1.0)], 0.0)
-            if level:
-                level_row = bld.row([(t, 1.0)], 0.0)
         elif self.objective == "sum":
             for i in range(L.k):
                 if self.e_of[i] >= 0:
@@ -304,7 +290,7 @@ class ClarabelBackend(Backend):
             t_src=(np.asarray(t_r, dtype=np.int64), np.asarray(t_c, dtype=np.int64)),
             t_sign=np.asarray(t_sign, dtype=float),
             t_rows=np.asarray(t_rows, dtype=np.int64),
-            bal_pos=bal, bal_contacts=np.asarray(bal_contacts, dtype=np.int64), level_row=level_row,
+            bal_pos=bal, bal_contacts=np.asarray(bal_contacts, dtype=np.int64),
         )
 
     @staticmethod
@@ -334,35 +320,52 @@ class ClarabelBackend(Backend):
             data[s.t_pos] = s.t_sign * Ts[s.t_src]
             b[s.t_rows] = np.concatenate([limits, limits])
 
-    def _stage_two_solver(self, which: int) -> clarabel.DefaultSolver:
-        if which not in self.solvers2:
-            assert self.s2 is not None
-            opts = STAGE_TWO_OPTIONS[which]
-            self.solvers2[which] = clarabel.DefaultSolver(
-                self.P2, self.q2, self._matrix(self.s2, self.A2), self.s2.b, self.s2.cones,
-                clarabel_settings(opts),
-            )
-        return self.solvers2[which]
+    def _refine(self, x1: FloatArray, z1: FloatArray, status: str, true_eps: Any,
+                info: dict[str, object]) -> tuple[FloatArray, str]:
+        """Re-solve a plan that is "almost solved" or whose true max eps exceeds the solver's bound t.
 
-    def _refine_stage_one(self, x1: FloatArray, status: str, true_eps: Any, info: dict[str, object]
-                          ) -> tuple[FloatArray, str]:
-        """Re-solve stage one with plan_forces' settings; keep whichever plan has the lower true max eps."""
-        if self._refined1 is None:
-            self._refined1 = clarabel.DefaultSolver(
-                self.P1, self.q1, self._matrix(self.s1, self.A1), self.s1.b, self.s1.cones,
-                clarabel_settings(REFINED_OPTIONS),
-            )
+        Tries REFINE_TRIES in order (cones re-balanced at the last solution or not,
+        tighter or refined settings) and stops at the first solved plan within
+        STAGE2_ACCEPT of its bound; otherwise the best plan seen (within tolerance
+        first, then the lowest true max eps) stands.
+        """
+        def rank(st: str, eps: float, t: float) -> tuple[bool, bool, float]:
+            # a solved plan within tolerance of its bound beats any other, then the lower eps
+            good = eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
+            return (not (good and st == "optimal"), not good, eps)
+
+        best_x, best_status = x1, status
+        best = rank(status, float(true_eps(x1)), float(z1[self.i_t]))
         iters = self.last_iterations
-        status_r, z = self._run(self._refined1, self.A1, self.s1.b)
-        info["refined"] = True
-        info["iterations"] = iters + self.last_iterations
-        if z is None:
-            return x1, status
-        xr = z[: self.layout.n_vars].copy()
-        if true_eps(xr) < true_eps(x1):
-            info["stage_one"] = float(z[self.i_t])
-            return xr, status_r
-        return x1, status
+        z_last = z1
+        for which, (rebalance, _) in enumerate(REFINE_TRIES):
+            if which not in self._refined:
+                self._refined[which] = clarabel.DefaultSolver(
+                    self.P1, self.q1, self._matrix(self.s1, self.A1), self.s1.b, self.s1.cones,
+                    clarabel_settings(REFINE_TRIES[which][1]),
+                )
+            data = self.A1
+            if rebalance:
+                balance = np.ones(self.layout.k)
+                has_u = self.u_of >= 0
+                d = np.maximum(z_last[self.i_delta[has_u]], 1e-15)
+                balance[has_u] = np.sqrt(d / np.maximum(z_last[self.u_of[has_u]], 1e-15))
+                data = self.A1.copy()
+                self._set_balance(self.s1, data, balance)
+            status_r, z = self._run(self._refined[which], data, self.s1.b)
+            iters += self.last_iterations
+            if z is None:
+                continue
+            z_last = z
+            xr = z[: self.layout.n_vars].copy()
+            r = rank(status_r, float(true_eps(xr)), float(z[self.i_t]))
+            if r < best:
+                best_x, best_status, best = xr, status_r, r
+                info["t"] = float(z[self.i_t])
+            if not best[0]:
+                break
+        info.update(refined=True, iterations=iters)
+        return best_x, best_status
 
     # -- solving -----------------------------------------------------------------------------
     def _run(self, solver: clarabel.DefaultSolver, data: FloatArray, b: FloatArray
@@ -393,41 +396,13 @@ class ClarabelBackend(Backend):
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
         if self.objective == "minmax":
-            info["stage_one"] = float(z[self.i_t])
+            t_bound = float(z[self.i_t])
+            info["t"] = t_bound
+            if self.tie_break:
+                info.update(unique=True, tie_break_weight=L.tie_break_weight)
+            if true_eps is not None and L.active.any() and (
+                    status != "optimal" or true_eps(x1) > t_bound * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL):
+                x1, status = self._refine(x1, z, status, true_eps, info)
         else:
-            info["stage_one"] = float(self.q1 @ z)
-        if not self.tie_break:
-            if self.objective == "minmax" and true_eps is not None and L.active.any():
-                t_star = float(z[self.i_t])
-                if true_eps(x1) > t_star * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL:
-                    x1, status = self._refine_stage_one(x1, status, true_eps, info)
-            return BackendResult(x1, status, info)
-        # stage two: the plan nearest to nominal at level t* (planner._stage_two, same constants)
-        t_star = float(z[self.i_t])
-        balance = np.ones(L.k)
-        has_u = self.u_of >= 0
-        d = np.maximum(z[self.i_delta[has_u]], 1e-15)
-        balance[has_u] = np.sqrt(d / np.maximum(z[self.u_of[has_u]], 1e-15))
-        s2 = self.s2
-        assert s2 is not None
-        self._set_balance(s2, self.A2, balance)
-        self._fill(s2, self.A2, s2.b, Gs, w, Ts, torque_limits)
-        info["unique"] = False
-        iters = self.last_iterations
-        for rtol in STAGE2_RTOLS:
-            s2.b[s2.level_row] = t_star * (1.0 + rtol) + STAGE2_ATOL
-            for which in range(len(STAGE_TWO_OPTIONS)):
-                status2, z2 = self._run(self._stage_two_solver(which), self.A2, s2.b)
-                iters += self.last_iterations
-                if z2 is None:
-                    continue
-                x2 = z2[:n]
-                if true_eps is not None and L.active.any():
-                    if true_eps(x2) > t_star * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL:
-                        continue
-                # the tie-break's own status is kept in info: the plan's status is the
-                # optimum's (stage one), its level having been checked on the true eps
-                info.update(unique=True, stage_two_rtol=rtol, iterations=iters, stage_two_status=status2)
-                return BackendResult(x2.copy(), status, info)
-        info["iterations"] = iters
+            info["value"] = float(self.q1 @ z)
         return BackendResult(x1, status, info)

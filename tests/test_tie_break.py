@@ -1,0 +1,86 @@
+"""ForcePlanner's one-solve tie-break: min t + w_tb R(x) (planner.tie_break_weight)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import random_grasp, random_wrench
+
+from graspopt import Grasp, InfeasibleGraspError, plan_forces
+from graspopt.force_planner import ForcePlanner
+from graspopt.planner import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight
+
+
+def _regularised(grasp: Grasp, plan) -> float:
+    """t + w_tb R(x) of a plan: its true max eps plus the weighted distance from nominal."""
+    nominal, weight = nominal_plan(grasp)
+    scale = np.ones(grasp.n_vars)
+    for c, j in zip(grasp.contacts, grasp.offsets, strict=True):
+        if c.is_soft:
+            scale[j + 3] = c.k_torsion
+    x = plan.contact_vector / scale
+    return plan.objective + tie_break_weight(grasp) * float(np.sum((weight * (x - nominal)) ** 2))
+
+
+def test_eps_scale_is_the_unloaded_error_figure():
+    rng = np.random.default_rng(3)
+    grasp = random_grasp(rng, 3, model="soft")
+    want = max(c.alpha * c.f_nom + c.beta * c.slip_norm / (c.mu * c.f_nom) for c in grasp.contacts)
+    assert eps_scale(grasp) == pytest.approx(want)
+    assert tie_break_weight(grasp) == pytest.approx(TIE_BREAK_WEIGHT * want)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_tie_break_plan_minimises_the_regularised_objective(seed):
+    """The planner's plan is (to solver tolerance) the minimiser of t + w_tb R: no other
+    optimal plan -- plan_forces' lexicographic one, stage one alone -- scores lower, and
+    its max eps is plan_forces' optimum within 1e-6."""
+    rng = np.random.default_rng(100 + seed)
+    grasp = random_grasp(rng, 2 + seed % 4, model=[None, "soft"][seed % 2])
+    w = random_wrench(rng, force=1.5, moment=0.015)
+    try:
+        reference = plan_forces(grasp, w)
+    except InfeasibleGraspError:
+        pytest.skip("infeasible draw")
+    plan = ForcePlanner(grasp).solve(w)
+    stage_one = ForcePlanner(grasp, tie_break=False).solve(w)
+    assert plan.status == "optimal" and plan.info["unique"]
+    assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
+    mine = _regularised(grasp, plan)
+    slack = 1e-9 * max(1.0, abs(mine))
+    assert mine <= _regularised(grasp, reference) + slack
+    assert mine <= _regularised(grasp, stage_one) + slack
+
+
+def test_tie_break_pulls_towards_nominal():
+    """A much heavier weight moves the plan towards nominal, as R's gradient says it must."""
+    rng = np.random.default_rng(11)
+    grasp = random_grasp(rng, 4, model="soft")
+    w = random_wrench(rng, force=1.0, moment=0.01)
+    plan = ForcePlanner(grasp).solve(w)
+    import graspopt.planner as planner
+
+    original = planner.TIE_BREAK_WEIGHT
+    try:
+        planner.TIE_BREAK_WEIGHT = original * 1e3
+        heavy = ForcePlanner(grasp).solve(w)
+    finally:
+        planner.TIE_BREAK_WEIGHT = original
+    nominal, weight = nominal_plan(grasp)
+    dist = [float(np.sum((weight * (p.contact_vector - nominal)) ** 2)) for p in (plan, heavy)]
+    assert heavy.is_optimal() and heavy.is_slip_safe()
+    assert dist[1] < dist[0]
+    assert heavy.objective > plan.objective  # the price: max eps rises with the weight
+
+
+def test_plans_are_continuous_in_the_wrench():
+    """Small wrench steps give small plan steps (no jumps between optimal plans)."""
+    rng = np.random.default_rng(1)
+    grasp = random_grasp(rng, 4, model="soft")
+    w0 = random_wrench(rng, force=1.0)
+    dw = 0.2 * random_wrench(rng, force=1.0)
+    planner = ForcePlanner(grasp)
+    plans = [planner.solve(w0 + s * dw) for s in np.linspace(0.0, 1.0, 41)]
+    assert all(p.is_optimal() for p in plans)
+    steps = np.max(np.abs(np.diff([p.contact_vector for p in plans], axis=0)), axis=1)
+    assert steps.max() <= 3.0 * np.median(steps)
