@@ -339,7 +339,7 @@ def salisbury_grasp_loop(
        and commands the plan for the next tick: one tick of delay.
 
     ``backend`` and ``tie_break`` configure the :class:`graspopt.ForcePlanner`
-    (``tie_break=False``: one interior-point solve per tick, about half the time).
+    (``tie_break=False``: min t only, no tie-break; both one interior-point solve per tick).
     ``beta`` sets every contact's slip-distance weight (alpha = 1): beta = 0
     plans on the slip boundary and slips under the delayed disturbance; a
     conservative beta keeps a margin that absorbs it, as in Fig. 9.

@@ -56,20 +56,27 @@ class ForcePlanner:
         optimum as plan_forces.
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);
-        ``"qp:proxqp"``: one persistent ProxQP dense QP; ``"qp:<solver>"``: any other
-        installed qpsolvers solver, through qpsolvers every tick.  Polyhedral inner
-        approximation of the limit surface, slip-safe for the true conic surface,
-        in equilibrium to machine precision, slightly sub-optimal; see
-        :mod:`graspopt.solvers.qp` for which path each string takes and why.
+        ``"qp:daqp"``: one persistent DAQP model (dual active-set, the exact QP
+        optimum, the fastest QP path); ``"qp:proxqp"``: one persistent ProxQP
+        dense QP; ``"qp:<solver>"``: any other installed qpsolvers solver,
+        through qpsolvers every tick.  Polyhedral inner approximation of the
+        limit surface, slip-safe for the true conic surface, in equilibrium to
+        machine precision; a sum-of-squares objective, so its worst eps is
+        higher than the SOCP's (the benchmark reports the loss, about +20% mean
+        on random 4-finger ticks); see :mod:`graspopt.solvers.qp` for which path
+        each string takes and why.
     tie_break : bool, default True
-        Clarabel "minmax" only.  True: after stage one (min t) solve plan_forces'
-        second stage (the plan nearest to nominal at level t* (1 + 2e-7)), which
-        makes the plan unique and continuous in the wrench and equal to
-        plan_forces' plan, at about twice the cost per tick (two interior-point
-        solves; a third or more only when the thin second stage stalls).
-        False: stage one only, the same optimum t* (within 1e-6 relative) but,
-        when the min-max optimum is not unique (the non-worst contacts have
-        slack), an arbitrary optimal plan that may jump between ticks.
+        Clarabel "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
+        squared distance from the nominal plan (plan_forces' second-stage
+        distance) and w_tb = :func:`graspopt.planner.tie_break_weight`: a unique
+        plan, continuous in the wrench, whose max eps is the min-max optimum
+        within ~4e-7 relative (measured; the tests hold it to 1e-6 against
+        plan_forces).  plan_forces reaches its plan in two solves (min t, then
+        the nearest plan at level t* (1 + 2e-7)); the two plans differ by the
+        slack that level allows (measured up to 1.8e-2 N).
+        False: min t only, the same optimum; when it is not unique (the
+        non-worst contacts have slack) the plan is whichever optimal plan the
+        interior-point method ends at.  Both cost one solve per tick.
     hand, q : graspopt.robot.Hand and its configuration, optional
         Add |T(q) c| <= hand.torque_limits (T = ``hand.torque_map(q, grasp)``)
         as linear rows and fill ``joint_torques``; ``solve(..., q=...)`` takes the
@@ -278,7 +285,8 @@ class ForcePlanner:
         -------
         ForcePlan
             As plan_forces; ``info`` has ``backend``, ``iterations``,
-            ``stage_one`` (and ``unique`` with the tie-break).  Never raises for
+            ``t`` (the solver's bound on max eps; ``unique`` and ``tie_break_weight``
+            with the tie-break, ``refined`` after a re-solve).  Never raises for
             right-shaped input: see the class notes for the flagged statuses.
         """
         start = time.perf_counter()
