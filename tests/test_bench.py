@@ -13,7 +13,7 @@ from graspopt.planner import plan_forces
 
 METHODS = ["closed_form_scalar", "closed_form_vectorised", "solve_single_finger", "analytic_law_baseline",
            "plan_forces", "dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1",
-           "force_planner_qp"]
+           "force_planner_qp", "force_planner_qp_daqp"]
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_json_has_every_field(quick):
     assert r["meta"]["quick"] is True and r["meta"]["seed"] == 1
     for key in ("platform", "cpu_count", "python"):
         assert r["machine"][key]
-    for lib in ("numpy", "scipy", "cvxpy", "clarabel", "qpsolvers", "osqp", "pinocchio"):
+    for lib in ("numpy", "scipy", "cvxpy", "clarabel", "qpsolvers", "osqp", "daqp", "pinocchio"):
         assert lib in r["versions"]
     assert r["versions"]["numpy"] == np.__version__
 
@@ -71,7 +71,8 @@ def test_json_has_every_field(quick):
             assert field in tg[key], (key, field)
         assert isinstance(tg[key]["pass"], bool)
     assert tg["clarabel"]["speedup_target"] == 4.0 and tg["clarabel"]["p99_target_us"] == 1000.0
-    assert tg["qp"]["speedup_target"] == 10.0 and "slip_safe" in tg["qp"]
+    for key in ("qp", "qp_daqp"):
+        assert tg[key]["speedup_target"] == 10.0 and "slip_safe" in tg[key]
 
     q = r["quality"]
     assert q["n_grasps"] == q["n_feasible"] + q["n_infeasible"] >= 20

@@ -96,10 +96,13 @@ METHOD_LABELS = {
     "analytic_law_baseline": "analytic-law baseline (iterated)",
     "plan_forces": "plan_forces (cvxpy, rebuilt)",
     "dpp_cvxpy_clarabel": "reference: cvxpy DPP + Clarabel (stage one)",
-    "force_planner_clarabel": "ForcePlanner clarabel (two stages)",
+    "force_planner_clarabel": "ForcePlanner clarabel (default, one-solve tie-break)",
     "force_planner_clarabel_stage1": "ForcePlanner clarabel, tie_break=False",
     "force_planner_qp": "ForcePlanner qp (OSQP)",
+    "force_planner_qp_daqp": "ForcePlanner qp:daqp",
 }
+#: The QP backends timed and checked (method name -> ForcePlanner backend).
+QP_METHODS = {"force_planner_qp": "qp", "force_planner_qp_daqp": "qp:daqp"}
 
 
 # --------------------------------------------------------------------------- helpers
@@ -281,7 +284,7 @@ def _versions() -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     for key, dist in (("graspopt", "graspopt"), ("numpy", "numpy"), ("scipy", "scipy"),
                       ("cvxpy", "cvxpy"), ("clarabel", "clarabel"), ("qpsolvers", "qpsolvers"),
-                      ("osqp", "osqp"), ("pinocchio", "pin"), ("matplotlib", "matplotlib")):
+                      ("osqp", "osqp"), ("daqp", "daqp"), ("pinocchio", "pin"), ("matplotlib", "matplotlib")):
         try:
             out[key] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
@@ -421,7 +424,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
     FP = _force_planner_class()
     contacts = list(sizes["contacts"])
     per_k: dict[str, dict[str, Any]] = {name: {} for name in METHOD_LABELS}
-    slip_safe_qp = True
+    slip_safe_qp: dict[str, bool] = {}
     optimal_ticks: dict[str, dict[str, int]] = {}
     errors: dict[str, str] = {}
     c0 = SPEED_TEMPLATE
@@ -439,7 +442,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
                 for name, kwargs in (("force_planner_clarabel", {"backend": "clarabel"}),
                                      ("force_planner_clarabel_stage1",
                                       {"backend": "clarabel", "tie_break": False}),
-                                     ("force_planner_qp", {"backend": "qp"})):
+                                     *((name, {"backend": b}) for name, b in QP_METHODS.items())):
                     try:
                         planner = FP(pool[0]["grasp"], **kwargs)
                     except Exception as exc:  # noqa: BLE001 - recorded, the benchmark goes on
@@ -449,9 +452,10 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
                     methods[name] = (fp, sizes["reps_fast"])
                     plans = [fp(r) for r in range(npool)]
                     optimal_ticks.setdefault(name, {})[str(k)] = sum(p.is_optimal() for p in plans)
-                    if name == "force_planner_qp":
-                        slip_safe_qp &= all(p.is_optimal() and p.is_slip_safe(MARGIN_TOL)
-                                            and p.equilibrium_residual() < 1e-6 for p in plans)
+                    if name in QP_METHODS:
+                        safe = all(p.is_optimal() and p.is_slip_safe(MARGIN_TOL)
+                                   and p.equilibrium_residual() < 1e-6 for p in plans)
+                        slip_safe_qp[name] = slip_safe_qp.get(name, True) and safe
             times = _time_round_robin(methods, sizes["warmup"], bar.update)
             for name, t in times.items():
                 per_k[name][str(k)] = _stats_us(t)
@@ -481,7 +485,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
         "methods": {name: v for name, v in per_k.items()},
         "force_planner_available": FP is not None,
         "errors": errors,
-        "qp_slip_safe": slip_safe_qp if FP is not None else None,
+        "qp_slip_safe": slip_safe_qp if FP is not None else None,  # per QP method
         "pool_size": int(sizes["pool"]),
         "optimal_ticks": optimal_ticks,
         "closed_form_per_contact": {
@@ -514,13 +518,15 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
     out["clarabel"] = entry("force_planner_clarabel", TARGET_CLARABEL_SPEEDUP, TARGET_CLARABEL_P99_US)
     out["clarabel_stage1"] = entry("force_planner_clarabel_stage1", TARGET_CLARABEL_SPEEDUP,
                                    TARGET_CLARABEL_P99_US)
-    qp = entry("force_planner_qp", TARGET_QP_SPEEDUP, None)
-    qp["slip_safe"] = speed.get("qp_slip_safe")
-    qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
-    out["qp"] = qp
+    for label, name in (("qp", "force_planner_qp"), ("qp_daqp", "force_planner_qp_daqp")):
+        qp = entry(name, TARGET_QP_SPEEDUP, None)
+        qp["slip_safe"] = (speed.get("qp_slip_safe") or {}).get(name)
+        qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
+        out[label] = qp
     out["note"] = ("speed-up = reference median / method median, same run; 'clarabel' is the default "
-                   "ForcePlanner (two interior-point solves: min-max, then the tie-break), "
-                   "'clarabel_stage1' solves the same single problem as the reference")
+                   "ForcePlanner (one interior-point solve of min t + w_tb R, the tie-break), "
+                   "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
+                   "default QP backend (OSQP), 'qp_daqp' the same QP solved by DAQP")
     return out
 
 
@@ -790,13 +796,13 @@ def _markdown(result: dict[str, Any]) -> str:
     lines += [f"## Targets ({tg['contacts']} soft contacts, reference: cvxpy DPP + Clarabel, "
               f"median {_fmt(tg['reference_median_us'])} us, p99 {_fmt(tg['reference_p99_us'])} us)", "",
               "| method | median [us] | p99 [us] | speed-up | target | result |", "|---|---:|---:|---:|---|---|"]
-    for key, label in (("clarabel", "ForcePlanner clarabel (default, two stages)"),
+    for key, label in (("clarabel", "ForcePlanner clarabel (default, one-solve tie-break)"),
                        ("clarabel_stage1", "ForcePlanner clarabel, tie_break=False"),
-                       ("qp", "ForcePlanner qp")):
+                       ("qp", "ForcePlanner qp (OSQP)"), ("qp_daqp", "ForcePlanner qp:daqp")):
         e = tg[key]
         target = f">= {e['speedup_target']:g}x" + (f", p99 < {e['p99_target_us']:g} us"
                                                     if e["p99_target_us"] else "")
-        if key == "qp":
+        if key.startswith("qp"):
             target += f", slip-safe ({_fmt(e['slip_safe'])})"
         lines.append(f"| {label} | {_fmt(e['median_us'])} | {_fmt(e['p99_us'])} | "
                      f"{_fmt(e['speedup'])} | {target} | {_fmt(e['pass'])} |")
