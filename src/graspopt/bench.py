@@ -439,10 +439,12 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
             moments = rng.uniform(-0.005, 0.005, size=(npool, k))
             methods = _speed_methods(pool, loads, moments, sizes, law_kw)
             if FP is not None:
-                for name, kwargs in (("force_planner_clarabel", {"backend": "clarabel"}),
-                                     ("force_planner_clarabel_stage1",
-                                      {"backend": "clarabel", "tie_break": False}),
-                                     *((name, {"backend": b}) for name, b in QP_METHODS.items())):
+                configs: list[tuple[str, dict[str, Any]]] = [
+                    ("force_planner_clarabel", {"backend": "clarabel"}),
+                    ("force_planner_clarabel_stage1", {"backend": "clarabel", "tie_break": False}),
+                    *((name, {"backend": b}) for name, b in QP_METHODS.items()),
+                ]
+                for name, kwargs in configs:
                     try:
                         planner = FP(pool[0]["grasp"], **kwargs)
                     except Exception as exc:  # noqa: BLE001 - recorded, the benchmark goes on
