@@ -165,6 +165,7 @@ class ForcePlanner:
         self._normals = grasp.normals
         self._positions = grasp.positions
         self._last_c: FloatArray | None = None
+        self._figures: tuple[FloatArray, Any] | None = None
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -237,7 +238,9 @@ class ForcePlanner:
     def _true_objective(self, x: FloatArray) -> float:
         """max eps (eq. 3) of a scaled solution; inf when any contact, passive ones
         included, is outside its limit surface (an "almost solved" tie-break can be)."""
-        figures = self._arrays.figures(self.layout.scale * x)
+        c = self.layout.scale * x
+        figures = self._arrays.figures(c)
+        self._figures = (c, figures)  # the plan of this x reuses them (_plan)
         if np.any(figures[3] < 0.0):
             return float("inf")
         return self._arrays.objective(figures[4])
@@ -246,10 +249,13 @@ class ForcePlanner:
         self, grasp: Grasp, frames: FloatArray, w: FloatArray, c: FloatArray, status: str,
         start: float, info: dict[str, object], tau: FloatArray | None,
     ) -> ForcePlan:
+        cached = self._figures
+        figures = cached[1] if cached is not None and np.array_equal(cached[0], c) else None
+        self._figures = None
         return ForcePlan.from_contact_vector(
             grasp, w, c, status=status, solve_time=time.perf_counter() - start,
             objective_name=self.objective, joint_torques=tau, info=info, arrays=self._arrays,
-            frames=frames,
+            frames=frames, figures=figures,
         )
 
     def _fallback(self, grasp: Grasp, frames: FloatArray, w: FloatArray, status: str, start: float,
@@ -301,13 +307,22 @@ class ForcePlanner:
             qq = self._check_q(qq)
         grasp, Gs, frames = self._grasp, self._Gs, self._frames
         bad = None
-        if not np.all(np.isfinite(w)):
+        # one finite sum of squares proves every input finite (the usual tick); else find the culprit
+        total = float(w @ w) + (0.0 if P is None else float(np.vdot(P, P)))
+        if N is not None:
+            norms = np.einsum("ij,ij->i", N, N)
+            total += float(norms.sum())
+        if qq is not None:
+            total += float(qq @ qq)
+        if math.isfinite(total) and (N is None or norms.min() >= 1e-24):
+            pass
+        elif not np.all(np.isfinite(w)):
             bad = "wrench is not finite"
         elif P is not None and not np.all(np.isfinite(P)):
             bad = "positions are not finite"
         elif N is not None and not np.all(np.isfinite(N)):
             bad = "normals are not finite"
-        elif N is not None and np.any(np.einsum("ij,ij->i", N, N) < 1e-24):
+        elif N is not None and np.any(norms < 1e-24):
             bad = "a normal is zero"
         elif qq is not None and not np.all(np.isfinite(qq)):
             bad = "q is not finite"

@@ -181,19 +181,21 @@ class ForcePlan:
         info: dict[str, object] | None = None,
         arrays: ContactArrays | None = None,
         frames: FloatArray | None = None,
+        figures: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
     ) -> ForcePlan:
         """Build a plan (and all its per-contact figures) from a solver's vector c.
 
-        ``arrays`` (``ContactArrays.from_grasp(grasp)``) and ``frames``
-        (``grasp.frames``) may be given by a caller that already has them (a
-        ForcePlanner, every tick); they are computed otherwise.
+        ``arrays`` (``ContactArrays.from_grasp(grasp)``), ``frames``
+        (``grasp.frames``) and ``figures`` (``arrays.figures(c)``) may be given by a
+        caller that already has them (a ForcePlanner, every tick); they are
+        computed otherwise.
         """
         c = np.array(c, dtype=float)
         if arrays is None:
             arrays = ContactArrays.from_grasp(grasp)
         if frames is None:
             frames = grasp.frames
-        f_n, f_t, m, margins, eps = arrays.figures(c)
+        f_n, f_t, m, margins, eps = arrays.figures(c) if figures is None else figures
         local = np.empty((arrays.k, 3))
         local[:, :2] = f_t
         local[:, 2] = f_n

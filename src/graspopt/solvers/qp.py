@@ -94,6 +94,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dpotrf as _potrf
+from scipy.linalg.lapack import dpotrs as _potrs
 
 from graspopt.solvers.base import Backend, BackendResult, Layout
 
@@ -485,11 +487,12 @@ class QPBackend(Backend):
         contact, f_min <= f_n <= F_crush and |T x| <= limits.  The polygon rows are not
         checked: they are an inner approximation, so a plan may cross one by the
         solver's tolerance and still be safe; what is returned is checked against the
-        surfaces it must respect.  ``GG`` is Gs Gs'.
+        surfaces it must respect.  ``GG`` is the lower Cholesky factor of Gs Gs'.
         """
         L = self.layout
         x = z[: L.n_vars]
-        x = x - Gs.T @ np.linalg.solve(GG, Gs @ x + w)
+        y, _ = _potrs(GG, (Gs @ x + w)[:, None], lower=1)  # GG: Cholesky factor of Gs Gs'
+        x = x - Gs.T @ y[:, 0]
         f_n = x[self._ix_fn]
         radius = L.mu * f_n
         if self._ix_m is not None:
@@ -504,12 +507,10 @@ class QPBackend(Backend):
 
     def _solve(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None,
                limits: FloatArray | None, info: dict[str, object]) -> BackendResult:
-        # rank check on the Cholesky factor of Gs Gs' (the projection in _accept needs Gs Gs')
-        GG = Gs @ Gs.T
-        try:
-            d = np.linalg.cholesky(GG).diagonal()
-        except np.linalg.LinAlgError:
-            d = np.zeros(1)
+        # rank check on the Cholesky factor of Gs Gs' (the projection in _accept reuses it);
+        # LAPACK directly: numpy.linalg's wrappers cost ~15 us a call on a 6 x 6
+        GG, fail = _potrf(Gs @ Gs.T, lower=1, clean=1)
+        d = GG.diagonal() if fail == 0 else np.zeros(1)
         if not d.min() > RANK_TOL * d.max():
             info["reason"] = "the grip transform has rank < 6"
             return BackendResult(None, "infeasible", info)
