@@ -285,3 +285,24 @@ def test_bad_wrench(wrench):
 def test_bad_objective():
     with pytest.raises(ValueError, match="objective"):
         plan_forces(pinch(), np.zeros(6), objective="max")  # type: ignore[arg-type]
+
+
+def test_near_slip_grasp_plan_meets_its_bound():
+    """Benchmark grasp 353 (seed 0): stage one's plan had true max eps 2.9e6 for a bound of
+    t* = 173 (a slip margin of ~1e-8 N magnified by beta N / d); plan_forces re-solves with
+    balanced cones, and the plan then meets its bound and ForcePlanner's independent optimum."""
+    from graspopt.bench import random_grasp as bench_grasp
+    from graspopt.bench import random_wrench as bench_wrench
+    from graspopt.force_planner import ForcePlanner
+
+    seeds = np.random.default_rng(0).integers(0, 2**63, size=3)
+    rng = np.random.default_rng(seeds[2])  # the benchmark's quality stream
+    for i in range(354):
+        grasp = bench_grasp(rng, int(rng.integers(2, 9)), passive=bool(i % 4 == 0))
+        wrench = bench_wrench(rng)
+    plan = plan_forces(grasp, wrench)
+    assert plan.info.get("rebalanced")
+    assert plan.objective <= plan.info["stage_one"] * (1 + 1e-6) + 1e-9
+    other = ForcePlanner(grasp).solve(wrench)
+    assert plan.objective == pytest.approx(other.objective, rel=1e-6)
+    assert plan.is_slip_safe() and plan.equilibrium_residual() < 1e-6

@@ -331,6 +331,43 @@ def _stage_two(
     return c_first, status
 
 
+def _max_eps(grasp: Grasp, c: NDArray[np.float64]) -> float:
+    """max eps (eq. 3) over the active contacts; inf when any contact is more than 1e-9 N
+    outside its limit surface (ForcePlan.is_slip_safe's tolerance)."""
+    figures = contact_figures(grasp, c)
+    if np.any(figures["margins"] < -1e-9):
+        return float("inf")
+    active = np.array([contact.active for contact in grasp.contacts], dtype=bool)
+    return float(figures["epsilon"][active].max()) if active.any() else 0.0
+
+
+def _rebalanced_stage_one(
+    grasp: Grasp, w: NDArray[np.float64], first: _Model, c_first: NDArray[np.float64],
+    info: dict[str, object], torque_map: NDArray[np.float64] | None,
+    torque_limits: NDArray[np.float64] | None,
+) -> tuple[_Model, float, NDArray[np.float64], str] | None:
+    """Stage one again with the 1/delta cones balanced at its solution, when its plan's
+    true max eps misses the bound t* (near-slip grasps: eps = beta N / d magnifies the
+    solver's 1e-10 infeasibility; seen: 2.9e6 for t* = 174).  (model, t*, plan, status)
+    of the re-solve when its plan is better, else None."""
+    t_star = float(info["stage_one"])  # type: ignore[arg-type]
+    eps_first = _max_eps(grasp, c_first)
+    if eps_first <= t_star * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL:
+        return None
+    model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits, balance=first.balance())
+    problem, t = _stage_one(grasp, w, "minmax", model)
+    for options in (PLAN_OPTIONS, CLARABEL_OPTIONS):
+        try:
+            status = _solve(problem, options)
+        except SolverError:
+            continue
+        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            c = model.c_value()
+            if _max_eps(grasp, c) < eps_first:
+                return model, float(value_of(t)), c, status  # type: ignore[arg-type]
+    return None
+
+
 def plan_forces(
     grasp: Grasp,
     wrench: ArrayLike,
@@ -400,6 +437,13 @@ def plan_forces(
     if objective == "minmax":
         c_value, status = _stage_two(grasp, w, model, float(value_of(t)), c_value, status, info,  # type: ignore[arg-type]
                                      torque_map, torque_limits, minimize_torques)
+        if not info["unique"]:
+            again = _rebalanced_stage_one(grasp, w, model, c_value, info, torque_map, torque_limits)
+            if again is not None:  # a better optimum: its own tie-break
+                model, t2, c_value, status = again
+                info.update(stage_one=t2, rebalanced=True)
+                c_value, status = _stage_two(grasp, w, model, t2, c_value, status, info, torque_map,
+                                             torque_limits, minimize_torques)
 
     tau = torque_map @ c_value if torque_map is not None else None
     return ForcePlan.from_contact_vector(
