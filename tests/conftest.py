@@ -1,11 +1,11 @@
-"""Shared test helpers: random contacts and grasps built from a seeded generator."""
+"""Shared test helpers: random contacts and grasps built from a seeded generator, torque limits."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from graspopt import Contact, Grasp
+from graspopt import Contact, ForcePlan, Grasp, plan_forces
 
 
 def random_unit(rng: np.random.Generator) -> np.ndarray:
@@ -50,3 +50,15 @@ def random_wrench(rng: np.random.Generator, force: float = 3.0, moment: float = 
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
+
+
+def tightened_torque_limits(hand, q: np.ndarray, grasp: Grasp, wrench: np.ndarray
+                            ) -> tuple[ForcePlan, int, np.ndarray]:
+    """(free plan, joint j, limits): 100 N*m everywhere except 0.7 x the torque of the most
+    loaded joint j in the least-torque plan at the optimal level, so the limit must cost eps."""
+    loose = hand.with_torque_limits(np.full(hand.nv, 100.0))
+    free = plan_forces(grasp, wrench, hand=loose, q=q, minimize_torques=True)
+    j = int(np.argmax(np.abs(free.joint_torques)))
+    limits = np.full(hand.nv, 100.0)
+    limits[j] = 0.7 * abs(free.joint_torques[j])
+    return free, j, limits

@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 import pytest
-from conftest import random_grasp, random_wrench
+from conftest import random_grasp, random_wrench, tightened_torque_limits
 
 from graspopt import ForcePlan, Grasp, InfeasibleGraspError, plan_forces
 from graspopt.force_planner import ForcePlanner
@@ -112,9 +110,6 @@ def test_fast_geometry_and_figures_equal_the_library_constructors(rng):
     assert plan.objective == pytest.approx(ref.objective, rel=1e-12)
 
 
-# DAQP is not a declared dependency (qpsolvers' optional solver): its cases skip when it is absent
-_HAS_DAQP = importlib.util.find_spec("daqp") is not None
-DAQP = pytest.param("qp:daqp", marks=pytest.mark.skipif(not _HAS_DAQP, reason="daqp not installed"))
 
 
 def _socp_and_qp(rng, backend, n, **kw):
@@ -129,7 +124,7 @@ def _socp_and_qp(rng, backend, n, **kw):
     return pairs
 
 
-@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", DAQP])
+@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", "qp:daqp"])
 def test_qp_plans_are_slip_safe_for_the_conic_surface_and_in_equilibrium(rng, backend):
     pairs = _socp_and_qp(rng, backend, 25)
     solved = [(s, q) for s, q in pairs if q.status == "optimal"]
@@ -214,7 +209,7 @@ def test_bad_grasp_raises_value_error():
 # -- QP reliability over many random grasps ------------------------------------------------------
 
 
-@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", DAQP])
+@pytest.mark.parametrize("backend", ["qp", "qp:proxqp", "qp:daqp"])
 def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
     """>= 100 random grasps (2-8 mixed contacts) whose SOCP is feasible: the QP always plans.
 
@@ -238,7 +233,7 @@ def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
         assert qp.objective >= socp.objective * (1 - 1e-6)
 
 
-@pytest.mark.parametrize("backend", ["qp", DAQP])
+@pytest.mark.parametrize("backend", ["qp", "qp:daqp"])
 def test_persistent_qp_across_geometry_updates(rng, backend):
     """One OSQP / DAQP object re-used tick after tick (new geometry and wrench): every plan safe."""
     grasp = random_grasp(rng, 4, model="soft")
@@ -290,11 +285,7 @@ def test_torque_limited_planner_matches_plan_forces(salisbury_grasp, tie_break):
 
 def test_lowered_torque_limit_binds_in_both(salisbury_grasp):
     hand, q, grasp = salisbury_grasp
-    loose = hand.with_torque_limits(np.full(hand.nv, 100.0))
-    free = plan_forces(grasp, HAND_WRENCH, hand=loose, q=q, minimize_torques=True)
-    j = int(np.argmax(np.abs(free.joint_torques)))
-    limits = np.full(hand.nv, 100.0)
-    limits[j] = 0.7 * abs(free.joint_torques[j])
+    free, j, limits = tightened_torque_limits(hand, q, grasp, HAND_WRENCH)
     tight = hand.with_torque_limits(limits)
     reference = plan_forces(grasp, HAND_WRENCH, hand=tight, q=q)
     assert reference.objective > free.objective * (1 + 1e-4)  # the limit costs eps: it binds
@@ -305,7 +296,7 @@ def test_lowered_torque_limit_binds_in_both(salisbury_grasp):
         assert abs(plan.joint_torques[j]) == pytest.approx(limits[j], rel=1e-5)  # on the limit
         assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-6))
     # the QP backend honours the lowered limit too
-    for backend in ("qp", "qp:daqp") if _HAS_DAQP else ("qp",):
+    for backend in ("qp", "qp:daqp"):
         qp = ForcePlanner(grasp, backend=backend, hand=tight, q=q).solve(HAND_WRENCH)
         assert qp.status == "optimal", qp.info
         assert "fallback_solver" not in qp.info, qp.info

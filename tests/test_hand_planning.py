@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import tightened_torque_limits
 
 from graspopt import Cylinder, Hand, InfeasibleGraspError, Sphere, plan_forces
 
@@ -49,12 +50,7 @@ def test_torque_limits_bind_then_make_the_grasp_infeasible(salisbury):
     q = salisbury.grasp_configuration(obj)
     grasp = salisbury.grasp(q, obj, **PARAMS)
     w = np.array([0.3, 0.0, -0.2 * G, 0.0, 0.004, 0.0])
-    loose = salisbury.with_torque_limits(np.full(salisbury.nv, 100.0))
-    # the least-torque plan at the optimal level: any limit below its torque must cost eps
-    free = plan_forces(grasp, w, hand=loose, q=q, minimize_torques=True)
-    j = int(np.argmax(np.abs(free.joint_torques)))
-    limits = np.full(salisbury.nv, 100.0)
-    limits[j] = 0.7 * abs(free.joint_torques[j])
+    free, j, limits = tightened_torque_limits(salisbury, q, grasp, w)
     tight = salisbury.with_torque_limits(limits)
     bound = plan_forces(grasp, w, hand=tight, q=q)
     assert abs(bound.joint_torques[j]) <= limits[j] * (1 + 1e-6)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["finite_number", "nonnegative", "positive", "vector3"]
+__all__ = ["finite_number", "finite_vector", "nonnegative", "positive", "vector3"]
 
 
 def finite_number(name: str, value: Any) -> float:
@@ -40,12 +40,17 @@ def nonnegative(name: str, value: Any, unit: str = "") -> float:
     return out
 
 
-def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    """Three finite numbers as a new float array of shape (3,)."""
+def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[np.float64]:
+    """``size`` finite numbers as a new flat float array; ValueError "<name>=<value>: must be <rule>"."""
     try:
         arr = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}={value!r}: must be three finite numbers") from exc
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}={value!r}: must be three finite numbers")
+        raise ValueError(f"{name}={value!r}: must be {rule}") from exc
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}={value!r}: must be {rule}")
     return arr
+
+
+def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """Three finite numbers as a new float array of shape (3,)."""
+    return finite_vector(name, value, 3, "three finite numbers")

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import vector3
+from graspopt._validate import finite_vector, vector3
 from graspopt.contact import Contact
 
 __all__ = ["Grasp", "as_wrench", "skew"]
@@ -34,13 +34,7 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
 
 def as_wrench(wrench: ArrayLike, name: str = "wrench") -> NDArray[np.float64]:
     """Validate a wrench [fx, fy, fz, mx, my, mz] (N, N*m): six finite numbers."""
-    try:
-        w = np.array(wrench, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}={wrench!r}: must be six finite numbers [fx, fy, fz, mx, my, mz]") from exc
-    if w.shape != (6,) or not np.all(np.isfinite(w)):
-        raise ValueError(f"{name}={wrench!r}: must be six finite numbers [fx, fy, fz, mx, my, mz]")
-    return w
+    return finite_vector(name, wrench, 6, "six finite numbers [fx, fy, fz, mx, my, mz]")
 
 
 class Grasp:

@@ -76,6 +76,11 @@ STAGE2_RTOLS = (2e-7, 5e-7)
 STAGE2_ATOL = 1e-9
 #: A second-stage plan is accepted only if its true max eps is within this of t*.
 STAGE2_ACCEPT = 1e-6
+
+
+def meets_bound(eps: float, t: float) -> bool:
+    """True when a plan's true max eps (eq. 3 evaluated) is within STAGE2_ACCEPT of the bound t."""
+    return eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
 #: ForcePlanner's one-solve tie-break: the objective t + w_tb R(x) with w_tb this times
 #: :func:`eps_scale` (R as in the second stage).  Measured on 68 random feasible grasps
 #: (2-8 mixed contacts): max eps then exceeds the pure min-max optimum by at most
@@ -239,16 +244,19 @@ def nominal_plan(grasp: Grasp) -> tuple[NDArray[np.float64], NDArray[np.float64]
 
 
 def eps_scale(grasp: Grasp) -> float:
-    """A typical size of eps (eq. 3) for the grasp, to scale the tie-break weight.
+    """The size of eps the tie-break weight is scaled by (TIE_BREAK_WEIGHT was measured with it).
 
-    max over active contacts of alpha F_ref + beta eps_s(F_ref, no friction load),
-    F_ref = F_nom (F_crush where F_nom = 0); 1.0 when no active contact has a weight.
+    max over active contacts of alpha F_ref + beta slip_norm / (mu F_ref), F_ref = F_nom
+    (F_crush where F_nom = 0); 1.0 when no active contact has a weight.  For a point
+    contact the second term is eq. 2's eps_s at (F_ref, no load); for a soft contact it
+    is K' times eq. 10's (N / (K' mu F)): the soft contacts' slip term is under-weighted
+    by 1/K'.  A scale with eq. 10's eps_s needs the weight re-measured (at 2e-4 the
+    max-eps excess over plan_forces rose to 1.1e-5 on the 68 grasps; at 2e-5 there was none).
     """
     sizes = [0.0]
     for c in grasp.contacts:
         if c.active:
             f_ref = c.f_nom if c.f_nom > 0 else c.f_crush
-            # eps_s unloaded: N / (K' mu F) soft (eq. 10), sqrt(mu^2+1) / (mu F) point (eq. 2)
             sizes.append(c.alpha * f_ref + c.beta * c.slip_norm / (c.mu * f_ref))
     scale = max(sizes)
     return scale if scale > 0 else 1.0
@@ -280,6 +288,17 @@ def _stage_one(
     return problem, t
 
 
+def _max_eps(grasp: Grasp, c: NDArray[np.float64], margin_tol: float = 1e-9) -> float:
+    """max eps (eq. 3) over the active contacts (0 when none is active); inf when any
+    contact is more than ``margin_tol`` N outside its limit surface (the default is
+    ForcePlan.is_slip_safe's tolerance)."""
+    figures = contact_figures(grasp, c)
+    if np.any(figures["margins"] < -margin_tol):
+        return float("inf")
+    active = np.array([contact.active for contact in grasp.contacts], dtype=bool)
+    return float(figures["epsilon"][active].max()) if active.any() else 0.0
+
+
 def _stage_two(
     grasp: Grasp, w: NDArray[np.float64], first: _Model, t_star: float, c_first: NDArray[np.float64],
     status: str, info: dict[str, object], torque_map: NDArray[np.float64] | None,
@@ -293,7 +312,6 @@ def _stage_two(
     exceeds the level, or that leaves a slip boundary, is refused.  If every try fails the stage-one plan stands
     (valid, possibly not unique; ``info["unique"]`` says which).
     """
-    active = np.array([c.active for c in grasp.contacts], dtype=bool)
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits, balance=first.balance())
     if minimize_torques and torque_map is not None and torque_limits is not None:
         # joints without a limit get weight 0; the small nominal term keeps the
@@ -316,29 +334,15 @@ def _stage_two(
         if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             continue
         c = model.c_value()
-        figures = contact_figures(grasp, c)
-        eps = figures["epsilon"]
-        if active.any() and eps[active].max() > t_star * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL:
-            continue
-        # an "almost solved" tie-break may sit a hair outside a slip boundary (seen:
-        # 2.7e-7 N on a passive contact); stage one's tight solve does not
-        if np.any(figures["margins"] < 0.0):
+        # no slip tolerance: an "almost solved" tie-break may sit a hair outside a slip
+        # boundary (seen: 2.7e-7 N on a passive contact); stage one's tight solve does not
+        if not meets_bound(_max_eps(grasp, c, margin_tol=0.0), t_star):
             continue
         # the plan's status stays the optimum's (stage one): the tie-break's level was
         # checked on the true eps above; its own solver status is kept for inspection
         info.update(unique=True, stage_two_rtol=rtol, stage_two_status=status2)
         return c, status
     return c_first, status
-
-
-def _max_eps(grasp: Grasp, c: NDArray[np.float64]) -> float:
-    """max eps (eq. 3) over the active contacts; inf when any contact is more than 1e-9 N
-    outside its limit surface (ForcePlan.is_slip_safe's tolerance)."""
-    figures = contact_figures(grasp, c)
-    if np.any(figures["margins"] < -1e-9):
-        return float("inf")
-    active = np.array([contact.active for contact in grasp.contacts], dtype=bool)
-    return float(figures["epsilon"][active].max()) if active.any() else 0.0
 
 
 def _rebalanced_stage_one(
@@ -352,7 +356,7 @@ def _rebalanced_stage_one(
     of the re-solve when its plan is better, else None."""
     t_star = float(info["stage_one"])  # type: ignore[arg-type]
     eps_first = _max_eps(grasp, c_first)
-    if eps_first <= t_star * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL:
+    if meets_bound(eps_first, t_star):
         return None
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits, balance=first.balance())
     problem, t = _stage_one(grasp, w, "minmax", model)

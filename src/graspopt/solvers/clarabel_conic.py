@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from graspopt.planner import CLARABEL_OPTIONS, PLAN_OPTIONS, STAGE2_ACCEPT, STAGE2_ATOL
+from graspopt.planner import CLARABEL_OPTIONS, PLAN_OPTIONS, meets_bound
 from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, Layout
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
@@ -43,7 +43,7 @@ FloatArray = NDArray[np.float64]
 #: plan_forces' (1e-10, refined) to ~4e-8 relative on well-posed grasps, and Clarabel
 #: reports "Solved" on every tick, where 1e-10 ends "AlmostSolved" on 10-30% of them.
 #: A min-max plan whose true max eps exceeds the solver's bound t by more than
-#: planner.STAGE2_ACCEPT (near-slip grasps, eps ~ 20 and up) is re-solved as
+#: planner.STAGE2_ACCEPT (planner.meets_bound; near-slip grasps, eps ~ 20 and up) is re-solved as
 #: REFINE_TRIES says and the best plan kept.
 SOLVE_OPTIONS: dict[str, float | bool] = {
     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "iterative_refinement_enable": False,
@@ -168,18 +168,18 @@ class ClarabelBackend(Backend):
             w2 = L.tie_break_weight * L.weight**2
             q[:n] -= 2.0 * w2 * L.nominal
             n_p = n
-        self.q1 = q
+        self.q = q
         diag = 2.0 * L.tie_break_weight * L.weight**2 if self.tie_break else np.zeros(0)
-        self.P1 = sp.csc_matrix((diag, (np.arange(n_p), np.arange(n_p))), shape=(nz, nz))
+        self.P = sp.csc_matrix((diag, (np.arange(n_p), np.arange(n_p))), shape=(nz, nz))
         default_balance = np.where(L.alpha > 0, 1.0 / np.sqrt(np.where(L.alpha > 0, L.alpha, 1.0)), 1.0)
-        self.s1 = self._structure()
-        self.A1 = self.s1.A.data.copy()
-        self._set_balance(self.s1, self.A1, default_balance)
+        self.structure = self._structure()
+        self.A_data = self.structure.A.data.copy()
+        self._set_balance(self.structure, self.A_data, default_balance)
         if Gs is None:
             Gs = np.zeros((6, n))
-        self._fill(self.s1, self.A1, self.s1.b, Gs, np.zeros(6), None, None)
-        self.solver1 = clarabel.DefaultSolver(
-            self.P1, self.q1, self._matrix(self.s1, self.A1), self.s1.b, self.s1.cones,
+        self._fill(self.structure, self.A_data, self.structure.b, Gs, np.zeros(6), None, None)
+        self.solver = clarabel.DefaultSolver(
+            self.P, self.q, self._matrix(self.structure, self.A_data), self.structure.b, self.structure.cones,
             clarabel_settings(SOLVE_OPTIONS),
         )
         self._refined: dict[int, clarabel.DefaultSolver] = {}
@@ -326,12 +326,12 @@ class ClarabelBackend(Backend):
 
         Tries REFINE_TRIES in order (cones re-balanced at the last solution or not,
         tighter or refined settings) and stops at the first solved plan within
-        STAGE2_ACCEPT of its bound; otherwise the best plan seen (within tolerance
+        planner.STAGE2_ACCEPT of its bound; otherwise the best plan seen (within tolerance
         first, then the lowest true max eps) stands.
         """
         def rank(st: str, eps: float, t: float) -> tuple[bool, bool, float]:
             # a solved plan within tolerance of its bound beats any other, then the lower eps
-            good = eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
+            good = meets_bound(eps, t)
             return (not (good and st == "optimal"), not good, eps)
 
         best_x, best_status = x1, status
@@ -341,18 +341,18 @@ class ClarabelBackend(Backend):
         for which, (rebalance, _) in enumerate(REFINE_TRIES):
             if which not in self._refined:
                 self._refined[which] = clarabel.DefaultSolver(
-                    self.P1, self.q1, self._matrix(self.s1, self.A1), self.s1.b, self.s1.cones,
+                    self.P, self.q, self._matrix(self.structure, self.A_data), self.structure.b, self.structure.cones,
                     clarabel_settings(REFINE_TRIES[which][1]),
                 )
-            data = self.A1
+            data = self.A_data
             if rebalance:
                 balance = np.ones(self.layout.k)
                 has_u = self.u_of >= 0
                 d = np.maximum(z_last[self.i_delta[has_u]], 1e-15)
                 balance[has_u] = np.sqrt(d / np.maximum(z_last[self.u_of[has_u]], 1e-15))
-                data = self.A1.copy()
-                self._set_balance(self.s1, data, balance)
-            status_r, z = self._run(self._refined[which], data, self.s1.b)
+                data = self.A_data.copy()
+                self._set_balance(self.structure, data, balance)
+            status_r, z = self._run(self._refined[which], data, self.structure.b)
             iters += self.last_iterations
             if z is None:
                 continue
@@ -388,9 +388,9 @@ class ClarabelBackend(Backend):
     ) -> BackendResult:
         L = self.layout
         n = L.n_vars
-        s1 = self.s1
-        self._fill(s1, self.A1, s1.b, Gs, w, Ts, torque_limits)
-        status, z = self._run(self.solver1, self.A1, s1.b)
+        s = self.structure
+        self._fill(s, self.A_data, s.b, Gs, w, Ts, torque_limits)
+        status, z = self._run(self.solver, self.A_data, s.b)
         info: dict[str, object] = {"backend": self.name, "iterations": self.last_iterations}
         if z is None:
             return BackendResult(None, status, info)
@@ -401,8 +401,8 @@ class ClarabelBackend(Backend):
             if self.tie_break:
                 info.update(unique=True, tie_break_weight=L.tie_break_weight)
             if true_eps is not None and L.active.any() and (
-                    status != "optimal" or true_eps(x1) > t_bound * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL):
+                    status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
         else:
-            info["value"] = float(self.q1 @ z)
+            info["value"] = float(self.q @ z)
         return BackendResult(x1, status, info)
