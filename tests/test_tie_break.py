@@ -6,28 +6,41 @@ import numpy as np
 import pytest
 from conftest import random_grasp, random_wrench
 
-from graspopt import Grasp, InfeasibleGraspError, plan_forces
+import graspopt.planner as planner
+from graspopt import Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.force_planner import ForcePlanner
-from graspopt.planner import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight
+from graspopt.planner import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight, torsion_scale
+
+
+def _distance(grasp: Grasp, plan) -> float:
+    """R(x) of a plan: the weighted squared distance of x = c / scale from the nominal plan."""
+    nominal, weight = nominal_plan(grasp)
+    x = plan.contact_vector / torsion_scale(grasp)
+    return float(np.sum((weight * (x - nominal)) ** 2))
 
 
 def _regularised(grasp: Grasp, plan) -> float:
     """t + w_tb R(x) of a plan: its true max eps plus the weighted distance from nominal."""
-    nominal, weight = nominal_plan(grasp)
-    scale = np.ones(grasp.n_vars)
-    for c, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        if c.is_soft:
-            scale[j + 3] = c.k_torsion
-    x = plan.contact_vector / scale
-    return plan.objective + tie_break_weight(grasp) * float(np.sum((weight * (x - nominal)) ** 2))
+    return plan.objective + tie_break_weight(grasp) * _distance(grasp, plan)
 
 
-def test_eps_scale_is_the_unloaded_error_figure():
+def test_eps_scale_from_the_unloaded_error_figures():
+    """alpha F_nom plus beta eps_s at (F_nom, no load) from the analytic module: eq. 2 for a
+    point contact, K' times eq. 10 for a soft one (the scale the weight was measured with)."""
     rng = np.random.default_rng(3)
-    grasp = random_grasp(rng, 3, model="soft")
-    want = max(c.alpha * c.f_nom + c.beta * c.slip_norm / (c.mu * c.f_nom) for c in grasp.contacts)
-    assert eps_scale(grasp) == pytest.approx(want)
-    assert tie_break_weight(grasp) == pytest.approx(TIE_BREAK_WEIGHT * want)
+    for model in ("soft", "point"):
+        grasp = random_grasp(rng, 3, model=model)
+        want = []
+        for c in grasp.contacts:
+            if c.is_soft:
+                slip = c.k_torsion * float(analytic.error_figure_3d(
+                    c.f_nom, 0.0, 0.0, mu=c.mu, torsion=c.torsion, f_nom=c.f_nom, alpha=c.alpha, beta=c.beta))
+            else:
+                slip = float(analytic.error_figure_2d(c.f_nom, 0.0, mu=c.mu, f_nom=c.f_nom,
+                                                      alpha=c.alpha, beta=c.beta))
+            want.append(c.alpha * c.f_nom + slip)
+        assert eps_scale(grasp) == pytest.approx(max(want))
+        assert tie_break_weight(grasp) == pytest.approx(TIE_BREAK_WEIGHT * max(want))
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -52,24 +65,16 @@ def test_tie_break_plan_minimises_the_regularised_objective(seed):
     assert mine <= _regularised(grasp, stage_one) + slack
 
 
-def test_tie_break_pulls_towards_nominal():
+def test_tie_break_pulls_towards_nominal(monkeypatch):
     """A much heavier weight moves the plan towards nominal, as R's gradient says it must."""
     rng = np.random.default_rng(11)
     grasp = random_grasp(rng, 4, model="soft")
     w = random_wrench(rng, force=1.0, moment=0.01)
     plan = ForcePlanner(grasp).solve(w)
-    import graspopt.planner as planner
-
-    original = planner.TIE_BREAK_WEIGHT
-    try:
-        planner.TIE_BREAK_WEIGHT = original * 1e3
-        heavy = ForcePlanner(grasp).solve(w)
-    finally:
-        planner.TIE_BREAK_WEIGHT = original
-    nominal, weight = nominal_plan(grasp)
-    dist = [float(np.sum((weight * (p.contact_vector - nominal)) ** 2)) for p in (plan, heavy)]
+    monkeypatch.setattr(planner, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
+    heavy = ForcePlanner(grasp).solve(w)
     assert heavy.is_optimal() and heavy.is_slip_safe()
-    assert dist[1] < dist[0]
+    assert _distance(grasp, heavy) < _distance(grasp, plan)
     assert heavy.objective > plan.objective  # the price: max eps rises with the weight
 
 
