@@ -191,14 +191,13 @@ class QPBackend(Backend):
         d_star = np.where(L.alpha > 0, np.sqrt(L.beta * L.mu / (safe_alpha * c_delta)), d_max)
         d_star = np.minimum(d_star, d_max)
         self.required = required
-        self.d_star = np.where(required, d_star, 0.0)
         #: the QP variable delta' is delta / d_ref: 1 means "at the single-finger optimum distance"
         self.d_ref = np.where(required, d_star, d_max)
         i_d = n + np.arange(k)
         s_of = -np.ones(k, dtype=np.int64)
         s_of[L.soft] = n + k + np.arange(int(L.soft.sum()))
         n_z = n + k + int(L.soft.sum())
-        self.n_z, self.i_d, self.s_of = n_z, i_d, s_of
+        self.n_z, self.i_d = n_z, i_d
         rows: list[dict[int, float]] = []
         lo: list[float] = []
         hi: list[float] = []
@@ -247,7 +246,6 @@ class QPBackend(Backend):
         for r, e in enumerate(rows):
             for c, v in e.items():
                 A[r, c] += v
-        self.A0 = A
         self.l0 = np.asarray(lo, dtype=float)
         self.u0 = np.asarray(hi, dtype=float)
         pattern = A != 0
@@ -347,7 +345,6 @@ class QPBackend(Backend):
         self._fill(Gs0, np.zeros(6), None, None)
         # DAQP: the plain-bound rows as simple bounds on z, every other row general
         general = np.setdiff1d(np.arange(self.m), self.bound_rows)
-        self._dq_rows = general
         self._dq_torque = np.searchsorted(general, self.torque_rows)
         lb = np.full(self.n_z, -_DAQP_INF)
         ub = np.full(self.n_z, _DAQP_INF)
