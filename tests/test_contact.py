@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from graspopt import Contact, Grasp
+from graspopt.contact import tangent_frames
 from graspopt.grasp import skew
 
 BASE = dict(position=[0.0, 0.0, 0.0], normal=[0.0, 0.0, 1.0], mu=0.5, torsion=0.01, f_nom=1.0, f_crush=10.0)
@@ -23,6 +24,21 @@ def test_normal_is_normalised_and_frame_is_right_handed():
     R = c.frame
     assert np.allclose(R.T @ R, np.eye(3)) and np.isclose(np.linalg.det(R), 1.0)
     assert np.allclose(R[:, 2], c.normal)
+
+
+def test_tangent_frames_follow_the_documented_rule():
+    rng = np.random.default_rng(3)
+    normals = np.vstack([rng.normal(size=(20, 3)), np.eye(3), -np.eye(3), [[1.0, 1.0, 0.0], [0.0, -2.0, 2.0],
+                                                                           [3.0, 3.0, 3.0]]])
+    unit, frames = tangent_frames(normals)
+    for raw, n, R in zip(normals, unit, frames, strict=True):
+        want_n = raw / np.linalg.norm(raw)
+        e = np.eye(3)[np.argmin(np.abs(want_n))]  # least-aligned axis, the first one on a tie
+        t1 = e - (e @ want_n) * want_n
+        t1 /= np.linalg.norm(t1)
+        assert np.allclose(n, want_n, atol=1e-15)
+        assert np.allclose(R, np.column_stack([t1, np.cross(want_n, t1), want_n]), atol=1e-15)
+    assert tangent_frames(np.zeros((0, 3)))[1].shape == (0, 3, 3)
 
 
 def test_contact_is_immutable():

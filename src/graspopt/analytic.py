@@ -95,17 +95,19 @@ def slip_margin_2d(f_n: ArrayLike, f_t: ArrayLike, mu: ArrayLike) -> FloatArray:
 
 
 def slip_margin_3d(
-    f_n: ArrayLike, f_t: ArrayLike, m: ArrayLike, mu: ArrayLike, torsion: ArrayLike
+    f_n: ArrayLike, f_t: ArrayLike, m: ArrayLike, mu: ArrayLike, torsion: ArrayLike,
+    norm: ArrayLike | None = None,
 ) -> FloatArray:
     """Signed distance of (f_n, f_t, m) from the linearised limit surface (eq. 9).
 
-    ``(K' mu f_n - mu |m| - K' f_t) / N`` with N from :func:`limit_surface_norm`;
-    positive when slip-safe.
+    ``(K' mu f_n - mu |m| - K' f_t) / N`` with N from :func:`limit_surface_norm`
+    (``norm``, when the caller has it: it depends on mu and K' only); positive
+    when slip-safe.
     """
     mu = np.asarray(mu, dtype=float)
     k = np.asarray(torsion, dtype=float)
     d = k * mu * np.asarray(f_n, dtype=float) - mu * np.abs(m) - k * np.abs(f_t)
-    return d / limit_surface_norm(mu, k)
+    return d / (limit_surface_norm(mu, k) if norm is None else norm)
 
 
 def _inverse_margin(margin: FloatArray) -> FloatArray:
@@ -131,6 +133,8 @@ def _combine(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: Float
     Strictly outside the slip-safe region eps = inf; on its boundary eps = inf
     when beta > 0, while beta = 0 (regime a) admits the boundary itself.
     """
+    if np.ndim(margin) and margin.min() > 0.0:  # every contact strictly inside (a planner's usual case)
+        return alpha * e_f + beta / margin
     safe = np.where(margin > 0.0, margin, 1.0)
     beta_term = np.where(margin > 0.0, beta / safe, np.where(beta > 0.0, np.inf, 0.0))
     beta_term = np.where(margin < 0.0, np.inf, beta_term)

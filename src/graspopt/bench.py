@@ -51,6 +51,7 @@ from graspopt.baseline import analytic_law_plan
 from graspopt.contact import Contact, tangent_frames
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp
+from graspopt.grasp import grip_transform as grasp_grip_transform
 from graspopt.planner import (
     PLAN_OPTIONS,
     distance_floor,
@@ -182,16 +183,9 @@ def random_wrench(rng: np.random.Generator, force: float = 3.0, moment: float = 
 
 
 def grip_transform(grasp: Grasp, positions: FloatArray, normals: FloatArray) -> FloatArray:
-    """G of ``grasp``'s layout at new positions/normals, vectorised (equal to Grasp.from_arrays(...).G)."""
-    n, frames = tangent_frames(normals)  # (k, 3, 3), columns t1 t2 n
-    r = positions - grasp.origin
-    G = np.zeros((6, grasp.n_vars))
-    for i, (c, j) in enumerate(zip(grasp.contacts, grasp.offsets, strict=True)):
-        G[:3, j : j + 3] = frames[i]
-        G[3:, j : j + 3] = np.cross(r[i], frames[i], axisb=0, axisc=0)
-        if c.is_soft:
-            G[3:, j + 3] = n[i]
-    return G
+    """G of ``grasp``'s layout at new positions/normals (equal to Grasp.from_arrays(...).G)."""
+    return grasp_grip_transform(positions, tangent_frames(normals)[1], [c.is_soft for c in grasp.contacts],
+                                grasp.origin)
 
 
 class DPPMinMax:

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt.contact import _Y, _Z, Contact, tangent_frames
-from graspopt.grasp import Grasp
+from graspopt.contact import Contact, tangent_frames
+from graspopt.grasp import Grasp, grip_transform
 from graspopt.planner import OBJECTIVES, diagnose_infeasibility
 from graspopt.solution import ContactArrays, ForcePlan
 from graspopt.solvers import make_backend
@@ -151,10 +151,7 @@ class ForcePlanner:
         self.backend_name = self.backend.name
         self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name == "clarabel"
         self._arrays = ContactArrays.from_grasp(grasp)
-        # columns of G: each contact's (t1, t2, n) force columns, and the soft contacts' moment column
-        self._fcols = (L.offsets[:, None] + np.arange(3)).reshape(-1)
-        self._mcols = L.offsets[L.soft] + 3
-        self._mscale = L.scale[self._mcols]
+        self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         self._grasp_dict = dict(grasp.__dict__)
@@ -207,18 +204,8 @@ class ForcePlanner:
         and non-zero by the caller, the contact parameters when the planner was built.
         """
         n, frames = tangent_frames(normals)
-        k = len(n)
-        r = positions - self._origin
-        # moment part: (p - origin) x each frame column
-        rf = r[:, _Y, None] * frames[:, _Z, :] - r[:, _Z, None] * frames[:, _Y, :]
-        G = np.zeros((6, self.layout.n_vars))
-        G[:3, self._fcols] = frames.transpose(1, 0, 2).reshape(3, 3 * k)
-        G[3:, self._fcols] = rf.transpose(1, 0, 2).reshape(3, 3 * k)
-        Gs = G.copy()
-        if len(self._mcols):
-            ns = n[self.layout.soft].T
-            G[3:, self._mcols] = ns
-            Gs[3:, self._mcols] = ns * self._mscale
+        G = grip_transform(positions, frames, self._soft, self._origin)
+        Gs = G * self.layout.scale
         # read-only per-tick copies; each contact holds views of them
         p, n, f = positions.copy(), n.copy(), frames.copy()
         for arr in (p, n, f):
@@ -308,9 +295,12 @@ class ForcePlanner:
         grasp, Gs, frames = self._grasp, self._Gs, self._frames
         bad = None
         # one finite sum of squares proves every input finite (the usual tick); else find the culprit
-        total = float(w @ w) + (0.0 if P is None else float(np.vdot(P, P)))
+        # (Python floats: an overflow to inf raises no NumPy warning)
+        total = float(w @ w)
+        if P is not None:
+            total += float(np.vdot(P, P))
         if N is not None:
-            norms = np.einsum("ij,ij->i", N, N)
+            norms = (N * N).sum(axis=1)
             total += float(norms.sum())
         if qq is not None:
             total += float(qq @ qq)
@@ -356,7 +346,8 @@ class ForcePlanner:
         c = self.layout.scale * result.x
         tau = T @ c if T is not None else None
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
-        if not (plan.margins >= -1e-9).all() or not np.isfinite(c).all():  # = plan.is_slip_safe()
+        # = plan.is_slip_safe() and c finite (a NaN anywhere fails both comparisons)
+        if not (plan.margins.min() >= -1e-9 and math.isfinite(c.sum())):
             info["solver_status"] = result.status
             info["reason"] = "solver returned a plan outside the slip limits"
             return self._fallback(grasp, frames, w, "solver_error", start, info)

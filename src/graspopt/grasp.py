@@ -15,15 +15,16 @@ about ``origin``.  Equilibrium with an external wrench w is G c = -w.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from functools import lru_cache
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import finite_vector, vector3
-from graspopt.contact import Contact
+from graspopt.contact import _Y, _Z, Contact
 
-__all__ = ["Grasp", "as_wrench", "skew"]
+__all__ = ["Grasp", "as_wrench", "grip_transform", "skew"]
 
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:
@@ -35,6 +36,42 @@ def skew(v: ArrayLike) -> NDArray[np.float64]:
 def as_wrench(wrench: ArrayLike, name: str = "wrench") -> NDArray[np.float64]:
     """Validate a wrench [fx, fy, fz, mx, my, mz] (N, N*m): six finite numbers."""
     return finite_vector(name, wrench, 6, "six finite numbers [fx, fy, fz, mx, my, mz]")
+
+
+@lru_cache(maxsize=64)
+def _grip_columns(soft: tuple[bool, ...]) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    """n_vars, the force columns (t1, t2, n per contact) and the moment columns of a layout."""
+    dims = np.where(soft, 4, 3)
+    offsets = np.concatenate(([0], np.cumsum(dims)[:-1]))
+    force = (offsets[:, None] + np.arange(3)).reshape(-1)
+    mask = np.array(soft, dtype=bool)
+    return int(dims.sum()), force, offsets[mask] + 3, mask
+
+
+def grip_transform(
+    positions: NDArray[np.float64], frames: NDArray[np.float64], soft: Sequence[bool],
+    origin: ArrayLike = (0.0, 0.0, 0.0),
+) -> NDArray[np.float64]:
+    """The grip transform G (6, n_vars) of contacts at ``positions`` (k, 3; m) with ``frames``.
+
+    ``frames`` (k, 3, 3) are the contact frames [t1, t2, n] as columns
+    (:func:`graspopt.contact.tangent_frames`), ``soft`` says which contacts carry
+    a torsional moment (4 local coordinates; point contacts have 3); moments are
+    about ``origin``.  G c is the wrench the fingers apply on the object (the
+    module notes).  Vectorised over the contacts; no validation (callers have
+    checked their inputs).
+    """
+    n_vars, force_cols, moment_cols, mask = _grip_columns(tuple(bool(b) for b in soft))
+    k = len(frames)
+    r = (np.asarray(positions, dtype=float) - origin).T
+    blocks = np.empty((6, k, 3))
+    blocks[:3] = frames.transpose(1, 0, 2)
+    f = blocks[:3]
+    blocks[3:] = r[_Y, :, None] * f[_Z] - r[_Z, :, None] * f[_Y]  # (p - origin) x each frame column
+    G = np.zeros((6, n_vars))
+    G[:, force_cols] = blocks.reshape(6, 3 * k)
+    G[3:, moment_cols] = frames[mask, :, 2].T
+    return G
 
 
 class Grasp:
@@ -87,14 +124,9 @@ class Grasp:
         return self.G[:, self.offsets[i] : self.offsets[i] + self.contacts[i].dim]
 
     def _grip_transform(self) -> NDArray[np.float64]:
-        G = np.zeros((6, self.n_vars))
-        for c, j in zip(self.contacts, self.offsets, strict=True):
-            r = skew(c.position - self.origin)
-            G[:3, j : j + 3] = c.frame
-            G[3:, j : j + 3] = r @ c.frame
-            if c.is_soft:
-                G[3:, j + 3] = c.normal
-        return G
+        if not self.contacts:
+            return np.zeros((6, 0))
+        return grip_transform(self.positions, self.frames, [c.is_soft for c in self.contacts], self.origin)
 
     def split(self, c: ArrayLike) -> list[NDArray[np.float64]]:
         """Split a stacked local vector c into per-contact pieces."""

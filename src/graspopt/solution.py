@@ -64,6 +64,8 @@ class ContactArrays:
         object.__setattr__(self, "_p_params", (self.mu[p], self.f_nom[p], self.alpha[p], self.beta[p]))
         object.__setattr__(self, "_s_params", (self.mu[s], self.torsion[s], self.f_nom[s], self.alpha[s],
                                                self.beta[s]))
+        # N of eq. 10 per soft contact (constant for the layout)
+        object.__setattr__(self, "_s_norm", analytic.limit_surface_norm(self.mu[s], self.torsion[s]))
 
     def figures(self, c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """(f_n (k,), f_t (k, 2), m (k,), margins (k,), eps (k,)) of the stacked local vector ``c``.
@@ -78,7 +80,7 @@ class ContactArrays:
         e_f = analytic.force_error(f_n, self.f_nom)
         if self._all_soft:  # type: ignore[attr-defined]
             m = c[self._m_index]  # type: ignore[attr-defined]
-            margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion)
+            margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion, self._s_norm)  # type: ignore[attr-defined]
         else:
             s, p = self.soft, self._point  # type: ignore[attr-defined]
             m = np.zeros(self.k)
@@ -86,7 +88,8 @@ class ContactArrays:
             if s.any():
                 m[s] = c[self._m_index]  # type: ignore[attr-defined]
                 mu_s, k_s = self._s_params[0], self._s_params[1]  # type: ignore[attr-defined]
-                margins[s] = analytic.slip_margin_3d(f_n[s], t[s], m[s], mu_s, k_s)
+                margins[s] = analytic.slip_margin_3d(f_n[s], t[s], m[s], mu_s, k_s,
+                                                     self._s_norm)  # type: ignore[attr-defined]
             margins[p] = analytic.slip_margin_2d(f_n[p], t[p], self._p_params[0])  # type: ignore[attr-defined]
         # error_figure_3d / _2d without re-validating alpha, beta (checked by Contact) or
         # recomputing the margins: the same function of the same numbers
@@ -200,7 +203,7 @@ class ForcePlan:
         local[:, :2] = f_t
         local[:, 2] = f_n
         # = grasp.world_wrenches(c): frame_i @ (f_t1, f_t2, f_n) and m_i n_i (n_i = frame_i[:, 2])
-        forces = np.einsum("kij,kj->ki", frames, local)
+        forces = (frames @ local[:, :, None])[:, :, 0]
         moments = m[:, None] * frames[:, :, 2]
         return cls(
             grasp=grasp, wrench=np.asarray(wrench, dtype=float), contact_vector=c,

@@ -54,9 +54,11 @@ REFINED_OPTIONS: dict[str, float | bool] = dict(PLAN_OPTIONS)
 #: 1/delta cones at the last solution?, settings).  On a near-slip test grasp (eps ~ 1e3,
 #: slip margins ~ 1e-8 N) the first solve was 40x off; the re-balanced 1e-9 solve left a
 #: contact 1e-12 N outside its surface and the default-balance, refined 1e-8 solve was
-#: within 2e-7 of plan_forces.
+#: within 2e-7 of plan_forces.  On another (eps ~ 1e3, a 1e-16 change of the frames decides
+#: it) the first three ended 18x, inf and 1.5% off; re-balancing once more at the last of
+#: them closes the gap, so the last try is repeated.
 REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
-    (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS),
+    (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS), (True, REFINED_OPTIONS),
 )
 
 #: Clarabel status -> the status string cvxpy (hence plan_forces) reports for it.

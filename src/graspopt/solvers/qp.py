@@ -285,23 +285,28 @@ class QPBackend(Backend):
         self._ix_m = o[L.soft] + 3 if L.soft.any() else None
         self._mu_soft = L.mu[L.soft]
 
-    def _fill(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> None:
+    def _set_limits(self, Ts: FloatArray | None, limits: FloatArray | None) -> None:
+        """The QP's torque bounds: the limits shrunk by BOUND_MARGIN (None without a hand)."""
+        self._lim = None
+        if self.n_torque and Ts is not None and limits is not None:
+            self._lim = np.where(np.isfinite(limits), limits * (1.0 - BOUND_MARGIN), np.inf)
+
+    def _fill(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None) -> None:
+        """Write the tick's numbers into the matrix form (A, l, u) that ProxQP and qpsolvers take."""
         n = self.layout.n_vars
         self._A[:6, :n] = Gs
         self._l[:6] = -w
         self._u[:6] = -w
-        if self.n_torque and Ts is not None and limits is not None:
+        if self._lim is not None and Ts is not None:
             self._A[self.torque_rows, :n] = Ts
-            lim = np.where(np.isfinite(limits), limits * (1.0 - BOUND_MARGIN), np.inf)
-            self._l[self.torque_rows] = -lim
-            self._u[self.torque_rows] = lim
-            self._lim = lim
+            self._l[self.torque_rows] = -self._lim
+            self._u[self.torque_rows] = self._lim
 
     # -- persistent solvers ------------------------------------------------------------------
     def _setup_osqp(self, Gs0: FloatArray) -> None:
         import osqp
 
-        self._fill(Gs0, np.zeros(6), None, None)
+        self._fill(Gs0, np.zeros(6), None)
         r, c = np.nonzero(self.pattern.T)  # column-major: CSC data order
         A = sp.csc_matrix((self._A[c, r], (c, r)), shape=(self.m, self.n_z))
         A.sort_indices()
@@ -323,7 +328,7 @@ class QPBackend(Backend):
     def _setup_proxqp(self, Gs0: FloatArray) -> None:
         import proxsuite
 
-        self._fill(Gs0, np.zeros(6), None, None)
+        self._fill(Gs0, np.zeros(6), None)
         n_in = self.m - 6
         qp = proxsuite.proxqp.dense.QP(self.n_z, 6, n_in)
         qp.settings.eps_abs = float(self.options.get("eps_abs", 1e-9))
@@ -342,7 +347,7 @@ class QPBackend(Backend):
     def _setup_daqp(self, Gs0: FloatArray) -> None:
         import daqp
 
-        self._fill(Gs0, np.zeros(6), None, None)
+        self._fill(Gs0, np.zeros(6), None)
         # DAQP: the plain-bound rows as simple bounds on z, every other row general
         general = np.setdiff1d(np.arange(self.m), self.bound_rows)
         self._dq_torque = np.searchsorted(general, self.torque_rows)
@@ -450,6 +455,8 @@ class QPBackend(Backend):
 
     def _run(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None,
              fallback: bool = False) -> FloatArray | None:
+        if fallback or self.solver not in ("osqp", "daqp"):  # these two write their own data
+            self._fill(Gs, w, Ts)
         if fallback:
             z = self._run_qpsolvers(FALLBACK_SOLVER)
         elif self.solver == "osqp":
@@ -511,7 +518,7 @@ class QPBackend(Backend):
         if not d.min() > RANK_TOL * d.max():
             info["reason"] = "the grip transform has rank < 6"
             return BackendResult(None, "infeasible", info)
-        self._fill(Gs, w, Ts, limits)
+        self._set_limits(Ts, limits)
         guarded = len(self.guard_rows) > 0
         z = x = None
         for fallback in ((False, True) if self._has_fallback else (False,)):
