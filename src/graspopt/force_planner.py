@@ -26,6 +26,7 @@ from graspopt.planner import OBJECTIVES, diagnose_infeasibility
 from graspopt.solution import ContactArrays, ForcePlan
 from graspopt.solvers import make_backend
 from graspopt.solvers.base import ACCEPTED, Layout
+from graspopt.solvers.qp import DEFAULT_FACETS
 
 __all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
 
@@ -82,10 +83,11 @@ class ForcePlanner:
         as linear rows and fill ``joint_torques``; ``solve(..., q=...)`` takes the
         tick's configuration (default: the last one given).
     facets : int, default 16
-        QP backend: facets of the inscribed polygon of each tangential disc.
+        QP backend: facets of the inscribed polygon of each tangential disc
+        (:data:`graspopt.solvers.qp.DEFAULT_FACETS`).
     regularization : float, optional
-        QP backend: weight of the distance-from-nominal term (default
-        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION`).
+        QP backend: weight of the distance-from-nominal term (default 10 with OSQP,
+        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise; see SOLVER_REGULARIZATION).
     solver_options : dict, optional
         QP backend: extra keyword arguments for the qpsolvers solver.
 
@@ -112,7 +114,7 @@ class ForcePlanner:
         tie_break: bool = True,
         hand: object | None = None,
         q: ArrayLike | None = None,
-        facets: int = 16,
+        facets: int = DEFAULT_FACETS,
         solver_options: dict[str, Any] | None = None,
         regularization: float | None = None,
     ) -> None:

@@ -22,11 +22,11 @@ def make_backend(spec: str, layout: Layout, objective: str, **kwargs: Any) -> Ba
         return ClarabelBackend(layout, objective, n_torque=kwargs.get("n_torque", 0),
                                tie_break=kwargs.get("tie_break", True), Gs=kwargs.get("Gs"))
     if spec == "qp" or spec.startswith("qp:"):
-        from graspopt.solvers.qp import QPBackend
+        from graspopt.solvers.qp import DEFAULT_FACETS, QPBackend
 
         solver = spec[3:] if spec.startswith("qp:") else "osqp"
         return QPBackend(layout, objective, solver=solver, n_torque=kwargs.get("n_torque", 0),
-                         facets=kwargs.get("facets", 16),
+                         facets=kwargs.get("facets", DEFAULT_FACETS),
                          solver_options=kwargs.get("solver_options"), Gs=kwargs.get("Gs"),
                          **({"regularization": kwargs["regularization"]} if "regularization" in kwargs else {}))
     raise ValueError(f"backend={spec!r}: must be one of {BACKENDS}")

@@ -99,7 +99,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 
 from graspopt.solvers.base import Backend, BackendResult, Layout
 
-__all__ = ["QPBackend", "QP_FLOOR_FACTOR", "DEFAULT_QP_OPTIONS", "SHORTFALL_WEIGHT"]
+__all__ = ["QPBackend", "QP_FLOOR_FACTOR", "DEFAULT_QP_OPTIONS", "DEFAULT_FACETS", "SHORTFALL_WEIGHT"]
 
 FloatArray = NDArray[np.float64]
 
@@ -114,12 +114,31 @@ SHORTFALL_WEIGHT = 10.0
 DEFAULT_QP_OPTIONS: dict[str, dict[str, Any]] = {
     # eps 1e-3 then polishing: the polished active-set solution is exact when polishing
     # succeeds; otherwise the iterate is checked against the true limits (QPBackend._accept)
-    "osqp": {"eps_abs": 1e-3, "eps_rel": 1e-3, "polishing": True, "max_iter": 4000, "verbose": False,
-             "polish_refine_iter": 5},
+    # a loose first solve (~50 ADMM iterations on the benchmark's ticks, 125 at eps_rel 1e-3), no
+    # polishing (it failed on ~90% of those loose iterates, ~25 us each); an iterate that fails
+    # the true limits is re-solved warm at OSQP_RETRY (QPBackend._solve) before anything else
+    # (termination checked every 10 iterations rather than 25: 30 instead of 50 on those ticks)
+    "osqp": {"eps_abs": 1e-3, "eps_rel": 1e-2, "polishing": False, "max_iter": 4000, "verbose": False,
+             "check_termination": 10},
     "proxqp": {"eps_abs": 1e-7, "eps_rel": 0.0, "max_iter": 1000},  # stalls run long: cap, then fall back
 }
-#: Weight of the distance-from-nominal term.
+#: OSQP settings of the warm re-solve of an iterate that misses the true limits (capped: an
+#: uncapped 1e-5 re-solve was slower than the Clarabel fallback it is meant to avoid).
+OSQP_RETRY: dict[str, Any] = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 400}
+#: Facets of the inscribed polygon (cos(pi/16) = 0.981 of the friction disc).  Measured: 12
+#: cuts OSQP's iterations by ~20-25% on the benchmark's ticks (~10 us a tick) at an unchanged
+#: objective loss, but on one near-slip random grasp of the tests (SOCP eps 117, the 16-gon's
+#: QP eps 1.7e6) the 12-gon's QP is infeasible; at 8 one benchmark tick in 200 needed 3775
+#: OSQP iterations.
+DEFAULT_FACETS = 16
+#: Weight of the distance-from-nominal term (weights 1/F_crush), per solver.  Below ~1 it
+#: adds nothing to a Hessian whose f_n and delta' entries are ~2 and ~100, which suits the
+#: exact solvers (DAQP, ProxQP, the qpsolvers path); OSQP (ADMM) converges faster on a better
+#: conditioned QP: at 10 it needs fewer iterations and re-solves less (measured on 200 random
+#: mixed grasps: 64 instead of 80 retries, 17 instead of 25 fallbacks, objective loss median
+#: 5.7% instead of 7.0%), while DAQP's worst loss at 10 grew from 2.9x to 12x, hence 1e-4 there.
 DEFAULT_REGULARIZATION = 1e-4
+SOLVER_REGULARIZATION = {"osqp": 10.0}
 #: Solvers that want scipy.sparse matrices (the qpsolvers path).
 _SPARSE = ("osqp", "scs", "clarabel", "highs", "piqp", "qpalm", "mosek", "gurobi", "cvxopt", "ecos")
 #: The QP's force bounds and torque limits are shrunk by this fraction (an inner approximation
@@ -147,7 +166,7 @@ class QPBackend(Backend):
 
     def __init__(
         self, layout: Layout, objective: str, *, solver: str = "osqp", n_torque: int = 0,
-        facets: int = 16, regularization: float = DEFAULT_REGULARIZATION,
+        facets: int = DEFAULT_FACETS, regularization: float | None = None,
         solver_options: dict[str, Any] | None = None, Gs: FloatArray | None = None,
     ) -> None:
         import qpsolvers
@@ -159,6 +178,8 @@ class QPBackend(Backend):
                              f"(installed: {sorted(qpsolvers.available_solvers)})")
         if isinstance(facets, bool) or not isinstance(facets, int | np.integer) or facets < 3:
             raise ValueError(f"facets={facets!r}: must be an integer >= 3")
+        if regularization is None:
+            regularization = SOLVER_REGULARIZATION.get(solver, DEFAULT_REGULARIZATION)
         if not np.isfinite(regularization) or regularization <= 0:
             raise ValueError(f"regularization={regularization!r}: must be > 0")
         super().__init__(layout, objective, n_torque=n_torque)
@@ -375,7 +396,6 @@ class QPBackend(Backend):
         return np.clip(v, -big, big)
 
     def _run_osqp(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None) -> FloatArray | None:
-        solver = self._persistent
         lf, uf = self._lf, self._uf
         if first:
             self._ax[self._ax_gs] = Gs.ravel()
@@ -388,14 +408,43 @@ class QPBackend(Backend):
                 lf[self.torque_rows] = -lim
             if len(self.guard_rows):
                 lf[self.guard_rows] = self.l0[self.guard_rows]
-            solver.update(Ax=self._ax, l=lf, u=uf)
+            self._osqp_update(Ax=self._ax, l=lf, u=uf)
         else:
             lf[self.guard_rows] = self.guard_relaxed
-            solver.update(l=lf, u=uf)  # l alone fails OSQP's data validation
-        res = solver.solve(raise_error=False)
-        if res.info.status_val not in _OSQP_USABLE:
-            return None
-        return res.x  # type: ignore[no-any-return]
+            self._osqp_update(l=lf, u=uf)  # l alone fails OSQP's data validation
+        return self._osqp_solve()
+
+    def _osqp_update(self, **data: FloatArray) -> None:
+        # osqp >= 1.0's extension object directly when it is there: the wrapper's update and
+        # solve re-import constants, clip and copy the bounds and rebuild an info namespace
+        # (~15 us a tick, measured); the bounds here are already finite (_finite)
+        raw = getattr(self._persistent, "_solver", None)
+        if raw is None or not hasattr(raw, "update_data_vec"):
+            self._persistent.update(**data)
+            return
+        raw.update_data_vec(q=None, l=data.get("l"), u=data.get("u"))
+        if "Ax" in data:
+            raw.update_data_mat(P_x=None, P_i=None, A_x=data["Ax"], A_i=None)
+
+    def _osqp_solve(self) -> FloatArray | None:
+        raw = getattr(self._persistent, "_solver", None)
+        if raw is None or not hasattr(raw, "solution"):
+            res = self._persistent.solve(raise_error=False)
+            status, x = res.info.status_val, res.x
+        else:
+            raw.solve()
+            status, x = raw.info.status_val, raw.solution.x
+        return np.array(x, dtype=float) if status in _OSQP_USABLE else None
+
+    def _osqp_retry(self) -> FloatArray | None:
+        """Re-solve the current OSQP problem warm at OSQP_RETRY's tolerances, then restore the settings."""
+        solver = self._persistent
+        saved = {key: getattr(solver.settings, key) for key in OSQP_RETRY}
+        solver.update_settings(**OSQP_RETRY)
+        try:
+            return self._osqp_solve()
+        finally:
+            solver.update_settings(**saved)
 
     def _run_daqp(self, first: bool, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None) -> FloatArray | None:
         model = self._persistent
@@ -528,6 +577,10 @@ class QPBackend(Backend):
                 self._l[self.guard_rows] = self.l0[self.guard_rows]
             z = self._run(True, Gs, w, Ts, fallback)
             x = None if z is None else self._accept(z, Gs, GG, w, Ts, limits)
+            if x is None and self.solver == "osqp" and not fallback:
+                info["osqp_retry"] = True
+                z = self._osqp_retry()
+                x = None if z is None else self._accept(z, Gs, GG, w, Ts, limits)
             if x is None and guarded:
                 self._l[self.guard_rows] = self.guard_relaxed
                 info["guard_dropped"] = True
