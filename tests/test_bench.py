@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from graspopt import Grasp
+from graspopt import Grasp, bench
 from graspopt.bench import DPPMinMax, grip_transform, random_grasp, random_wrench, run_benchmark
 from graspopt.planner import plan_forces
 
@@ -73,6 +73,11 @@ def test_json_has_every_field(quick):
     assert tg["clarabel"]["speedup_target"] == 4.0 and tg["clarabel"]["p99_target_us"] == 1000.0
     for key in ("qp", "qp_daqp"):
         assert tg[key]["speedup_target"] == 10.0 and "slip_safe" in tg[key]
+    # the same targets timed again with cold caches (single interleaved calls), reported beside them
+    cold = sp["cold"]
+    assert cold["contacts"] == 4 and set(cold["methods"]) == set(bench.COLD_METHODS)
+    for key in ("clarabel", "clarabel_stage1", "qp", "qp_daqp"):
+        assert tg[key]["cold_median_us"] > 0 and tg[key]["cold_speedup"] > 0
 
     q = r["quality"]
     assert q["n_grasps"] == q["n_feasible"] + q["n_infeasible"] >= 20
@@ -121,3 +126,14 @@ def test_dpp_reference_matches_plan_forces_stage_one():
             continue
         status, t = ref.solve(w, moved.positions, moved.normals)
         assert t == pytest.approx(want, rel=1e-6, abs=1e-8)
+
+
+def test_round_robin_blocks_record_all_but_the_first_call_of_each_turn():
+    calls: dict[str, list[int]] = {"a": [], "b": []}
+    methods = {"a": (calls["a"].append, 20), "b": (calls["b"].append, 5)}
+    times = bench._time_round_robin(methods, warmup=0, block=4)
+    assert len(times["a"]) == 20 and len(times["b"]) == 5
+    # turns of 3 recorded calls plus one unrecorded: a takes 7 turns, b 2; each sees 0, 1, 2, ...
+    assert calls["a"] == list(range(20 + 7)) and calls["b"] == list(range(5 + 2))
+    single = bench._time_round_robin({"a": (lambda r: None, 6)}, warmup=0)
+    assert len(single["a"]) == 6

@@ -102,6 +102,10 @@ def test_fast_geometry_and_figures_equal_the_library_constructors(rng):
         assert (a.mu, a.torsion, a.f_nom, a.alpha, a.beta, a.model, a.active) == \
                (b.mu, b.torsion, b.f_nom, b.alpha, b.beta, b.model, b.active)
         assert not a.position.flags.writeable and not a.frame.flags.writeable
+        assert np.allclose(a.position, b.position, atol=1e-15) and np.allclose(a.frame, b.frame, atol=1e-15)
+    assert isinstance(plan.grasp, Grasp) and plan.grasp.contacts is plan.grasp.contacts  # built once
+    assert np.allclose(plan.grasp.positions, slow.positions, atol=1e-15)
+    assert plan.within_force_limits(1e-7) and plan.equilibrium_residual() <= 1e-6
     ref = ForcePlan.from_contact_vector(slow, plan.wrench, plan.contact_vector, status="optimal",
                                         solve_time=0.0)
     for name in ("forces_world", "moments_world", "normal_forces", "tangential_forces",

@@ -7,7 +7,10 @@ folder and returns the JSON content as a dict.  Sections:
   the closed form (eq. 4-5, 11-12), max relative error of f_n over random cases
   in every regime (a, b, c and crush-limited);
 - **speed** (median and p99, one run, methods interleaved round-robin so that
-  load changes of the shared machine hit all of them alike): the closed form
+  load changes of the shared machine hit all of them alike; steady state: turns
+  of ``block`` consecutive calls, the first not recorded, as in a control loop
+  that plans every tick; the target methods also as single interleaved calls,
+  with cold caches, reported beside the targets): the closed form
   (a scalar call per contact, and one vectorised call per grasp; plus the
   per-contact cost over a large batch), solve_single_finger (one call per
   contact), the analytic-law baseline, plan_forces, ForcePlanner clarabel
@@ -70,10 +73,10 @@ FloatArray = NDArray[np.float64]
 #: Problem sizes and repetitions, full run and ``quick=True``.
 SIZES: dict[str, dict[str, Any]] = {
     "full": {"accuracy_cases": 400, "contacts": [2, 3, 4, 5, 6, 7, 8], "pool": 40, "warmup": 5,
-             "reps_fast": 400, "reps_law": 150, "reps_plan_forces": 25, "reps_single_finger": 10,
+             "reps_fast": 400, "block": 10, "reps_law": 150, "reps_plan_forces": 25, "reps_single_finger": 10,
              "batch": 100_000, "quality_grasps": 1000},
     "quick": {"accuracy_cases": 16, "contacts": [2, 4], "pool": 8, "warmup": 2,
-              "reps_fast": 30, "reps_law": 10, "reps_plan_forces": 2, "reps_single_finger": 1,
+              "reps_fast": 30, "block": 10, "reps_law": 10, "reps_plan_forces": 2, "reps_single_finger": 1,
               "batch": 10_000, "quality_grasps": 40},
 }
 #: max_iter of the analytic-law baseline in the benchmark (its default is 50).
@@ -104,6 +107,9 @@ METHOD_LABELS = {
 }
 #: The QP backends timed and checked (method name -> ForcePlanner backend).
 QP_METHODS = {"force_planner_qp": "qp", "force_planner_qp_daqp": "qp:daqp"}
+#: Timed a second time at TARGET_CONTACTS as single interleaved calls (cold caches).
+COLD_METHODS = ("dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1",
+                *QP_METHODS)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -235,22 +241,40 @@ class DPPMinMax:
 
 
 def _time_round_robin(methods: dict[str, tuple[Callable[[int], Any], int]], warmup: int,
-                      tick: Callable[[], None] | None = None) -> dict[str, list[float]]:
-    """Time each method (called with the repetition index), interleaved round-robin after a warm-up."""
+                      tick: Callable[[], None] | None = None, block: int = 1) -> dict[str, list[float]]:
+    """Time each method (called with the repetition index), interleaved round-robin after a warm-up.
+
+    ``block`` > 1: each turn of a method is ``block`` consecutive calls whose first is
+    not recorded (steady state: a control loop calls its planner every tick, so its code
+    and data stay in cache; single calls interleaved with cvxpy's measure the planner
+    with cold caches instead).  Interleaving the turns makes load changes of the shared
+    machine hit every method alike.
+    """
     for fn, _ in methods.values():
         for r in range(warmup):
             fn(r)
     times: dict[str, list[float]] = {name: [] for name in methods}
-    rounds = max(reps for _, reps in methods.values())
-    for r in range(rounds):
+    calls = dict.fromkeys(methods, 0)  # each method sees the same sequence of ticks
+    per_turn = max(block - 1, 1)
+    for _ in range(_rounds(methods, block)):
         for name, (fn, reps) in methods.items():
-            if r < reps:
+            left = reps - len(times[name])
+            for j in range(min(per_turn, left) + (block > 1) if left > 0 else 0):
                 t0 = time.perf_counter()
-                fn(r)
-                times[name].append(time.perf_counter() - t0)
+                fn(calls[name])
+                dt = time.perf_counter() - t0
+                calls[name] += 1
+                if block == 1 or j > 0:
+                    times[name].append(dt)
         if tick is not None:
             tick()
     return times
+
+
+def _rounds(methods: dict[str, tuple[Callable[[int], Any], int]], block: int) -> int:
+    """Turns _time_round_robin takes (each method's repetitions over the recorded calls per turn)."""
+    per_turn = max(block - 1, 1)
+    return max(-(-reps // per_turn) for _, reps in methods.values())
 
 
 def _progress(total: int, desc: str, enabled: bool) -> Any:
@@ -424,7 +448,11 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
     c0 = SPEED_TEMPLATE
     law_kw: dict[str, Any] = {"mu": c0.mu, "torsion": c0.torsion, "f_nom": c0.f_nom, "f_crush": c0.f_crush,
               "alpha": c0.alpha, "beta": c0.beta, "f_min": c0.f_min}
-    rounds_total = len(contacts) * sizes["reps_fast"]
+    block = int(sizes["block"])
+    per_k_rounds = -(-int(sizes["reps_fast"]) // max(block - 1, 1))
+    cold_reps = max(int(sizes["reps_fast"]) // 2, 1)
+    rounds_total = len(contacts) * per_k_rounds + (cold_reps if TARGET_CONTACTS in contacts else 0)
+    cold: dict[str, dict[str, Any]] = {}
     with _progress(rounds_total, "speed", progress) as bar:
         for k in contacts:
             pool = _speed_pool(rng, k, sizes["pool"])
@@ -452,9 +480,13 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
                         safe = all(p.is_optimal() and p.is_slip_safe(MARGIN_TOL)
                                    and p.equilibrium_residual() < 1e-6 for p in plans)
                         slip_safe_qp[name] = slip_safe_qp.get(name, True) and safe
-            times = _time_round_robin(methods, sizes["warmup"], bar.update)
+            times = _time_round_robin(methods, sizes["warmup"], bar.update, block=block)
             for name, t in times.items():
                 per_k[name][str(k)] = _stats_us(t)
+            if k == TARGET_CONTACTS:  # the target methods once more, single calls (cold caches)
+                subset = {name: (methods[name][0], cold_reps) for name in COLD_METHODS if name in methods}
+                cold = {name: _stats_us(t)
+                        for name, t in _time_round_robin(subset, sizes["warmup"], bar.update).items()}
 
     # per-contact cost of the closed form over a large batch
     batch = int(sizes["batch"])
@@ -477,6 +509,11 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
         "template": {"mu": c0.mu, "torsion": c0.torsion, "f_nom": c0.f_nom, "f_crush": c0.f_crush,
                      "f_min": c0.f_min, "alpha": c0.alpha, "beta": c0.beta},
         "geometry": "new contact positions and normals every call (a pool of feasible ticks, cycled)",
+        "timing": f"steady state: turns of {block} consecutive calls per method, the first not recorded, "
+                  "turns interleaved round-robin over the methods",
+        "cold": {"contacts": TARGET_CONTACTS, "methods": cold,
+                 "timing": "single calls interleaved round-robin over these methods (each call follows "
+                           "the others': cold caches)"},
         "labels": METHOD_LABELS,
         "methods": {name: v for name, v in per_k.items()},
         "force_planner_available": FP is not None,
@@ -498,6 +535,7 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
     key = str(TARGET_CONTACTS)
     methods = speed["methods"]
     ref = methods["dpp_cvxpy_clarabel"].get(key, {})
+    cold = speed.get("cold", {}).get("methods", {})
     out: dict[str, Any] = {"contacts": TARGET_CONTACTS, "reference_median_us": ref.get("median_us"),
                            "reference_p99_us": ref.get("p99_us")}
 
@@ -508,8 +546,12 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
         ok = speedup is not None and speedup >= speedup_target
         if p99_target is not None:
             ok = ok and p99 is not None and p99 < p99_target
+        c, c_ref = cold.get(name, {}), cold.get("dpp_cvxpy_clarabel", {})
+        cold_speedup = (c_ref["median_us"] / c["median_us"]
+                        if c.get("median_us") and c_ref.get("median_us") else None)
         return {"median_us": med, "p99_us": p99, "speedup": speedup, "speedup_target": speedup_target,
-                "p99_target_us": p99_target, "pass": bool(ok)}
+                "p99_target_us": p99_target, "pass": bool(ok), "cold_median_us": c.get("median_us"),
+                "cold_p99_us": c.get("p99_us"), "cold_speedup": cold_speedup}
 
     out["clarabel"] = entry("force_planner_clarabel", TARGET_CLARABEL_SPEEDUP, TARGET_CLARABEL_P99_US)
     out["clarabel_stage1"] = entry("force_planner_clarabel_stage1", TARGET_CLARABEL_SPEEDUP,
@@ -519,7 +561,9 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
         qp["slip_safe"] = (speed.get("qp_slip_safe") or {}).get(name)
         qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
         out[label] = qp
-    out["note"] = ("speed-up = reference median / method median, same run; 'clarabel' is the default "
+    out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
+                   "criterion); cold = the same ratio from single calls interleaved with the others "
+                   "(cold caches, reported, not judged); 'clarabel' is the default "
                    "ForcePlanner (one interior-point solve of min t + w_tb R, the tie-break), "
                    "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
                    "default QP backend (OSQP), 'qp_daqp' the same QP solved by DAQP")
@@ -757,7 +801,8 @@ def _markdown(result: dict[str, Any]) -> str:
         "Libraries: " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".",
         "",
         "> Times are wall clock on a shared, noisy machine: absolute numbers vary from run to run;",
-        "> only ratios within one run are meaningful (methods are timed interleaved, round-robin).",
+        "> only ratios within one run are meaningful (methods are timed interleaved, round-robin,",
+        f"> {result['speed']['timing']}).",
         "",
         "## Accuracy: solve_single_finger vs the closed form",
         "",
@@ -791,7 +836,8 @@ def _markdown(result: dict[str, Any]) -> str:
         lines += ["Errors: " + "; ".join(f"{k}: {e}" for k, e in sp["errors"].items()), ""]
     lines += [f"## Targets ({tg['contacts']} soft contacts, reference: cvxpy DPP + Clarabel, "
               f"median {_fmt(tg['reference_median_us'])} us, p99 {_fmt(tg['reference_p99_us'])} us)", "",
-              "| method | median [us] | p99 [us] | speed-up | target | result |", "|---|---:|---:|---:|---|---|"]
+              "| method | median [us] | p99 [us] | speed-up | target | result | cold: median [us] (p99) | "
+              "cold speed-up |", "|---|---:|---:|---:|---|---|---:|---:|"]
     for key, label in (("clarabel", "ForcePlanner clarabel (default, one-solve tie-break)"),
                        ("clarabel_stage1", "ForcePlanner clarabel, tie_break=False"),
                        ("qp", "ForcePlanner qp (OSQP)"), ("qp_daqp", "ForcePlanner qp:daqp")):
@@ -801,7 +847,8 @@ def _markdown(result: dict[str, Any]) -> str:
         if key.startswith("qp"):
             target += f", slip-safe ({_fmt(e['slip_safe'])})"
         lines.append(f"| {label} | {_fmt(e['median_us'])} | {_fmt(e['p99_us'])} | "
-                     f"{_fmt(e['speedup'])} | {target} | {_fmt(e['pass'])} |")
+                     f"{_fmt(e['speedup'])} | {target} | {_fmt(e['pass'])} | "
+                     f"{_fmt(e['cold_median_us'])} ({_fmt(e['cold_p99_us'])}) | {_fmt(e['cold_speedup'])} |")
     b, mm = q["baseline"], q["minmax"]
     lines += ["", tg["note"] + ".", "",
               f"## Quality: min-max plan vs the analytic-law baseline ({q['n_grasps']} random grasps)", "",

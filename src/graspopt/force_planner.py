@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,43 @@ FloatArray = NDArray[np.float64]
 FLAGGED_STATUSES = ("bad_input", "infeasible", "solver_error")
 
 
+
+
+class _TickGrasp(Grasp):
+    """A Grasp made from one tick's arrays; its Contact objects are built on first use.
+
+    ForcePlanner makes one per tick for the plan it returns; most ticks never look at
+    the contacts (~10 us a tick for 4 contacts, measured), and ``positions``,
+    ``normals`` and ``frames`` come straight from the arrays.
+    """
+
+    _tick: tuple[FloatArray, FloatArray, FloatArray, list[dict[str, Any]]]
+
+    @cached_property
+    def contacts(self) -> tuple[Contact, ...]:  # type: ignore[override]
+        p, n, f, templates = self._tick
+        out = []
+        for i, d in enumerate(templates):
+            c = object.__new__(Contact)
+            c.__dict__.update(d)
+            position, normal, frame = p[i].copy(), n[i].copy(), f[i].copy()
+            for arr in (position, normal, frame):
+                arr.flags.writeable = False
+            c.__dict__.update(position=position, normal=normal, frame=frame)
+            out.append(c)
+        return tuple(out)
+
+    @property
+    def positions(self) -> FloatArray:
+        return self._tick[0].copy()
+
+    @property
+    def normals(self) -> FloatArray:
+        return self._tick[1].copy()
+
+    @property
+    def frames(self) -> FloatArray:
+        return self._tick[2].copy()
 
 
 class ForcePlanner:
@@ -156,7 +194,8 @@ class ForcePlanner:
         self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
-        self._grasp_dict = dict(grasp.__dict__)
+        # a tick's grasp: the template's attributes but its own G and (lazy) contacts
+        self._grasp_dict = {key: v for key, v in grasp.__dict__.items() if key not in ("contacts", "G")}
         self._grasp = grasp
         self._G = grasp.G
         self._Gs = grasp.G * L.scale
@@ -208,20 +247,9 @@ class ForcePlanner:
         n, frames = tangent_frames(normals)
         G = grip_transform(positions, frames, self._soft, self._origin)
         Gs = G * self.layout.scale
-        # read-only per-tick copies; each contact holds views of them
-        p, n, f = positions.copy(), n.copy(), frames.copy()
-        for arr in (p, n, f):
-            arr.flags.writeable = False
-        new = object.__new__
-        contacts = []
-        for i, d in enumerate(self._template_dicts):
-            c = new(Contact)
-            c.__dict__.update(d)
-            c.__dict__.update(position=p[i], normal=n[i], frame=f[i])
-            contacts.append(c)
-        grasp = new(Grasp)
+        grasp = object.__new__(_TickGrasp)
         grasp.__dict__.update(self._grasp_dict)
-        grasp.__dict__.update(contacts=tuple(contacts), G=G)
+        grasp.__dict__.update(G=G, _tick=(positions.copy(), n, frames.copy(), self._template_dicts))
         return grasp, G, Gs, frames
 
     def _true_objective(self, x: FloatArray) -> float:

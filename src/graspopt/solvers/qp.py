@@ -219,6 +219,7 @@ class QPBackend(Backend):
         s_of[L.soft] = n + k + np.arange(int(L.soft.sum()))
         n_z = n + k + int(L.soft.sum())
         self.n_z, self.i_d = n_z, i_d
+        self._i_required = i_d[required]
         rows: list[dict[int, float]] = []
         lo: list[float] = []
         hi: list[float] = []
@@ -590,5 +591,5 @@ class QPBackend(Backend):
                 break
         if x is None or z is None:
             return BackendResult(None, "infeasible", info)
-        info["shortfall"] = np.maximum(0.0, 1.0 - z[self.i_d[self.required]])
+        info["shortfall"] = np.maximum(0.0, 1.0 - z[self._i_required])
         return BackendResult(x, "optimal", info)
