@@ -72,7 +72,7 @@ def test_json_has_every_field(quick):
         assert isinstance(tg[key]["pass"], bool)
     assert tg["clarabel"]["speedup_target"] == 4.0 and tg["clarabel"]["p99_target_us"] == 1000.0
     for key in ("qp", "qp_daqp"):
-        assert tg[key]["speedup_target"] == 10.0 and "slip_safe" in tg[key]
+        assert tg[key]["speedup_target"] == 10.0 and "slip_safe" in tg[key] and tg[key]["unplanned_ticks"] >= 0
     # the same targets timed again with cold caches (single interleaved calls), reported beside them
     cold = sp["cold"]
     assert cold["contacts"] == 4 and set(cold["methods"]) == set(bench.COLD_METHODS)

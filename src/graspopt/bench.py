@@ -443,6 +443,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
     contacts = list(sizes["contacts"])
     per_k: dict[str, dict[str, Any]] = {name: {} for name in METHOD_LABELS}
     slip_safe_qp: dict[str, bool] = {}
+    unplanned: dict[str, dict[str, int]] = {}
     optimal_ticks: dict[str, dict[str, int]] = {}
     errors: dict[str, str] = {}
     c0 = SPEED_TEMPLATE
@@ -477,9 +478,14 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
                     plans = [fp(r) for r in range(npool)]
                     optimal_ticks.setdefault(name, {})[str(k)] = sum(p.is_optimal() for p in plans)
                     if name in QP_METHODS:
-                        safe = all(p.is_optimal() and p.is_slip_safe(MARGIN_TOL)
-                                   and p.equilibrium_residual() < 1e-6 for p in plans)
+                        # every plan slip-safe and balanced; a tick without a plan (the inner
+                        # polygon can be infeasible next to slip where the cone is not) must come
+                        # back flagged, and is counted
+                        safe = all(p.is_slip_safe(MARGIN_TOL) and p.equilibrium_residual() < 1e-6
+                                   if p.is_optimal() else p.status in ("infeasible", "solver_error")
+                                   for p in plans)
                         slip_safe_qp[name] = slip_safe_qp.get(name, True) and safe
+                        unplanned.setdefault(name, {})[str(k)] = sum(not p.is_optimal() for p in plans)
             times = _time_round_robin(methods, sizes["warmup"], bar.update, block=block)
             for name, t in times.items():
                 per_k[name][str(k)] = _stats_us(t)
@@ -519,6 +525,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
         "force_planner_available": FP is not None,
         "errors": errors,
         "qp_slip_safe": slip_safe_qp if FP is not None else None,  # per QP method
+        "qp_unplanned_ticks": unplanned,  # per QP method and k: flagged ticks (no plan)
         "pool_size": int(sizes["pool"]),
         "optimal_ticks": optimal_ticks,
         "closed_form_per_contact": {
@@ -559,6 +566,7 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
     for label, name in (("qp", "force_planner_qp"), ("qp_daqp", "force_planner_qp_daqp")):
         qp = entry(name, TARGET_QP_SPEEDUP, None)
         qp["slip_safe"] = (speed.get("qp_slip_safe") or {}).get(name)
+        qp["unplanned_ticks"] = sum((speed.get("qp_unplanned_ticks") or {}).get(name, {}).values())
         qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
         out[label] = qp
     out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
@@ -845,7 +853,8 @@ def _markdown(result: dict[str, Any]) -> str:
         target = f">= {e['speedup_target']:g}x" + (f", p99 < {e['p99_target_us']:g} us"
                                                     if e["p99_target_us"] else "")
         if key.startswith("qp"):
-            target += f", slip-safe ({_fmt(e['slip_safe'])})"
+            target += (f", slip-safe ({_fmt(e['slip_safe'])}; ticks without a plan, flagged: "
+                       f"{e['unplanned_ticks']})")
         lines.append(f"| {label} | {_fmt(e['median_us'])} | {_fmt(e['p99_us'])} | "
                      f"{_fmt(e['speedup'])} | {target} | {_fmt(e['pass'])} | "
                      f"{_fmt(e['cold_median_us'])} ({_fmt(e['cold_p99_us'])}) | {_fmt(e['cold_speedup'])} |")

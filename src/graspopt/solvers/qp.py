@@ -5,12 +5,15 @@ Backend strings (ForcePlanner(backend=...)) and the path each takes
 * ``"qp"`` or ``"qp:osqp"``: one ``osqp.OSQP`` object, set up once with the
   fixed sparsity pattern below; every tick writes Gs (and Ts) straight into
   their pre-computed positions of A's CSC data and overwrites the wrench (and
-  torque-limit) entries of l, u, then ``update(Ax=..., l=..., u=...)`` (OSQP
-  re-factorises its KKT matrix, ~40 us), and OSQP starts from the previous
-  tick's primal and dual solution (warm start, on by default in OSQP).  Per-call
-  qpsolvers setup (matrix conversion, KKT setup and factorisation, settings
-  parsing) was ~10x the cost of the solve itself, hence this path.  OSQP's
-  C-level printing is off (``verbose=False``).
+  torque-limit) entries of l, u and updates them on OSQP's extension object
+  (OSQP re-factorises its KKT matrix, ~20 us), and OSQP starts from the previous
+  tick's primal and dual solution (warm start, on by default in OSQP).  The
+  first solve is loose (DEFAULT_QP_OPTIONS: ~30 ADMM iterations on the
+  benchmark's ticks, no polishing); an iterate that misses the true limits is
+  re-solved warm at OSQP_RETRY, then the guard is dropped, then the Clarabel
+  fallback.  Per-call qpsolvers setup (matrix conversion, KKT setup and
+  factorisation, settings parsing) was ~10x the cost of the solve itself, hence
+  this path.  OSQP's C-level printing is off (``verbose=False``).
 * ``"qp:daqp"``: one ``daqp.Model`` (DAQP, a dual active-set solver for small
   dense QPs), set up once; the rows that bound a single variable (f_n, delta')
   are given to it as simple bounds, every other row as a general constraint,
@@ -48,11 +51,13 @@ distance over a reference distance d_ref), s (soft contacts: s >= |m / K'|)].
   facets + 2 rows per soft contact (2 * facets without s), ``facets`` per point
   contact.  Every polygon point lies in the disc, so delta is a lower bound on
   the true distance from the conic limit surface of eq. 9 / eq. 7, and delta is
-  kept at least ``QP_FLOOR_FACTOR`` times planner.distance_floor: the solver
-  tolerance and the equilibrium projection (~1e-9 N after polishing) stay far
-  inside that margin, so they cannot push a plan through the true surface.
-  ForcePlanner checks every plan against the conic surface and flags it
-  ``solver_error`` otherwise (not seen on the random grasps of the tests).
+  kept at least ``QP_FLOOR_FACTOR`` times planner.distance_floor.  The solver's
+  tolerance and the equilibrium projection can still move a plan across the
+  true surface (OSQP's loose first solve does, on ~30% of random mixed grasps
+  solved cold), so every plan is checked against the true limits
+  (:meth:`QPBackend._accept`) and re-solved when it misses them; ForcePlanner
+  checks it once more against the conic surface and flags it ``solver_error``
+  otherwise (not seen on the random grasps of the tests).
 * Objective, the quadratic counterpart of eq. 3 (a sum of squares rather than
   the min-max): each active contact with beta > 0 is asked to keep its slip
   distance at the single-finger optimum of eq. 4 / eq. 12, delta* =
@@ -81,9 +86,9 @@ distance over a reference distance d_ref), s (soft contacts: s >= |m / K'|)].
   the same optimum as an explicit shortfall' variable with delta' + shortfall'
   >= 1, shortfall' >= 0 (the earlier formulation, whose 2 rows and 1 variable per
   contact cost OSQP ~40% more iterations).  ``info["shortfall"]`` reports
-  max(0, 1 - delta').  delta' and s also get a tiny pull (``regularization``)
-  so that the QP is strongly convex in every variable (ADMM converges faster,
-  DAQP needs a positive definite Hessian).
+  max(0, 1 - delta').  delta' and s also get a pull (``regularization``, tiny
+  except with OSQP: SOLVER_REGULARIZATION) so that the QP is strongly convex in
+  every variable (ADMM converges faster, DAQP needs a positive definite Hessian).
 """
 
 from __future__ import annotations
@@ -112,11 +117,10 @@ MIN_DISTANCE_FRACTION = 0.25
 SHORTFALL_WEIGHT = 10.0
 #: Solver options used unless overridden (persistent OSQP settings / qpsolvers keyword arguments).
 DEFAULT_QP_OPTIONS: dict[str, dict[str, Any]] = {
-    # eps 1e-3 then polishing: the polished active-set solution is exact when polishing
-    # succeeds; otherwise the iterate is checked against the true limits (QPBackend._accept)
     # a loose first solve (~50 ADMM iterations on the benchmark's ticks, 125 at eps_rel 1e-3), no
-    # polishing (it failed on ~90% of those loose iterates, ~25 us each); an iterate that fails
-    # the true limits is re-solved warm at OSQP_RETRY (QPBackend._solve) before anything else
+    # polishing (it failed on ~90% of those loose iterates, ~25 us each); every iterate is
+    # checked against the true limits (QPBackend._accept), and one that fails is re-solved warm
+    # at OSQP_RETRY (QPBackend._solve) before anything else
     # (termination checked every 10 iterations rather than 25: 30 instead of 50 on those ticks)
     "osqp": {"eps_abs": 1e-3, "eps_rel": 1e-2, "polishing": False, "max_iter": 4000, "verbose": False,
              "check_termination": 10},
@@ -145,11 +149,10 @@ _SPARSE = ("osqp", "scs", "clarabel", "highs", "piqp", "qpalm", "mosek", "gurobi
 #: again), so that a first-order solver's tolerance (~1e-7) cannot cross the true limits.
 BOUND_MARGIN = 1e-6
 #: Re-solves the same QP (through qpsolvers, an interior-point method) when the persistent
-#: first-order solver's answer does not meet the true limits (its polish failed and the
-#: ADMM iterate is still outside by more than the margins).  Measured on 349 random feasible
-#: grasps (2-8 mixed contacts, a fresh planner each): OSQP at eps 1e-3 needed it on 58
-#: (eps 1e-4: 32, 1e-7: 16, at 2-4x the time per tick), on none of the benchmark's
-#: 4-soft-contact ticks.
+#: solver's answers (OSQP: the loose solve, its warm re-solve, the guard dropped) do not
+#: meet the true limits.  Measured on 200 random feasible grasps (2-8 mixed contacts, a
+#: fresh planner each, so OSQP starts cold): needed on 21 with OSQP, 0 with DAQP, 2 with
+#: ProxQP; on none of the benchmark's 4-soft-contact ticks.
 FALLBACK_SOLVER = "clarabel"
 #: OSQP statuses whose iterate is checked and used: solved, solved inaccurate, iteration limit.
 #: The check (:meth:`QPBackend._accept`) is on the true limits, not the solver's word.
