@@ -92,9 +92,11 @@ def test_json_has_every_field(quick):
     assert ratio["n"] <= b["feasible_plans"]
     if ratio["n"]:
         assert ratio["min"] >= 1.0 - 1e-6
-    for field in ("n", "failures", "objective_loss_rel_median", "objective_loss_rel_max",
-                  "slip_unsafe_contacts"):
-        assert field in q["qp"]
+    for key in ("qp", "qp_daqp"):
+        for field in ("n", "failures", "objective_loss_rel_median", "objective_loss_rel_max",
+                      "slip_unsafe_contacts"):
+            assert field in q[key]
+        assert q[key]["slip_unsafe_contacts"] == 0
     assert "_plot" not in q
 
 

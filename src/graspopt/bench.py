@@ -589,8 +589,8 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
     conv = not_conv = 0
     iterations: list[int] = []
     law_residuals: list[float] = []
-    qp_loss: list[float] = []
-    qp_unsafe = qp_fail = 0
+    # per QP backend (the default and DAQP): objective losses, slip-unsafe contacts, failures
+    qp_runs: dict[str, dict[str, Any]] = {b: {"loss": [], "unsafe": 0, "fail": 0} for b in QP_METHODS.values()}
     fp_diff: list[float] = []
     fp_fail = 0
     infeasible = 0
@@ -630,7 +630,7 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
             base_slipping_grasps += b_unsafe > 0
             baseline_better += bool(ok and base.objective < plan.objective * (1 - 1e-6) - 1e-8)
             if FP is not None:
-                for backend in ("clarabel", "qp"):
+                for backend in ("clarabel", *QP_METHODS.values()):
                     try:
                         other = FP(grasp, backend=backend).solve(w)
                     except Exception:  # noqa: BLE001 - counted as a failure
@@ -642,10 +642,11 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
                         else:
                             fp_fail += 1
                     elif good:
-                        qp_loss.append((other.objective - plan.objective) / max(plan.objective, 1e-12))
-                        qp_unsafe += int(np.sum(other.margins < -MARGIN_TOL))
+                        qp_runs[backend]["loss"].append((other.objective - plan.objective)
+                                                        / max(plan.objective, 1e-12))
+                        qp_runs[backend]["unsafe"] += int(np.sum(other.margins < -MARGIN_TOL))
                     else:
-                        qp_fail += 1
+                        qp_runs[backend]["fail"] += 1
             bar.update()
 
     mm = np.asarray(mm_obj)
@@ -702,19 +703,19 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
             "n": int(ratio.size), "min": float(ratio.min()) if ratio.size else None,
             "median": pct(ratio.tolist(), 50), "p90": pct(ratio.tolist(), 90),
         },
-        "qp": {
-            "available": FP is not None,
-            "n": len(qp_loss), "failures": qp_fail,
-            "objective_loss_rel_median": pct(qp_loss, 50),
-            "objective_loss_rel_p95": pct(qp_loss, 95),
-            "objective_loss_rel_max": max(qp_loss) if qp_loss else None,
-            "slip_unsafe_contacts": qp_unsafe,
-        },
+        **{("qp" if backend == "qp" else backend.replace(":", "_")): {
+            "backend": backend, "available": FP is not None,
+            "n": len(run["loss"]), "failures": run["fail"],
+            "objective_loss_rel_median": pct(run["loss"], 50),
+            "objective_loss_rel_p95": pct(run["loss"], 95),
+            "objective_loss_rel_max": max(run["loss"]) if run["loss"] else None,
+            "slip_unsafe_contacts": run["unsafe"],
+        } for backend, run in qp_runs.items()},
         "force_planner_clarabel_vs_plan_forces": {
             "n": len(fp_diff), "failures": fp_fail,
             "objective_rel_diff_max": max(fp_diff) if fp_diff else None,
         },
-        "_plot": {"minmax": mm.tolist(), "baseline": bo.tolist(), "qp_loss": qp_loss},
+        "_plot": {"minmax": mm.tolist(), "baseline": bo.tolist(), "qp_loss": qp_runs["qp"]["loss"]},
     }
 
 
@@ -886,13 +887,16 @@ def _markdown(result: dict[str, Any]) -> str:
     lines += [f"eps ratio baseline / min-max where the baseline plan is feasible (slip-safe at every "
               f"contact, within [f_min, F_crush]; n = {r['n']}, >= 1 by optimality): min {_fmt(r['min'])}, "
               f"median {_fmt(r['median'])}, p90 {_fmt(r['p90'])}.", ""]
-    qp, fpd = q["qp"], q["force_planner_clarabel_vs_plan_forces"]
+    fpd = q["force_planner_clarabel_vs_plan_forces"]
     lines += ["## QP backend vs the SOCP", "",
-              "| n | failures | loss median | loss p95 | loss max | slip-unsafe contacts |",
-              "|---:|---:|---:|---:|---:|---:|",
-              f"| {qp['n']} | {qp['failures']} | {_fmt(qp['objective_loss_rel_median'])} | "
-              f"{_fmt(qp['objective_loss_rel_p95'])} | {_fmt(qp['objective_loss_rel_max'])} | "
-              f"{qp['slip_unsafe_contacts']} |", "",
+              "| backend | n | failures | loss median | loss p95 | loss max | slip-unsafe contacts |",
+              "|---|---:|---:|---:|---:|---:|---:|"]
+    for key in ("qp", "qp_daqp"):
+        qp = q[key]
+        lines.append(f"| {qp['backend']} | {qp['n']} | {qp['failures']} | {_fmt(qp['objective_loss_rel_median'])} | "
+                     f"{_fmt(qp['objective_loss_rel_p95'])} | {_fmt(qp['objective_loss_rel_max'])} | "
+                     f"{qp['slip_unsafe_contacts']} |")
+    lines += ["",
               "Loss = (eps_qp - eps_socp) / eps_socp of max_i eps_i (true eps, eq. 3). ForcePlanner clarabel vs "
               f"plan_forces: max relative objective difference {_fmt(fpd['objective_rel_diff_max'])} "
               f"over {fpd['n']} grasps, {fpd['failures']} failures.", "",

@@ -309,6 +309,7 @@ class QPBackend(Backend):
         self._ix_t1, self._ix_t2, self._ix_fn = o, o + 1, o + 2
         self._ix_m = o[L.soft] + 3 if L.soft.any() else None
         self._mu_soft = L.mu[L.soft]
+        self._soft_index = np.flatnonzero(L.soft)
 
     def _set_limits(self, Ts: FloatArray | None, limits: FloatArray | None) -> None:
         """The QP's torque bounds: the limits shrunk by BOUND_MARGIN (None without a hand)."""
@@ -553,10 +554,10 @@ class QPBackend(Backend):
         f_n = x[self._ix_fn]
         radius = L.mu * f_n
         if self._ix_m is not None:
-            radius[L.soft] -= self._mu_soft * np.abs(x[self._ix_m])
+            radius[self._soft_index] -= self._mu_soft * np.abs(x[self._ix_m])
         if not (np.hypot(x[self._ix_t1], x[self._ix_t2]) < radius).all():
             return None
-        if (f_n < L.f_min).any() or (f_n > L.f_crush).any():
+        if not ((f_n >= L.f_min) & (f_n <= L.f_crush)).all():
             return None
         if Ts is not None and limits is not None and (np.abs(Ts @ x) > limits).any():
             return None
@@ -567,8 +568,8 @@ class QPBackend(Backend):
         # rank check on the Cholesky factor of Gs Gs' (the projection in _accept reuses it);
         # LAPACK directly: numpy.linalg's wrappers cost ~15 us a call on a 6 x 6
         GG, fail = _potrf(Gs @ Gs.T, lower=1, clean=1)
-        d = GG.diagonal() if fail == 0 else np.zeros(1)
-        if not d.min() > RANK_TOL * d.max():
+        d = GG.diagonal().tolist() if fail == 0 else [0.0]
+        if not min(d) > RANK_TOL * max(d):
             info["reason"] = "the grip transform has rank < 6"
             return BackendResult(None, "infeasible", info)
         self._set_limits(Ts, limits)
