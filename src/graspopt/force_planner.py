@@ -101,9 +101,9 @@ class ForcePlanner:
         through qpsolvers every tick.  Polyhedral inner approximation of the
         limit surface, slip-safe for the true conic surface, in equilibrium to
         machine precision; a sum-of-squares objective, so its worst eps is
-        higher than the SOCP's (the benchmark reports the loss, about +20% mean
-        on random 4-finger ticks); see :mod:`graspopt.solvers.qp` for which path
-        each string takes and why.
+        higher than the SOCP's (measured by the benchmark on 881 random grasps:
+        median +7.8% with OSQP's loose solve, +4.8% with DAQP's exact one); see
+        :mod:`graspopt.solvers.qp` for which path each string takes and why.
     tie_break : bool, default True
         Clarabel "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
         squared distance from the nominal plan (plan_forces' second-stage
