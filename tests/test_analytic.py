@@ -136,6 +136,13 @@ def test_error_figures():
     # beta = 0: the slip line itself is admissible, beyond it is not
     assert A.error_figure_2d(1.0, 0.5, mu=0.5, f_nom=1.0, alpha=1.0, beta=0.0) == 0.0
     assert np.isinf(A.error_figure_2d(1.0, 0.6, mu=0.5, f_nom=1.0, alpha=1.0, beta=0.0))
+    # arrays: the all-inside fast path and the general rules agree; no contacts, no figures
+    f_n = np.array([2.0, 1.0, 2.0])
+    both = A.error_figure_2d(f_n, [0.5, 0.6, 0.1], mu=0.5, f_nom=1.0, alpha=1.0, beta=0.1)
+    inside = A.error_figure_2d(f_n[[0, 2]], [0.5, 0.1], mu=0.5, f_nom=1.0, alpha=1.0, beta=0.1)
+    assert np.isinf(both[1]) and np.array_equal(both[[0, 2]], inside)
+    empty = np.zeros(0)
+    assert A.error_figure_3d(empty, empty, empty, mu=0.5, torsion=0.01, f_nom=1.0, alpha=1.0, beta=0.1).shape == (0,)
 
 
 def test_classifier_regions():

@@ -221,7 +221,7 @@ def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
     within the force limits and never better than the exact optimum.
     """
     rng = np.random.default_rng(4)
-    feasible = 0
+    feasible = retried = 0
     while feasible < 100:
         grasp = random_grasp(rng, int(rng.integers(2, 9)), passive=bool(rng.random() < 0.15))
         w = random_wrench(rng)
@@ -230,11 +230,14 @@ def test_qp_returns_a_safe_plan_on_every_feasible_random_grasp(backend):
             continue
         feasible += 1
         qp = ForcePlanner(grasp, backend=backend).solve(w)
+        retried += "osqp_retry" in qp.info
         assert qp.status == "optimal", qp.info
         assert qp.is_slip_safe(tol=0.0) and np.all(qp.margins > 0)
         assert qp.equilibrium_residual() <= 1e-9
         assert qp.within_force_limits(1e-9)
         assert qp.objective >= socp.objective * (1 - 1e-6)
+    if backend == "qp":  # OSQP's warm re-solve of a loose iterate is among the plans checked
+        assert retried > 0
 
 
 @pytest.mark.parametrize("backend", ["qp", "qp:daqp"])

@@ -133,7 +133,7 @@ def _combine(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: Float
     Strictly outside the slip-safe region eps = inf; on its boundary eps = inf
     when beta > 0, while beta = 0 (regime a) admits the boundary itself.
     """
-    if np.ndim(margin) and margin.min() > 0.0:  # every contact strictly inside (a planner's usual case)
+    if np.size(margin) and np.ndim(margin) and margin.min() > 0.0:  # all strictly inside (a planner's usual case)
         return alpha * e_f + beta / margin
     safe = np.where(margin > 0.0, margin, 1.0)
     beta_term = np.where(margin > 0.0, beta / safe, np.where(beta > 0.0, np.inf, 0.0))

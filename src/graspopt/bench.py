@@ -107,6 +107,8 @@ METHOD_LABELS = {
 }
 #: The QP backends timed and checked (method name -> ForcePlanner backend).
 QP_METHODS = {"force_planner_qp": "qp", "force_planner_qp_daqp": "qp:daqp"}
+#: Short keys of the QP methods in the targets and quality sections ("qp", "qp_daqp").
+QP_KEYS = {name: name.removeprefix("force_planner_") for name in QP_METHODS}
 #: Timed a second time at TARGET_CONTACTS as single interleaved calls (cold caches).
 COLD_METHODS = ("dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1",
                 *QP_METHODS)
@@ -190,7 +192,7 @@ def random_wrench(rng: np.random.Generator, force: float = 3.0, moment: float = 
 
 def grip_transform(grasp: Grasp, positions: FloatArray, normals: FloatArray) -> FloatArray:
     """G of ``grasp``'s layout at new positions/normals (equal to Grasp.from_arrays(...).G)."""
-    return grasp_grip_transform(positions, tangent_frames(normals)[1], [c.is_soft for c in grasp.contacts],
+    return grasp_grip_transform(positions, tangent_frames(normals)[1], tuple(c.is_soft for c in grasp.contacts),
                                 grasp.origin)
 
 
@@ -256,7 +258,7 @@ def _time_round_robin(methods: dict[str, tuple[Callable[[int], Any], int]], warm
     times: dict[str, list[float]] = {name: [] for name in methods}
     calls = dict.fromkeys(methods, 0)  # each method sees the same sequence of ticks
     per_turn = max(block - 1, 1)
-    for _ in range(_rounds(methods, block)):
+    for _ in range(max(_turns(reps, block) for _, reps in methods.values())):
         for name, (fn, reps) in methods.items():
             left = reps - len(times[name])
             for j in range(min(per_turn, left) + (block > 1) if left > 0 else 0):
@@ -271,10 +273,9 @@ def _time_round_robin(methods: dict[str, tuple[Callable[[int], Any], int]], warm
     return times
 
 
-def _rounds(methods: dict[str, tuple[Callable[[int], Any], int]], block: int) -> int:
-    """Turns _time_round_robin takes (each method's repetitions over the recorded calls per turn)."""
-    per_turn = max(block - 1, 1)
-    return max(-(-reps // per_turn) for _, reps in methods.values())
+def _turns(reps: int, block: int) -> int:
+    """Turns of _time_round_robin that record ``reps`` calls in turns of ``block``."""
+    return -(-reps // max(block - 1, 1))
 
 
 def _progress(total: int, desc: str, enabled: bool) -> Any:
@@ -450,7 +451,7 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
     law_kw: dict[str, Any] = {"mu": c0.mu, "torsion": c0.torsion, "f_nom": c0.f_nom, "f_crush": c0.f_crush,
               "alpha": c0.alpha, "beta": c0.beta, "f_min": c0.f_min}
     block = int(sizes["block"])
-    per_k_rounds = -(-int(sizes["reps_fast"]) // max(block - 1, 1))
+    per_k_rounds = _turns(int(sizes["reps_fast"]), block)
     cold_reps = max(int(sizes["reps_fast"]) // 2, 1)
     rounds_total = len(contacts) * per_k_rounds + (cold_reps if TARGET_CONTACTS in contacts else 0)
     cold: dict[str, dict[str, Any]] = {}
@@ -563,7 +564,7 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
     out["clarabel"] = entry("force_planner_clarabel", TARGET_CLARABEL_SPEEDUP, TARGET_CLARABEL_P99_US)
     out["clarabel_stage1"] = entry("force_planner_clarabel_stage1", TARGET_CLARABEL_SPEEDUP,
                                    TARGET_CLARABEL_P99_US)
-    for label, name in (("qp", "force_planner_qp"), ("qp_daqp", "force_planner_qp_daqp")):
+    for name, label in QP_KEYS.items():
         qp = entry(name, TARGET_QP_SPEEDUP, None)
         qp["slip_safe"] = (speed.get("qp_slip_safe") or {}).get(name)
         qp["unplanned_ticks"] = sum((speed.get("qp_unplanned_ticks") or {}).get(name, {}).values())
@@ -591,6 +592,7 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
     law_residuals: list[float] = []
     # per QP backend (the default and DAQP): objective losses, slip-unsafe contacts, failures
     qp_runs: dict[str, dict[str, Any]] = {b: {"loss": [], "unsafe": 0, "fail": 0} for b in QP_METHODS.values()}
+    qp_key = {backend: QP_KEYS[name] for name, backend in QP_METHODS.items()}
     fp_diff: list[float] = []
     fp_fail = 0
     infeasible = 0
@@ -703,7 +705,7 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
             "n": int(ratio.size), "min": float(ratio.min()) if ratio.size else None,
             "median": pct(ratio.tolist(), 50), "p90": pct(ratio.tolist(), 90),
         },
-        **{("qp" if backend == "qp" else backend.replace(":", "_")): {
+        **{qp_key[backend]: {
             "backend": backend, "available": FP is not None,
             "n": len(run["loss"]), "failures": run["fail"],
             "objective_loss_rel_median": pct(run["loss"], 50),
@@ -891,7 +893,7 @@ def _markdown(result: dict[str, Any]) -> str:
     lines += ["## QP backend vs the SOCP", "",
               "| backend | n | failures | loss median | loss p95 | loss max | slip-unsafe contacts |",
               "|---|---:|---:|---:|---:|---:|---:|"]
-    for key in ("qp", "qp_daqp"):
+    for key in QP_KEYS.values():
         qp = q[key]
         lines.append(f"| {qp['backend']} | {qp['n']} | {qp['failures']} | {_fmt(qp['objective_loss_rel_median'])} | "
                      f"{_fmt(qp['objective_loss_rel_p95'])} | {_fmt(qp['objective_loss_rel_max'])} | "

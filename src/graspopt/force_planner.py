@@ -43,7 +43,7 @@ class _TickGrasp(Grasp):
     """A Grasp made from one tick's arrays; its Contact objects are built on first use.
 
     ForcePlanner makes one per tick for the plan it returns; most ticks never look at
-    the contacts (~10 us a tick for 4 contacts, measured), and ``positions``,
+    the contacts (building them cost ~6 us a tick for 4 contacts, measured), and ``positions``,
     ``normals`` and ``frames`` come straight from the arrays.
     """
 

@@ -49,19 +49,19 @@ def _grip_columns(soft: tuple[bool, ...]) -> tuple[int, NDArray[np.int64], NDArr
 
 
 def grip_transform(
-    positions: NDArray[np.float64], frames: NDArray[np.float64], soft: Sequence[bool],
+    positions: NDArray[np.float64], frames: NDArray[np.float64], soft: tuple[bool, ...],
     origin: ArrayLike = (0.0, 0.0, 0.0),
 ) -> NDArray[np.float64]:
     """The grip transform G (6, n_vars) of contacts at ``positions`` (k, 3; m) with ``frames``.
 
     ``frames`` (k, 3, 3) are the contact frames [t1, t2, n] as columns
-    (:func:`graspopt.contact.tangent_frames`), ``soft`` says which contacts carry
-    a torsional moment (4 local coordinates; point contacts have 3); moments are
+    (:func:`graspopt.contact.tangent_frames`), ``soft`` (a tuple: the layout's
+    cache key) says which contacts carry a torsional moment (4 local coordinates; point contacts have 3); moments are
     about ``origin``.  G c is the wrench the fingers apply on the object (the
     module notes).  Vectorised over the contacts; no validation (callers have
     checked their inputs).
     """
-    n_vars, force_cols, moment_cols, mask = _grip_columns(tuple(bool(b) for b in soft))
+    n_vars, force_cols, moment_cols, mask = _grip_columns(soft)
     k = len(frames)
     r = (np.asarray(positions, dtype=float) - origin).T
     blocks = np.empty((6, k, 3))
@@ -126,7 +126,7 @@ class Grasp:
     def _grip_transform(self) -> NDArray[np.float64]:
         if not self.contacts:
             return np.zeros((6, 0))
-        return grip_transform(self.positions, self.frames, [c.is_soft for c in self.contacts], self.origin)
+        return grip_transform(self.positions, self.frames, tuple(c.is_soft for c in self.contacts), self.origin)
 
     def split(self, c: ArrayLike) -> list[NDArray[np.float64]]:
         """Split a stacked local vector c into per-contact pieces."""

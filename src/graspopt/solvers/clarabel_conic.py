@@ -55,8 +55,8 @@ REFINED_OPTIONS: dict[str, float | bool] = dict(PLAN_OPTIONS)
 #: slip margins ~ 1e-8 N) the first solve was 40x off; the re-balanced 1e-9 solve left a
 #: contact 1e-12 N outside its surface and the default-balance, refined 1e-8 solve was
 #: within 2e-7 of plan_forces.  On another (eps ~ 1e3, a 1e-16 change of the frames decides
-#: it) the first three ended 18x, inf and 1.5% off; re-balancing once more at the last of
-#: them closes the gap, so the last try is repeated.
+#: it) the first solve was 18x off and these three re-solves inf, 290x and 1.5% off;
+#: re-balancing once more at the last of them closes the gap, so the last try is repeated.
 REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
     (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS), (True, REFINED_OPTIONS),
 )

@@ -117,11 +117,10 @@ MIN_DISTANCE_FRACTION = 0.25
 SHORTFALL_WEIGHT = 10.0
 #: Solver options used unless overridden (persistent OSQP settings / qpsolvers keyword arguments).
 DEFAULT_QP_OPTIONS: dict[str, dict[str, Any]] = {
-    # a loose first solve (~50 ADMM iterations on the benchmark's ticks, 125 at eps_rel 1e-3), no
-    # polishing (it failed on ~90% of those loose iterates, ~25 us each); every iterate is
-    # checked against the true limits (QPBackend._accept), and one that fails is re-solved warm
-    # at OSQP_RETRY (QPBackend._solve) before anything else
-    # (termination checked every 10 iterations rather than 25: 30 instead of 50 on those ticks)
+    # a loose first solve, termination checked every 10 iterations (median 30 ADMM iterations on
+    # the benchmark's ticks; 50 checked every 25, 125 at eps_rel 1e-3), no polishing (it failed on
+    # ~90% of those loose iterates, ~25 us each); every iterate is checked against the true limits
+    # (QPBackend._accept), and one that fails is re-solved warm at OSQP_RETRY before anything else
     "osqp": {"eps_abs": 1e-3, "eps_rel": 1e-2, "polishing": False, "max_iter": 4000, "verbose": False,
              "check_termination": 10},
     "proxqp": {"eps_abs": 1e-7, "eps_rel": 0.0, "max_iter": 1000},  # stalls run long: cap, then fall back
@@ -132,15 +131,16 @@ OSQP_RETRY: dict[str, Any] = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 400}
 #: Facets of the inscribed polygon (cos(pi/16) = 0.981 of the friction disc).  Measured: 12
 #: cuts OSQP's iterations by ~20-25% on the benchmark's ticks (~10 us a tick) at an unchanged
 #: objective loss, but on one near-slip random grasp of the tests (SOCP eps 117, the 16-gon's
-#: QP eps 1.7e6) the 12-gon's QP is infeasible; at 8 one benchmark tick in 200 needed 3775
-#: OSQP iterations.
+#: QP eps 1.7e6) the 12-gon's QP is infeasible; at 8 (with the earlier OSQP settings) one
+#: benchmark tick in 200 needed 3775 OSQP iterations.
 DEFAULT_FACETS = 16
 #: Weight of the distance-from-nominal term (weights 1/F_crush), per solver.  Below ~1 it
 #: adds nothing to a Hessian whose f_n and delta' entries are ~2 and ~100, which suits the
 #: exact solvers (DAQP, ProxQP, the qpsolvers path); OSQP (ADMM) converges faster on a better
 #: conditioned QP: at 10 it needs fewer iterations and re-solves less (measured on 200 random
 #: mixed grasps: 64 instead of 80 retries, 17 instead of 25 fallbacks, objective loss median
-#: 5.7% instead of 7.0%), while DAQP's worst loss at 10 grew from 2.9x to 12x, hence 1e-4 there.
+#: 5.7% instead of 7.0%), while DAQP's worst eps ratio to the SOCP grew from 2.9 to 12.3 at 10,
+#: hence 1e-4 there.
 DEFAULT_REGULARIZATION = 1e-4
 SOLVER_REGULARIZATION = {"osqp": 10.0}
 #: Solvers that want scipy.sparse matrices (the qpsolvers path).
@@ -214,7 +214,6 @@ class QPBackend(Backend):
         # eq. 4 / eq. 12: the single-finger optimum sits sqrt(beta/alpha) sqrt(mu / c) from the surface
         d_star = np.where(L.alpha > 0, np.sqrt(L.beta * L.mu / (safe_alpha * c_delta)), d_max)
         d_star = np.minimum(d_star, d_max)
-        self.required = required
         #: the QP variable delta' is delta / d_ref: 1 means "at the single-finger optimum distance"
         self.d_ref = np.where(required, d_star, d_max)
         i_d = n + np.arange(k)
@@ -350,6 +349,12 @@ class QPBackend(Backend):
         settings = dict(self.options)
         solver.setup(P, self.q, A, self._lf, self._uf, **settings)
         self._persistent = solver
+        # osqp >= 1.0's extension object, called directly when it is there: the wrapper's update
+        # and solve re-import constants, clip and copy the bounds and rebuild an info namespace
+        # (~15 us a tick, measured); the bounds here are already finite (_finite)
+        raw = getattr(solver, "_solver", None)
+        has_raw = all(hasattr(raw, a) for a in ("update_data_vec", "update_data_mat", "solve", "solution"))
+        self._osqp_raw = raw if has_raw else None
 
     def _setup_proxqp(self, Gs0: FloatArray) -> None:
         import proxsuite
@@ -420,11 +425,8 @@ class QPBackend(Backend):
         return self._osqp_solve()
 
     def _osqp_update(self, **data: FloatArray) -> None:
-        # osqp >= 1.0's extension object directly when it is there: the wrapper's update and
-        # solve re-import constants, clip and copy the bounds and rebuild an info namespace
-        # (~15 us a tick, measured); the bounds here are already finite (_finite)
-        raw = getattr(self._persistent, "_solver", None)
-        if raw is None or not hasattr(raw, "update_data_vec"):
+        raw = self._osqp_raw
+        if raw is None:
             self._persistent.update(**data)
             return
         raw.update_data_vec(q=None, l=data.get("l"), u=data.get("u"))
@@ -432,8 +434,8 @@ class QPBackend(Backend):
             raw.update_data_mat(P_x=None, P_i=None, A_x=data["Ax"], A_i=None)
 
     def _osqp_solve(self) -> FloatArray | None:
-        raw = getattr(self._persistent, "_solver", None)
-        if raw is None or not hasattr(raw, "solution"):
+        raw = self._osqp_raw
+        if raw is None:
             res = self._persistent.solve(raise_error=False)
             status, x = res.info.status_val, res.x
         else:
