@@ -1,4 +1,4 @@
-"""ForcePlanner's one-solve tie-break: min t + w_tb R(x) (planner.tie_break_weight)."""
+"""ForcePlanner's one-solve tie-break: min t + w_tb R(x), w_tb from problem.TieBreakScale (every backend)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import random_grasp, random_wrench
 
-import graspopt.planner as planner
+import graspopt.problem as problem
 from graspopt import Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.force_planner import ForcePlanner
-from graspopt.planner import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight, torsion_scale
+from graspopt.problem import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight, torsion_scale
 
 
 def _distance(grasp: Grasp, plan) -> float:
@@ -19,9 +19,9 @@ def _distance(grasp: Grasp, plan) -> float:
     return float(np.sum((weight * (x - nominal)) ** 2))
 
 
-def _regularised(grasp: Grasp, plan) -> float:
+def _regularised(grasp: Grasp, plan, weight: float) -> float:
     """t + w_tb R(x) of a plan: its true max eps plus the weighted distance from nominal."""
-    return plan.objective + tie_break_weight(grasp) * _distance(grasp, plan)
+    return plan.objective + weight * _distance(grasp, plan)
 
 
 def test_eps_scale_from_the_unloaded_error_figures():
@@ -43,8 +43,9 @@ def test_eps_scale_from_the_unloaded_error_figures():
         assert tie_break_weight(grasp) == pytest.approx(TIE_BREAK_WEIGHT * max(want))
 
 
+@pytest.mark.parametrize("backend", ["native", "clarabel"])
 @pytest.mark.parametrize("seed", range(8))
-def test_tie_break_plan_minimises_the_regularised_objective(seed):
+def test_tie_break_plan_minimises_the_regularised_objective(seed, backend):
     """The planner's plan is (to solver tolerance) the minimiser of t + w_tb R: no other
     optimal plan -- plan_forces' lexicographic one, stage one alone -- scores lower, and
     its max eps is plan_forces' optimum within 1e-6."""
@@ -55,14 +56,16 @@ def test_tie_break_plan_minimises_the_regularised_objective(seed):
         reference = plan_forces(grasp, w)
     except InfeasibleGraspError:
         pytest.skip("infeasible draw")
-    plan = ForcePlanner(grasp).solve(w)
-    stage_one = ForcePlanner(grasp, tie_break=False).solve(w)
+    plan = ForcePlanner(grasp, backend=backend).solve(w)
+    stage_one = ForcePlanner(grasp, backend=backend, tie_break=False).solve(w)
     assert plan.status == "optimal" and plan.info["unique"]
     assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
-    mine = _regularised(grasp, plan)
+    weight = plan.info["tie_break_weight"]
+    assert weight == pytest.approx(TIE_BREAK_WEIGHT * plan.info["t"], rel=0.5)  # scaled by the optimum
+    mine = _regularised(grasp, plan, weight)
     slack = 1e-9 * max(1.0, abs(mine))
-    assert mine <= _regularised(grasp, reference) + slack
-    assert mine <= _regularised(grasp, stage_one) + slack
+    assert mine <= _regularised(grasp, reference, weight) + slack
+    assert mine <= _regularised(grasp, stage_one, weight) + slack
 
 
 def test_tie_break_pulls_towards_nominal(monkeypatch):
@@ -71,7 +74,7 @@ def test_tie_break_pulls_towards_nominal(monkeypatch):
     grasp = random_grasp(rng, 4, model="soft")
     w = random_wrench(rng, force=1.0, moment=0.01)
     plan = ForcePlanner(grasp).solve(w)
-    monkeypatch.setattr(planner, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
+    monkeypatch.setattr(problem, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
     heavy = ForcePlanner(grasp).solve(w)
     assert heavy.is_optimal() and heavy.is_slip_safe()
     assert _distance(grasp, heavy) < _distance(grasp, plan)
@@ -89,3 +92,26 @@ def test_plans_are_continuous_in_the_wrench():
     assert all(p.is_optimal() for p in plans)
     steps = np.max(np.abs(np.diff([p.contact_vector for p in plans], axis=0)), axis=1)
     assert steps.max() <= 3.0 * np.median(steps)
+
+
+@pytest.mark.parametrize("backend", ["native", "clarabel"])
+def test_tie_break_keeps_the_optimum_where_eps_is_far_below_its_a_priori_scale(backend):
+    """Large alpha F_nom makes eps_scale ~ 100x the optimum (every finger near F_nom): a weight
+    from eps_scale alone shifted max eps by up to 2% there; scaled by the optimum, within 1e-6."""
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(30):
+        base = random_grasp(rng, 3, model="soft")
+        grasp = Grasp([c.replace(alpha=c.alpha * 50.0, beta=c.beta * 1e-3) for c in base.contacts], base.origin)
+        w = random_wrench(rng, force=0.01, moment=1e-4)
+        try:
+            reference = plan_forces(grasp, w)
+        except InfeasibleGraspError:
+            continue
+        if reference.status != "optimal" or eps_scale(grasp) < 20.0 * reference.objective:
+            continue  # only the regime of the old failure
+        plan = ForcePlanner(grasp, backend=backend).solve(w)
+        assert plan.is_optimal() and plan.info["unique"]
+        assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
+        checked += 1
+    assert checked >= 3

@@ -56,7 +56,6 @@ from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp
 from graspopt.grasp import grip_transform as grasp_grip_transform
 from graspopt.planner import (
-    PLAN_OPTIONS,
     distance_floor,
     error_expression,
     plan_forces,
@@ -65,6 +64,7 @@ from graspopt.planner import (
     torsion_scale,
 )
 from graspopt.solution import ForcePlan
+from graspopt.solvers.settings import PLAN_OPTIONS
 
 __all__ = ["run_benchmark", "DPPMinMax", "SIZES"]
 

@@ -23,10 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt.contact import Contact, tangent_frames
 from graspopt.grasp import Grasp, grip_transform
-from graspopt.planner import OBJECTIVES, diagnose_infeasibility
+from graspopt.problem import OBJECTIVES, Layout
 from graspopt.solution import ContactArrays, ForcePlan
 from graspopt.solvers import make_backend
-from graspopt.solvers.base import ACCEPTED, Layout
+from graspopt.solvers.base import ACCEPTED
 from graspopt.solvers.qp import DEFAULT_FACETS
 
 __all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
@@ -147,7 +147,7 @@ class ForcePlanner:
         self,
         grasp: Grasp,
         objective: str = "minmax",
-        backend: str = "clarabel",
+        backend: str = "native",
         *,
         tie_break: bool = True,
         hand: object | None = None,
@@ -189,7 +189,7 @@ class ForcePlanner:
             **({} if regularization is None else {"regularization": regularization}),
         )
         self.backend_name = self.backend.name
-        self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name == "clarabel"
+        self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name in ("native", "clarabel")
         self._arrays = ContactArrays.from_grasp(grasp)
         self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
@@ -401,6 +401,8 @@ class ForcePlanner:
             No plan (or the solver failed): the reason from
             :func:`graspopt.planner.diagnose_infeasibility` (cvxpy, only on this path).
         """
+        from graspopt.planner import diagnose_infeasibility  # cvxpy: only on this path
+
         plan = self.solve(wrench, positions, normals, q)
         if plan.status == "bad_input":
             raise ValueError(f"bad input: {plan.info.get('reason')}")

@@ -34,7 +34,21 @@ from graspopt.analytic import error_figure_2d, error_figure_3d, slip_margin_2d, 
 from graspopt.contact import Contact
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
+from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
+    MARGIN_FLOOR,
+    OBJECTIVES,
+    STAGE2_ACCEPT,
+    STAGE2_ATOL,
+    TIE_BREAK_WEIGHT,
+    distance_floor,
+    eps_scale,
+    meets_bound,
+    nominal_plan,
+    tie_break_weight,
+    torsion_scale,
+)
 from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures
+from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
 
 if TYPE_CHECKING:
     from graspopt.robot import Hand
@@ -42,63 +56,10 @@ if TYPE_CHECKING:
 __all__ = ["Objective", "plan_forces", "solve_single_finger", "CLARABEL_OPTIONS"]
 
 Objective = Literal["minmax", "sum", "min_normal"]
-OBJECTIVES: tuple[str, ...] = ("minmax", "sum", "min_normal")
 
-#: Clarabel settings used everywhere (Clarabel's defaults, stated so they are
-#: visible; tighter tolerances stall on the thin second-stage set).
-CLARABEL_OPTIONS: dict[str, float] = {
-    "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
-}
-
-#: The friction-cone slack is kept at least this fraction of mu F_crush, so that a
-#: plan on the slip boundary (beta = 0) still reads as slip-safe after the
-#: solver's rounding.  Larger floors measurably move the optimum (the slack of a
-#: soft contact is amplified by N / K' ~ 100 in the torsion direction).
-MARGIN_FLOOR = 1e-9
-
-
-def distance_floor(contact: Contact) -> float:
-    """Smallest slip distance delta the planner accepts for ``contact`` (units of eq. 10 / eq. 2)."""
-    slack = MARGIN_FLOOR * contact.mu * contact.f_crush
-    if contact.is_soft:
-        return slack * float(contact.torsion) / contact.slip_norm  # type: ignore[arg-type]
-    return slack / contact.slip_norm
-#: Stage one (and the infeasibility probes) reach tight gaps reliably.
-PLAN_OPTIONS: dict[str, float] = {
-    "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10,
-}
-SINGLE_FINGER_OPTIONS: dict[str, float] = {
-    "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "tol_feas": 1e-10,
-}
 #: Relative slack of the second stage's level max_i eps_i <= t* (1 + rtol) + atol;
 #: the looser one is tried when the interior-point method stalls on the thin set.
 STAGE2_RTOLS = (2e-7, 5e-7)
-STAGE2_ATOL = 1e-9
-#: A second-stage plan is accepted only if its true max eps is within this of t*.
-STAGE2_ACCEPT = 1e-6
-
-
-def meets_bound(eps: float, t: float) -> bool:
-    """True when a plan's true max eps (eq. 3 evaluated) is within STAGE2_ACCEPT of the bound t."""
-    return eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
-#: ForcePlanner's one-solve tie-break: the objective t + w_tb R(x) with w_tb this times
-#: :func:`eps_scale` (R as in the second stage).  Measured on 68 random feasible grasps
-#: (2-8 mixed contacts): max eps then exceeds the pure min-max optimum by at most
-#: ~4e-7 relative (at 2e-3: up to 7e-6, growing as the weight squared).
-TIE_BREAK_WEIGHT = 2e-4
-
-
-def torsion_scale(grasp: Grasp) -> NDArray[np.float64]:
-    """Diagonal of S with c = S x: the solver works with m / K' (a force) for soft contacts.
-
-    Forces and moments / K' then have the same magnitude, which keeps the cone
-    program well conditioned (K' is a few millimetres).
-    """
-    scale = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        if contact.is_soft:
-            scale[j + 3] = contact.k_torsion
-    return scale
 
 
 def slip_constraints(
@@ -228,43 +189,6 @@ def _solve(problem: cp.Problem, options: dict[str, float] | None = None) -> str:
     except cp.error.SolverError as exc:
         raise SolverError(f"Clarabel failed: {exc}", status="solver_error", problem=problem) from exc
     return str(problem.status)
-
-
-def nominal_plan(grasp: Grasp) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The nominal scaled contact vector (F_nom, no friction load) and per-entry weights 1/F_crush.
-
-    The second stage minimises sum_j (weight_j (x_j - nominal_j))^2, x = c / scale.
-    """
-    nominal = np.zeros(grasp.n_vars)
-    weight = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        nominal[j + 2] = contact.f_nom
-        weight[j : j + contact.dim] = 1.0 / contact.f_crush
-    return nominal, weight
-
-
-def eps_scale(grasp: Grasp) -> float:
-    """The size of eps the tie-break weight is scaled by (TIE_BREAK_WEIGHT was measured with it).
-
-    max over active contacts of alpha F_ref + beta slip_norm / (mu F_ref), F_ref = F_nom
-    (F_crush where F_nom = 0); 1.0 when no active contact has a weight.  For a point
-    contact the second term is eq. 2's eps_s at (F_ref, no load); for a soft contact it
-    is K' times eq. 10's (N / (K' mu F)): the soft contacts' slip term is under-weighted
-    by 1/K'.  A scale with eq. 10's eps_s needs the weight re-measured (at 2e-4 the
-    max-eps excess over plan_forces rose to 1.1e-5 on the 68 grasps; at 2e-5 there was none).
-    """
-    sizes = [0.0]
-    for c in grasp.contacts:
-        if c.active:
-            f_ref = c.f_nom if c.f_nom > 0 else c.f_crush
-            sizes.append(c.alpha * f_ref + c.beta * c.slip_norm / (c.mu * f_ref))
-    scale = max(sizes)
-    return scale if scale > 0 else 1.0
-
-
-def tie_break_weight(grasp: Grasp) -> float:
-    """w_tb of ForcePlanner's one-solve tie-break t + w_tb R(x): TIE_BREAK_WEIGHT * eps_scale."""
-    return TIE_BREAK_WEIGHT * eps_scale(grasp)
 
 
 def _nominal_distance(grasp: Grasp, x: cp.Variable) -> cp.Expression:

@@ -1,21 +1,27 @@
-"""ForcePlanner backends, one per module: direct Clarabel (SOCP) and qpsolvers (QP)."""
+"""ForcePlanner backends, one per module: graspopt's own IPM (native), direct Clarabel (SOCP), qpsolvers (QP)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, Layout
+from graspopt.problem import Layout
+from graspopt.solvers.base import ACCEPTED, Backend, BackendResult
 
 __all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "make_backend", "BACKENDS"]
 
 #: Backend names ForcePlanner accepts ("qp:<solver>" names any installed qpsolvers solver).
-BACKENDS = ("clarabel", "qp", "qp:<solver>")
+BACKENDS = ("native", "clarabel", "qp", "qp:<solver>")
 
 
 def make_backend(spec: str, layout: Layout, objective: str, **kwargs: Any) -> Backend:
     """Build the backend named ``spec``; ValueError for an unknown or unavailable one."""
     if not isinstance(spec, str):
         raise ValueError(f"backend={spec!r}: must be one of {BACKENDS}")
+    if spec == "native":
+        from graspopt.solvers.native import NativeBackend
+
+        return NativeBackend(layout, objective, n_torque=kwargs.get("n_torque", 0),
+                             tie_break=kwargs.get("tie_break", True), Gs=kwargs.get("Gs"))
     if spec == "clarabel":
         from graspopt.solvers.clarabel_conic import ClarabelBackend
 

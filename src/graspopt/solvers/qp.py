@@ -102,7 +102,8 @@ from numpy.typing import NDArray
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
 
-from graspopt.solvers.base import Backend, BackendResult, Layout
+from graspopt.problem import Layout
+from graspopt.solvers.base import Backend, BackendResult
 
 __all__ = ["QPBackend", "QP_FLOOR_FACTOR", "DEFAULT_QP_OPTIONS", "DEFAULT_FACETS", "SHORTFALL_WEIGHT"]
 

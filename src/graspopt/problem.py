@@ -1,0 +1,490 @@
+"""The grasp-force cone program, described once (no cvxpy): every solver reads it from here.
+
+A contact layout (the contacts' models and parameters, the objective, the number
+of joint-torque rows) becomes the canonical conic program
+
+    minimise 1/2 z'Pz + q'z   s.t.  A z + s = b,  s in K
+
+with z = [x, delta, s, u, (t | e)]:
+
+* x, the scaled local contact vector (c = scale * x; per contact f_t1, f_t2, f_n
+  and, soft, m / K', :func:`torsion_scale`);
+* delta_i, a lower bound on contact i's distance from slip (eq. 10 / eq. 2):
+  K' ||f_t|| <= K' mu f_n - mu |m| - N delta (eq. 9 moved inwards by delta); the
+  program's column holds c_i delta_i (c = N / K' soft, sqrt(mu^2 + 1) point,
+  :meth:`Layout.slack_over_distance`), the cone's slack in force units, so that
+  every column of a contact has entries of order one (c ~ mu / K' ~ 100 for soft
+  contacts: unscaled, it cost the native solver its last digits near slip);
+* s_i >= |m_i / K'| (soft contacts), so one 3-D cone carries both signs of m;
+* u_i >= beta_i / delta_i (active contacts with beta > 0): the rotated cone
+  u delta >= beta, written balanced as ||(2 sqrt(beta), b u - delta / b)|| <= b u + delta / b;
+* ``"minmax"``: t >= eps_i = alpha_i |f_n - F_nom| + u_i (two linear rows per contact);
+  ``"sum"``: e_i >= |f_n - F_nom|, objective sum alpha e + u; ``"min_normal"``: sum f_n.
+
+The cones, in row order: 6 equality rows (G S x = -w), the non-negative rows
+(delta >= floor, f_min <= f_n <= F_crush, |m / K'| <= s, t >= 0, the epigraph
+rows, +/- T S x <= tau_max), then one 3-D second-order cone per contact (slip)
+and one per rotated cone.  Each tick changes only the numbers of the grip
+transform (and torque map) block of A and the wrench (and torque limits) in b,
+at positions fixed here.
+
+Every column belongs to one contact except t (a *block* structure: each contact's
+variables meet only their own cones and the coupling rows), which the native
+solver exploits (:mod:`graspopt.solvers.ipm`).
+
+The constants of the formulation live here too: the slip-distance floor, the
+variable scale, the nominal plan of the tie-break and its weight.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspopt.contact import Contact
+from graspopt.grasp import Grasp
+
+__all__ = [
+    "MARGIN_FLOOR", "OBJECTIVES", "STAGE2_ACCEPT", "STAGE2_ATOL", "TIE_BREAK_WEIGHT", "ConicProgram", "Layout",
+    "build_program",    "TieBreakScale", "distance_floor", "meets_bound",
+    "eps_scale", "eps_scale_of", "nominal_plan", "tie_break_terms", "tie_break_weight", "torsion_scale",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The friction-cone slack is kept at least this fraction of mu F_crush, so that a
+#: plan on the slip boundary (beta = 0) still reads as slip-safe after the
+#: solver's rounding.  Larger floors measurably move the optimum (the slack of a
+#: soft contact is amplified by N / K' ~ 100 in the torsion direction).
+MARGIN_FLOOR = 1e-9
+
+#: The one-solve tie-break t + w_tb R(x) uses w_tb = this times the size of eps
+#: (docs/decisions.md, "Tie-break weight").
+TIE_BREAK_WEIGHT = 2e-4
+
+
+#: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
+OBJECTIVES: tuple[str, ...] = ("minmax", "sum", "min_normal")
+
+#: Absolute slack of a plan's max eps over its bound t (the second stage's level, the checks).
+STAGE2_ATOL = 1e-9
+#: A plan is accepted as optimal only if its true max eps is within this (relative) of its bound t.
+STAGE2_ACCEPT = 1e-6
+
+
+def meets_bound(eps: float, t: float) -> bool:
+    """True when a plan's true max eps (eq. 3 evaluated) is within STAGE2_ACCEPT of the bound t."""
+    return eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
+
+
+def distance_floor(contact: Contact) -> float:
+    """Smallest slip distance delta the planner accepts for ``contact`` (units of eq. 10 / eq. 2)."""
+    slack = MARGIN_FLOOR * contact.mu * contact.f_crush
+    if contact.is_soft:
+        return slack * float(contact.torsion) / contact.slip_norm  # type: ignore[arg-type]
+    return slack / contact.slip_norm
+
+
+def torsion_scale(grasp: Grasp) -> FloatArray:
+    """Diagonal of S with c = S x: the solver works with m / K' (a force) for soft contacts.
+
+    Forces and moments / K' then have the same magnitude, which keeps the cone
+    program well conditioned (K' is a few millimetres).
+    """
+    scale = np.ones(grasp.n_vars)
+    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
+        if contact.is_soft:
+            scale[j + 3] = contact.k_torsion
+    return scale
+
+
+def nominal_plan(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
+    """The nominal scaled contact vector (F_nom, no friction load) and per-entry weights 1/F_crush.
+
+    The tie-break minimises R(x) = sum_j (weight_j (x_j - nominal_j))^2, x = c / scale.
+    """
+    nominal = np.zeros(grasp.n_vars)
+    weight = np.ones(grasp.n_vars)
+    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
+        nominal[j + 2] = contact.f_nom
+        weight[j : j + contact.dim] = 1.0 / contact.f_crush
+    return nominal, weight
+
+
+def eps_scale(grasp: Grasp) -> float:
+    """An a-priori size of eps: max over active contacts of alpha F_ref + beta slip_norm / (mu F_ref).
+
+    F_ref = F_nom (F_crush where F_nom = 0); 1.0 when no active contact has a weight.
+    For a point contact the second term is eq. 2's eps_s at (F_ref, no load); for a
+    soft contact it is K' times eq. 10's.  The tie-break weight starts from it and is
+    re-scaled by the optimum itself where the two differ (docs/theory.md).
+    """
+    cs = grasp.contacts
+    return _eps_scale(np.array([c.active for c in cs], dtype=bool), *(
+        np.array([getattr(c, name) for c in cs], dtype=float)
+        for name in ("alpha", "beta", "f_nom", "f_crush", "slip_norm", "mu")))
+
+
+def eps_scale_of(layout: Layout) -> float:
+    """:func:`eps_scale` of a layout's contacts."""
+    L = layout
+    return _eps_scale(L.active, L.alpha, L.beta, L.f_nom, L.f_crush, L.slip_norm, L.mu)
+
+
+def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f_nom: FloatArray,
+               f_crush: FloatArray, slip_norm: FloatArray, mu: FloatArray) -> float:
+    f_ref = np.where(f_nom > 0, f_nom, f_crush)
+    sizes = (alpha * f_ref + beta * slip_norm / (mu * f_ref))[active]
+    scale = float(sizes.max()) if sizes.size else 0.0
+    return scale if scale > 0 else 1.0
+
+
+def tie_break_weight(grasp: Grasp) -> float:
+    """w_tb of the one-solve tie-break t + w_tb R(x) before re-scaling: TIE_BREAK_WEIGHT * eps_scale."""
+    return TIE_BREAK_WEIGHT * eps_scale(grasp)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Per-contact parameters of a grasp as arrays, in contact order."""
+
+    k: int
+    n_vars: int
+    offsets: IntArray
+    soft: NDArray[np.bool_]
+    active: NDArray[np.bool_]
+    mu: FloatArray
+    torsion: FloatArray  # 1.0 for point contacts (unused there)
+    slip_norm: FloatArray  # N of eq. 10 (soft) or sqrt(mu^2 + 1)
+    f_nom: FloatArray
+    f_crush: FloatArray
+    f_min: FloatArray
+    alpha: FloatArray
+    beta: FloatArray
+    floor: FloatArray  # distance_floor per contact
+    scale: FloatArray  # torsion_scale (n_vars,)
+    nominal: FloatArray  # nominal_plan (scaled x)
+    weight: FloatArray  # nominal_plan weights (n_vars,)
+    tie_break_weight: float  # tie_break_weight
+
+    @classmethod
+    def from_grasp(cls, grasp: Grasp) -> Layout:
+        cs = grasp.contacts
+        nominal, weight = nominal_plan(grasp)
+
+        def arr(values: list[float]) -> FloatArray:
+            return np.array(values, dtype=float)
+
+        return cls(
+            k=len(cs), n_vars=grasp.n_vars, offsets=np.array(grasp.offsets, dtype=np.int64),
+            soft=np.array([c.is_soft for c in cs], dtype=bool),
+            active=np.array([c.active for c in cs], dtype=bool),
+            mu=arr([c.mu for c in cs]),
+            torsion=arr([float(c.torsion) if c.is_soft else 1.0 for c in cs]),  # type: ignore[arg-type]
+            slip_norm=arr([c.slip_norm for c in cs]), f_nom=arr([c.f_nom for c in cs]),
+            f_crush=arr([c.f_crush for c in cs]), f_min=arr([c.f_min for c in cs]),
+            alpha=arr([c.alpha for c in cs]), beta=arr([c.beta for c in cs]),
+            floor=arr([distance_floor(c) for c in cs]), scale=torsion_scale(grasp),
+            nominal=nominal, weight=weight, tie_break_weight=tie_break_weight(grasp),
+        )
+
+    @property
+    def fn_index(self) -> IntArray:
+        """Index of each contact's f_n in x."""
+        return self.offsets + 2
+
+    def slack_over_distance(self) -> FloatArray:
+        """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point)."""
+        return np.where(self.soft, self.slip_norm / self.torsion, self.slip_norm)
+
+    def default_balance(self) -> FloatArray:
+        """Balance b of each rotated cone (b u ~ c delta / b): sqrt(c / alpha), exact at the single-finger optimum."""
+        c = self.slack_over_distance()
+        return np.sqrt(c) * np.where(self.alpha > 0, 1.0 / np.sqrt(np.where(self.alpha > 0, self.alpha, 1.0)), 1.0)
+
+    def with_u(self, objective: str) -> NDArray[np.bool_]:
+        """Contacts that carry the barrier term u >= beta / delta."""
+        return self.active & (self.beta > 0) & (objective != "min_normal")
+
+
+#: cone kinds of ConicProgram.cones
+ZERO_CONE, NONNEG_CONE, SOC_CONE = "zero", "nonneg", "soc"
+
+
+@dataclass(frozen=True)
+class ConicProgram:
+    """The cone program of one layout: A (CSR, row by row), b, q, P's diagonal, the cones.
+
+    ``data``/``b`` hold the values built in (zeros where a tick writes); use
+    :meth:`fill` and :meth:`set_balance` on copies.  ``column_block[j]`` is the
+    contact that owns column j (-1: the shared bound t).
+    """
+
+    layout: Layout
+    objective: str
+    n_torque: int
+    tie_break: bool
+    n: int
+    m: int
+    indptr: IntArray
+    indices: IntArray
+    data: FloatArray
+    b: FloatArray
+    q: FloatArray
+    p_diag: FloatArray
+    cones: tuple[tuple[str, int], ...]
+    column_block: IntArray
+    i_delta: IntArray  # columns of c * delta (Layout.slack_over_distance)
+    i_s: IntArray  # -1 for point contacts
+    i_u: IntArray  # -1 without u
+    i_e: IntArray  # "sum": -1 without e
+    i_t: int  # "minmax": the bound t; -1 otherwise
+    g_pos: IntArray  # data positions of the grip-transform entries
+    g_src: tuple[IntArray, IntArray]  # (row, col) in Gs of each
+    t_pos: IntArray  # data positions of the torque entries: +T rows then -T rows
+    t_src: tuple[IntArray, IntArray]
+    t_sign: FloatArray
+    t_rows: IntArray  # rows of b holding the torque limits (2 nv)
+    bal_pos: IntArray  # rotated cones: data positions (u row0, delta row0, u row2, delta row2)
+    bal_contacts: IntArray
+
+    def fill(self, data: FloatArray, b: FloatArray, Gs: FloatArray, w: FloatArray,
+             Ts: FloatArray | None = None, limits: FloatArray | None = None) -> None:
+        """Write one tick's numbers: Gs (6, n_vars), the wrench w, and with a hand Ts and the limits.
+
+        A joint without a limit (inf) gets an empty row 0 <= 1, so no solver sees an infinity.
+        """
+        data[self.g_pos] = Gs[self.g_src]
+        b[:6] = -w
+        if Ts is not None and limits is not None and len(self.t_pos):
+            finite = np.isfinite(limits)
+            data[self.t_pos] = self.t_sign * Ts[self.t_src] * finite[self.t_src[0]]
+            b[self.t_rows] = np.tile(np.where(finite, limits, 1.0), 2)
+
+    def set_balance(self, data: FloatArray, balance: FloatArray) -> None:
+        """Balance the rotated cones: b u and delta / b (per contact b, :meth:`Layout.default_balance`)."""
+        if len(self.bal_contacts) == 0:
+            return
+        bal = balance[self.bal_contacts]
+        data[self.bal_pos[:, 0]] = -bal
+        data[self.bal_pos[:, 1]] = -1.0 / bal
+        data[self.bal_pos[:, 2]] = -bal
+        data[self.bal_pos[:, 3]] = 1.0 / bal
+
+    def balance_at(self, z: FloatArray) -> FloatArray:
+        """sqrt(delta / u) per contact at a solution z: the balance that makes b u = delta / b there."""
+        balance = np.ones(self.layout.k)
+        has_u = self.i_u >= 0
+        d = np.maximum(z[self.i_delta[has_u]], 1e-15)
+        balance[has_u] = np.sqrt(d / np.maximum(z[self.i_u[has_u]], 1e-15))
+        return balance
+
+    def row_of(self) -> IntArray:
+        """Row index of every entry of data."""
+        return np.repeat(np.arange(self.m), np.diff(self.indptr))
+
+    def cone_of_rows(self) -> IntArray:
+        """Index of the cone (in self.cones) of each row."""
+        return np.repeat(np.arange(len(self.cones)), [d for _, d in self.cones])
+
+
+class _Rows:
+    """Accumulates the rows of A (CSR) and b."""
+
+    def __init__(self) -> None:
+        self.indptr = [0]
+        self.indices: list[int] = []
+        self.data: list[float] = []
+        self.b: list[float] = []
+
+    def row(self, entries: list[tuple[int, float]], rhs: float) -> int:
+        for col, val in entries:
+            self.indices.append(col)
+            self.data.append(val)
+        self.indptr.append(len(self.indices))
+        self.b.append(rhs)
+        return len(self.b) - 1
+
+    @property
+    def next_entry(self) -> int:
+        return len(self.data)
+
+
+def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = False) -> ConicProgram:
+    """The cone program of ``layout`` for ``objective`` (see the module notes), its per-tick slots empty.
+
+    ``tie_break`` (minmax only) adds R(x) = sum_j (weight_j (x_j - nominal_j))^2
+    with weight :attr:`Layout.tie_break_weight` to the objective; a caller re-scales
+    it through ``p_diag``/``q`` (:func:`tie_break_terms`).
+    """
+    L = layout
+    n, k = L.n_vars, L.k
+    tie_break = bool(tie_break) and objective == "minmax"
+    i_delta = n + np.arange(k)
+    i_s = -np.ones(k, dtype=np.int64)
+    i_s[L.soft] = n + k + np.arange(int(L.soft.sum()))
+    nz = n + k + int(L.soft.sum())
+    with_u = L.with_u(objective)
+    i_u = -np.ones(k, dtype=np.int64)
+    i_u[with_u] = nz + np.arange(int(with_u.sum()))
+    nz += int(with_u.sum())
+    i_t = -1
+    i_e = -np.ones(k, dtype=np.int64)
+    if objective == "minmax":
+        i_t = nz
+        nz += 1
+    elif objective == "sum":
+        with_e = L.active & (L.alpha > 0)
+        i_e[with_e] = nz + np.arange(int(with_e.sum()))
+        nz += int(with_e.sum())
+    q = np.zeros(nz)
+    p_diag = np.zeros(nz)
+    if objective == "minmax":
+        q[i_t] = 1.0
+        if tie_break:
+            q[:n], p_diag[:n] = tie_break_terms(L, L.tie_break_weight)
+    elif objective == "sum":
+        for i in range(k):
+            if i_e[i] >= 0:
+                q[i_e[i]] = L.alpha[i]
+            if i_u[i] >= 0:
+                q[i_u[i]] = 1.0
+    else:
+        q[L.fn_index] = 1.0
+    column_block = -np.ones(nz, dtype=np.int64)
+    for i in range(k):
+        j = int(L.offsets[i])
+        column_block[j : j + (4 if L.soft[i] else 3)] = i
+        for extra in (i_delta[i], i_s[i], i_u[i], i_e[i]):
+            if extra >= 0:
+                column_block[extra] = i
+
+    rows = _Rows()
+    g_idx, g_r, g_c = [], [], []
+    # equilibrium G S x = -w: dense 6 x dim blocks (rows 0-2 of a moment column stay empty)
+    for r in range(6):
+        entries: list[tuple[int, float]] = []
+        for i in range(k):
+            j = int(L.offsets[i])
+            for col in range(j, j + (4 if L.soft[i] else 3)):
+                if r < 3 and col == j + 3:
+                    continue
+                g_idx.append(rows.next_entry + len(entries))
+                g_r.append(r)
+                g_c.append(col)
+                entries.append((col, 0.0))
+        rows.row(entries, 0.0)
+    cones: list[tuple[str, int]] = [(ZERO_CONE, 6)]
+    first_nonneg = len(rows.b)
+    fn = L.fn_index
+    c_delta = L.slack_over_distance()
+    for i in range(k):
+        rows.row([(int(i_delta[i]), -1.0)], -float(L.floor[i] * c_delta[i]))
+        rows.row([(int(fn[i]), -1.0)], -float(L.f_min[i]))
+        rows.row([(int(fn[i]), 1.0)], float(L.f_crush[i]))
+        if L.soft[i]:  # |m / K'| <= s_i as two linear rows
+            j, si = int(L.offsets[i]), int(i_s[i])
+            rows.row([(j + 3, 1.0), (si, -1.0)], 0.0)
+            rows.row([(j + 3, -1.0), (si, -1.0)], 0.0)
+    if objective == "minmax":
+        rows.row([(i_t, -1.0)], 0.0)
+        for i in range(k):
+            if not L.active[i]:
+                continue
+            a = float(L.alpha[i])
+            u = [(int(i_u[i]), 1.0)] if i_u[i] >= 0 else []
+            if a > 0:
+                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(L.f_nom[i]))
+                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(L.f_nom[i]))
+            else:
+                rows.row([*u, (i_t, -1.0)], 0.0)
+    elif objective == "sum":
+        for i in range(k):
+            if i_e[i] >= 0:
+                e = int(i_e[i])
+                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(L.f_nom[i]))
+                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(L.f_nom[i]))
+    t_idx, t_r, t_c, t_sign, t_rows = [], [], [], [], []
+    for sign in (1.0, -1.0):
+        for r in range(n_torque):
+            entries = []
+            for col in range(n):
+                t_idx.append(rows.next_entry + len(entries))
+                t_r.append(r)
+                t_c.append(col)
+                t_sign.append(sign)
+                entries.append((col, 0.0))
+            t_rows.append(rows.row(entries, 0.0))
+    cones.append((NONNEG_CONE, len(rows.b) - first_nonneg))
+    for i in range(k):  # the slip cone: ||f_t|| <= mu f_n - mu s - c delta
+        j = int(L.offsets[i])
+        head = [(j + 2, -float(L.mu[i])), (int(i_delta[i]), 1.0)]
+        if L.soft[i]:
+            head.append((int(i_s[i]), float(L.mu[i])))
+        rows.row(head, 0.0)
+        rows.row([(j, -1.0)], 0.0)
+        rows.row([(j + 1, -1.0)], 0.0)
+        cones.append((SOC_CONE, 3))
+    bal_idx, bal_contacts = [], []
+    for i in range(k):  # u delta >= beta, balanced
+        if i_u[i] < 0:
+            continue
+        ui, di = int(i_u[i]), int(i_delta[i])
+        e0 = rows.next_entry
+        rows.row([(ui, -1.0), (di, -1.0)], 0.0)
+        rows.row([], 2.0 * float(np.sqrt(L.beta[i] * c_delta[i])))  # u (c delta) >= beta c
+        rows.row([(ui, -1.0), (di, 1.0)], 0.0)
+        bal_idx.append([e0, e0 + 1, e0 + 2, e0 + 3])
+        bal_contacts.append(i)
+        cones.append((SOC_CONE, 3))
+    ints = np.int64
+    program = ConicProgram(
+        layout=L, objective=objective, n_torque=n_torque, tie_break=tie_break, n=nz, m=len(rows.b),
+        indptr=np.asarray(rows.indptr, dtype=ints), indices=np.asarray(rows.indices, dtype=ints),
+        data=np.asarray(rows.data, dtype=float), b=np.asarray(rows.b, dtype=float), q=q, p_diag=p_diag,
+        cones=tuple(cones), column_block=column_block, i_delta=i_delta, i_s=i_s, i_u=i_u, i_e=i_e, i_t=i_t,
+        g_pos=np.asarray(g_idx, dtype=ints), g_src=(np.asarray(g_r, dtype=ints), np.asarray(g_c, dtype=ints)),
+        t_pos=np.asarray(t_idx, dtype=ints), t_src=(np.asarray(t_r, dtype=ints), np.asarray(t_c, dtype=ints)),
+        t_sign=np.asarray(t_sign, dtype=float), t_rows=np.asarray(t_rows, dtype=ints),
+        bal_pos=np.asarray(bal_idx, dtype=ints).reshape(-1, 4), bal_contacts=np.asarray(bal_contacts, dtype=ints),
+    )
+    program.set_balance(program.data, L.default_balance())
+    return program
+
+
+class TieBreakScale:
+    """The weight w of the tie-break t + w R(x): TIE_BREAK_WEIGHT times a reference size of eps.
+
+    The excess of max eps over the pure min-max optimum grows as (w / t*)^2 (docs/theory.md,
+    "Tie-break weight"), so w follows the optimum itself: the reference starts at
+    :func:`eps_scale_of` and becomes each solved tick's bound t; a tick whose t is off the
+    reference by more than ``RESCALE`` is solved again with the reference set to t (a
+    weight from eps_scale alone shifted the optimum by up to 2% where eps* << eps_scale).
+    """
+
+    RESCALE = 1.5
+
+    def __init__(self, layout: Layout) -> None:
+        self.reference = eps_scale_of(layout)
+
+    @property
+    def weight(self) -> float:
+        return TIE_BREAK_WEIGHT * self.reference
+
+    def rescale(self, t: float) -> bool:
+        """Record a solved tick's bound t; True when the tick must be solved again (its weight was off)."""
+        if not (t > 0.0 and math.isfinite(t)):
+            return False
+        off = not (self.reference / self.RESCALE <= t <= self.reference * self.RESCALE)
+        self.reference = t
+        return off
+
+
+def tie_break_terms(layout: Layout, weight: float) -> tuple[FloatArray, FloatArray]:
+    """(q_x, P diagonal on x) of weight * R(x), R(x) = sum_j (w_j (x_j - nominal_j))^2, up to a constant."""
+    w2 = weight * layout.weight**2
+    return -2.0 * w2 * layout.nominal, 2.0 * w2

@@ -1,0 +1,972 @@
+"""A compiled primal-dual interior-point method for block-structured cone programs.
+
+Solves
+
+    minimise 1/2 z'Pz + q'z   s.t.  A z + s = b,  s in K
+
+(P diagonal, K a product of zero, non-negative and second-order cones) through
+the homogeneous self-dual embedding with Nesterov-Todd scaling and Mehrotra's
+predictor-corrector, as Clarabel does (Goulart & Chen 2024), so infeasibility
+comes back with a certificate.  What is particular is the linear algebra: the
+columns of z fall into *blocks* (one per contact) and a few *global* columns (the
+min-max bound t), and the rows into
+
+* local rows, whose entries lie in one block (and the global columns): every
+  cone of one contact, the contact's rows of the epigraph max_i eps_i <= t;
+* coupling rows, with entries in several blocks: the 6 equilibrium rows (zero
+  cone) and the joint-torque rows (non-negative cone).
+
+A Newton step solves the reduced KKT system [H A_C'; A_C -D_C] (H = P + the
+local rows' A' W^-2 A).  H is block diagonal apart from the global columns, so
+each block is factorised on its own (a Cholesky of ~7x7) and eliminated, leaving
+a dense Schur complement over (global columns, coupling rows): 7 x 7 for a bare
+grasp, 7 + 2 nv with a hand.  The cost of an iteration grows linearly with the
+number of contacts (docs/theory.md, "The native solver"; Boyd & Wegbreit, IEEE
+T-RO 2007, eliminate the same way for point contacts).  Each solve is refined
+against the unregularised system.
+
+Everything here is ``numba.njit(cache=True)`` on plain arrays; no Python objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ZERO", "NONNEG", "SOC", "SETTINGS", "STATUS", "conic_solve", "soc_nt_scaling"]
+
+#: cone type codes
+ZERO, NONNEG, SOC = 0, 1, 2
+
+#: status codes of conic_solve (info[0]) and their names
+STATUS = ("solved", "almost_solved", "primal_infeasible", "dual_infeasible", "max_iterations", "numerical_error")
+SOLVED, ALMOST, PINF, DINF, MAXIT, NUMERR = 0, 1, 2, 3, 4, 5
+
+#: settings vector layout: name -> (index, default)
+SETTINGS: dict[str, tuple[int, float]] = {
+    "tol_gap_abs": (0, 1e-9), "tol_gap_rel": (1, 1e-9), "tol_feas": (2, 1e-9), "tol_infeas": (3, 1e-8),
+    "max_iter": (4, 60.0), "static_reg": (5, 1e-8), "refine_steps": (6, 6.0),
+    "reduced_tol_gap": (7, 5e-5), "reduced_tol_feas": (8, 1e-5), "step_fraction": (9, 0.99),
+}
+N_INFO = 11  # status, iterations, pobj, dobj, gap_abs, res_primal, res_dual, tau, kappa, mu, kkt error
+
+
+def default_settings() -> np.ndarray:
+    out = np.zeros(len(SETTINGS))
+    for idx, value in SETTINGS.values():
+        out[idx] = value
+    return out
+
+
+# -- second-order cone algebra ----------------------------------------------------------------
+@njit(cache=True, error_model="numpy")
+def _soc_residual(x: np.ndarray, o: int, d: int) -> float:
+    """x0 - ||x1|| of the cone x[o:o+d] (>= 0 inside)."""
+    r = 0.0
+    for i in range(1, d):
+        r += x[o + i] * x[o + i]
+    return x[o] - math.sqrt(r)
+
+
+@njit(cache=True, error_model="numpy")
+def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, W: np.ndarray, Winv: np.ndarray,
+                   lam: np.ndarray) -> bool:
+    """Nesterov-Todd scaling of the cone rows o..o+d: W (symmetric, W z = W^-1 s = lambda).
+
+    W = eta (2 v v' - J), W^-1 = (2 J v v' J - J) / eta with J = diag(1, -1, ...),
+    eta = (s'Js / z'Jz)^(1/4), v = (w + e) / sqrt(2 (w0 + 1)) and w the normalised
+    scaling point (s/|s| + J z/|z|) / (2 gamma) (Vandenberghe, "The CVXOPT linear
+    and quadratic cone program solvers", sec. 4.2).  False when s or z has left
+    the cone interior (the caller stops).
+    """
+    ns = 0.0
+    nz = 0.0
+    for i in range(1, d):
+        ns += s[o + i] * s[o + i]
+        nz += z[o + i] * z[o + i]
+    ns = math.sqrt(ns)
+    nz = math.sqrt(nz)
+    ss = (s[o] - ns) * (s[o] + ns)
+    zz = (z[o] - nz) * (z[o] + nz)
+    if not (ss > 0.0 and zz > 0.0 and s[o] > 0.0 and z[o] > 0.0):
+        return False
+    sn = math.sqrt(ss)
+    zn = math.sqrt(zz)
+    dot = 0.0
+    for i in range(d):
+        dot += s[o + i] * z[o + i]
+    dot /= sn * zn
+    gamma = math.sqrt(0.5 * (1.0 + dot))
+    eta = math.sqrt(sn / zn)
+    v = lam[o : o + d]  # scratch: lambda is written last
+    w0 = (s[o] / sn + z[o] / zn) / (2.0 * gamma)
+    c = 1.0 / math.sqrt(2.0 * (w0 + 1.0))
+    v1 = 0.0
+    for i in range(1, d):
+        v[i] = c * (s[o + i] / sn - z[o + i] / zn) / (2.0 * gamma)
+        v1 += v[i] * v[i]
+    # v'Jv = 1 exactly (up to rounding), so that W and W^-1 below are inverses of each other
+    # also where s or z is close to the cone boundary and s'Js has lost digits
+    v[0] = math.sqrt(1.0 + v1)
+    for i in range(d):
+        ji = 1.0 if i == 0 else -1.0
+        for j in range(d):
+            jj = 1.0 if j == 0 else -1.0
+            J = ji if i == j else 0.0
+            W[i, j] = eta * (2.0 * v[i] * v[j] - J)
+            Winv[i, j] = (2.0 * ji * v[i] * jj * v[j] - J) / eta
+    for i in range(d):
+        acc = 0.0
+        for j in range(d):
+            acc += W[i, j] * z[o + j]
+        lam[o + i] = acc
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
+    """Largest alpha >= 0 with x + alpha dx in the cone (x interior); 1e300 when unbounded."""
+    a = dx[o] * dx[o]
+    b = x[o] * dx[o]
+    c = x[o] * x[o]
+    for i in range(1, d):
+        a -= dx[o + i] * dx[o + i]
+        b -= x[o + i] * dx[o + i]
+        c -= x[o + i] * x[o + i]
+    b *= 2.0
+    best = 1e300
+    if dx[o] < 0.0:
+        best = -x[o] / dx[o]
+    if c <= 0.0:
+        return 0.0
+    if a == 0.0:
+        if b < 0.0:
+            best = min(best, -c / b)
+        return best
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return best
+    sq = math.sqrt(disc)
+    qq = -0.5 * (b + sq) if b >= 0.0 else -0.5 * (b - sq)
+    for root in (qq / a, c / qq if qq != 0.0 else 1e300):
+        if root > 0.0 and root < best:
+            best = root
+    return best
+
+
+# -- the structured KKT system ------------------------------------------------------------------
+@njit(cache=True, error_model="numpy")
+def _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, soc_index, lam) -> bool:
+    """W (nonneg: sqrt(s/z) per row; SOC: a d x d block) and lambda = W z for every cone."""
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                if not (s[r] > 0.0 and z[r] > 0.0):
+                    return False
+                wdiag[r] = math.sqrt(s[r] / z[r])
+                lam[r] = math.sqrt(s[r] * z[r])
+        elif cone_type[c] == SOC:
+            k = soc_index[c]
+            if not soc_nt_scaling(s, z, o, d, Wsoc[k], Wisoc[k], lam):
+                return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _lower(K, a, b, v):
+    """K[a, b] += v into the lower triangle."""
+    if a >= b:
+        K[a, b] += v
+    else:
+        K[b, a] += v
+
+
+@njit(cache=True, error_model="numpy")
+def _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
+            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, Wsoc, reg, Kb, Db,
+            Bb, V, S, Sd, ng, ld, psign, first):
+    """Factorise the KKT system [P A'; A -W'W] through its blocks (see the module notes).
+
+    Block bk's unknowns are its columns and its cone rows (its non-negative rows are
+    eliminated first: adding a_r a_r' / W_r^2 is harmless, eliminating a cone's rows is
+    not, as measured in docs/decisions.md); upos gives each one's place in the block's
+    elimination order.  The local system K_b = [H_b, A_b'; A_b, -W_b'W_b] is factorised
+    as L D L' with the static regularisation +/- reg (quasi-definite: every pivot has a
+    known sign, psign).  The Schur complement on y = (global columns, coupling rows),
+    S = C - sum_b B_b' K_b^-1 B_b, is factorised the same way.  With the unknowns that
+    meet the coupling rows last in each block, V_b = L_b^-1 B_b is zero above them
+    (first[bk, col] is its first non-zero row) and costs little.
+    """
+    nb = blk_start.shape[0] - 1
+    ny = S.shape[0]
+    nC = coupling.shape[0]
+    n = pdiag.shape[0]
+    S[:] = 0.0
+    for i in range(ng):
+        S[i, i] = pdiag[blk_start[nb] + i] + reg
+    for ci in range(nC):
+        r = coupling[ci]
+        c = cone_of_row[r]
+        S[ng + ci, ng + ci] = -(wdiag[r] * wdiag[r] if cone_type[c] == NONNEG else 0.0) - reg
+        for i in range(ng):
+            S[ng + ci, i] = ACg[i, ci]
+    for bk in range(nb):
+        o = blk_start[bk]
+        nx = blk_start[bk + 1] - o
+        r0 = blk_rows_ptr[bk]
+        mr = blk_rows_ptr[bk + 1] - r0
+        N = nx + mr
+        K = Kb[bk]
+        B = Bb[bk]
+        for i in range(N):
+            for j in range(N):
+                K[i, j] = 0.0
+            for j in range(ny):
+                B[i, j] = 0.0
+        for j in range(o, o + nx):
+            pj = upos[j]
+            K[pj, pj] = pdiag[j] + reg
+            for ci in range(nC):
+                B[pj, ng + ci] = ACb[bk, pj, ci]
+        for e in range(elim_ptr[bk], elim_ptr[bk + 1]):
+            r = elim_rows[e]
+            coef = 1.0 / (wdiag[r] * wdiag[r])
+            for p in range(indptr[r], indptr[r + 1]):
+                c1 = indices[p]
+                v1 = coef * data[p]
+                g1 = col_block[c1] != bk
+                for pq in range(indptr[r], indptr[r + 1]):
+                    c2 = indices[pq]
+                    v = v1 * data[pq]
+                    g2 = col_block[c2] != bk
+                    if not g1 and not g2:
+                        if upos[c2] <= upos[c1]:
+                            K[upos[c1], upos[c2]] += v
+                    elif not g1 and g2:
+                        B[upos[c1], upos[c2]] += v
+                    elif g1 and g2 and upos[c2] <= upos[c1]:
+                        S[upos[c1], upos[c2]] += v
+        for li in range(mr):
+            r = blk_rows[r0 + li]
+            row = upos[n + r]
+            for p in range(indptr[r], indptr[r + 1]):
+                col = indices[p]
+                if col_block[col] == bk:
+                    _lower(K, row, upos[col], data[p])
+                else:
+                    B[row, upos[col]] += data[p]
+            # -W^2 of the row's cone (a second-order cone's rows are all among the block's unknowns)
+            c = cone_of_row[r]
+            if cone_type[c] == NONNEG:
+                K[row, row] -= wdiag[r] * wdiag[r]
+            else:
+                Wk = Wsoc[soc_index[c]]
+                i = r - cone_start[c]
+                for j in range(i + 1):
+                    w2 = 0.0
+                    for pp in range(Wk.shape[0]):
+                        w2 += Wk[i, pp] * Wk[pp, j]
+                    _lower(K, row, upos[n + cone_start[c] + j], -w2)
+            K[row, row] -= reg
+        D = Db[bk]
+        _ldl(K, D, N, psign[bk], ld)
+        # V = L^-1 B from each column's first non-zero row; S -= V' D^-1 V
+        Vb = V[bk]
+        fb = first[bk]
+        for col in range(ny):
+            st = N
+            for i in range(N):
+                if B[i, col] != 0.0:
+                    st = i
+                    break
+            fb[col] = st
+            for i in range(st):
+                Vb[i, col] = 0.0
+            for i in range(st, N):
+                acc = B[i, col]
+                for k in range(st, i):
+                    acc -= K[i, k] * Vb[k, col]
+                Vb[i, col] = acc
+        for i in range(ny):
+            for j in range(i + 1):
+                acc = 0.0
+                for k in range(max(fb[i], fb[j]), N):
+                    acc += Vb[k, i] * Vb[k, j] / D[k]
+                S[i, j] -= acc
+    for j in range(ny):
+        ld[j] = 1.0 if j < ng else -1.0
+    _ldl(S, Sd, ny, ld[:ny].copy(), ld)
+
+
+@njit(cache=True, error_model="numpy")
+def _ldl(K, D, N, sign, ld):
+    """L D L' of K[:N, :N] in place (lower triangle; unit diagonal implied).
+
+    Quasi-definite: pivot j has the sign sign[j]; a pivot of the wrong sign or below
+    1e-13 (rounding) is replaced by +/- 2e-7, as Clarabel's dynamic regularisation
+    does, and refinement absorbs the change.
+    """
+    for j in range(N):
+        dj = K[j, j]
+        for k in range(j):
+            ld[k] = K[j, k] * D[k]
+            dj -= K[j, k] * ld[k]
+        if not (dj * sign[j] > 1e-13):
+            dj = sign[j] * 2e-7
+        D[j] = dj
+        inv = 1.0 / dj
+        for i in range(j + 1, N):
+            acc = K[i, j]
+            for k in range(j):
+                acc -= K[i, k] * ld[k]
+            K[i, j] = acc * inv
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_once(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
+                elim_rows, coupling, Kb, Db, V, S, Sd, ng, u, y, rt, upos, first):
+    """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
+    nb = blk_start.shape[0] - 1
+    ny = S.shape[0]
+    nC = coupling.shape[0]
+    n = rx.shape[0]
+    # eliminated rows: rt = rx + A_E' W_E^-2 rz_E
+    for j in range(n):
+        rt[j] = rx[j]
+    for e in range(elim_ptr[nb]):
+        r = elim_rows[e]
+        coef = rz[r] / (wdiag[r] * wdiag[r])
+        for p in range(indptr[r], indptr[r + 1]):
+            rt[indices[p]] += data[p] * coef
+    for i in range(ng):
+        y[i] = rt[blk_start[nb] + i]
+    for ci in range(nC):
+        y[ng + ci] = rz[coupling[ci]]
+    # u_b = L_b^-1 r_b;  y -= V_b' D_b^-1 u_b
+    for bk in range(nb):
+        o = blk_start[bk]
+        nx = blk_start[bk + 1] - o
+        r0 = blk_rows_ptr[bk]
+        N = nx + blk_rows_ptr[bk + 1] - r0
+        K = Kb[bk]
+        D = Db[bk]
+        ub = u[bk]
+        for j in range(o, o + nx):
+            ub[upos[j]] = rt[j]
+        for li in range(r0, blk_rows_ptr[bk + 1]):
+            ub[upos[n + blk_rows[li]]] = rz[blk_rows[li]]
+        for i in range(N):
+            acc = ub[i]
+            for k in range(i):
+                acc -= K[i, k] * ub[k]
+            ub[i] = acc
+        Vb = V[bk]
+        fb = first[bk]
+        for col in range(ny):
+            acc = 0.0
+            for i in range(fb[col], N):
+                acc += Vb[i, col] * ub[i] / D[i]
+            y[col] -= acc
+    for i in range(ny):
+        acc = y[i]
+        for k in range(i):
+            acc -= S[i, k] * y[k]
+        y[i] = acc
+    for i in range(ny):
+        y[i] /= Sd[i]
+    for i in range(ny - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, ny):
+            acc -= S[k, i] * y[k]
+        y[i] = acc
+    for i in range(ng):
+        dx[blk_start[nb] + i] = y[i]
+    for ci in range(nC):
+        dz[coupling[ci]] = y[ng + ci]
+    # [dx_b; dz_b] = L_b^-T D_b^-1 (u_b - V_b y)
+    for bk in range(nb):
+        o = blk_start[bk]
+        nx = blk_start[bk + 1] - o
+        r0 = blk_rows_ptr[bk]
+        N = nx + blk_rows_ptr[bk + 1] - r0
+        K = Kb[bk]
+        D = Db[bk]
+        ub = u[bk]
+        Vb = V[bk]
+        fb = first[bk]
+        for col in range(ny):
+            yc = y[col]
+            for i in range(fb[col], N):
+                ub[i] -= Vb[i, col] * yc
+        for i in range(N):
+            ub[i] /= D[i]
+        for i in range(N - 1, -1, -1):
+            acc = ub[i]
+            for k in range(i + 1, N):
+                acc -= K[k, i] * ub[k]
+            ub[i] = acc
+        for j in range(o, o + nx):
+            dx[j] = ub[upos[j]]
+        for li in range(r0, blk_rows_ptr[bk + 1]):
+            dz[blk_rows[li]] = ub[upos[n + blk_rows[li]]]
+    # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E)
+    for e in range(elim_ptr[nb]):
+        r = elim_rows[e]
+        acc = -rz[r]
+        for p in range(indptr[r], indptr[r + 1]):
+            acc += data[p] * dx[indices[p]]
+        dz[r] = acc / (wdiag[r] * wdiag[r])
+
+
+@njit(cache=True, error_model="numpy")
+def _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc,
+                  dx, dz, ox, oz):
+    """[ox; oz] = [P A'; A -W'W] [dx; dz] (unregularised; W'W = 0 on the equality rows)."""
+    for j in range(n):
+        ox[j] = pdiag[j] * dx[j]
+    for r in range(m):
+        acc = 0.0
+        zr = dz[r]
+        for p in range(indptr[r], indptr[r + 1]):
+            acc += data[p] * dx[indices[p]]
+            ox[indices[p]] += data[p] * zr
+        oz[r] = acc
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                oz[r] -= wdiag[r] * wdiag[r] * dz[r]
+        elif cone_type[c] == SOC:
+            Wk = Wsoc[soc_index[c]]
+            for i in range(d):
+                acc = 0.0
+                for j in range(d):
+                    w2 = 0.0
+                    for p in range(d):
+                        w2 += Wk[i, p] * Wk[p, j]
+                    acc += w2 * dz[o + j]
+                oz[o + i] -= acc
+
+
+
+@njit(cache=True, error_model="numpy")
+def _max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
+    alpha = 1e300
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                if ds[r] < 0.0:
+                    alpha = min(alpha, -s[r] / ds[r])
+                if dz[r] < 0.0:
+                    alpha = min(alpha, -z[r] / dz[r])
+        elif cone_type[c] == SOC:
+            alpha = min(alpha, _soc_step(s, ds, o, d))
+            alpha = min(alpha, _soc_step(z, dz, o, d))
+    return alpha
+
+
+@njit(cache=True, error_model="numpy")
+def _jordan(a, b, out, cone_type, cone_start, cone_dim):
+    """out = a o b (Jordan product per cone; equality rows: 0)."""
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                out[r] = a[r] * b[r]
+        elif cone_type[c] == SOC:
+            acc = 0.0
+            for i in range(d):
+                acc += a[o + i] * b[o + i]
+            out[o] = acc
+            for i in range(1, d):
+                out[o + i] = a[o] * b[o + i] + b[o] * a[o + i]
+        else:
+            for r in range(o, o + d):
+                out[r] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc):
+    """out = W v (or W^-1 v) per cone; equality rows: 0."""
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                out[r] = v[r] / wdiag[r] if inverse else v[r] * wdiag[r]
+        elif cone_type[c] == SOC:
+            M = Wisoc[soc_index[c]] if inverse else Wsoc[soc_index[c]]
+            for i in range(d):
+                acc = 0.0
+                for j in range(d):
+                    acc += M[i, j] * v[o + j]
+                out[o + i] = acc
+        else:
+            for r in range(o, o + d):
+                out[r] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _lam_solve(lam, v, out, cone_type, cone_start, cone_dim):
+    """out = lambda \\ v: the u with lambda o u = v, per cone; equality rows: 0."""
+    for c in range(cone_type.shape[0]):
+        o, d = cone_start[c], cone_dim[c]
+        if cone_type[c] == NONNEG:
+            for r in range(o, o + d):
+                out[r] = v[r] / lam[r]
+        elif cone_type[c] == SOC:
+            rho = lam[o] * lam[o]
+            dot = 0.0
+            for i in range(1, d):
+                rho -= lam[o + i] * lam[o + i]
+                dot += lam[o + i] * v[o + i]
+            u0 = (lam[o] * v[o] - dot) / rho
+            out[o] = u0
+            for i in range(1, d):
+                out[o + i] = (v[o + i] - u0 * lam[o + i]) / lam[o]
+        else:
+            for r in range(o, o + d):
+                out[r] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_dim, blk_start, row_kind,
+                upos_in, settings, x, s, z, info):
+    """Solve min 1/2 z'Pz + q'z s.t. A z + s = b, s in K; write x, s, z (unscaled by tau) and info.
+
+    A is CSR (indptr, indices, data), m x n, its columns ordered block by block
+    (block bk owns columns blk_start[bk]:blk_start[bk+1]; columns from blk_start[-1]
+    on are global); row_kind[r] is the block of a local row, -1 for a row of the
+    global columns only, -2 for a coupling row (every equality row is one).
+    upos (n + m) is each block unknown's place in its block's elimination order: its
+    columns (upos[j]) and the local rows it keeps (upos[n + r]); a local row with
+    upos[n + r] < 0 is eliminated first (only rows with a single entry: eliminating a
+    row that couples two variables cancels catastrophically near the solution).  The
+    cones (type, first row, dimension) cover the rows in order.  info receives
+    (status code, iterations, primal objective, dual objective, duality gap,
+    primal residual, dual residual, tau, kappa, mu); on primal infeasibility z is
+    the certificate (A'z = 0, b'z = -1, z in K*).
+    """
+    m = b.shape[0]
+    n = q.shape[0]
+    nb = blk_start.shape[0] - 1
+    ng = n - blk_start[nb]
+    tol_gap_abs, tol_gap_rel, tol_feas, tol_infeas = settings[0], settings[1], settings[2], settings[3]
+    max_iter, reg, refine = int(settings[4]), settings[5], int(settings[6])
+    red_gap, red_feas, frac = settings[7], settings[8], settings[9]
+    nc = cone_type.shape[0]
+
+    # structure: cone of each row, SOC numbering, column -> (block, local index), coupling rows
+    cone_of_row = np.empty(m, dtype=np.int64)
+    soc_index = -np.ones(nc, dtype=np.int64)
+    nsoc = 0
+    maxd = 1
+    degree = 0
+    for c in range(nc):
+        for r in range(cone_start[c], cone_start[c] + cone_dim[c]):
+            cone_of_row[r] = c
+        if cone_type[c] == SOC:
+            soc_index[c] = nsoc
+            nsoc += 1
+            maxd = max(maxd, cone_dim[c])
+            degree += 1
+        elif cone_type[c] == NONNEG:
+            degree += cone_dim[c]
+    col_block = -np.ones(n, dtype=np.int64)
+    col_local = np.empty(n, dtype=np.int64)
+    maxw = 1
+    for bk in range(nb):
+        maxw = max(maxw, blk_start[bk + 1] - blk_start[bk])
+        for j in range(blk_start[bk], blk_start[bk + 1]):
+            col_block[j] = bk
+            col_local[j] = j - blk_start[bk]
+    for j in range(blk_start[nb], n):
+        col_local[j] = j - blk_start[nb]
+    # coupling rows (equalities, rows touching several blocks, rows of the global columns only)
+    # and each block's local rows, in row order
+    nC = 0
+    for r in range(m):
+        if row_kind[r] < 0:
+            nC += 1
+    coupling = np.empty(nC, dtype=np.int64)
+    # a block's unknowns (columns and kept rows, upos >= 0) and its eliminated rows (upos < 0)
+    upos = upos_in.copy()
+    blk_rows_ptr = np.zeros(nb + 1, dtype=np.int64)
+    elim_ptr = np.zeros(nb + 1, dtype=np.int64)
+    for r in range(m):
+        if row_kind[r] >= 0:
+            if upos[n + r] >= 0:
+                blk_rows_ptr[row_kind[r] + 1] += 1
+            else:
+                elim_ptr[row_kind[r] + 1] += 1
+    for bk in range(nb):
+        blk_rows_ptr[bk + 1] += blk_rows_ptr[bk]
+        elim_ptr[bk + 1] += elim_ptr[bk]
+    blk_rows = np.empty(blk_rows_ptr[nb], dtype=np.int64)
+    elim_rows = np.empty(elim_ptr[nb], dtype=np.int64)
+    fill = blk_rows_ptr[:nb].copy()
+    fill_e = elim_ptr[:nb].copy()
+    k = 0
+    for r in range(m):
+        if row_kind[r] < 0:
+            coupling[k] = r
+            k += 1
+        elif upos[n + r] >= 0:
+            blk_rows[fill[row_kind[r]]] = r
+            fill[row_kind[r]] += 1
+        else:
+            elim_rows[fill_e[row_kind[r]]] = r
+            fill_e[row_kind[r]] += 1
+    maxN = 1
+    for bk in range(nb):
+        maxN = max(maxN, blk_start[bk + 1] - blk_start[bk] + blk_rows_ptr[bk + 1] - blk_rows_ptr[bk])
+    ny = ng + nC
+    for j in range(blk_start[nb], n):
+        upos[j] = j - blk_start[nb]
+    psign = np.zeros((max(nb, 1), maxN))
+    for bk in range(nb):
+        for j in range(blk_start[bk], blk_start[bk + 1]):
+            psign[bk, upos[j]] = 1.0
+        for li in range(blk_rows_ptr[bk], blk_rows_ptr[bk + 1]):
+            psign[bk, upos[n + blk_rows[li]]] = -1.0
+    first = np.zeros((max(nb, 1), max(ny, 1)), dtype=np.int64)
+    # coupling rows restricted to the blocks and to the global columns (fixed during the solve)
+    ACb = np.zeros((max(nb, 1), maxN, max(nC, 1)))
+    ACg = np.zeros((max(ng, 1), max(nC, 1)))
+    for ci in range(nC):
+        r = coupling[ci]
+        for p in range(indptr[r], indptr[r + 1]):
+            j = indices[p]
+            if col_block[j] >= 0:
+                ACb[col_block[j], upos[j], ci] += data[p]
+            else:
+                ACg[col_local[j], ci] += data[p]
+
+    # work arrays
+    wdiag = np.ones(m)
+    Wsoc = np.zeros((max(nsoc, 1), maxd, maxd))
+    Wisoc = np.zeros((max(nsoc, 1), maxd, maxd))
+    lam = np.zeros(m)
+    Kb = np.zeros((max(nb, 1), maxN, maxN))
+    Db = np.zeros((max(nb, 1), maxN))
+    Bb = np.zeros((max(nb, 1), maxN, max(ny, 1)))
+    V = np.zeros((max(nb, 1), maxN, max(ny, 1)))
+    S = np.zeros((ny, ny))
+    Sd = np.zeros(max(ny, 1))
+    ub = np.zeros((max(nb, 1), maxN))
+    y = np.zeros(max(ny, 1))
+    rt = np.zeros(n)
+    ld = np.zeros(max(maxN, ny, 1))
+    ex = np.zeros(n)
+    ez = np.zeros(m)
+    cx = np.zeros(n)
+    cz = np.zeros(m)
+    # Newton pieces
+    x1 = np.zeros(n)
+    z1 = np.zeros(m)
+    x2 = np.zeros(n)
+    z2 = np.zeros(m)
+    dxa = np.zeros(n)
+    dza = np.zeros(m)
+    dsa = np.zeros(m)
+    rx = np.zeros(n)
+    rz = np.zeros(m)
+    d_s = np.zeros(m)
+    t1 = np.zeros(m)
+    t2 = np.zeros(m)
+    hx = np.zeros(n)
+    hz = np.zeros(m)
+
+    kkt_err = np.zeros(1)
+
+    def residual_norm(rhs_x, rhs_z, out_x, out_z):
+        """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|)."""
+        _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag,
+                      Wsoc, out_x, out_z, ex, ez)
+        err = 0.0
+        scale = 1e-300
+        for j in range(n):
+            ex[j] = rhs_x[j] - ex[j]
+            err = max(err, abs(ex[j]))
+            scale = max(scale, abs(rhs_x[j]))
+        for r in range(m):
+            ez[r] = rhs_z[r] - ez[r]
+            err = max(err, abs(ez[r]))
+            scale = max(scale, abs(rhs_z[r]))
+        return err, scale
+
+    refine_now = np.zeros(1, dtype=np.bool_)
+
+    def solve(rhs_x, rhs_z, out_x, out_z):
+        _solve_once(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
+                    elim_ptr, elim_rows, coupling, Kb, Db, V, S, Sd, ng, ub, y, rt, upos, first)
+        if not refine_now[0]:  # far from the solution an inexact direction costs nothing
+            return
+        # iterative refinement against the unregularised system, while it helps
+        err, scale = residual_norm(rhs_x, rhs_z, out_x, out_z)
+        for _ in range(refine):
+            if err <= 1e-14 * scale:
+                break
+            _solve_once(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
+                        elim_rows, coupling, Kb, Db, V, S, Sd, ng, ub, y, rt, upos, first)
+            for j in range(n):
+                out_x[j] += cx[j]
+            for r in range(m):
+                out_z[r] += cz[r]
+            new_err, scale = residual_norm(rhs_x, rhs_z, out_x, out_z)
+            if new_err > 0.5 * err:
+                if new_err > err:  # undo a step that made it worse
+                    for j in range(n):
+                        out_x[j] -= cx[j]
+                    for r in range(m):
+                        out_z[r] -= cz[r]
+                    new_err = err
+                err = new_err
+                break
+            err = new_err
+        kkt_err[0] = max(kkt_err[0], err / scale)
+
+    def factor():
+        _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
+                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, Wsoc, reg, Kb, Db,
+                Bb, V, S, Sd, ng, ld, psign, first)
+
+    # -- initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones --------
+    for c in range(nc):
+        if cone_type[c] == SOC:
+            k = soc_index[c]
+            Wsoc[k][:] = 0.0
+            Wisoc[k][:] = 0.0
+            for i in range(cone_dim[c]):
+                Wsoc[k, i, i] = 1.0
+                Wisoc[k, i, i] = 1.0
+    wdiag[:] = 1.0
+    factor()
+    for j in range(n):
+        rx[j] = -q[j]
+    solve(rx, b, x, z)
+    for r in range(m):
+        s[r] = 0.0 if cone_type[cone_of_row[r]] == ZERO else -z[r]
+    for vec_is_s in (True, False):
+        v = s if vec_is_s else z
+        worst = -1e300
+        for c in range(nc):
+            o, d = cone_start[c], cone_dim[c]
+            if cone_type[c] == NONNEG:
+                for r in range(o, o + d):
+                    worst = max(worst, -v[r])
+            elif cone_type[c] == SOC:
+                worst = max(worst, -_soc_residual(v, o, d))
+        shift = max(0.0, 1.0 + worst)  # every cone at least 1 inside
+        for c in range(nc):
+            o, d = cone_start[c], cone_dim[c]
+            if cone_type[c] == NONNEG:
+                for r in range(o, o + d):
+                    v[r] += shift
+            elif cone_type[c] == SOC:
+                v[o] += shift
+    tau = 1.0
+    kappa = 1.0
+
+    nrm_b = 0.0
+    for r in range(m):
+        nrm_b = max(nrm_b, abs(b[r]))
+    nrm_q = 0.0
+    for j in range(n):
+        nrm_q = max(nrm_q, abs(q[j]))
+    status = MAXIT
+    it = 0
+    pobj = dobj = gap = res_p = res_d = mu = mu0 = 0.0
+    for it in range(max_iter + 1):
+        # residuals of the embedding
+        for j in range(n):
+            rx[j] = pdiag[j] * x[j] + q[j] * tau
+        xPx = 0.0
+        qx = 0.0
+        for j in range(n):
+            xPx += pdiag[j] * x[j] * x[j]
+            qx += q[j] * x[j]
+        bz = 0.0
+        sz = 0.0
+        for r in range(m):
+            acc = s[r] - b[r] * tau
+            zr = z[r]
+            for p in range(indptr[r], indptr[r + 1]):
+                acc += data[p] * x[indices[p]]
+                rx[indices[p]] += data[p] * zr
+            rz[r] = acc
+            bz += b[r] * zr
+            sz += s[r] * zr
+        r_tau = qx + bz + kappa + xPx / tau
+        mu = (sz + tau * kappa) / (degree + 1)
+        if it == 0:
+            mu0 = mu
+        # convergence, in the unscaled variables x/tau, z/tau, s/tau
+        nx = 0.0
+        for j in range(n):
+            nx = max(nx, abs(x[j]))
+        ns = 0.0
+        nz = 0.0
+        for r in range(m):
+            ns = max(ns, abs(s[r]))
+            nz = max(nz, abs(z[r]))
+        nrx = 0.0
+        for j in range(n):
+            nrx = max(nrx, abs(rx[j]))
+        nrz = 0.0
+        for r in range(m):
+            nrz = max(nrz, abs(rz[r]))
+        pobj = (0.5 * xPx / tau + qx) / tau
+        dobj = (-0.5 * xPx / tau - bz) / tau
+        gap = abs(pobj - dobj)
+        res_p = nrz / tau / max(1.0, nrm_b + (nx + ns) / tau)
+        res_d = nrx / tau / max(1.0, nrm_q + (nx + nz) / tau)
+        rel = gap / max(1.0, min(abs(pobj), abs(dobj)))
+        if res_p <= tol_feas and res_d <= tol_feas and (gap <= tol_gap_abs or rel <= tol_gap_rel):
+            status = SOLVED
+            break
+        # infeasibility certificates (Clarabel's tests, on the unnormalised iterate, once kappa > tau)
+        if kappa > tau:
+            if bz < -tol_infeas:
+                aty = 0.0  # ||A'z||: rx = P x + A'z + q tau
+                for j in range(n):
+                    aty = max(aty, abs(rx[j] - pdiag[j] * x[j] - q[j] * tau))
+                if aty < -tol_infeas * bz:
+                    status = PINF
+                    break
+            if qx < -tol_infeas:
+                ax = 0.0  # ||A x + s|| and ||P x||
+                for r in range(m):
+                    ax = max(ax, abs(rz[r] + b[r] * tau))
+                for j in range(n):
+                    ax = max(ax, abs(pdiag[j] * x[j]))
+                if ax < -tol_infeas * qx:
+                    status = DINF
+                    break
+        if it == max_iter:
+            break
+        # scaling and factorisation; refined solves once the iterate is close (mu small)
+        refine_now[0] = mu < 1e-3 * mu0 or it >= 6
+        if not _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, soc_index, lam):
+            status = NUMERR
+            break
+        factor()
+        # the constant direction: K [x1; z1] = [-q; b]
+        for j in range(n):
+            hx[j] = -q[j]
+        solve(hx, b, x1, z1)
+        xi_P_x1 = 0.0
+        xi_P_xi = 0.0
+        for j in range(n):
+            xi_P_x1 += (2.0 * pdiag[j] * x[j] / tau + q[j]) * x1[j]
+            xi_P_xi += pdiag[j] * x[j] * x[j] / (tau * tau)
+        b_z1 = 0.0
+        for r in range(m):
+            b_z1 += b[r] * z1[r]
+        denom = xi_P_x1 + b_z1 - xi_P_xi - kappa / tau
+        dtau_a = 0.0
+        dkap_a = 0.0
+        sigma = 0.0
+        alpha = 0.0
+        for phase in range(2):
+            if phase == 0:
+                _jordan(lam, lam, d_s, cone_type, cone_start, cone_dim)
+                d_kap = kappa * tau
+                fac = 1.0
+            else:
+                # Mehrotra: (W^-T ds_a) o (W dz_a) - sigma mu e
+                _w_times(dsa, t1, True, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+                _w_times(dza, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+                _jordan(lam, lam, d_s, cone_type, cone_start, cone_dim)
+                _jordan(t1, t2, hz, cone_type, cone_start, cone_dim)
+                for c in range(nc):
+                    o, d = cone_start[c], cone_dim[c]
+                    if cone_type[c] == NONNEG:
+                        for r in range(o, o + d):
+                            d_s[r] += hz[r] - sigma * mu
+                    elif cone_type[c] == SOC:
+                        for r in range(o, o + d):
+                            d_s[r] += hz[r]
+                        d_s[o] -= sigma * mu
+                d_kap = kappa * tau + dkap_a * dtau_a - sigma * mu
+                fac = 1.0 - sigma
+            # rhs: [-fac rx; -fac rz + W'(lambda \ d_s)]
+            _lam_solve(lam, d_s, t1, cone_type, cone_start, cone_dim)
+            _w_times(t1, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            for j in range(n):
+                hx[j] = -fac * rx[j]
+            for r in range(m):
+                hz[r] = -fac * rz[r] + t2[r]
+            solve(hx, hz, x2, z2)
+            num = d_kap / tau - fac * r_tau
+            for j in range(n):
+                num -= (2.0 * pdiag[j] * x[j] / tau + q[j]) * x2[j]
+            for r in range(m):
+                num -= b[r] * z2[r]
+            dtau = num / denom
+            for j in range(n):
+                dxa[j] = x2[j] + dtau * x1[j]
+            for r in range(m):
+                dza[r] = z2[r] + dtau * z1[r]
+            # ds = -W'(lambda \ d_s) - W'W dz
+            _w_times(dza, t1, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            _w_times(t1, hz, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            for r in range(m):
+                dsa[r] = -t2[r] - hz[r]
+            dkap = -(d_kap + kappa * dtau) / tau
+            alpha = _max_step(s, dsa, z, dza, cone_type, cone_start, cone_dim)
+            if dtau < 0.0:
+                alpha = min(alpha, -tau / dtau)
+            if dkap < 0.0:
+                alpha = min(alpha, -kappa / dkap)
+            if phase == 0:
+                alpha = min(alpha, 1.0)
+                sigma = (1.0 - alpha) ** 3
+                dtau_a = dtau
+                dkap_a = dkap
+            else:
+                alpha = min(1.0, frac * alpha)
+        if not (alpha > 1e-12) or not math.isfinite(dtau):
+            status = NUMERR
+            break
+        for j in range(n):
+            x[j] += alpha * dxa[j]
+        for r in range(m):
+            s[r] += alpha * dsa[r]
+            z[r] += alpha * dza[r]
+        tau += alpha * dtau
+        kappa += alpha * dkap
+    if status == MAXIT or status == NUMERR:
+        rel = gap / max(1.0, min(abs(pobj), abs(dobj)))
+        if res_p <= red_feas and res_d <= red_feas and (gap <= red_gap or rel <= red_gap):
+            status = ALMOST
+    if status == PINF:
+        bz = 0.0
+        for r in range(m):
+            bz += b[r] * z[r]
+        for r in range(m):
+            z[r] /= -bz
+        for r in range(m):
+            s[r] = 0.0
+        for j in range(n):
+            x[j] = 0.0
+    elif status != DINF:
+        for j in range(n):
+            x[j] /= tau
+        for r in range(m):
+            s[r] /= tau
+            z[r] /= tau
+    info[0] = status
+    info[1] = it
+    info[2] = pobj
+    info[3] = dobj
+    info[4] = gap
+    info[5] = res_p
+    info[6] = res_d
+    info[7] = tau
+    info[8] = kappa
+    info[9] = mu
+    info[10] = kkt_err[0]

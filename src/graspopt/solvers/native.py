@@ -1,0 +1,260 @@
+"""graspopt's own solver: the cone program of :mod:`graspopt.problem`, solved by :mod:`graspopt.solvers.ipm`.
+
+The backend keeps the program's arrays in the layout the compiled kernel wants
+(columns grouped per contact, each block's unknowns in elimination order) and,
+every tick, writes the grip transform (and torque map) into them, calls the
+kernel once, maps the answer back and projects it onto equilibrium.
+
+Tie-break (objective "minmax", on by default): the kernel minimises
+t + w R(x), R the distance from the nominal plan (:func:`graspopt.problem.tie_break_terms`),
+with w from :class:`graspopt.problem.TieBreakScale` (scaled by the optimum itself).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from graspopt.problem import (
+    NONNEG_CONE,
+    SOC_CONE,
+    ZERO_CONE,
+    ConicProgram,
+    Layout,
+    TieBreakScale,
+    build_program,
+    meets_bound,
+    tie_break_terms,
+)
+from graspopt.solvers import ipm
+from graspopt.solvers.base import Backend, BackendResult
+
+__all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: kernel status -> the status string plan_forces (cvxpy) uses for it
+STATUS_MAP: dict[str, str] = {
+    "solved": "optimal", "almost_solved": "optimal_inaccurate", "primal_infeasible": "infeasible",
+    "dual_infeasible": "unbounded", "max_iterations": "user_limit", "numerical_error": "solver_error",
+}
+
+_CONE_CODE = {ZERO_CONE: ipm.ZERO, NONNEG_CONE: ipm.NONNEG, SOC_CONE: ipm.SOC}
+
+
+@dataclass
+class KernelProblem:
+    """A ConicProgram's arrays in the kernel's layout (see :func:`graspopt.solvers.ipm.conic_solve`)."""
+
+    program: ConicProgram
+    cols: IntArray  # kernel column -> program column
+    new_of: IntArray  # program column -> kernel column
+    indices: IntArray  # CSR column indices, kernel numbering
+    cone_type: IntArray
+    cone_start: IntArray
+    cone_dim: IntArray
+    blk_start: IntArray
+    row_kind: IntArray
+    upos: IntArray
+    q: FloatArray  # kernel order
+    p_diag: FloatArray  # kernel order
+    x_new: IntArray  # kernel columns of x (the scaled contact vector)
+
+    @classmethod
+    def from_program(cls, program: ConicProgram) -> KernelProblem:
+        n, m, k = program.n, program.m, program.layout.k
+        block = program.column_block
+        order = np.lexsort((np.arange(n), np.where(block < 0, k, block)))  # by block, then column
+        cols = order.astype(np.int64)
+        new_of = np.empty(n, dtype=np.int64)
+        new_of[cols] = np.arange(n)
+        counts = np.bincount(block[block >= 0], minlength=k)
+        blk_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        cone_of = program.cone_of_rows()
+        kinds = [c for c, _ in program.cones]
+        row_kind = np.full(m, -1, dtype=np.int64)
+        for r in range(m):
+            blocks = set(block[program.indices[program.indptr[r]:program.indptr[r + 1]]].tolist()) - {-1}
+            if kinds[cone_of[r]] == ZERO_CONE or len(blocks) > 1:
+                row_kind[r] = -2
+            elif len(blocks) == 1:
+                row_kind[r] = blocks.pop()
+        dims = np.array([d for _, d in program.cones], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(dims)[:-1]]).astype(np.int64)
+        for (kind, d), o in zip(program.cones, starts, strict=True):
+            if kind == SOC_CONE:  # a cone's rows (its constant row too) belong to its contact
+                owners = set(row_kind[o:o + d].tolist()) - {-1}
+                if len(owners) != 1:  # pragma: no cover - a formulation error
+                    raise RuntimeError("a second-order cone spans several contacts")
+                row_kind[o:o + d] = owners.pop()
+        upos = _elimination_order(program, cols, blk_start, row_kind, cone_of)
+        x_new = new_of[: program.layout.n_vars]
+        return cls(
+            program=program, cols=cols, new_of=new_of, indices=new_of[program.indices], cone_type=np.array(
+                [_CONE_CODE[c] for c, _ in program.cones], dtype=np.int64), cone_start=starts, cone_dim=dims,
+            blk_start=blk_start, row_kind=row_kind, upos=upos, q=program.q[cols].copy(),
+            p_diag=program.p_diag[cols].copy(), x_new=x_new,
+        )
+
+
+def _elimination_order(program: ConicProgram, cols: IntArray, blk_start: IntArray, row_kind: IntArray,
+                       cone_of: IntArray) -> IntArray:
+    """Each block's unknowns in elimination order: its auxiliary columns (delta, s, u, e), the
+    rows it keeps, then its force columns (f_t, f_n, m), which are all the coupling rows touch.
+
+    Kept: every cone row and every non-negative row with more than one entry; a
+    single-entry row (delta >= floor, f_min <= f_n <= F_crush) is eliminated before
+    the factorisation (a diagonal term, harmless at any size).
+    """
+    n, m = program.n, program.m
+    upos = -np.ones(n + m, dtype=np.int64)
+    is_force = cols < program.layout.n_vars
+    kinds = [c for c, _ in program.cones]
+    entries = np.diff(program.indptr)
+    for bk in range(len(blk_start) - 1):
+        own = np.arange(blk_start[bk], blk_start[bk + 1])
+        rows = [int(r) for r in np.flatnonzero(row_kind == bk)
+                if kinds[cone_of[r]] == SOC_CONE or entries[r] > 1]
+        sequence = [int(j) for j in own if not is_force[j]] + [n + r for r in rows] + \
+                   [int(j) for j in own if is_force[j]]
+        upos[sequence] = np.arange(len(sequence))
+    return upos
+
+
+class NativeBackend(Backend):
+    """graspopt's compiled interior-point solver for every objective (``backend="native"``)."""
+
+    name = "native"
+
+    def __init__(
+        self, layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = True,
+        Gs: FloatArray | None = None, settings: dict[str, float] | None = None,
+    ) -> None:
+        super().__init__(layout, objective, n_torque=n_torque)
+        self.tie_break = bool(tie_break) and objective == "minmax"
+        self.program = build_program(layout, objective, n_torque=n_torque, tie_break=False)
+        self.kp = KernelProblem.from_program(self.program)
+        self.settings = ipm.default_settings()
+        for key, value in (settings or {}).items():
+            if key not in ipm.SETTINGS:
+                raise ValueError(f"settings[{key!r}]: unknown; known: {sorted(ipm.SETTINGS)}")
+            self.settings[ipm.SETTINGS[key][0]] = float(value)
+        self._data = self.program.data.copy()
+        self._b = self.program.b.copy()
+        self._q = self.kp.q.copy()
+        self._p = self.kp.p_diag.copy()
+        self._x = np.zeros(self.program.n)
+        self._s = np.zeros(self.program.m)
+        self._z = np.zeros(self.program.m)
+        self._info = np.zeros(ipm.N_INFO)
+        self.scale = TieBreakScale(layout)
+        self._weight = 0.0
+        self._dims = np.diff(np.append(layout.offsets, layout.n_vars))
+        self._clarabel: Any = None
+        #: ticks handed to Clarabel because the kernel could not certify its answer
+        self.fallbacks = 0
+        self.last_iterations = 0
+
+    def _set_weight(self, weight: float) -> None:
+        self._weight = weight
+        qx, px = tie_break_terms(self.layout, weight)
+        self._q[self.kp.x_new] = qx
+        self._p[self.kp.x_new] = px
+
+    def run(self) -> tuple[str, FloatArray]:
+        """One kernel call on the current data; (status, z in program order)."""
+        kp = self.kp
+        ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.cone_type,
+                        kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.upos, self.settings, self._x,
+                        self._s, self._z, self._info)
+        self.last_iterations = int(self._info[1])
+        status = STATUS_MAP[ipm.STATUS[int(self._info[0])]]
+        return status, self._x[kp.new_of]
+
+    def solve(
+        self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
+        torque_limits: FloatArray | None = None, *, true_eps: Any = None,
+    ) -> BackendResult:
+        """One tick: the kernel, then the certificate; Clarabel when the kernel cannot certify its answer.
+
+        Certified: the kernel reports "solved", the plan (projected onto equilibrium)
+        has a true max eps (``true_eps``) within problem.STAGE2_ACCEPT of the bound t.
+        Otherwise the same problem goes to :class:`ClarabelBackend` (with its own
+        checks and re-solves) and ``info["fallback_solver"]`` says so.
+        """
+        self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
+        info: dict[str, object] = {"backend": self.name}
+        status, x, z = self._solve_kernel(Gs, w, info)
+        if status == "optimal" and x is not None:
+            if self.objective != "minmax" or true_eps is None or not self.layout.active.any() or \
+                    meets_bound(float(true_eps(x)), float(z[self.program.i_t])):
+                return BackendResult(x, status, info)
+            info["native_status"] = "bound_missed"
+        elif status in ("infeasible", "unbounded"):
+            return BackendResult(None, status, info)  # a certificate: no fallback needed
+        else:
+            info["native_status"] = status
+        return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
+
+    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object]
+                      ) -> tuple[str, FloatArray | None, FloatArray]:
+        if self.tie_break:
+            self._set_weight(self.scale.weight)
+        status, z = self.run()
+        iterations = self.last_iterations
+        if self.tie_break:
+            if status == "optimal" and self.scale.rescale(float(z[self.program.i_t])):
+                self._set_weight(self.scale.weight)
+                status, z = self.run()
+                iterations += self.last_iterations
+                info["rescaled"] = True
+                if status == "optimal":
+                    self.scale.rescale(float(z[self.program.i_t]))
+            info.update(unique=True, tie_break_weight=self._weight)
+        info["iterations"] = iterations
+        info["gap"] = float(self._info[4])
+        if status not in ("optimal", "optimal_inaccurate"):
+            return status, None, z
+        x = z[: self.layout.n_vars].copy()
+        if self.objective == "minmax":
+            info["t"] = float(z[self.program.i_t])
+        else:
+            info["value"] = float(self.program.q @ z)
+        # weights 1/(c delta)^2 per contact (the solver's slip slack), so the correction
+        # goes to the contacts far from slip
+        slack = np.maximum(z[self.program.i_delta], 1e-300)
+        project_equilibrium(x, Gs, w, np.repeat(1.0 / slack**2, self._dims))
+        return status, x, z
+
+    def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
+                  true_eps: Any, info: dict[str, object]) -> BackendResult:
+        if self._clarabel is None:
+            from graspopt.solvers.clarabel_conic import ClarabelBackend
+
+            self._clarabel = ClarabelBackend(self.layout, self.objective, n_torque=self.n_torque,
+                                             tie_break=self.tie_break, Gs=Gs)
+        result = self._clarabel.solve(Gs, w, Ts, torque_limits, true_eps=true_eps)
+        self.fallbacks += 1
+        result.info.update({key: v for key, v in info.items() if key not in result.info}, backend=self.name,
+                           fallback_solver="clarabel")
+        return result
+
+
+def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: FloatArray | None = None) -> None:
+    """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place: the closest point (in the metric M) that balances w exactly.
+
+    The interior-point iterate balances the wrench to the solver's tolerance; the
+    correction is of that order.  ``weight`` (the diagonal of M) keeps it off the
+    contacts close to their slip boundary, whose eps a small move changes most.
+    """
+    r = Gs @ x + w
+    Minv = np.ones_like(x) if weight is None else 1.0 / weight
+    GM = Gs * Minv
+    try:
+        x -= Minv * (Gs.T @ np.linalg.solve(GM @ Gs.T, r))
+    except np.linalg.LinAlgError:  # rank-deficient G: keep the solver's x (the caller checks)
+        pass
