@@ -68,29 +68,30 @@ class ContactArrays:
         object.__setattr__(self, "_s_norm", analytic.limit_surface_norm(self.mu[s], self.torsion[s]))
 
     def figures(self, c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """(f_n (k,), f_t (k, 2), m (k,), margins (k,), eps (k,)) of the stacked local vector ``c``.
+        """(f_n (..., k), f_t (..., k, 2), m (..., k), margins (..., k), eps (..., k)) of stacked local vectors c.
 
-        Every figure comes from :mod:`graspopt.analytic` called on arrays (margins
-        by slip_margin_3d / slip_margin_2d, eps as in error_figure_3d / _2d from
-        the same margins), so the result equals the per-contact scalar calls.
+        ``c`` is one plan's vector (n_vars,) or a batch of them (..., n_vars).  Every
+        figure comes from :mod:`graspopt.analytic` called on arrays (margins by
+        slip_margin_3d / slip_margin_2d, eps as in error_figure_3d / _2d from the same
+        margins), so the result equals the per-contact scalar calls.
         """
-        f_t = c[self._ft_index]  # type: ignore[attr-defined]
-        f_n = c[self._fn_index]  # type: ignore[attr-defined]
-        t = np.hypot(f_t[:, 0], f_t[:, 1])
+        f_t = c[..., self._ft_index]  # type: ignore[attr-defined]
+        f_n = c[..., self._fn_index]  # type: ignore[attr-defined]
+        t = np.hypot(f_t[..., 0], f_t[..., 1])
         e_f = analytic.force_error(f_n, self.f_nom)
         if self._all_soft:  # type: ignore[attr-defined]
-            m = c[self._m_index]  # type: ignore[attr-defined]
+            m = c[..., self._m_index]  # type: ignore[attr-defined]
             margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion, self._s_norm)  # type: ignore[attr-defined]
         else:
             s, p = self.soft, self._point  # type: ignore[attr-defined]
-            m = np.zeros(self.k)
-            margins = np.empty(self.k)
+            m = np.zeros(f_n.shape)
+            margins = np.empty(f_n.shape)
             if s.any():
-                m[s] = c[self._m_index]  # type: ignore[attr-defined]
+                m[..., s] = c[..., self._m_index]  # type: ignore[attr-defined]
                 mu_s, k_s = self._s_params[0], self._s_params[1]  # type: ignore[attr-defined]
-                margins[s] = analytic.slip_margin_3d(f_n[s], t[s], m[s], mu_s, k_s,
-                                                     self._s_norm)  # type: ignore[attr-defined]
-            margins[p] = analytic.slip_margin_2d(f_n[p], t[p], self._p_params[0])  # type: ignore[attr-defined]
+                margins[..., s] = analytic.slip_margin_3d(f_n[..., s], t[..., s], m[..., s], mu_s, k_s,
+                                                          self._s_norm)  # type: ignore[attr-defined]
+            margins[..., p] = analytic.slip_margin_2d(f_n[..., p], t[..., p], self._p_params[0])  # type: ignore[attr-defined]
         # error_figure_3d / _2d without re-validating alpha, beta (checked by Contact) or
         # recomputing the margins: the same function of the same numbers
         eps = analytic._combine(self.alpha, self.beta, e_f, margins)
@@ -99,6 +100,12 @@ class ContactArrays:
     def objective(self, eps: FloatArray) -> float:
         """max eps_i over the active contacts (0 when none is active)."""
         return float(eps[self.active].max()) if self._any_active else 0.0  # type: ignore[attr-defined]
+
+    def objectives(self, eps: FloatArray) -> FloatArray:
+        """:meth:`objective` of each row of a batch eps (B, k)."""
+        if not self._any_active:  # type: ignore[attr-defined]
+            return np.zeros(eps.shape[0])
+        return eps[:, self.active].max(axis=1)
 
 
 def contact_figures(grasp: Grasp, c: ArrayLike) -> dict[str, FloatArray]:

@@ -543,8 +543,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     global columns only, -2 for a coupling row (every equality row is one).
     upos (n + m) is each block unknown's place in its block's elimination order: its
     columns (upos[j]) and the local rows it keeps (upos[n + r]); a local row with
-    upos[n + r] < 0 is eliminated first (only rows with a single entry: eliminating a
-    row that couples two variables cancels catastrophically near the solution).  The
+    upos[n + r] < 0 is eliminated first (a non-negative row: a_r a_r' / W_r^2 into the
+    columns' block; never a second-order cone's rows).  The
     cones (type, first row, dimension) cover the rows in order.  info receives
     (status code, iterations, primal objective, dual objective, duality gap,
     primal residual, dual residual, tau, kappa, mu); on primal infeasibility z is

@@ -103,22 +103,20 @@ class KernelProblem:
 
 def _elimination_order(program: ConicProgram, cols: IntArray, blk_start: IntArray, row_kind: IntArray,
                        cone_of: IntArray) -> IntArray:
-    """Each block's unknowns in elimination order: its auxiliary columns (delta, s, u, e), the
-    rows it keeps, then its force columns (f_t, f_n, m), which are all the coupling rows touch.
+    """Each block's unknowns in elimination order: its auxiliary columns (delta, s, u, e), its
+    cone rows, then its force columns (f_t, f_n, m), which are all the coupling rows touch.
 
-    Kept: every cone row and every non-negative row with more than one entry; a
-    single-entry row (delta >= floor, f_min <= f_n <= F_crush) is eliminated before
-    the factorisation (a diagonal term, harmless at any size).
+    The block's non-negative rows are eliminated before the factorisation (a_r a_r' / W_r^2
+    added to the columns' block); eliminating a cone's rows that way loses the accuracy
+    near the solution (docs/decisions.md, "Native solver: what the blocks keep").
     """
     n, m = program.n, program.m
     upos = -np.ones(n + m, dtype=np.int64)
     is_force = cols < program.layout.n_vars
     kinds = [c for c, _ in program.cones]
-    entries = np.diff(program.indptr)
     for bk in range(len(blk_start) - 1):
         own = np.arange(blk_start[bk], blk_start[bk + 1])
-        rows = [int(r) for r in np.flatnonzero(row_kind == bk)
-                if kinds[cone_of[r]] == SOC_CONE or entries[r] > 1]
+        rows = [int(r) for r in np.flatnonzero(row_kind == bk) if kinds[cone_of[r]] == SOC_CONE]
         sequence = [int(j) for j in own if not is_force[j]] + [n + r for r in rows] + \
                    [int(j) for j in own if is_force[j]]
         upos[sequence] = np.arange(len(sequence))

@@ -1,0 +1,377 @@
+"""Bulk planning: thousands of grasps of one contact layout in one call, in parallel over the cores.
+
+A grasp synthesiser ranks candidate grasps by the paper's robustness figure: the
+min-max eps of each (lower is more robust).  :func:`plan_batch` plans B grasps
+that share their contacts' parameters (mu, K', F_nom, F_crush, alpha, beta, ...)
+but not their geometry: it builds every grasp's tangent frames and grip
+transform and runs the native solver (:mod:`graspopt.solvers.ipm`) inside one
+compiled loop (numba ``prange``), then evaluates and checks all plans with the
+same code as a single plan (:class:`graspopt.solution.ContactArrays`).
+
+Each grasp is planned as a fresh ``ForcePlanner(grasp, backend="native")``
+would plan it (the same kernel, the same tie-break weight rule), so the batch
+and one-at-a-time calls give the same plans; a grasp the kernel cannot certify
+is re-planned one at a time (with the Clarabel fallback) and counted in
+``BatchPlan.replanned``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import ArrayLike, NDArray
+
+from graspopt.contact import Contact
+from graspopt.grasp import Grasp
+from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale, meets_bound, tie_break_terms
+from graspopt.solution import ContactArrays
+from graspopt.solvers import ipm
+from graspopt.solvers.native import STATUS_MAP, NativeBackend
+
+__all__ = ["BatchPlan", "plan_batch", "plan_grasps"]
+
+FloatArray = NDArray[np.float64]
+
+#: the tolerance of the checks of a batch plan (as ForcePlanner: margins >= -1e-9 N)
+MARGIN_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class BatchPlan:
+    """Plans of B grasps, as arrays (grasp index first).  SI units, world frame.
+
+    Attributes
+    ----------
+    objective : (B,) ndarray
+        max eps_i over the active contacts (inf without a plan): lower is more robust.
+    status : (B,) ndarray of str
+        ``"optimal"`` (checked: equilibrium, limits, the bound), ``"infeasible"``, or the
+        solver's flag for a plan that is not a solution (``"solver_error"``...).
+    contact_vector : (B, n_vars) ndarray
+        Local contact coordinates (f_t1, f_t2, f_n[, m]) per contact; NaN without a plan.
+    forces_world, moments_world : (B, k, 3) ndarray
+        What each finger applies on the object, N and N*m.
+    normal_forces, torsional_moments, epsilon, margins : (B, k) ndarray
+        Per-contact f_n (N), m (N*m), eps (eq. 3) and slip margin (>= 0 when safe).
+    tangential_forces : (B, k, 2) ndarray
+        Local tangential force, N.
+    equilibrium_residual : (B,) ndarray
+        ||G c + w||_inf, N or N*m.
+    iterations : (B,) ndarray
+        Interior-point iterations per grasp (both solves of a re-scaled tie-break).
+    replanned : int
+        Grasps re-planned one at a time because the kernel could not certify them.
+    """
+
+    objective: FloatArray
+    status: NDArray[np.str_]
+    contact_vector: FloatArray
+    forces_world: FloatArray
+    moments_world: FloatArray
+    normal_forces: FloatArray
+    tangential_forces: FloatArray
+    torsional_moments: FloatArray
+    epsilon: FloatArray
+    margins: FloatArray
+    equilibrium_residual: FloatArray
+    iterations: NDArray[np.int64]
+    replanned: int = 0
+    info: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.objective)
+
+    def is_optimal(self) -> NDArray[np.bool_]:
+        """(B,) mask of the grasps with a checked optimal plan."""
+        return np.asarray(self.status == "optimal")
+
+    def ranking(self) -> NDArray[np.int64]:
+        """Grasp indices from the most robust (lowest max eps) to the least; grasps without a plan last."""
+        return np.argsort(np.where(self.is_optimal(), self.objective, np.inf), kind="stable")
+
+
+# -- compiled geometry (tested equal to graspopt.contact.tangent_frames / grasp.grip_transform) -----
+@njit(cache=True, error_model="numpy")
+def _grip_transform(positions, normals, origin, soft, offsets, scale, frames, Gs):
+    """frames [t1, t2, n] (k, 3, 3, as columns) and Gs = G S (6, n_vars) of one grasp.
+
+    The frame rule is contact.tangent_frames' (t1 from the world axis least aligned
+    with n, t2 = n x t1), the columns grasp.grip_transform's.
+    """
+    Gs[:] = 0.0
+    for i in range(normals.shape[0]):
+        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
+        s = 1.0 / math.sqrt(x * x + y * y + z * z)
+        x, y, z = x * s, y * s, z * s
+        ax, ay, az = abs(x), abs(y), abs(z)
+        if ax <= ay and ax <= az:
+            u, v, w = 1.0 - x * x, -x * y, -x * z
+        elif ay <= az:
+            u, v, w = -y * x, 1.0 - y * y, -y * z
+        else:
+            u, v, w = -z * x, -z * y, 1.0 - z * z
+        s = 1.0 / math.sqrt(u * u + v * v + w * w)
+        u, v, w = u * s, v * s, w * s
+        F = frames[i]
+        F[0, 0], F[1, 0], F[2, 0] = u, v, w
+        F[0, 1], F[1, 1], F[2, 1] = y * w - z * v, z * u - x * w, x * v - y * u
+        F[0, 2], F[1, 2], F[2, 2] = x, y, z
+        rx = positions[i, 0] - origin[0]
+        ry = positions[i, 1] - origin[1]
+        rz = positions[i, 2] - origin[2]
+        j = offsets[i]
+        for a in range(3):
+            fx, fy, fz = F[0, a], F[1, a], F[2, a]
+            Gs[0, j + a] = fx
+            Gs[1, j + a] = fy
+            Gs[2, j + a] = fz
+            Gs[3, j + a] = ry * fz - rz * fy
+            Gs[4, j + a] = rz * fx - rx * fz
+            Gs[5, j + a] = rx * fy - ry * fx
+        if soft[i]:
+            for r in range(3):
+                Gs[3 + r, j + 3] = F[r, 2] * scale[j + 3]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, indptr, indices, data0, b0, q0, p0,
+                  cone_type, cone_start, cone_dim, blk_start, row_kind, upos, g_pos, g_row, g_col, x_new, tb_q, tb_p,
+                  i_t, t_ref0, tie_weight, rescale, tie_break, settings, X, frames, G, info):
+    """Frames, grip transform and the native solve of every grasp (prange over the batch)."""
+    B = positions.shape[0]
+    for g in prange(B):
+        data = data0.copy()
+        b = b0.copy()
+        q = q0.copy()
+        p = p0.copy()
+        _grip_transform(positions[g], normals[g], origins[g], soft, offsets, scale, frames[g], G[g])
+        for e in range(g_pos.shape[0]):
+            data[g_pos[e]] = G[g, g_row[e], g_col[e]]
+        for r in range(6):
+            b[r] = -wrenches[g, r]
+        x = X[g]
+        s = np.zeros(b.shape[0])
+        z = np.zeros(b.shape[0])
+        t_ref = t_ref0
+        solves = 2 if tie_break else 1
+        its = 0.0
+        for attempt in range(solves):
+            if tie_break:
+                weight = tie_weight * t_ref
+                for e in range(x_new.shape[0]):
+                    q[x_new[e]] = weight * tb_q[e]
+                    p[x_new[e]] = weight * tb_p[e]
+            ipm.conic_solve(indptr, indices, data, b, q, p, cone_type, cone_start, cone_dim, blk_start, row_kind,
+                            upos, settings, x, s, z, info[g])
+            its += info[g, 1]
+            if not tie_break or info[g, 0] != 0:
+                break
+            t = x[i_t]
+            if not (t > 0.0) or (t_ref / rescale <= t <= t_ref * rescale):
+                break
+            t_ref = t
+        info[g, 1] = its
+
+
+def _check_shapes(positions: ArrayLike, normals: ArrayLike, wrenches: ArrayLike, k: int
+                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    out = []
+    for name, value, tail in (("positions", positions, (k, 3)), ("normals", normals, (k, 3)), ("wrenches", wrenches, (6,))):
+        try:
+            arr = np.ascontiguousarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: must be numbers of shape (B, {', '.join(map(str, tail))})") from exc
+        if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
+            raise ValueError(f"{name}: shape {arr.shape}, expected (B, {', '.join(map(str, tail))})")
+        out.append(arr)
+    if not out[0].shape[0] == out[1].shape[0] == out[2].shape[0]:
+        raise ValueError(f"positions, normals, wrenches: batch sizes {out[0].shape[0]}, {out[1].shape[0]}, "
+                         f"{out[2].shape[0]} differ")
+    return out[0], out[1], out[2]
+
+
+def plan_batch(
+    positions: ArrayLike,
+    normals: ArrayLike,
+    wrenches: ArrayLike,
+    contacts: Grasp | Sequence[Contact],
+    *,
+    origins: ArrayLike | None = None,
+    objective: str = "minmax",
+    tie_break: bool = True,
+) -> BatchPlan:
+    """Plan B grasps of one contact layout at once (the native solver, parallel over the cores).
+
+    Parameters
+    ----------
+    positions, normals : (B, k, 3) array_like
+        Contact points (m) and inward normals (normalised here), world frame, per grasp.
+    wrenches : (B, 6) array_like
+        External wrench on each object [N, N*m], moments about its origin.
+    contacts : Grasp or sequence of k Contact
+        The contacts' parameters (their own positions and normals are not used); a
+        Grasp's origin is every grasp's origin unless ``origins`` is given.
+    origins : (B, 3) array_like, optional
+        Per-grasp origin of the wrench moments, m.
+    objective : {"minmax", "sum", "min_normal"}
+    tie_break : bool
+        As ForcePlanner's (minmax only).
+
+    Returns
+    -------
+    BatchPlan
+        Arrays per grasp; ``status`` flags grasps without a checked plan (infeasible,
+        non-finite or degenerate input).  Never raises for numbers of the right shapes.
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, no contacts, an unknown objective.
+    """
+    if isinstance(contacts, Grasp):
+        template = contacts
+    else:
+        cs = list(contacts)
+        if not cs or not all(isinstance(c, Contact) for c in cs):
+            raise ValueError("contacts: must be a Grasp or a non-empty sequence of graspopt.Contact")
+        template = Grasp(cs)
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective={objective!r}: must be one of {OBJECTIVES}")
+    k = len(template)
+    P, N, W = _check_shapes(positions, normals, wrenches, k)
+    B = P.shape[0]
+    O = np.broadcast_to(template.origin, (B, 3)) if origins is None else np.asarray(origins, dtype=float)
+    if O.shape != (B, 3):
+        raise ValueError(f"origins: shape {O.shape}, expected ({B}, 3)")
+    O = np.ascontiguousarray(O, dtype=float)
+    layout = Layout.from_grasp(template)
+    backend = NativeBackend(layout, objective, tie_break=tie_break)
+    kp, program = backend.kp, backend.program
+    # non-finite numbers or zero normals: flagged, never given to the kernel
+    norms = np.einsum("bki,bki->bk", N, N)
+    good = (np.isfinite(P).all(axis=(1, 2)) & np.isfinite(N).all(axis=(1, 2)) & np.isfinite(W).all(axis=1)
+            & np.isfinite(O).all(axis=1) & (norms.min(axis=1) > 1e-24) & np.isfinite(norms).all(axis=1))
+    idx = np.flatnonzero(good)
+    nb = len(idx)
+    X = np.zeros((nb, program.n))
+    frames = np.zeros((nb, k, 3, 3))
+    Gs = np.zeros((nb, 6, layout.n_vars))
+    info = np.zeros((nb, ipm.N_INFO))
+    tb_q, tb_p = tie_break_terms(layout, 1.0)
+    _batch_kernel(
+        P[idx], N[idx], W[idx], O[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
+        program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
+        kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
+        int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).reference,
+        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, backend.settings, X, frames, Gs, info,
+    )
+    z = X[:, kp.new_of]
+    x = z[:, : layout.n_vars].copy()
+    codes = info[:, 0].astype(np.int64)
+    solved = codes == 0
+    # equilibrium restored exactly (the metric of NativeBackend: contacts near slip move least)
+    slack = np.maximum(z[:, program.i_delta], 1e-300)
+    Minv = np.repeat(slack**2, np.diff(np.append(layout.offsets, layout.n_vars)), axis=1)
+    r = np.einsum("bij,bj->bi", Gs, x) + W[idx]
+    GM = Gs * Minv[:, None, :]
+    S = np.einsum("bij,bkj->bik", GM, Gs)
+    ok_rank = np.linalg.cond(S) < 1e14
+    corr = np.zeros_like(r)
+    corr[ok_rank] = np.linalg.solve(S[ok_rank], r[ok_rank][:, :, None])[:, :, 0]
+    x -= Minv * np.einsum("bij,bi->bj", Gs, corr)
+    c = layout.scale * x
+    arrays = ContactArrays.from_grasp(template)
+    f_n, f_t, m, margins, eps = arrays.figures(c)
+    objective_values = arrays.objectives(eps) if objective == "minmax" else (
+        np.array([arrays.objective(e) for e in eps]) if nb else np.zeros(0))
+    residual = np.abs(np.einsum("bij,bj->bi", Gs, x) + W[idx]).max(axis=1) if nb else np.zeros(0)
+    scale_w = 1.0 + np.abs(W[idx]).max(axis=1) + (np.abs(c).max(axis=1) if nb else 0.0)
+    within = ((margins >= -MARGIN_TOL).all(axis=1) & (f_n >= layout.f_min - MARGIN_TOL).all(axis=1)
+              & (f_n <= layout.f_crush + MARGIN_TOL).all(axis=1) & (residual <= 1e-9 * scale_w)
+              & np.isfinite(c).all(axis=1))
+    if objective == "minmax" and layout.active.any():
+        t = z[:, program.i_t]
+        within &= np.array([meets_bound(float(e), float(tt)) for e, tt in zip(objective_values, t, strict=True)],
+                           dtype=bool)
+    status_good = np.where(solved & within & ok_rank, "optimal",
+                           np.array([STATUS_MAP[ipm.STATUS[ci]] for ci in codes], dtype=object))
+    # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
+    out = _empty(B, layout, k)
+    out["status"][:] = "bad_input"
+    out["status"][idx] = status_good
+    out["iterations"][idx] = info[:, 1].astype(np.int64)
+    forces = np.einsum("bkij,bkj->bki", frames, np.concatenate([f_t, f_n[:, :, None]], axis=2)) if nb else \
+        np.zeros((0, k, 3))
+    moments = m[:, :, None] * frames[:, :, :, 2]
+    for name, value in (("contact_vector", c), ("forces_world", forces), ("moments_world", moments),
+                        ("normal_forces", f_n), ("tangential_forces", f_t), ("torsional_moments", m),
+                        ("epsilon", eps), ("margins", margins), ("equilibrium_residual", residual),
+                        ("objective", objective_values)):
+        out[name][idx] = value
+    # a kernel answer that is not certified (and not a certificate of infeasibility): one at a time
+    replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")]]
+    if replan:
+        _replan(out, replan, template, objective, tie_break, P, N, W, O)
+    bad = out["status"] != "optimal"
+    out["objective"][bad] = np.inf
+    return BatchPlan(replanned=len(replan), **out)
+
+
+def _empty(B: int, layout: Layout, k: int) -> dict[str, np.ndarray]:
+    nan = np.nan
+    return {
+        "objective": np.full(B, np.inf), "status": np.empty(B, dtype=object),
+        "contact_vector": np.full((B, layout.n_vars), nan), "forces_world": np.full((B, k, 3), nan),
+        "moments_world": np.full((B, k, 3), nan), "normal_forces": np.full((B, k), nan),
+        "tangential_forces": np.full((B, k, 2), nan), "torsional_moments": np.full((B, k), nan),
+        "epsilon": np.full((B, k), nan), "margins": np.full((B, k), nan),
+        "equilibrium_residual": np.full(B, nan), "iterations": np.zeros(B, dtype=np.int64),
+    }
+
+
+def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objective: str, tie_break: bool,
+            P: FloatArray, N: FloatArray, W: FloatArray, O: FloatArray) -> None:
+    from graspopt.force_planner import ForcePlanner
+
+    for i in which:
+        grasp = Grasp.from_arrays(P[i], N[i], list(template.contacts), O[i])
+        plan = ForcePlanner(grasp, objective, tie_break=tie_break).solve(W[i])
+        if plan.status != "optimal":
+            out["status"][i] = plan.status
+            continue
+        out["status"][i] = "optimal"
+        for name in ("contact_vector", "forces_world", "moments_world", "normal_forces", "tangential_forces",
+                     "torsional_moments", "epsilon", "margins"):
+            out[name][i] = getattr(plan, name)
+        out["objective"][i] = plan.objective
+        out["equilibrium_residual"][i] = plan.equilibrium_residual()
+
+
+def plan_grasps(grasps: Sequence[Grasp], wrenches: ArrayLike, *, objective: str = "minmax",
+                tie_break: bool = True) -> BatchPlan:
+    """:func:`plan_batch` for a list of Grasps of one layout (same contact parameters, any geometry).
+
+    Raises
+    ------
+    ValueError
+        An empty list, a non-Grasp, or grasps whose contacts differ in a parameter.
+    """
+    gs = list(grasps)
+    if not gs or not all(isinstance(g, Grasp) for g in gs):
+        raise ValueError("grasps: must be a non-empty sequence of graspopt.Grasp")
+    key = _layout_key(gs[0])
+    for i, g in enumerate(gs):
+        if _layout_key(g) != key:
+            raise ValueError(f"grasps[{i}]: its contacts' parameters differ from grasps[0]'s; plan_batch plans "
+                             "one contact layout at a time (group the grasps by layout)")
+    return plan_batch(np.stack([g.positions for g in gs]), np.stack([g.normals for g in gs]), wrenches, gs[0],
+                      origins=np.stack([g.origin for g in gs]), objective=objective, tie_break=tie_break)
+
+
+def _layout_key(grasp: Grasp) -> tuple[tuple[object, ...], ...]:
+    return tuple((c.model, c.mu, c.torsion, c.f_nom, c.f_crush, c.f_min, c.alpha, c.beta, c.active)
+                 for c in grasp.contacts)
