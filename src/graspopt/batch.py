@@ -159,7 +159,7 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
         t_ref = t_ref0
         solves = 2 if tie_break else 1
         its = 0.0
-        for attempt in range(solves):
+        for _attempt in range(solves):
             if tie_break:
                 weight = tie_weight * t_ref
                 for e in range(x_new.shape[0]):
@@ -180,7 +180,8 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
 def _check_shapes(positions: ArrayLike, normals: ArrayLike, wrenches: ArrayLike, k: int
                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
     out = []
-    for name, value, tail in (("positions", positions, (k, 3)), ("normals", normals, (k, 3)), ("wrenches", wrenches, (6,))):
+    inputs = (("positions", positions, (k, 3)), ("normals", normals, (k, 3)), ("wrenches", wrenches, (6,)))
+    for name, value, tail in inputs:
         try:
             arr = np.ascontiguousarray(value, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -244,17 +245,17 @@ def plan_batch(
     k = len(template)
     P, N, W = _check_shapes(positions, normals, wrenches, k)
     B = P.shape[0]
-    O = np.broadcast_to(template.origin, (B, 3)) if origins is None else np.asarray(origins, dtype=float)
-    if O.shape != (B, 3):
-        raise ValueError(f"origins: shape {O.shape}, expected ({B}, 3)")
-    O = np.ascontiguousarray(O, dtype=float)
+    origin_arr = np.broadcast_to(template.origin, (B, 3)) if origins is None else np.asarray(origins, dtype=float)
+    if origin_arr.shape != (B, 3):
+        raise ValueError(f"origins: shape {origin_arr.shape}, expected ({B}, 3)")
+    origin_arr = np.ascontiguousarray(origin_arr, dtype=float)
     layout = Layout.from_grasp(template)
     backend = NativeBackend(layout, objective, tie_break=tie_break)
     kp, program = backend.kp, backend.program
     # non-finite numbers or zero normals: flagged, never given to the kernel
     norms = np.einsum("bki,bki->bk", N, N)
     good = (np.isfinite(P).all(axis=(1, 2)) & np.isfinite(N).all(axis=(1, 2)) & np.isfinite(W).all(axis=1)
-            & np.isfinite(O).all(axis=1) & (norms.min(axis=1) > 1e-24) & np.isfinite(norms).all(axis=1))
+            & np.isfinite(origin_arr).all(axis=1) & (norms.min(axis=1) > 1e-24) & np.isfinite(norms).all(axis=1))
     idx = np.flatnonzero(good)
     nb = len(idx)
     X = np.zeros((nb, program.n))
@@ -263,7 +264,7 @@ def plan_batch(
     info = np.zeros((nb, ipm.N_INFO))
     tb_q, tb_p = tie_break_terms(layout, 1.0)
     _batch_kernel(
-        P[idx], N[idx], W[idx], O[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
+        P[idx], N[idx], W[idx], origin_arr[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
         kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
         int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).reference,
@@ -315,7 +316,7 @@ def plan_batch(
     # a kernel answer that is not certified (and not a certificate of infeasibility): one at a time
     replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")]]
     if replan:
-        _replan(out, replan, template, objective, tie_break, P, N, W, O)
+        _replan(out, replan, template, objective, tie_break, P, N, W, origin_arr)
     bad = out["status"] != "optimal"
     out["objective"][bad] = np.inf
     return BatchPlan(replanned=len(replan), **out)
@@ -334,11 +335,11 @@ def _empty(B: int, layout: Layout, k: int) -> dict[str, np.ndarray]:
 
 
 def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objective: str, tie_break: bool,
-            P: FloatArray, N: FloatArray, W: FloatArray, O: FloatArray) -> None:
+            P: FloatArray, N: FloatArray, W: FloatArray, origin_arr: FloatArray) -> None:
     from graspopt.force_planner import ForcePlanner
 
     for i in which:
-        grasp = Grasp.from_arrays(P[i], N[i], list(template.contacts), O[i])
+        grasp = Grasp.from_arrays(P[i], N[i], list(template.contacts), origin_arr[i])
         plan = ForcePlanner(grasp, objective, tie_break=tie_break).solve(W[i])
         if plan.status != "optimal":
             out["status"][i] = plan.status
