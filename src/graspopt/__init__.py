@@ -14,19 +14,45 @@ Modules, one concept each:
 - :mod:`graspopt.sensing`: contact estimation from fingertip F/T readings;
 - :mod:`graspopt.control`, :mod:`graspopt.sim`, :mod:`graspopt.experiments`:
   the adaptive grip loop and the paper's simulations (Figs. 7-9).
+
+Every name below is loaded on first use (module ``__getattr__``), so that
+``import graspopt`` does not pull in cvxpy, Pinocchio, SciPy or matplotlib: a
+command-line call or a control process pays only for what it uses.
 """
 
-from graspopt import analytic, control, experiments, robot, sensing, sim
-from graspopt.contact import Contact
-from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError
-from graspopt.force_planner import ForcePlanner
-from graspopt.grasp import Grasp
-from graspopt.planner import plan_forces, solve_single_finger
-from graspopt.robot import Box, Cylinder, GraspConfigurationError, Hand, Sphere
-from graspopt.solution import ForcePlan, SingleFingerPlan
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
+# public name -> module that defines it; one line per export (add new ones here and in __all__)
+_EXPORTS: dict[str, str] = {
+    "Box": "graspopt.robot",
+    "Contact": "graspopt.contact",
+    "Cylinder": "graspopt.robot",
+    "ForcePlan": "graspopt.solution",
+    "ForcePlanner": "graspopt.force_planner",
+    "Grasp": "graspopt.grasp",
+    "GraspConfigurationError": "graspopt.robot",
+    "GraspController": "graspopt.control",
+    "GraspOptError": "graspopt.exceptions",
+    "Hand": "graspopt.robot",
+    "InfeasibleGraspError": "graspopt.exceptions",
+    "SceneError": "graspopt.exceptions",
+    "SingleFingerPlan": "graspopt.solution",
+    "SolverError": "graspopt.exceptions",
+    "Sphere": "graspopt.robot",
+    "Verdict": "graspopt.solution",
+    "plan_forces": "graspopt.planner",
+    "solve_single_finger": "graspopt.planner",
+    "verdict": "graspopt.solution",
+}
+# submodules reachable as attributes (graspopt.analytic...) without importing them up front
+_SUBMODULES = ("analytic", "control", "experiments", "robot", "sensing", "sim")
+
+# explicit, for readers and linters; a test checks it equals the two tables above
 __all__ = [
     "Box",
     "Contact",
@@ -35,6 +61,7 @@ __all__ = [
     "ForcePlanner",
     "Grasp",
     "GraspConfigurationError",
+    "GraspController",
     "GraspOptError",
     "Hand",
     "InfeasibleGraspError",
@@ -42,6 +69,7 @@ __all__ = [
     "SingleFingerPlan",
     "SolverError",
     "Sphere",
+    "Verdict",
     "analytic",
     "control",
     "experiments",
@@ -50,4 +78,32 @@ __all__ = [
     "sensing",
     "sim",
     "solve_single_finger",
+    "verdict",
 ]
+
+if TYPE_CHECKING:  # the static view of the same names, for type checkers and IDEs
+    from graspopt import analytic, control, experiments, robot, sensing, sim
+    from graspopt.contact import Contact
+    from graspopt.control import GraspController
+    from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError
+    from graspopt.force_planner import ForcePlanner
+    from graspopt.grasp import Grasp
+    from graspopt.planner import plan_forces, solve_single_finger
+    from graspopt.robot import Box, Cylinder, GraspConfigurationError, Hand, Sphere
+    from graspopt.solution import ForcePlan, SingleFingerPlan, Verdict, verdict
+
+
+def __getattr__(name: str) -> Any:
+    """Import the module behind a public name on first access (PEP 562) and cache the value."""
+    if name in _SUBMODULES:
+        value: Any = importlib.import_module(f"graspopt.{name}")
+    elif name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    else:
+        raise AttributeError(f"module 'graspopt' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -10,9 +12,17 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt import analytic
 from graspopt.grasp import Grasp
 
-__all__ = ["ContactArrays", "ForcePlan", "SingleFingerPlan", "contact_figures"]
+__all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
+           "contact_figures", "verdict"]
 
 FloatArray = NDArray[np.float64]
+
+#: The one tolerance of "inside a limit": slip margins (N), f_min / f_crush (N) and joint
+#: torques (N*m) may pass their limit by this much and still count as inside.
+LIMIT_TOL = 1e-9
+#: Largest equilibrium residual ||G c + w||_inf of a plan that holds, relative to
+#: 1 + the largest |wrench| or |contact force| component (N, N*m).
+EQUILIBRIUM_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -217,11 +227,11 @@ class ForcePlan:
         """||G c + wrench||_inf, N or N*m: how far the plan is from balancing the wrench."""
         return float(np.abs(self.grasp.G @ self.contact_vector + self.wrench).max())
 
-    def is_slip_safe(self, tol: float = 1e-9) -> bool:
+    def is_slip_safe(self, tol: float = LIMIT_TOL) -> bool:
         """True when every contact (active or passive) is inside its slip limit."""
         return bool(np.all(self.margins >= -tol))
 
-    def within_force_limits(self, tol: float = 1e-9) -> bool:
+    def within_force_limits(self, tol: float = LIMIT_TOL) -> bool:
         """True when f_min <= f_n <= f_crush at every contact."""
         lo = np.array([c.f_min for c in self.grasp.contacts])
         hi = np.array([c.f_crush for c in self.grasp.contacts])
@@ -230,6 +240,14 @@ class ForcePlan:
     def is_optimal(self) -> bool:
         """True when the solver reported an optimal solution."""
         return self.status == "optimal"
+
+    def verdict(self, torque_limits: ArrayLike | None = None) -> Verdict:
+        """Does this plan hold the object? :func:`verdict`, the rule the CLI and its JSON use."""
+        return verdict(self, torque_limits=torque_limits)
+
+    def is_held(self, torque_limits: ArrayLike | None = None) -> bool:
+        """True when the plan holds: every contact inside its limits, finite eps (:func:`verdict`)."""
+        return verdict(self, torque_limits=torque_limits).held
 
     def table(self) -> str:
         """Per-contact table: f_n, |f_t|, m, eps, margin (SI units)."""
@@ -242,6 +260,76 @@ class ForcePlan:
                 f"{self.epsilon[i]:10.4g} {self.margins[i]:10.3e}"
             )
         return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a plan holds the object, and if not, why.
+
+    Attributes
+    ----------
+    held : bool
+        True when every check of :func:`verdict` passed.
+    reasons : tuple of str
+        One sentence per failed check (empty when held), naming the contact or joint.
+    """
+
+    held: bool
+    reasons: tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        return "held" if self.held else "not held: " + "; ".join(self.reasons)
+
+
+def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
+            names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None) -> Verdict:
+    """The one rule for "this plan holds the object" (CLI, its JSON and :meth:`ForcePlan.is_held`).
+
+    A plan holds when all of these are true:
+
+    - every number of the plan is finite;
+    - every contact, active or passive, is inside its slip limit: margin >= -LIMIT_TOL
+      (eq. 2 / eq. 10 distances, N);
+    - every active contact has a finite error figure eps (eq. 3; eps = inf on the slip
+      boundary when beta > 0, so a plan that sits on it does not hold);
+    - f_min - LIMIT_TOL <= f_n <= f_crush + LIMIT_TOL at every contact (N);
+    - equilibrium: ||G c + w||_inf <= EQUILIBRIUM_RTOL (1 + the largest |w| or |c| entry);
+    - with ``torque_limits`` (N*m, one per joint) and joint torques in the plan:
+      |tau_j| <= limit_j + LIMIT_TOL.
+
+    The solver's status is not part of the rule: an ``optimal_inaccurate`` plan that
+    passes every check holds (the checks are on the plan itself, not on the solver's
+    claim), and an ``optimal`` one that fails a check does not.  ``names`` and
+    ``joint_names`` label contacts and joints in the reasons (default: their indices).
+    """
+    reasons: list[str] = []
+    numbers = np.concatenate([plan.contact_vector, plan.normal_forces, plan.margins])
+    if not np.all(np.isfinite(numbers)):
+        return Verdict(False, ("the plan has non-finite forces or margins",))
+    contacts = plan.grasp.contacts
+    for i, c in enumerate(contacts):
+        label = repr(names[i]) if names is not None and i < len(names) else str(i)
+        margin, f_n, eps = float(plan.margins[i]), float(plan.normal_forces[i]), float(plan.epsilon[i])
+        if margin < -LIMIT_TOL:
+            reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")
+        elif c.active and not math.isfinite(eps):
+            reasons.append(f"contact {label} is on its slip limit (margin {margin:.3g} N, eps = inf)")
+        if f_n < c.f_min - LIMIT_TOL:
+            reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {c.f_min:g} N")
+        if f_n > c.f_crush + LIMIT_TOL:
+            reasons.append(f"contact {label}: f_n = {f_n:.6g} N > f_crush = {c.f_crush:g} N")
+    scale = 1.0 + max(float(np.abs(plan.wrench).max(initial=0.0)),
+                      float(np.abs(plan.contact_vector).max(initial=0.0)))
+    residual = plan.equilibrium_residual()
+    if not residual <= EQUILIBRIUM_RTOL * scale:
+        reasons.append(f"out of equilibrium by {residual:.3g} (N or N*m)")
+    if torque_limits is not None and plan.joint_torques is not None:
+        tau = np.abs(plan.joint_torques)
+        limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape)
+        for j in np.flatnonzero(~(tau <= limits + LIMIT_TOL)):
+            joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(int(j))
+            reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limits[j]:.4g} N*m")
+    return Verdict(not reasons, tuple(reasons))
 
 
 @dataclass(frozen=True)
