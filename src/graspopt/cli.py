@@ -1,37 +1,100 @@
-"""The ``graspopt`` command line.
+"""The ``graspopt`` command line (also ``python -m graspopt``).
 
     graspopt demo [--hand salisbury|allegro] [--json]
     graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--json]
-    graspopt bench [--quick] [--out DIR] [--json]
+    graspopt bench [--quick] [--out DIR] [--seed N] [--json]
+    graspopt --version | --help
 
-Exit status: 0 on success, 1 when a scene has no feasible plan, 2 on bad
-input (unreadable or invalid scene, bad arguments).
+Exit status (:data:`EXIT_STATUS`):
+
+- 0: success (every disturbance level HELD; every benchmark target met);
+- 1: the scene is NOT HELD: some level has no plan, or its plan breaks a limit
+  (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`);
+- 2: bad input: an unreadable or invalid scene file, bad arguments;
+- 3: a benchmark target missed, or an environment problem (an output folder that
+  cannot be written, out of memory);
+- 4: an internal error (a bug in graspopt: please report it).
+
+Every error is one line on stderr, ``graspopt: error: ...``; user-supplied text
+(names, paths, values) is printed with control characters escaped, so a scene
+cannot move the cursor or fake a verdict line.  ``GRASPOPT_DEBUG=1`` adds the
+traceback of an internal error.
+
+Adding a subcommand: write ``_x_args(parser)`` and ``_x(args) -> int`` and add one
+entry to :data:`COMMANDS`.  The heavy modules (cvxpy, Pinocchio, matplotlib) are
+imported inside the commands, so ``graspopt --help`` starts fast.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any, NoReturn
 
-import numpy as np
+from graspopt import __version__
 
-from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError
-from graspopt.planner import plan_forces
-from graspopt.scene import Scene, demo_scene_path, load_scene
-from graspopt.solution import ForcePlan
+if TYPE_CHECKING:
+    from graspopt.scene import Scene
+    from graspopt.solution import ForcePlan
 
-__all__ = ["main"]
+__all__ = ["COMMANDS", "EXIT_STATUS", "main", "plan_to_dict", "run_scene"]
+
+EXIT_OK, EXIT_NOT_HELD, EXIT_BAD_INPUT, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 2, 3, 4
+EXIT_STATUS = {
+    EXIT_OK: "success",
+    EXIT_NOT_HELD: "not held: no plan, or a plan that breaks a limit, at some disturbance level",
+    EXIT_BAD_INPUT: "bad input (scene file or arguments)",
+    EXIT_ENVIRONMENT: "a benchmark target missed, or an environment problem (output folder, memory)",
+    EXIT_INTERNAL: "internal error (a bug: please report it)",
+}
+#: Longest error line, characters (a hostile value is never echoed whole).
+MAX_ERROR = 500
 
 
-def _plan(scene: Scene, wrench: np.ndarray) -> ForcePlan:
+class CLIError(Exception):
+    """An error that ends the command with ``status`` and one line of ``message``."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def clean(text: object, limit: int | None = None) -> str:
+    """``text`` safe for a terminal: control characters (ANSI escapes, CR, newlines) escaped.
+
+    Printable characters, including non-ASCII letters, are kept; ``limit`` cuts long text.
+    """
+    s = str(text)
+    if not s.isprintable():
+        s = "".join(c if c.isprintable() else repr(c)[1:-1] for c in s)
+    if limit is not None and len(s) > limit:
+        s = s[: limit - 3] + "..."
+    return s
+
+
+def _error(message: object) -> None:
+    print(f"graspopt: error: {clean(message, MAX_ERROR)}", file=sys.stderr)
+
+
+def _warn(message: object) -> None:
+    print(f"graspopt: warning: {clean(message, MAX_ERROR)}", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------- plan / demo
+
+
+def _plan(scene: Scene, wrench: Any) -> ForcePlan:
+    from graspopt.planner import plan_forces
+
     return plan_forces(scene.grasp, wrench, scene.objective, hand=scene.hand, q=scene.q)  # type: ignore[arg-type]
 
 
 def plan_to_dict(plan: ForcePlan, names: Sequence[str]) -> dict[str, Any]:
-    """JSON-ready summary of a plan (SI units)."""
+    """JSON-ready summary of a plan (SI units; non-finite numbers are left to the caller)."""
+    import numpy as np
+
     contacts = []
     for i, c in enumerate(plan.grasp.contacts):
         contacts.append({
@@ -54,32 +117,57 @@ def plan_to_dict(plan: ForcePlan, names: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+_LEGEND = ("eps = alpha |f_n - F_nom| + beta / margin (eq. 3; dimensionless for alpha in 1/N, beta in N;\n"
+           "  smaller is better, inf on the slip limit); margin = distance from the slip limit (eq. 2 / eq. 10),\n"
+           "  N (soft contacts: in the mixed (f_n, f_t, m) space of eq. 10), >= 0 means no slip.")
+
+
 def _table(plan: ForcePlan, names: Sequence[str]) -> str:
-    width = max(len(n) for n in names) if names else 8
+    import numpy as np
+
+    shown = [clean(n) for n in names]
+    width = max(7, *(len(n) for n in shown)) if shown else 8
     head = (f"{'contact':<{width}}  {'f_n [N]':>8} {'|f_t| [N]':>9} {'m [N*m]':>10} "
-            f"{'eps':>9} {'margin':>9}")
+            f"{'eps [-]':>9} {'margin [N]':>10}")
     lines = [head, "-" * len(head)]
-    for i, name in enumerate(names):
+    for i, name in enumerate(shown):
         # a passive contact is not in the objective: its eps means nothing to the plan
         eps = f"{plan.epsilon[i]:9.4g}" if plan.grasp.contacts[i].active else f"{'passive':>9}"
         lines.append(
             f"{name:<{width}}  {plan.normal_forces[i]:8.3f} {np.hypot(*plan.tangential_forces[i]):9.3f} "
-            f"{plan.torsional_moments[i]:10.2e} {eps} {plan.margins[i]:9.3e}")
+            f"{plan.torsional_moments[i]:10.2e} {eps} {plan.margins[i]:10.3e}")
     return "\n".join(lines)
 
 
 def _torque_table(plan: ForcePlan, hand: Any) -> str:
     tau = plan.joint_torques
-    lines = [f"{'joint':<16} {'tau [N*m]':>10} {'limit':>8} {'use':>6}"]
+    lines = [f"{'joint':<16} {'tau [N*m]':>10} {'limit [N*m]':>11} {'use':>6}"]
     for name, t, lim in zip(hand.dof_names, tau, hand.torque_limits, strict=True):  # type: ignore[arg-type]
-        lines.append(f"{name:<16} {t:10.4f} {lim:8.3f} {abs(t) / lim:6.1%}")
+        lines.append(f"{clean(name, 16):<16} {t:10.4f} {lim:11.3f} {abs(t) / lim:6.1%}")
     return "\n".join(lines)
 
 
+def _vec(v: Any) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+
 def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
-    """Plan a scene (and its sweep); print a report; return the exit status."""
+    """Plan a scene at each sweep level; print a report and the verdict; return the exit status.
+
+    The verdict is :func:`graspopt.solution.verdict` at every level: HELD only when every
+    level has a plan and every plan holds.
+    """
+    import numpy as np
+
+    from graspopt.exceptions import InfeasibleGraspError, SolverError
+    from graspopt.solution import verdict
+
+    for w in scene.warnings:
+        _warn(f"{scene.source}: {w}")
     amplitudes = scene.sweep_amplitudes if scene.sweep_amplitudes is not None else np.array([0.0])
     direction = scene.sweep_wrench if scene.sweep_wrench is not None else np.zeros(6)
+    limits = scene.hand.torque_limits if scene.hand is not None else None
+    joints = scene.hand.dof_names if scene.hand is not None else None
     results: list[dict[str, Any]] = []
     first: ForcePlan | None = None
     worst: ForcePlan | None = None
@@ -88,107 +176,231 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
         w = scene.wrench + a * direction
         try:
             plan = _plan(scene, w)
-        except InfeasibleGraspError as exc:
-            failure = failure or (float(a), str(exc))
-            results.append({"amplitude": float(a), "feasible": False, "reason": exc.reason, "message": str(exc)})
+        except (InfeasibleGraspError, SolverError) as exc:
+            reason = exc.reason if isinstance(exc, InfeasibleGraspError) else "solver_error"
+            failure = failure or (float(a), f"no plan ({reason}): {exc}")
+            results.append({"amplitude": float(a), "feasible": False, "held": False, "reason": reason,
+                            "message": str(exc)})
             continue
+        v = verdict(plan, torque_limits=limits, names=scene.names, joint_names=joints)
+        if not v.held:
+            failure = failure or (float(a), "the plan breaks a limit: " + "; ".join(v.reasons))
         first = first or plan
         worst = plan if worst is None or plan.objective > worst.objective else worst
-        results.append({"amplitude": float(a), "feasible": True, **plan_to_dict(plan, scene.names)})
-    held = sum(r["feasible"] for r in results)
-    verdict = (f"HELD: all {held} disturbance levels planned slip-safe within F_crush"
-               + (" and the torque limits" if scene.hand is not None else "")
-               + (f"; worst max eps = {worst.objective:.4g}" if worst else ""))
-    if failure is not None:
-        verdict = (f"NOT HELD from amplitude {failure[0]:g}: {held}/{len(results)} levels planned; "
-                   f"first failure: {failure[1]}")
+        results.append({"amplitude": float(a), "feasible": True, "held": v.held, "reasons": list(v.reasons),
+                        **plan_to_dict(plan, scene.names)})
+    held = sum(r["held"] for r in results)
+    if failure is None:
+        verdict_line = (f"HELD: all {held} disturbance levels planned within every limit (slip, F_min/F_crush"
+                        + (", joint torques" if scene.hand is not None else "") + ")"
+                        + (f"; worst max eps = {worst.objective:.4g}" if worst else ""))
+    else:
+        verdict_line = (f"NOT HELD from amplitude {failure[0]:g}: {held}/{len(results)} levels hold; "
+                        f"first failure: {failure[1]}")
+    status = EXIT_OK if failure is None else EXIT_NOT_HELD
     if as_json:
-        print(json.dumps({"scene": scene.source, "title": title, "verdict": verdict,
-                          "held": failure is None, "results": results}, indent=2))
-        return 0 if failure is None else 1
-    print(title)
-    print(f"scene: {scene.source}")
-    print(f"objective: {scene.objective}; wrench (N, N*m about origin): {np.round(scene.wrench, 4).tolist()}")
+        import json
+
+        from graspopt.bench import _finite  # the project's one JSON-safe converter (inf, NaN -> null)
+
+        payload = {"scene": scene.source, "title": title, "verdict": verdict_line, "held": failure is None,
+                   "warnings": scene.warnings, "wrench": scene.wrench.tolist(),
+                   "sweep_wrench": None if scene.sweep_wrench is None else scene.sweep_wrench.tolist(),
+                   "results": results}
+        print(json.dumps(_finite(payload), indent=2, allow_nan=False))
+        return status
+    print(clean(title))
+    print(f"scene: {clean(scene.source)}")
+    print(f"objective: {scene.objective}")
+    print(f"wrench on the object (weight included): force {_vec(scene.wrench[:3])} N, "
+          f"moment {_vec(scene.wrench[3:])} N*m about the origin")
+    if len(results) > 1:
+        print(f"sweep: level a adds a * {_vec(direction)} (force N, moment N*m) to that wrench, "
+              f"a in {_vec(amplitudes)}")
     if first is not None:
-        print("\nplan at the first disturbance level:")
+        level = next(r["amplitude"] for r in results if r["feasible"])
+        print(f"\nplan at the first planned level (amplitude {level:g}):")
         print(_table(first, scene.names))
         if scene.hand is not None:
             print("\njoint torques (what the actuators apply):")
             print(_torque_table(first, scene.hand))
+        print(_LEGEND)
     if len(results) > 1:
         print("\ndisturbance sweep:")
-        print(f"{'amplitude':>9} {'max eps':>9} {'min margin':>11} {'max f_n [N]':>11}  status")
+        print(f"{'amplitude':>9} {'max eps':>9} {'min margin [N]':>14} {'max f_n [N]':>11}  status")
         for r in results:
             if r["feasible"]:
                 f_n = max(c["normal_force"] for c in r["contacts"])
                 margin = min(c["margin"] for c in r["contacts"])
-                print(f"{r['amplitude']:9.3g} {r['objective']:9.4g} {margin:11.3e} {f_n:11.3f}  {r['status']}")
+                tag = r["status"] + ("" if r["held"] else "; NOT HELD")
+                print(f"{r['amplitude']:9.3g} {r['objective']:9.4g} {margin:14.3e} {f_n:11.3f}  {tag}")
             else:
-                print(f"{r['amplitude']:9.3g} {'-':>9} {'-':>11} {'-':>11}  infeasible ({r['reason']})")
-    print(f"\nverdict: {verdict}")
-    return 0 if failure is None else 1
+                print(f"{r['amplitude']:9.3g} {'-':>9} {'-':>14} {'-':>11}  no plan ({r['reason']})")
+    if any(r["feasible"] and r["status"] != "optimal" for r in results):
+        print("\nnote: optimal_inaccurate = the solver stopped at its looser tolerance; such a plan is still "
+              "checked\n  against every limit, like any other, before it counts as held.")
+    print(f"\nverdict: {clean(verdict_line, 2000)}")
+    return status
+
+
+def _plan_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="path to a scene TOML file")
+    p.add_argument("--objective", choices=("minmax", "sum", "min_normal"),
+                   help="override the scene's [planner] objective")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+
+
+def _plan_cmd(args: argparse.Namespace) -> int:
+    from graspopt.scene import load_scene
+
+    scene = load_scene(args.scene)
+    if args.objective:
+        scene.objective = args.objective
+    return run_scene(scene, as_json=args.json, title="graspopt plan")
+
+
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--hand", choices=("salisbury", "allegro"),
+                   help="plan on a hand model instead, with joint torque limits")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+
+
+def _demo_cmd(args: argparse.Namespace) -> int:
+    from graspopt.scene import demo_scene_path, load_scene
+
+    scene = load_scene(demo_scene_path(args.hand))
+    title = ("graspopt demo: " + (f"{args.hand} hand holding a sphere" if args.hand
+             else "three fingers on a cylinder (paper, section 4)"))
+    return run_scene(scene, as_json=args.json, title=title)
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def _bench_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true", help="small sizes (CI)")
+    p.add_argument("--out", default="bench-out", help="output folder (default: bench-out)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print the JSON results")
+
+
+def _missed(entry: dict[str, Any]) -> list[str]:
+    """Which criteria of one benchmark target failed (empty: met)."""
+    out = []
+    if entry.get("speedup") is None:
+        out.append("speed-up not measured")
+    elif entry["speedup"] < entry["speedup_target"]:
+        out.append(f"speed-up {entry['speedup']:.2f}x < {entry['speedup_target']:g}x")
+    if entry.get("p99_target_us") is not None and not (entry.get("p99_us") is not None
+                                                        and entry["p99_us"] < entry["p99_target_us"]):
+        out.append(f"p99 {entry.get('p99_us')} us >= {entry['p99_target_us']:g} us")
+    if "slip_safe" in entry and not entry["slip_safe"]:
+        out.append("a plan was not slip-safe")
+    if not out and not entry.get("pass"):
+        out.append("failed")
+    return out
+
+
+def _bench_cmd(args: argparse.Namespace) -> int:
+    import json
+    import tempfile
+    from pathlib import Path
+
+    out = Path(args.out)
+    try:  # fail before a long run, not after it
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise CLIError(EXIT_ENVIRONMENT, f"--out {clean(args.out, 200)}: cannot write there "
+                                         f"({exc.strerror or exc})") from None
+    from graspopt.bench import run_benchmark
+
+    try:
+        result = run_benchmark(out, quick=args.quick, seed=args.seed, progress=not args.json)
+    except OSError as exc:
+        raise CLIError(EXIT_ENVIRONMENT, f"--out {clean(args.out, 200)}: {exc.strerror or exc}") from None
+    targets = {k: e for k, e in result["targets"].items() if isinstance(e, dict) and "speedup" in e}
+    missed = {k: _missed(e) for k, e in targets.items()}
+    if args.json:
+        print(json.dumps(result, indent=2, default=str))
+    else:
+        print(f"benchmark written to {clean(args.out)}/ (bench.json, bench.md, *.png) "
+              f"in {result['meta']['wall_s']:.0f} s")
+        for key, entry in targets.items():
+            speedup = f"{entry['speedup']:.2f}x" if entry["speedup"] is not None else "n/a"
+            mark = "PASS" if not missed[key] else "FAIL (" + "; ".join(missed[key]) + ")"
+            print(f"  {key:16s} speed-up {speedup:>8s} (target {entry['speedup_target']:g}x): {mark}")
+    failed = [k for k, m in missed.items() if m]
+    if failed:
+        _error(f"benchmark target(s) missed: {', '.join(failed)}")
+        return EXIT_ENVIRONMENT
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- parser, main
+
+#: name -> (help, add its arguments, run it); one entry per subcommand
+COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]] = {
+    "demo": ("plan the embedded demo scene (three fingers on a cylinder)", _demo_args, _demo_cmd),
+    "plan": ("plan a scene file (TOML; format in README)", _plan_args, _plan_cmd),
+    "bench": ("run the benchmark (accuracy, speed, quality)", _bench_args, _bench_cmd),
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2) instead of usage + message."""
+
+    def error(self, message: str) -> NoReturn:
+        raise CLIError(EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)")
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="graspopt",
         description="Grasp-force planning for sensorised robot hands "
                     "(Bicchi, Salisbury & Dario, ICRA 1989, generalised).",
-        epilog="Exit status: 0 success, 1 no feasible plan, 2 bad input.")
+        epilog="Exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_STATUS.items()) + ".")
+    parser.add_argument("--version", action="version", version=f"graspopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    demo = sub.add_parser("demo", help="plan the embedded demo scene (three fingers on a cylinder)")
-    demo.add_argument("--hand", choices=("salisbury", "allegro"),
-                      help="plan on a hand model instead, with joint torque limits")
-    demo.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    plan = sub.add_parser("plan", help="plan a scene file (TOML; format in README)")
-    plan.add_argument("scene", help="path to a scene TOML file")
-    plan.add_argument("--objective", choices=("minmax", "sum", "min_normal"),
-                      help="override the scene's [planner] objective")
-    plan.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    bench = sub.add_parser("bench", help="run the benchmark (accuracy, speed, quality)")
-    bench.add_argument("--quick", action="store_true", help="small sizes (CI)")
-    bench.add_argument("--out", default="bench-out", help="output folder (default: bench-out)")
-    bench.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    bench.add_argument("--json", action="store_true", help="print the JSON results")
+    for name, (text, add_args, _) in COMMANDS.items():
+        add_args(sub.add_parser(name, help=text, description=text))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``graspopt`` console script; returns the exit status."""
-    args = _parser().parse_args(argv)
+    """Entry point of the ``graspopt`` console script; returns the exit status (:data:`EXIT_STATUS`)."""
     try:
-        if args.command == "demo":
-            scene = load_scene(demo_scene_path(args.hand))
-            title = ("graspopt demo: " + (f"{args.hand} hand holding a sphere" if args.hand
-                     else "three fingers on a cylinder (paper, section 4)"))
-            return run_scene(scene, as_json=args.json, title=title)
-        if args.command == "plan":
-            scene = load_scene(args.scene)
-            if args.objective:
-                scene.objective = args.objective
-            return run_scene(scene, as_json=args.json, title="graspopt plan")
-        if args.command == "bench":
-            from graspopt.bench import run_benchmark
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command][2](args)
+    except CLIError as exc:
+        _error(exc)
+        return exc.status
+    except ValueError as exc:  # SceneError is one; bad values reaching the library from a scene are others
+        _error(exc)
+        return EXIT_BAD_INPUT
+    except (RecursionError, OverflowError) as exc:  # input too deep or too large for the library
+        _error(f"input too large or too deeply nested ({type(exc).__name__})")
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        _error("out of memory")
+        return EXIT_ENVIRONMENT
+    except KeyboardInterrupt:
+        print(file=sys.stderr)
+        return 130
+    except Exception as exc:  # no traceback reaches the user; GRASPOPT_DEBUG=1 shows it
+        from graspopt.exceptions import GraspOptError
 
-            result = run_benchmark(args.out, quick=args.quick, seed=args.seed, progress=not args.json)
-            if args.json:
-                print(json.dumps(result, indent=2, default=str))
-                return 0
-            print(f"benchmark written to {args.out}/ (bench.json, bench.md, *.png) "
-                  f"in {result['meta']['wall_s']:.0f} s")
-            for key, entry in result["targets"].items():
-                if isinstance(entry, dict) and "speedup" in entry:
-                    speedup = f"{entry['speedup']:.2f}x" if entry["speedup"] is not None else "n/a"
-                    verdict = "PASS" if entry.get("pass") else "FAIL"
-                    print(f"  {key:16s} speed-up {speedup:>8s} (target {entry['speedup_target']:g}x): {verdict}")
-            return 0
-    except SceneError as exc:
-        print(f"graspopt: error: {exc}", file=sys.stderr)
-        return 2
-    except (GraspOptError, ValueError) as exc:
-        print(f"graspopt: error: {exc}", file=sys.stderr)
-        return 2
-    return 2  # pragma: no cover - argparse rejects unknown commands
+        if os.environ.get("GRASPOPT_DEBUG"):
+            import traceback
+
+            traceback.print_exc()
+        if isinstance(exc, GraspOptError):
+            _error(exc)
+            return EXIT_BAD_INPUT
+        _error(f"internal error: {type(exc).__name__}: {exc} (please report this; GRASPOPT_DEBUG=1 shows "
+               "the traceback)")
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

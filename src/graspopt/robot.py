@@ -21,12 +21,12 @@ normal; shapes report their *outward* normal.
 from __future__ import annotations
 
 import importlib.resources
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+import defusedxml.ElementTree as SafeET
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
@@ -308,9 +308,32 @@ def salisbury_urdf_path() -> Path:
     return Path(str(importlib.resources.files("graspopt") / "data" / "salisbury_hand.urdf"))
 
 
-def _sphere_radii_from_urdf(xml: str, links: Sequence[str]) -> list[float | None]:
+#: Largest URDF file read, bytes (the Allegro hand's is ~30 kB; meshes are separate files).
+MAX_URDF_BYTES = 16 << 20
+
+
+def _read_urdf(path: Path) -> Any:
+    """The parsed XML root of a URDF file, or ValueError: bounded size, no DTD entities.
+
+    defusedxml refuses entity declarations and external references (billion laughs,
+    XXE) before anything expands; the file is checked here before Pinocchio reads it.
+    """
+    try:
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_URDF_BYTES + 1)
+    except OSError as exc:
+        raise ValueError(f"path={str(path)!r}: cannot read the URDF file ({exc.strerror})") from None
+    if len(raw) > MAX_URDF_BYTES:
+        raise ValueError(f"path={str(path)!r}: larger than {MAX_URDF_BYTES} bytes: not a URDF file")
+    try:
+        return SafeET.fromstring(raw)
+    except Exception as exc:  # ParseError and defusedxml's EntitiesForbidden / DTDForbidden...
+        raise ValueError(f"path={str(path)!r}: not a well-formed URDF without entity declarations "
+                         f"({type(exc).__name__}: {str(exc)[:120]})") from None
+
+
+def _sphere_radii_from_urdf(root: Any, links: Sequence[str]) -> list[float | None]:
     """Radius of a collision sphere centred on each named link's origin, or None."""
-    root = ET.fromstring(xml)
     out: list[float | None] = []
     for name in links:
         radius: float | None = None
@@ -457,12 +480,16 @@ class Hand:
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"path={str(path)!r}: no such URDF file")
-        model = pin.buildModelFromUrdf(str(path))
+        root = _read_urdf(path)
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+        except (RuntimeError, ValueError) as exc:
+            raise ValueError(f"path={str(path)!r}: Pinocchio cannot build a model from it ({str(exc)[:200]})") from None
         for f in [fingertips] if isinstance(fingertips, str) else fingertips:
             if not model.existFrame(f):
                 raise ValueError(f"fingertips: frame {f!r} is not in {str(path)!r}")
         if fingertip_radii is None:
-            found = _sphere_radii_from_urdf(path.read_text(), list(fingertips))
+            found = _sphere_radii_from_urdf(root, list(fingertips))
             missing = [f for f, r in zip(fingertips, found, strict=True) if r is None]
             if missing:
                 raise ValueError(
@@ -504,7 +531,7 @@ class Hand:
 
         robot = example_robot_data.load("allegro_right_hand")
         tips = ["link_3.0_tip", "link_7.0_tip", "link_11.0_tip", "link_15.0_tip"]
-        radii = _sphere_radii_from_urdf(Path(robot.urdf).read_text(), tips)
+        radii = _sphere_radii_from_urdf(_read_urdf(Path(robot.urdf)), tips)
         if any(r is None for r in radii):
             raise ValueError(f"allegro: fingertip collision spheres not found in {robot.urdf!r}")
         model = robot.model

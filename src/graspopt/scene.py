@@ -1,10 +1,11 @@
 """Scene files: contacts (or a hand and an object), parameters and a wrench, in TOML.
 
-The format (README "Scene files" documents it for users)::
+The format (README "Scene files" documents it for users; :data:`SCHEMA` is the
+machine-readable version every file is checked against)::
 
-    [object]                  # optional
+    [object]                  # the grasped object; without it the scene has no weight (a warning)
     mass = 0.1                # kg: adds gravity m * gravity at the origin
-    origin = [0, 0, 0]        # m: moment origin (centre of mass)
+    origin = [0, 0, 0]        # m: moment origin (centre of mass); default: center, else 0
     gravity = [0, 0, -9.81]   # m/s^2
     shape = "cylinder"        # only with [hand]: sphere | cylinder | box
     center = [0, 0, 0.1]      # m
@@ -13,8 +14,11 @@ The format (README "Scene files" documents it for users)::
     height = 0.08             # m (cylinder)
     size = [0.04, 0.07, 0.04] # m (box); rotation = 3x3 (box, default identity)
 
-    [hand]                    # optional: contacts from IK on a hand model
-    name = "salisbury"        # salisbury | allegro | path to a URDF (then fingertips = [...])
+    [hand]                    # contacts from IK on a hand model (then no [[contacts]])
+    name = "salisbury"        # salisbury | allegro | path to a URDF (relative to the scene file)
+    fingertips = ["tip1"]     # URDF only: fingertip frame (link) names, one per finger
+    fingertip_radii = 0.01    # m: one number or one per finger (URDF default: collision spheres)
+    q_home = [0.0, 0.3]       # rad: the pre-shape the IK starts from (nq numbers)
     torque_limits = 0.7       # N*m: one number or one per joint (default: the URDF's)
 
     [planner]
@@ -36,16 +40,29 @@ The format (README "Scene files" documents it for users)::
     force = [0, 0, 0]         # N
     moment = [0, 0, 0]        # N*m about origin
 
-    [sweep]                   # optional (graspopt demo): a disturbance sweep
+    [sweep]                   # optional: a disturbance sweep
     wrench = [1, 0, 0, 0, 0, 0]
     amplitudes = [0.0, 0.5, 1.0]
 
-Errors name the file, the key and the problem (:class:`graspopt.SceneError`).
+Every section and key is checked: an unknown one is an error with a
+did-you-mean, a missing required one is named as such, and each message names
+the file, the key (``defaults.mu``, ``contacts[2].normal``), the value and the
+rule (:class:`graspopt.SceneError`).  Files are bounded (:data:`MAX_SCENE_BYTES`,
+values at most two levels deep, :data:`MAX_LIST` entries a list) and echoed values
+are shortened, so a hostile file gives one short error line.
+
+The schema is written out here rather than with a validation library: every rule
+is one table entry, messages follow the project's "file: key = value: rule"
+form without translation, and nothing is added to ``import graspopt``'s time.
 """
 
 from __future__ import annotations
 
+import difflib
+import math
+import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -55,13 +72,211 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt.contact import Contact
-from graspopt.exceptions import SceneError
+from graspopt.exceptions import GraspOptError, SceneError
 from graspopt.grasp import Grasp
 
-__all__ = ["Scene", "load_scene", "parse_scene", "demo_scene_path"]
+__all__ = ["MAX_LIST", "MAX_SCENE_BYTES", "SCHEMA", "Scene", "demo_scene_path", "load_scene", "parse_scene",
+           "shorten"]
 
-CONTACT_FIELDS = ("mu", "torsion", "f_nom", "f_crush", "f_min", "alpha", "beta", "model", "active")
-SECTIONS = ("object", "hand", "planner", "defaults", "contacts", "wrench", "sweep")
+#: Largest scene file read, bytes (1 MiB: thousands of contacts).
+MAX_SCENE_BYTES = 1 << 20
+#: Largest number of entries in one list of a scene (contacts, amplitudes, joints).
+MAX_LIST = 10_000
+#: Longest contact name, characters.
+MAX_NAME = 64
+#: Longest echo of a value in an error message, characters.
+MAX_ECHO = 80
+
+
+def shorten(value: Any, limit: int = MAX_ECHO) -> str:
+    """``repr(value)`` cut to ``limit`` characters: error messages never echo a whole file."""
+    if isinstance(value, list | tuple) and len(value) > 16:
+        value = [*value[:8], ...]  # don't build the repr of a huge list just to cut it
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _Bad(Exception):
+    """A value broke its key's rule; the message is the rule ("must be ...")."""
+
+
+# --------------------------------------------------------------------------- value kinds
+# Each kind checks one value and returns it converted; it inspects at most two list levels,
+# so a value nested a thousand deep is refused without recursing into it.
+
+
+def _num(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise _Bad("must be a number")
+    try:
+        out = float(v)
+    except OverflowError:
+        raise _Bad("must be a finite number (|x| < 1.8e308)") from None
+    if not math.isfinite(out):
+        raise _Bad("must be a finite number")
+    return out
+
+
+def _numbers(n: int | None) -> Callable[[Any], NDArray[np.float64]]:
+    what = f"{n} finite numbers" if n else "a non-empty list of finite numbers"
+
+    def check(v: Any) -> NDArray[np.float64]:
+        if not isinstance(v, list) or not v or len(v) > MAX_LIST or (n is not None and len(v) != n):
+            raise _Bad(f"must be {what}")
+        try:
+            return np.array([_num(x) for x in v], dtype=float)
+        except _Bad:
+            raise _Bad(f"must be {what}") from None
+    return check
+
+
+def _matrix3(v: Any) -> NDArray[np.float64]:
+    rows = v if isinstance(v, list) and len(v) == 3 else None
+    try:
+        if rows is None:
+            raise _Bad
+        return np.array([_numbers(3)(r) for r in rows])
+    except _Bad:
+        raise _Bad("must be a 3x3 matrix (three rows of three finite numbers)") from None
+
+
+def _num_or_numbers(v: Any) -> float | NDArray[np.float64]:
+    if isinstance(v, list):
+        try:
+            return _numbers(None)(v)
+        except _Bad:
+            raise _Bad("must be a finite number or a list of them") from None
+    return _num(v)
+
+
+def _text(v: Any) -> str:
+    if not isinstance(v, str):
+        raise _Bad("must be a string")
+    if len(v) > 4096:
+        raise _Bad("must be a string of at most 4096 characters")
+    return v
+
+
+def _name(v: Any) -> str:
+    if not isinstance(v, str) or not v or len(v) > MAX_NAME or not v.isprintable():
+        raise _Bad(f"must be printable text of 1 to {MAX_NAME} characters")
+    return v
+
+
+def _names(v: Any) -> list[str]:
+    if not isinstance(v, list) or not v or len(v) > MAX_LIST:
+        raise _Bad("must be a non-empty list of frame names")
+    try:
+        return [_name(x) for x in v]
+    except _Bad:
+        raise _Bad(f"must be a list of frame names (printable, 1 to {MAX_NAME} characters each)") from None
+
+
+def _bool(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise _Bad("must be true or false")
+    return v
+
+
+def _choice(*options: str) -> Callable[[Any], str]:
+    def check(v: Any) -> str:
+        if v not in options:
+            raise _Bad("must be " + " | ".join(repr(o) for o in options))
+        return str(v)
+    return check
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a scene section: its check, whether it is required, and what it means."""
+
+    check: Callable[[Any], Any]
+    doc: str
+    required: bool = False
+
+
+_CONTACT_KEYS: dict[str, Key] = {
+    "mu": Key(_num, "static friction coefficient, > 0"),
+    "torsion": Key(_num, "K' of the soft-finger limit surface (eq. 8'), m; soft contacts"),
+    "f_nom": Key(_num, "nominal normal force F_nom, N"),
+    "f_crush": Key(_num, "largest normal force F_crush, N"),
+    "f_min": Key(_num, "smallest normal force F_min (sensor threshold), N"),
+    "alpha": Key(_num, "weight of |f_n - F_nom| in eps (eq. 3)"),
+    "beta": Key(_num, "weight of the inverse slip distance in eps (eq. 3)"),
+    "model": Key(_choice("soft", "point"), "contact model"),
+    "active": Key(_bool, "in the objective (true) or only kept slip-safe (false)"),
+}
+#: Contact fields without a default in :class:`graspopt.Contact`.
+_CONTACT_REQUIRED = ("mu", "f_nom", "f_crush")
+
+#: Every section and key a scene may have.  ``contacts`` is an array of tables.
+SCHEMA: dict[str, dict[str, Key]] = {
+    "object": {
+        "mass": Key(_num, "kg"), "origin": Key(_numbers(3), "moment origin (centre of mass), m"),
+        "gravity": Key(_numbers(3), "m/s^2"), "shape": Key(_choice("sphere", "cylinder", "box"), "with [hand]"),
+        "center": Key(_numbers(3), "m"), "radius": Key(_num, "m"), "axis": Key(_numbers(3), "cylinder axis"),
+        "height": Key(_num, "m"), "size": Key(_numbers(3), "box edge lengths, m"),
+        "rotation": Key(_matrix3, "box orientation"),
+    },
+    "hand": {
+        "name": Key(_text, "salisbury | allegro | a URDF path", required=True),
+        "fingertips": Key(_names, "URDF fingertip frames, one per finger"),
+        "fingertip_radii": Key(_num_or_numbers, "fingertip sphere radii, m"),
+        "q_home": Key(_numbers(None), "pre-shape the IK starts from, rad"),
+        "torque_limits": Key(_num_or_numbers, "N*m, one number or one per joint"),
+    },
+    "planner": {"objective": Key(_choice("minmax", "sum", "min_normal"), "what the plan minimises")},
+    "defaults": _CONTACT_KEYS,
+    "contacts": {
+        "name": Key(_name, "label"), "position": Key(_numbers(3), "m", required=True),
+        "normal": Key(_numbers(3), "inward, the direction the finger pushes", required=True),
+        **_CONTACT_KEYS,
+    },
+    "wrench": {"force": Key(_numbers(3), "N"), "moment": Key(_numbers(3), "N*m about the origin")},
+    "sweep": {"wrench": Key(_numbers(6), "N, N*m", required=True),
+              "amplitudes": Key(_numbers(None), "scale of each level", required=True)},
+}
+
+
+def _did_you_mean(word: str, options: list[str]) -> str:
+    close = difflib.get_close_matches(word, options, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _check_table(source: str, where: str, section: str, table: Any) -> dict[str, Any]:
+    """Check one table against SCHEMA[section]; return its converted values."""
+    if not isinstance(table, dict):
+        raise SceneError(f"{source}: {where}: must be a table")
+    keys = SCHEMA[section]
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in keys:
+            hint = _did_you_mean(key, list(keys))
+            if not hint:  # a key of another section?
+                owners = [s for s, ks in SCHEMA.items() if key in ks and s != section]
+                hint = f"; it belongs in [{owners[0]}]" if owners else ""
+            raise SceneError(f"{source}: {where}.{shorten(key, 40)[1:-1]}: unknown key "
+                             f"(known: {', '.join(keys)}){hint}")
+        try:
+            out[key] = keys[key].check(value)
+        except _Bad as exc:
+            raise SceneError(f"{source}: {where}.{key} = {shorten(value)}: {exc}") from None
+    for key, spec in keys.items():
+        if spec.required and key not in out:
+            raise SceneError(f"{source}: {where}.{key}: required ({spec.doc}) but missing")
+    return out
+
+
+def _located(source: str, exc: Exception, where: Callable[[str], str | None], fallback: str) -> SceneError:
+    """A library ValueError ("field=value: rule") re-worded with the scene key it came from."""
+    message = str(exc)
+    m = re.match(r"(\w+)[=:\[ ]", message)
+    key = where(m.group(1)) if m else None
+    text = f"{source}: {key}{message[len(m.group(1)):]}" if m and key else f"{source}: {fallback}: {message}"
+    return SceneError(text if len(text) < 400 else text[:397] + "...")
+
+
+# --------------------------------------------------------------------------- scene
 
 
 @dataclass
@@ -77,9 +292,11 @@ class Scene:
     names : list of str
         One label per contact.
     hand, q : graspopt.robot.Hand and its configuration, or None
-    sweep_wrench, sweep_amplitudes : optional disturbance sweep (demo)
+    sweep_wrench, sweep_amplitudes : optional disturbance sweep
     source : str
         The file the scene came from.
+    warnings : list of str
+        Things that are allowed but probably not meant (no [object], outward normals...).
     """
 
     grasp: Grasp
@@ -91,6 +308,7 @@ class Scene:
     sweep_wrench: NDArray[np.float64] | None = None
     sweep_amplitudes: NDArray[np.float64] | None = None
     source: str = "<scene>"
+    warnings: list[str] = field(default_factory=list)
 
 
 def demo_scene_path(hand: str | None = None) -> Path:
@@ -103,163 +321,174 @@ def demo_scene_path(hand: str | None = None) -> Path:
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file; errors name the file, the key and the problem."""
+    """Read and validate a scene file (at most :data:`MAX_SCENE_BYTES`); errors name the file and key."""
     path = Path(path)
+    source = shorten(str(path), 200)[1:-1]
     try:
-        text = path.read_text()
+        if not path.is_file():
+            raise SceneError(f"{source}: cannot read the scene file (no such file, or not a regular file)")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_SCENE_BYTES + 1)
     except OSError as exc:
-        raise SceneError(f"{path}: cannot read the scene file ({exc.strerror})") from exc
+        raise SceneError(f"{source}: cannot read the scene file ({exc.strerror})") from None
+    if len(raw) > MAX_SCENE_BYTES:
+        raise SceneError(f"{source}: larger than {MAX_SCENE_BYTES} bytes: not a scene file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SceneError(f"{source}: not UTF-8 text") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_scene(data, source=str(path))
+        raise SceneError(f"{source}: not valid TOML: {shorten(str(exc), 200)[1:-1]}") from None
+    except RecursionError:
+        raise SceneError(f"{source}: not a scene: values nested too deeply (at most 2 levels)") from None
+    return parse_scene(data, source=source)
 
 
-def _vector(source: str, key: str, value: Any, n: int) -> NDArray[np.float64]:
+def _hand(source: str, spec: dict[str, Any]) -> Any:
+    from graspopt.robot import Hand
+
+    name = spec["name"]
+    builtin = name in ("salisbury", "allegro")
+    if builtin and "fingertips" in spec:
+        raise SceneError(f"{source}: hand.fingertips: only with a URDF path (the {name} hand has its own)")
+    if not builtin and "fingertips" not in spec:
+        raise SceneError(f"{source}: hand.fingertips: required with a URDF path (hand.name = {shorten(name)}) "
+                         "but missing")
+
+    def where(key: str) -> str | None:
+        return f"hand.{key}" if key in SCHEMA["hand"] else None
+
     try:
-        arr = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        arr = np.array([])
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise SceneError(f"{source}: {key} = {value!r}: must be {n} finite numbers")
-    return arr
-
-
-def _number(source: str, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
-        raise SceneError(f"{source}: {key} = {value!r}: must be a finite number")
-    return float(value)
-
-
-def _table(source: str, data: dict[str, Any], key: str) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise SceneError(f"{source}: [{key}] must be a table")
-    return value
-
-
-def _contact_params(source: str, key: str, table: dict[str, Any]) -> dict[str, Any]:
-    out = {}
-    for name, value in table.items():
-        if name in ("position", "normal", "name"):
-            continue
-        if name not in CONTACT_FIELDS:
-            raise SceneError(f"{source}: {key}.{name}: unknown contact field (known: {', '.join(CONTACT_FIELDS)})")
-        out[name] = value
-    return out
-
-
-def _make_contact(source: str, key: str, **kwargs: Any) -> Contact:
-    try:
-        return Contact(**kwargs)
-    except (ValueError, TypeError) as exc:
-        raise SceneError(f"{source}: {key}: {exc}") from exc
+        if builtin:
+            hand = Hand.salisbury() if name == "salisbury" else Hand.allegro()
+        else:
+            path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+            hand = Hand.from_urdf(path, fingertips=spec["fingertips"], fingertip_radii=spec.get("fingertip_radii"))
+        if {"fingertip_radii", "q_home", "torque_limits"} & spec.keys():
+            hand = Hand(hand.model, hand.fingertip_frames, spec.get("fingertip_radii", hand.fingertip_radii),
+                        torque_limits=spec.get("torque_limits", hand.torque_limits),
+                        q_home=spec.get("q_home", hand.q_home), name=hand.name)
+    except (ValueError, TypeError, OSError) as exc:
+        raise _located(source, exc, where, "[hand]") from None
+    return hand
 
 
 def _shape(source: str, obj: dict[str, Any]) -> Any:
     from graspopt.robot import Box, Cylinder, Sphere
 
     kind = obj.get("shape")
+    needs = {"sphere": ("center", "radius"), "cylinder": ("center", "radius", "height"),
+             "box": ("center", "size")}
+    if kind is None:
+        raise SceneError(f"{source}: object.shape: required with [hand] (sphere | cylinder | box) but missing")
+    for key in needs[kind]:
+        if key not in obj:
+            raise SceneError(f"{source}: object.{key}: required by shape = {kind!r} but missing")
+    unused = {"center", "radius", "axis", "height", "size", "rotation"} - set(needs[kind]) - {
+        "cylinder": {"axis"}, "box": {"rotation"}, "sphere": set()}[kind]
+    for key in sorted(unused & obj.keys()):
+        raise SceneError(f"{source}: object.{key}: not a parameter of shape = {kind!r}")
+
+    def where(key: str) -> str | None:
+        return f"object.{key}" if key in SCHEMA["object"] else None
+
     try:
         if kind == "sphere":
             return Sphere(obj["center"], obj["radius"])
         if kind == "cylinder":
-            return Cylinder(obj["center"], obj.get("axis", [0, 0, 1]), obj["radius"], obj["height"])
-        if kind == "box":
-            return Box(obj["center"], obj.get("rotation", np.eye(3).tolist()), obj["size"])
-    except KeyError as exc:
-        raise SceneError(f"{source}: object.{exc.args[0]}: missing (needed by shape = {kind!r})") from exc
+            return Cylinder(obj["center"], obj.get("axis", [0.0, 0.0, 1.0]), obj["radius"], obj["height"])
+        return Box(obj["center"], obj.get("rotation", np.eye(3)), obj["size"])
     except (ValueError, TypeError) as exc:
-        raise SceneError(f"{source}: [object]: {exc}") from exc
-    raise SceneError(f"{source}: object.shape = {kind!r}: must be 'sphere', 'cylinder' or 'box' with [hand]")
-
-
-def _hand(source: str, table: dict[str, Any]) -> Any:
-    from graspopt.robot import Hand
-
-    name = table.get("name")
-    try:
-        if name == "salisbury":
-            hand = Hand.salisbury()
-        elif name == "allegro":
-            hand = Hand.allegro()
-        elif isinstance(name, str):
-            path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
-            hand = Hand.from_urdf(path, fingertips=table["fingertips"])
-        else:
-            raise SceneError(f"{source}: hand.name = {name!r}: must be 'salisbury', 'allegro' or a URDF path")
-        if "torque_limits" in table:
-            limits = np.broadcast_to(np.asarray(table["torque_limits"], dtype=float), (hand.nv,))
-            hand = hand.with_torque_limits(limits)
-    except SceneError:
-        raise
-    except KeyError as exc:
-        raise SceneError(f"{source}: hand.{exc.args[0]}: missing") from exc
-    except (ValueError, TypeError, OSError) as exc:
-        raise SceneError(f"{source}: [hand]: {exc}") from exc
-    return hand
+        raise _located(source, exc, where, "[object]") from None
 
 
 def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
-    """Build a :class:`Scene` from a parsed TOML document."""
+    """Build a :class:`Scene` from a parsed TOML document (checked against :data:`SCHEMA`)."""
     for key in data:
-        if key not in SECTIONS:
-            raise SceneError(f"{source}: [{key}]: unknown section (known: {', '.join(SECTIONS)})")
-    obj = _table(source, data, "object")
-    origin = _vector(source, "object.origin", obj.get("origin", obj.get("center", [0.0, 0.0, 0.0])), 3)
-    gravity = _vector(source, "object.gravity", obj.get("gravity", [0.0, 0.0, -9.81]), 3)
-    mass = _number(source, "object.mass", obj.get("mass", 0.0))
+        if key not in SCHEMA:
+            raise SceneError(f"{source}: [{shorten(key, 40)[1:-1]}]: unknown section "
+                             f"(known: {', '.join(SCHEMA)}){_did_you_mean(key, list(SCHEMA))}")
+    sections = {s: _check_table(source, s, s, data[s]) for s in SCHEMA if s != "contacts" and s in data}
+    obj, defaults = sections.get("object", {}), sections.get("defaults", {})
+    warnings: list[str] = []
+    has_hand, has_contacts = "hand" in data, "contacts" in data
+    if has_hand and has_contacts:
+        raise SceneError(f"{source}: [[contacts]] and [hand] are exclusive: with [hand] the contacts come from "
+                         "the fingertips (IK onto the object); remove one of them")
+    if not has_hand and not has_contacts:
+        raise SceneError(f"{source}: [[contacts]]: at least one contact table is needed (or a [hand])")
+    if not has_hand:
+        for key in ("shape", "radius", "axis", "height", "size", "rotation"):
+            if key in obj:
+                raise SceneError(f"{source}: object.{key}: only with [hand] (the shape is where the fingertips go)")
+    if "object" not in data:
+        warnings.append("no [object]: the object has no weight; the planned wrench is [wrench] alone")
+
+    mass = obj.get("mass", 0.0)
     if mass < 0:
-        raise SceneError(f"{source}: object.mass = {mass!r}: must be >= 0 (kg)")
-    defaults = _contact_params(source, "defaults", _table(source, data, "defaults"))
-    planner = _table(source, data, "planner")
-    objective = planner.get("objective", "minmax")
-    if objective not in ("minmax", "sum", "min_normal"):
-        raise SceneError(f"{source}: planner.objective = {objective!r}: must be minmax, sum or min_normal")
+        raise SceneError(f"{source}: object.mass = {shorten(mass)}: must be >= 0 (kg)")
+    origin = obj.get("origin", obj.get("center", np.zeros(3)))
+    gravity = obj.get("gravity", np.array([0.0, 0.0, -9.81]))
+    objective = sections.get("planner", {}).get("objective", "minmax")
 
     hand = q = None
-    if "hand" in data:
-        hand = _hand(source, _table(source, data, "hand"))
+    if has_hand:
+        hand = _hand(source, sections["hand"])
         shape = _shape(source, obj)
+        missing = [k for k in _CONTACT_REQUIRED if k not in defaults]
+        if missing:
+            raise SceneError(f"{source}: defaults.{missing[0]}: required with [hand] (the contact fields of "
+                             "every fingertip come from [defaults]) but missing")
         try:
             q = hand.grasp_configuration(shape)
+        except GraspOptError as exc:
+            raise SceneError(f"{source}: [hand]: the fingertips cannot all reach the object: {exc}") from None
+        try:
             grasp = hand.grasp(q, shape, origin=origin, **defaults)
         except (ValueError, TypeError) as exc:
-            raise SceneError(f"{source}: [hand]/[defaults]: {exc}") from exc
+            raise _located(source, exc, lambda k: f"defaults.{k}" if k in defaults else None, "[hand]") from None
         names = list(hand.fingertip_frames)
     else:
-        contacts_data = data.get("contacts")
-        if not isinstance(contacts_data, list) or not contacts_data:
-            raise SceneError(f"{source}: [[contacts]]: at least one contact table is needed (or a [hand])")
+        tables = data["contacts"]
+        if not isinstance(tables, list) or not tables or len(tables) > MAX_LIST:
+            raise SceneError(f"{source}: [[contacts]]: must be 1 to {MAX_LIST} contact tables")
         contacts, names = [], []
-        for i, table in enumerate(contacts_data):
+        for i, table in enumerate(tables):
             key = f"contacts[{i}]"
-            if not isinstance(table, dict):
-                raise SceneError(f"{source}: {key}: must be a table")
-            for needed in ("position", "normal"):
-                if needed not in table:
-                    raise SceneError(f"{source}: {key}.{needed}: missing")
-            params = {**defaults, **_contact_params(source, key, table)}
-            contacts.append(_make_contact(
-                source, key, position=_vector(source, f"{key}.position", table["position"], 3),
-                normal=_vector(source, f"{key}.normal", table["normal"], 3), **params))
-            names.append(str(table.get("name", f"contact {i}")))
+            spec = _check_table(source, key, "contacts", table)
+            params = {**defaults, **{k: v for k, v in spec.items() if k in _CONTACT_KEYS}}
+            for needed in _CONTACT_REQUIRED:
+                if needed not in params:
+                    raise SceneError(f"{source}: {key}.{needed}: required (in this [[contacts]] table or in "
+                                     "[defaults]) but missing")
+
+            def where(k: str, spec: dict[str, Any] = spec, key: str = key) -> str | None:
+                if k in spec:
+                    return f"{key}.{k}"
+                return f"defaults.{k}" if k in defaults else (f"{key}.{k}" if k in _CONTACT_KEYS else None)
+
+            try:
+                contact = Contact(position=spec["position"], normal=spec["normal"], **params)
+            except (ValueError, TypeError) as exc:
+                raise _located(source, exc, where, key) from None
+            if np.dot(contact.normal, origin - contact.position) < -1e-9 * (1 + np.linalg.norm(contact.position)):
+                warnings.append(f"{key}.normal points away from the object's origin: normals are inward "
+                                "(the direction the finger pushes on the object)")
+            contacts.append(contact)
+            names.append(spec.get("name", f"contact {i}"))
         grasp = Grasp(contacts, origin=origin)
 
-    wrench_table = _table(source, data, "wrench")
-    wrench = np.concatenate([
-        _vector(source, "wrench.force", wrench_table.get("force", [0.0, 0.0, 0.0]), 3),
-        _vector(source, "wrench.moment", wrench_table.get("moment", [0.0, 0.0, 0.0]), 3),
-    ])
+    wrench_spec = sections.get("wrench", {})
+    wrench = np.concatenate([wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))])
     wrench[:3] += mass * gravity  # weight acts at the origin (centre of mass)
-    sweep = _table(source, data, "sweep")
-    sweep_wrench = sweep_amplitudes = None
-    if sweep:
-        sweep_wrench = _vector(source, "sweep.wrench", sweep.get("wrench"), 6)
-        amps = sweep.get("amplitudes")
-        if not isinstance(amps, list) or not amps:
-            raise SceneError(f"{source}: sweep.amplitudes = {amps!r}: must be a non-empty list of numbers")
-        sweep_amplitudes = np.array([_number(source, f"sweep.amplitudes[{i}]", a) for i, a in enumerate(amps)])
+    if not np.all(np.isfinite(wrench)):
+        raise SceneError(f"{source}: object.mass x object.gravity: the weight overflows")
+    sweep = sections.get("sweep")
+    sweep_wrench = sweep["wrench"] if sweep else None
+    sweep_amplitudes = sweep["amplitudes"] if sweep else None
+    if not np.any(wrench) and (sweep_wrench is None or not np.any(sweep_wrench)):
+        warnings.append("the wrench is zero (no weight, no [wrench], no [sweep]): only the squeeze is planned")
     return Scene(grasp=grasp, wrench=wrench, objective=objective, names=names, hand=hand, q=q,
-                 sweep_wrench=sweep_wrench, sweep_amplitudes=sweep_amplitudes, source=source)
+                 sweep_wrench=sweep_wrench, sweep_amplitudes=sweep_amplitudes, source=source, warnings=warnings)
