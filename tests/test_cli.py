@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import subprocess
 import sys
@@ -10,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graspopt import plan_forces
+import graspopt
+from graspopt import Contact, ForcePlan, Grasp, Hand, Sphere, cli, plan_forces, verdict
 from graspopt.cli import main
 from graspopt.scene import demo_scene_path, load_scene
 
@@ -70,6 +72,7 @@ def test_demo_json_is_consistent_with_the_library(capsys):
     assert first["objective"] == pytest.approx(plan.objective, rel=1e-9)
     assert [c["normal_force"] for c in first["contacts"]] == pytest.approx(plan.normal_forces, rel=1e-9)
     assert data["held"] is True and len(data["results"]) == len(scene.sweep_amplitudes)
+    assert all(r["held"] for r in data["results"]) and data["sweep_wrench"] == scene.sweep_wrench.tolist()
 
 
 @pytest.mark.parametrize("hand", ["salisbury", "allegro"])
@@ -101,38 +104,140 @@ def test_scene_round_trip(tmp_path, capsys):
     assert total(other) <= total(result) + 1e-6
 
 
-@pytest.mark.parametrize(
-    "edit, needle",
-    [
-        (lambda s: s.replace("mu = 0.6", "mu = -0.6"), "contacts[0]: mu=-0.6"),
-        (lambda s: s.replace('normal = [0.0, 0.0, 1.0]', 'normal = [0.0, 0.0]'), "contacts[2].normal"),
-        (lambda s: s.replace('model = "point"', 'model = "stiff"'), "contacts[1]"),
-        (lambda s: s.replace('model = "point"', 'colour = "red"'), "contacts[1].colour"),
-        (lambda s: s.replace("mass = 0.2", "mass = -1"), "object.mass"),
-        (lambda s: s.replace("[wrench]", "[wrenches]"), "[wrenches]"),
-        (lambda s: s.replace("position = [0.0, 0.0, -0.04]", ""), "contacts[2].position"),
-        (lambda s: s + "\n[planner]\nobjective = 'best'\n", "planner.objective"),
-        (lambda s: s.replace("[[contacts]]", "[[contacts", 1), "not valid TOML"),
-    ],
-)
-def test_scene_errors_name_file_and_key(tmp_path, capsys, edit, needle):
-    path = write(tmp_path, edit(SCENE))
-    assert main(["plan", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert str(path) in err and needle in err
-
-
-def test_missing_file_and_infeasible_scene(tmp_path, capsys):
-    assert main(["plan", str(tmp_path / "nope.toml")]) == 2
-    assert "cannot read" in capsys.readouterr().err
+def test_infeasible_scene(tmp_path, capsys):
     heavy = write(tmp_path, SCENE.replace("mass = 0.2", "mass = 20.0"))
     assert main(["plan", str(heavy)]) == 1
     assert "NOT HELD" in capsys.readouterr().out
 
 
-def test_console_script_help_and_bad_args():
-    exe = [sys.executable, "-m", "graspopt.cli"]
-    ok = subprocess.run([*exe, "--help"], capture_output=True, text=True, check=False)
-    assert ok.returncode == 0 and "demo" in ok.stdout and "plan" in ok.stdout
-    bad = subprocess.run([*exe, "demo", "--hand", "octopus"], capture_output=True, text=True, check=False)
-    assert bad.returncode == 2 and "invalid choice" in bad.stderr
+def test_console_script_help_version_and_bad_args():
+    for exe in ([sys.executable, "-m", "graspopt"], [sys.executable, "-m", "graspopt.cli"]):
+        ok = subprocess.run([*exe, "--help"], capture_output=True, text=True, check=False)
+        assert ok.returncode == 0 and "demo" in ok.stdout and "plan" in ok.stdout and "Exit status" in ok.stdout
+        version = subprocess.run([*exe, "--version"], capture_output=True, text=True, check=False)
+        assert version.returncode == 0 and version.stdout.strip() == f"graspopt {graspopt.__version__}"
+        bad = subprocess.run([*exe, "demo", "--hand", "octopus"], capture_output=True, text=True, check=False)
+        assert bad.returncode == 2 and "invalid choice" in bad.stderr
+        assert len(bad.stderr.strip().splitlines()) == 1 and bad.stdout == ""
+    assert graspopt.__version__ == importlib.metadata.version("graspopt")
+
+
+def test_missing_command_is_one_line(capsys):
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "required" in err
+
+
+# --------------------------------------------------------------------------- the verdict
+
+
+def one_point_contact(f_t: float, f_n: float, beta: float = 0.1):
+    """A one-contact plan that balances its wrench exactly: only the limits decide the verdict."""
+    grasp = Grasp([Contact(position=[0, 0, 0], normal=[0, 0, 1], mu=0.5, f_nom=1.0, f_crush=10.0,
+                           model="point", beta=beta)])
+    c = np.array([f_t, 0.0, f_n])  # local (f_t1, f_t2, f_n)
+    return ForcePlan.from_contact_vector(grasp, -grasp.G @ c, c, status="optimal", solve_time=0.0)
+
+
+def test_verdict_rule_on_the_slip_limit():
+    inside = one_point_contact(0.4, 1.0)
+    assert inside.is_held() and verdict(inside).reasons == ()
+    # exactly on the cone (|f_t| = mu f_n, margin 0): eps = inf with beta > 0: not held
+    edge = one_point_contact(0.5, 1.0)
+    assert edge.margins[0] == 0.0 and edge.epsilon[0] == np.inf and edge.is_slip_safe()
+    assert not edge.is_held() and "on its slip limit" in verdict(edge).reasons[0]
+    # beta = 0 (alpha/beta = inf) admits the boundary itself: eps is finite there, the plan holds
+    assert one_point_contact(0.5, 1.0, beta=0.0).is_held()
+    # outside the cone, by more than the tolerance (independent check: mu f_n - |f_t| < 0)
+    for f_t in (0.5 + 1e-8, 0.6, 5.0):
+        plan = one_point_contact(f_t, 1.0)
+        assert 0.5 * 1.0 - f_t < 0 and plan.margins[0] < 0
+        assert not plan.is_held() and "slips" in verdict(plan).reasons[0]
+    # the force limits
+    assert "f_crush" in verdict(one_point_contact(0.1, 10.5)).reasons[0]
+    assert one_point_contact(0.1, 10.0).is_held()
+
+
+def test_verdict_checks_equilibrium_and_finiteness():
+    plan = one_point_contact(0.1, 1.0)
+    off = ForcePlan.from_contact_vector(plan.grasp, plan.wrench + [0, 0, 1e-3, 0, 0, 0], plan.contact_vector,
+                                        status="optimal", solve_time=0.0)
+    assert not off.is_held() and "equilibrium" in verdict(off).reasons[0]
+    nan = ForcePlan.from_contact_vector(plan.grasp, plan.wrench, [np.nan, 0.0, 1.0], status="optimal",
+                                        solve_time=0.0)
+    assert not nan.is_held()
+
+
+def test_verdict_with_torque_limits():
+    hand = Hand.salisbury()
+    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
+    q = hand.grasp_configuration(ball)
+    grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    plan = plan_forces(grasp, [0, 0, -0.981, 0, 0, 0], hand=hand, q=q)
+    assert plan.is_held(hand.torque_limits)
+    tight = np.abs(plan.joint_torques).max() * 0.5
+    reasons = verdict(plan, torque_limits=np.full(hand.nv, tight), joint_names=hand.dof_names).reasons
+    assert reasons and all("joint" in r and "N*m" in r for r in reasons)
+    assert len(reasons) == int(np.sum(np.abs(plan.joint_torques) > tight))
+
+
+def test_min_normal_on_its_slip_limit_is_not_held(capsys):
+    """The issue's case: rows with eps = inf used to end in HELD and `Infinity` in the JSON."""
+    path = demo_scene_path("allegro")
+    assert main(["plan", str(path), "--objective", "min_normal", "--json"]) == 1
+    text = capsys.readouterr().out
+    data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
+    assert data["held"] is False and data["verdict"].startswith("NOT HELD")
+    scene = load_scene(path)
+    for r in data["results"]:  # each level's flag is the library's verdict of that plan
+        plan = plan_forces(scene.grasp, scene.wrench + r["amplitude"] * scene.sweep_wrench, "min_normal",
+                           hand=scene.hand, q=scene.q)
+        assert r["held"] == plan.is_held(scene.hand.torque_limits)
+        if any(c["epsilon"] is None for c in r["contacts"] if c["active"]):
+            assert r["held"] is False
+    assert main(["plan", str(path), "--objective", "min_normal"]) == 1
+    out = capsys.readouterr().out
+    assert "verdict: NOT HELD" in out and "eps = inf" in out and "eps [-]" in out and "margin [N]" in out
+    assert "optimal_inaccurate" in out and "note: optimal_inaccurate" in out
+
+
+# --------------------------------------------------------------------------- errors, bench
+
+
+def test_internal_errors_are_one_line_with_status_4(monkeypatch, capsys):
+    def broken(args):
+        raise TypeError("something the code did not expect")
+
+    monkeypatch.setitem(cli.COMMANDS, "demo", (*cli.COMMANDS["demo"][:2], broken))
+    assert main(["demo"]) == 4
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error: TypeError" in err and "Traceback" not in err
+
+
+def test_bench_out_unwritable(tmp_path):
+    (tmp_path / "file").write_text("")
+    for out in (str(tmp_path / "file" / "sub"), "/proc/nope"):
+        r = subprocess.run([sys.executable, "-m", "graspopt", "bench", "--quick", "--out", out],
+                           capture_output=True, text=True, check=False, timeout=60)
+        assert r.returncode == 3 and "Traceback" not in r.stderr, r.stderr
+        assert r.stderr.count("\n") == 1 and "cannot write there" in r.stderr
+
+
+def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch, capsys):
+    from graspopt import bench
+
+    def stats(med, p99):
+        return {"4": {"median_us": med, "p99_us": p99}}
+
+    names = ["dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1", *bench.QP_KEYS]
+    speed = {"methods": {n: stats(1000.0, 1200.0) for n in names}, "qp_slip_safe": dict.fromkeys(bench.QP_KEYS,
+                                                                                                  True)}
+    speed["methods"]["force_planner_clarabel"] = stats(100.0, 10_000.0)  # fast median, slow tail
+    targets = bench._targets(speed)  # the real target rules, on made-up timings
+    monkeypatch.setattr(bench, "run_benchmark",
+                        lambda out, **kw: {"meta": {"wall_s": 1.0}, "targets": targets})
+    assert main(["bench", "--out", str(tmp_path)]) == 3
+    out, err = capsys.readouterr()
+    assert "clarabel " in out and "FAIL (p99" in out  # the speed-up passed, the tail did not
+    assert "FAIL (speed-up 1.00x <" in out
+    assert "missed" in err

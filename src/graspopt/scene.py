@@ -90,9 +90,12 @@ MAX_ECHO = 80
 
 def shorten(value: Any, limit: int = MAX_ECHO) -> str:
     """``repr(value)`` cut to ``limit`` characters: error messages never echo a whole file."""
-    if isinstance(value, list | tuple) and len(value) > 16:
-        value = [*value[:8], ...]  # don't build the repr of a huge list just to cut it
-    text = repr(value)
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"  # repr may refuse it
+    if isinstance(value, list) and len(value) > 16:  # don't build the repr of a huge list just to cut it
+        text = repr(value[:8])[:-1] + f", ... ({len(value)} items)]"
+    else:
+        text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -343,6 +346,8 @@ def load_scene(path: str | Path) -> Scene:
         raise SceneError(f"{source}: not valid TOML: {shorten(str(exc), 200)[1:-1]}") from None
     except RecursionError:
         raise SceneError(f"{source}: not a scene: values nested too deeply (at most 2 levels)") from None
+    except ValueError as exc:  # e.g. an integer literal beyond Python's int/str digit limit
+        raise SceneError(f"{source}: not a scene: {shorten(str(exc), 200)[1:-1]}") from None
     return parse_scene(data, source=source)
 
 
@@ -358,7 +363,7 @@ def _hand(source: str, spec: dict[str, Any]) -> Any:
                          "but missing")
 
     def where(key: str) -> str | None:
-        return f"hand.{key}" if key in SCHEMA["hand"] else None
+        return "hand.name" if key == "path" else (f"hand.{key}" if key in SCHEMA["hand"] else None)
 
     try:
         if builtin:
@@ -482,7 +487,8 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
 
     wrench_spec = sections.get("wrench", {})
     wrench = np.concatenate([wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))])
-    wrench[:3] += mass * gravity  # weight acts at the origin (centre of mass)
+    with np.errstate(over="ignore"):  # an overflowing weight is reported just below
+        wrench[:3] += mass * gravity  # weight acts at the origin (centre of mass)
     if not np.all(np.isfinite(wrench)):
         raise SceneError(f"{source}: object.mass x object.gravity: the weight overflows")
     sweep = sections.get("sweep")
