@@ -1,0 +1,35 @@
+site_name: graspopt
+site_description: Grasp-force planning for sensorised robot hands (Bicchi, Salisbury & Dario, ICRA 1989, generalised)
+docs_dir: docs
+site_dir: site
+strict: true  # a warning (broken link, bad docstring reference) fails the build
+theme:
+  name: mkdocs
+nav:
+  - Home: index.md
+  - Command line: cli.md
+  - Your own hand: own_hand.md
+  - Closed loop: closed_loop.md
+  - Conventions: conventions.md
+  - Theory: theory.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            filters: ["!^_"]
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
