@@ -1,4 +1,4 @@
-"""The notebooks in notebooks/: committed without outputs, and each runs top to bottom.
+"""The notebooks in notebooks/: committed without outputs, each runs top to bottom, every axis labelled.
 
 Each notebook is executed with nbclient in a fresh ``python3`` kernel whose working
 directory is notebooks/ (as when a reader opens it there); files a notebook writes go
@@ -37,11 +37,65 @@ def test_notebook_is_stripped(path):
     assert any(c.cell_type == "markdown" for c in nb.cells), f"{path.name}: no prose"
 
 
+# Run first in every notebook's kernel: each plt.show() checks the figures it shows.  Every axis
+# needs a label (or one on an axis it shares); a numeric axis needs its unit in brackets ("[N]",
+# "[-]" for a dimensionless one); categorical axes (fixed tick labels) need a label only.
+LABEL_CHECK = """
+import matplotlib.pyplot as _plt
+
+_graspopt_label_problems = []
+
+
+def _graspopt_categorical(axis):
+    def number(text):
+        try:
+            float(text.replace("\u2212", "-").replace("$", ""))
+        except ValueError:
+            return False
+        return True
+    return any(t.get_text() and not number(t.get_text()) for t in axis.get_ticklabels())
+
+_graspopt_show = _plt.show
+
+
+def _graspopt_checked_show(*args, **kwargs):
+    for num in _plt.get_fignums():
+        fig = _plt.figure(num)
+        for ax in fig.axes:
+            if not (ax._axis3don if ax.name == "3d" else ax.axison):  # 3-D axes keep their 2-D frame off
+                continue
+            axes = [("x", ax.xaxis, ax.get_shared_x_axes()), ("y", ax.yaxis, ax.get_shared_y_axes())]
+            if ax.name == "3d":
+                axes.append(("z", ax.zaxis, None))
+            if getattr(ax, "_colorbar", None) is not None:  # only the colour scale's own axis
+                axes = [a for a in axes if a[1].get_label_text() or a[1].get_ticklabels()]
+                axes = [a for a in axes if a[1].get_label_text()] or axes[:1]
+            for which, axis, shared in axes:
+                texts = [axis.get_label_text()]
+                if shared is not None:
+                    get = "get_xlabel" if which == "x" else "get_ylabel"
+                    texts += [getattr(s, get)() for s in shared.get_siblings(ax)]
+                texts = [t for t in texts if t]
+                where = f"{fig.get_suptitle() or ''} / {ax.get_title()!r}: {which} axis"
+                if not texts:
+                    _graspopt_label_problems.append(f"{where} has no label")
+                elif not _graspopt_categorical(axis) and not any("[" in t for t in texts):
+                    _graspopt_label_problems.append(f"{where} label {texts[0]!r} has no [unit]")
+    return _graspopt_show(*args, **kwargs)
+
+
+_plt.show = _graspopt_checked_show
+"""
+LABEL_REPORT = "assert not _graspopt_label_problems, _graspopt_label_problems"
+
+
 @pytest.mark.parametrize("path", PATHS, ids=[p.stem for p in PATHS])
 def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("GRASPOPT_NOTEBOOK_OUT", str(tmp_path))
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     nb = nbformat.read(path, as_version=4)
+    nb.cells.insert(0, nbformat.v4.new_code_cell(LABEL_CHECK))
+    nb.cells.append(nbformat.v4.new_code_cell(LABEL_REPORT))
     client = nbclient.NotebookClient(
         nb, timeout=CELL_TIMEOUT_S, kernel_name="python3",
         resources={"metadata": {"path": str(NOTEBOOKS)}},

@@ -726,9 +726,10 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
 
 def _plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> list[str]:
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     files = []
-    fig = Figure(figsize=(8, 5.5))
+    fig = Figure(figsize=(11, 5.5))
     ax = fig.add_subplot()
     ks = speed["contacts"]
     for name, per_k in speed["methods"].items():
@@ -738,14 +739,16 @@ def _plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> list[st
         ys = [per_k[str(k)]["median_us"] for k in xs]
         p99 = [per_k[str(k)]["p99_us"] for k in xs]
         line, = ax.plot(xs, ys, marker="o", label=METHOD_LABELS[name])
-        ax.fill_between(xs, ys, p99, color=line.get_color(), alpha=0.12)
+        # p99 as a thin dotted line of the same colour: shaded bands overlapped until unreadable
+        ax.plot(xs, p99, ls=":", lw=1, color=line.get_color())
     ax.axhline(1000.0, color="k", lw=0.8, ls="--", label="1 ms (1 kHz loop)")
     ax.set_yscale("log")
-    ax.set_xlabel("number of soft contacts")
-    ax.set_ylabel("time per plan [us] (median, band to p99)")
+    ax.set_xticks(ks)  # contact counts are integers
+    ax.set_xlabel("number of soft contacts [-]")
+    ax.set_ylabel("time per plan [us] (solid: median, dotted: p99)")
     ax.set_title("graspopt: time per plan, new geometry every call")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(out / "speed.png", dpi=110)
     files.append("speed.png")
@@ -766,16 +769,17 @@ def _plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> list[st
         ax1.plot([low, top], [low, top], "k--", lw=0.8, label="equal (below: a passive contact slips)")
         ax1.set_xscale("log")
         ax1.set_yscale("log")
-    ax1.set_xlabel("min-max plan: max_i eps_i")
-    ax1.set_ylabel("analytic-law baseline: max_i eps_i")
+    ax1.set_xlabel("min-max plan: max_i eps_i [-]")
+    ax1.set_ylabel("analytic-law baseline: max_i eps_i [-]")
     ax1.set_title("worst eps per grasp")
     ax1.legend(fontsize=7)
     loss = np.asarray(quality["_plot"]["qp_loss"], dtype=float)
     if loss.size:
         ax2.hist(np.log10(np.maximum(loss, 1e-6)), bins=40)
-    ax2.set_xlabel("log10 of QP objective loss vs SOCP, (eps_qp - eps_socp) / eps_socp (floor 1e-6)")
-    ax2.set_ylabel("grasps")
-    ax2.set_title("ForcePlanner qp: objective loss")
+    ax2.set_xlabel("log10 (eps_qp - eps_socp) / eps_socp [-]")  # short: a long label was clipped
+    ax2.set_ylabel("grasps [-]")
+    ax2.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax2.set_title("ForcePlanner qp: objective loss vs SOCP (floor 1e-6)")
     fig.tight_layout()
     fig.savefig(out / "quality.png", dpi=110)
     files.append("quality.png")

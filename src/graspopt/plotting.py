@@ -32,6 +32,7 @@ __all__ = [
     "draw_hand",
     "draw_surface",
     "hand_skeleton",
+    "label_axes_3d",
     "limit_surface_mesh",
     "plot_admissible_region",
     "plot_torques",
@@ -283,6 +284,7 @@ def plot_torques(ax: Axes, hand: Hand, tau: ArrayLike, *, limits: ArrayLike | No
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xticks(x)
     ax.set_xticklabels(hand.dof_names, rotation=70, ha="right", fontsize=8)
+    ax.set_xlabel("joint")
     ax.set_ylabel(r"joint torque $\tau$ [N m]")
 
 
@@ -428,3 +430,21 @@ def set_axes_equal(ax: Axes3D, points: Sequence[ArrayLike] | ArrayLike | None = 
     ax.set_ylim3d(centre[1] - half, centre[1] + half)
     ax.set_zlim3d(centre[2] - half, centre[2] + half)
     ax.set_box_aspect((1.0, 1.0, 1.0))
+
+
+def label_axes_3d(ax: Axes3D, *, unit: str = "mm", nbins: int = 4) -> None:
+    """Label a 3-D axes drawn in metres "x/y/z [unit]", with ticks in that unit.
+
+    ``unit`` is ``"mm"`` (tick values x 1e3) or ``"m"``; at most ``nbins`` ticks per
+    axis, so that the ticks of a small object seen at an angle do not overlap.
+    """
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    factor = {"mm": 1e3, "m": 1.0}.get(unit)
+    if factor is None:
+        raise ValueError(f"unit={unit!r}: must be 'mm' or 'm'")
+    fmt = FuncFormatter(lambda v, _pos: f"{factor * v:.3g}")
+    for name, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", ax.zaxis)):
+        axis.set_major_locator(MaxNLocator(nbins))
+        axis.set_major_formatter(fmt)
+        axis.set_label_text(f"{name} [{unit}]")
