@@ -241,3 +241,12 @@ def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch,
     assert "clarabel " in out and "FAIL (p99" in out  # the speed-up passed, the tail did not
     assert "FAIL (speed-up 1.00x <" in out
     assert "missed" in err
+
+
+def test_closed_stdout_ends_quietly():
+    proc = subprocess.Popen([sys.executable, "-m", "graspopt", "demo", "--json"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.read(1)
+    proc.stdout.close()  # the reader goes away (as `| head -1` does)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 3 and "Traceback" not in err and "Exception ignored" not in err

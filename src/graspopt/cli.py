@@ -13,7 +13,9 @@ Exit status (:data:`EXIT_STATUS`):
 - 2: bad input: an unreadable or invalid scene file, bad arguments;
 - 3: a benchmark target missed, or an environment problem (an output folder that
   cannot be written, out of memory);
-- 4: an internal error (a bug in graspopt: please report it).
+- 4: an internal error (a bug in graspopt: please report it);
+- 130: interrupted (Ctrl-C).  A closed standard output (``graspopt demo | head``) ends
+  quietly with 3.
 
 Every error is one line on stderr, ``graspopt: error: ...``; user-supplied text
 (names, paths, values) is printed with control characters escaped, so a scene
@@ -388,6 +390,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away: nothing to report to it
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the exit-time flush does not fail again
+        return EXIT_ENVIRONMENT
     except Exception as exc:  # no traceback reaches the user; GRASPOPT_DEBUG=1 shows it
         from graspopt.exceptions import GraspOptError
 

@@ -326,8 +326,8 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     if torque_limits is not None and plan.joint_torques is not None:
         tau = np.abs(plan.joint_torques)
         limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape)
-        for j in np.flatnonzero(~(tau <= limits + LIMIT_TOL)):
-            joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(int(j))
+        for j in np.flatnonzero(~(tau <= limits + LIMIT_TOL)).tolist():
+            joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
             reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limits[j]:.4g} N*m")
     return Verdict(not reasons, tuple(reasons))
 
