@@ -1,4 +1,4 @@
-"""Shared test helpers: random contacts and grasps built from a seeded generator, torque limits."""
+"""Shared test helpers: random contacts and grasps built from a seeded generator, torque limits, a scene."""
 
 from __future__ import annotations
 
@@ -62,3 +62,42 @@ def tightened_torque_limits(hand, q: np.ndarray, grasp: Grasp, wrench: np.ndarra
     limits = np.full(hand.nv, 100.0)
     limits[j] = 0.7 * abs(free.joint_torques[j])
     return free, j, limits
+
+
+# A scene file: three contacts around a 0.2 kg object, a push and a twist, a two-level sweep.
+TWO_SIDED_SCENE = """
+[object]
+mass = 0.2
+origin = [0.0, 0.0, 0.0]
+
+[defaults]
+mu = 0.6
+torsion = 0.004
+f_nom = 1.0
+f_crush = 20.0
+beta = 0.02
+
+[[contacts]]
+name = "left"
+position = [0.04, 0.0, 0.0]
+normal = [-1.0, 0.0, 0.0]
+
+[[contacts]]
+name = "right"
+position = [-0.04, 0.0, 0.0]
+normal = [1.0, 0.0, 0.0]
+model = "point"
+
+[[contacts]]
+name = "below"
+position = [0.0, 0.0, -0.04]
+normal = [0.0, 0.0, 1.0]
+
+[wrench]
+force = [0.5, 0.0, 0.0]
+moment = [0.0, 0.01, 0.0]
+
+[sweep]
+wrench = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+amplitudes = [0.0, 0.5]
+"""

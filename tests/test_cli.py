@@ -10,44 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TWO_SIDED_SCENE
 
 import graspopt
 from graspopt import Contact, ForcePlan, Grasp, Hand, Sphere, cli, plan_forces, verdict
 from graspopt.cli import main
 from graspopt.scene import demo_scene_path, load_scene
 
-SCENE = """
-[object]
-mass = 0.2
-origin = [0.0, 0.0, 0.0]
-
-[defaults]
-mu = 0.6
-torsion = 0.004
-f_nom = 1.0
-f_crush = 20.0
-beta = 0.02
-
-[[contacts]]
-name = "left"
-position = [0.04, 0.0, 0.0]
-normal = [-1.0, 0.0, 0.0]
-
-[[contacts]]
-name = "right"
-position = [-0.04, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-model = "point"
-
-[[contacts]]
-name = "below"
-position = [0.0, 0.0, -0.04]
-normal = [0.0, 0.0, 1.0]
-
-[wrench]
-force = [0.5, 0.0, 0.0]
-moment = [0.0, 0.01, 0.0]
-"""
+SCENE = TWO_SIDED_SCENE.split("[sweep]")[0]  # one level: no sweep
 
 
 def write(tmp_path: Path, text: str, name: str = "scene.toml") -> Path:

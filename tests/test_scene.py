@@ -7,47 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TWO_SIDED_SCENE
 
 from graspopt.cli import main
 from graspopt.robot import Hand, salisbury_urdf_path
 from graspopt.scene import MAX_SCENE_BYTES, SCHEMA, load_scene, parse_scene
 
-SCENE = """
-[object]
-mass = 0.2
-origin = [0.0, 0.0, 0.0]
-
-[defaults]
-mu = 0.6
-torsion = 0.004
-f_nom = 1.0
-f_crush = 20.0
-beta = 0.02
-
-[[contacts]]
-name = "left"
-position = [0.04, 0.0, 0.0]
-normal = [-1.0, 0.0, 0.0]
-
-[[contacts]]
-name = "right"
-position = [-0.04, 0.0, 0.0]
-normal = [1.0, 0.0, 0.0]
-model = "point"
-
-[[contacts]]
-name = "below"
-position = [0.0, 0.0, -0.04]
-normal = [0.0, 0.0, 1.0]
-
-[wrench]
-force = [0.5, 0.0, 0.0]
-moment = [0.0, 0.01, 0.0]
-
-[sweep]
-wrench = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-amplitudes = [0.0, 0.5]
-"""
+SCENE = TWO_SIDED_SCENE
 
 HAND_SCENE = """
 [object]

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["finite_number", "finite_vector", "nonnegative", "positive", "vector3"]
+__all__ = ["finite_number", "finite_vector", "nonnegative", "positive", "read_bounded", "vector3"]
 
 
 def finite_number(name: str, value: Any) -> float:
@@ -54,3 +55,20 @@ def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[
 def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """Three finite numbers as a new float array of shape (3,)."""
     return finite_vector(name, value, 3, "three finite numbers")
+
+
+def read_bounded(path: Path, limit: int) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes; ValueError saying why not.
+
+    Reads at most ``limit + 1`` bytes, so a huge file or a device is never read whole.
+    """
+    try:
+        if not path.is_file():
+            raise ValueError("cannot read it (no such file, or not a regular file)")
+        with path.open("rb") as fh:
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        raise ValueError(f"cannot read it ({exc.strerror})") from None
+    if len(raw) > limit:
+        raise ValueError(f"larger than {limit} bytes")
+    return raw

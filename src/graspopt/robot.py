@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import positive, vector3
+from graspopt._validate import positive, read_bounded, vector3
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp, skew
@@ -319,12 +319,9 @@ def _read_urdf(path: Path) -> Any:
     XXE) before anything expands; the file is checked here before Pinocchio reads it.
     """
     try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_URDF_BYTES + 1)
-    except OSError as exc:
-        raise ValueError(f"path={str(path)!r}: cannot read the URDF file ({exc.strerror})") from None
-    if len(raw) > MAX_URDF_BYTES:
-        raise ValueError(f"path={str(path)!r}: larger than {MAX_URDF_BYTES} bytes: not a URDF file")
+        raw = read_bounded(path, MAX_URDF_BYTES)
+    except ValueError as exc:
+        raise ValueError(f"path={str(path)!r}: URDF file: {exc}") from None
     try:
         return SafeET.fromstring(raw)
     except Exception as exc:  # ParseError and defusedxml's EntitiesForbidden / DTDForbidden...

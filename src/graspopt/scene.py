@@ -71,6 +71,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt._validate import read_bounded
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, SceneError
 from graspopt.grasp import Grasp
@@ -328,14 +329,9 @@ def load_scene(path: str | Path) -> Scene:
     path = Path(path)
     source = shorten(str(path), 200)[1:-1]
     try:
-        if not path.is_file():
-            raise SceneError(f"{source}: cannot read the scene file (no such file, or not a regular file)")
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_SCENE_BYTES + 1)
-    except OSError as exc:
-        raise SceneError(f"{source}: cannot read the scene file ({exc.strerror})") from None
-    if len(raw) > MAX_SCENE_BYTES:
-        raise SceneError(f"{source}: larger than {MAX_SCENE_BYTES} bytes: not a scene file")
+        raw = read_bounded(path, MAX_SCENE_BYTES)
+    except ValueError as exc:
+        raise SceneError(f"{source}: scene file: {exc}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
