@@ -9,7 +9,10 @@ Modules, one concept each:
 - :mod:`graspopt.analytic`: the paper's closed-form single-finger law (eq. 1-12);
 - :mod:`graspopt.contact`, :mod:`graspopt.grasp`: contacts and the grip transform;
 - :mod:`graspopt.planner`: the multi-finger min-max SOCP (cvxpy + Clarabel);
-- :mod:`graspopt.force_planner`: the same plan at control rate (Clarabel direct, or a QP);
+- :mod:`graspopt.problem`: the cone program, described once for every solver;
+- :mod:`graspopt.force_planner`: the same plan at control rate (graspopt's own compiled
+  interior-point solver by default, Clarabel direct, or a QP);
+- :mod:`graspopt.batch`: thousands of grasps at once (``plan_batch``), for grasp ranking;
 - :mod:`graspopt.robot`: hands through Pinocchio (Jacobians, joint torques, IK);
 - :mod:`graspopt.sensing`: contact estimation from fingertip F/T readings;
 - :mod:`graspopt.control`, :mod:`graspopt.sim`, :mod:`graspopt.experiments`:
@@ -29,6 +32,7 @@ __version__ = "0.1.0"
 
 # public name -> module that defines it; one line per export (add new ones here and in __all__)
 _EXPORTS: dict[str, str] = {
+    "BatchPlan": "graspopt.batch",
     "Box": "graspopt.robot",
     "Contact": "graspopt.contact",
     "Cylinder": "graspopt.robot",
@@ -45,7 +49,9 @@ _EXPORTS: dict[str, str] = {
     "SolverError": "graspopt.exceptions",
     "Sphere": "graspopt.robot",
     "Verdict": "graspopt.solution",
+    "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
+    "plan_grasps": "graspopt.batch",
     "solve_single_finger": "graspopt.planner",
     "verdict": "graspopt.solution",
 }
@@ -54,6 +60,7 @@ _SUBMODULES = ("analytic", "control", "experiments", "robot", "sensing", "sim")
 
 # explicit, for readers and linters; a test checks it equals the two tables above
 __all__ = [
+    "BatchPlan",
     "Box",
     "Contact",
     "Cylinder",
@@ -73,7 +80,9 @@ __all__ = [
     "analytic",
     "control",
     "experiments",
+    "plan_batch",
     "plan_forces",
+    "plan_grasps",
     "robot",
     "sensing",
     "sim",
@@ -83,6 +92,7 @@ __all__ = [
 
 if TYPE_CHECKING:  # the static view of the same names, for type checkers and IDEs
     from graspopt import analytic, control, experiments, robot, sensing, sim
+    from graspopt.batch import BatchPlan, plan_batch, plan_grasps
     from graspopt.contact import Contact
     from graspopt.control import GraspController
     from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError
