@@ -17,7 +17,6 @@ is re-planned one at a time (with the Clarabel fallback) and counted in
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -27,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
+from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale, meets_bound, tie_break_terms
 from graspopt.solution import ContactArrays
 from graspopt.solvers import ipm
@@ -94,63 +94,24 @@ class BatchPlan:
         return np.argsort(np.where(self.is_optimal(), self.objective, np.inf), kind="stable")
 
 
-# -- compiled geometry (tested equal to graspopt.contact.tangent_frames / grasp.grip_transform) -----
-@njit(cache=True, error_model="numpy")
-def _grip_transform(positions, normals, origin, soft, offsets, scale, frames, Gs):
-    """frames [t1, t2, n] (k, 3, 3, as columns) and Gs = G S (6, n_vars) of one grasp.
-
-    The frame rule is contact.tangent_frames' (t1 from the world axis least aligned
-    with n, t2 = n x t1), the columns grasp.grip_transform's.
-    """
-    Gs[:] = 0.0
-    for i in range(normals.shape[0]):
-        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
-        s = 1.0 / math.sqrt(x * x + y * y + z * z)
-        x, y, z = x * s, y * s, z * s
-        ax, ay, az = abs(x), abs(y), abs(z)
-        if ax <= ay and ax <= az:
-            u, v, w = 1.0 - x * x, -x * y, -x * z
-        elif ay <= az:
-            u, v, w = -y * x, 1.0 - y * y, -y * z
-        else:
-            u, v, w = -z * x, -z * y, 1.0 - z * z
-        s = 1.0 / math.sqrt(u * u + v * v + w * w)
-        u, v, w = u * s, v * s, w * s
-        F = frames[i]
-        F[0, 0], F[1, 0], F[2, 0] = u, v, w
-        F[0, 1], F[1, 1], F[2, 1] = y * w - z * v, z * u - x * w, x * v - y * u
-        F[0, 2], F[1, 2], F[2, 2] = x, y, z
-        rx = positions[i, 0] - origin[0]
-        ry = positions[i, 1] - origin[1]
-        rz = positions[i, 2] - origin[2]
-        j = offsets[i]
-        for a in range(3):
-            fx, fy, fz = F[0, a], F[1, a], F[2, a]
-            Gs[0, j + a] = fx
-            Gs[1, j + a] = fy
-            Gs[2, j + a] = fz
-            Gs[3, j + a] = ry * fz - rz * fy
-            Gs[4, j + a] = rz * fx - rx * fz
-            Gs[5, j + a] = rx * fy - ry * fx
-        if soft[i]:
-            for r in range(3):
-                Gs[3 + r, j + 3] = F[r, 2] * scale[j + 3]
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, indptr, indices, data0, b0, q0, p0,
                   cone_type, cone_start, cone_dim, blk_start, row_kind, upos, g_pos, g_row, g_col, x_new, tb_q, tb_p,
                   i_t, t_ref0, tie_weight, rescale, tie_break, settings, X, frames, G, info):
-    """Frames, grip transform and the native solve of every grasp (prange over the batch)."""
+    """Frames, grip transform and the native solve of every grasp (prange over the batch).
+
+    The tie-break weight follows problem.TieBreakScale's rule (the reference starts at
+    eps_scale; a solve whose t is off by more than ``rescale`` is repeated at w(t)).
+    """
     B = positions.shape[0]
     for g in prange(B):
         data = data0.copy()
         b = b0.copy()
         q = q0.copy()
         p = p0.copy()
-        _grip_transform(positions[g], normals[g], origins[g], soft, offsets, scale, frames[g], G[g])
+        grip_transform_compiled(positions[g], normals[g], origins[g], soft, offsets, frames[g], G[g])
         for e in range(g_pos.shape[0]):
-            data[g_pos[e]] = G[g, g_row[e], g_col[e]]
+            data[g_pos[e]] = G[g, g_row[e], g_col[e]] * scale[g_col[e]]
         for r in range(6):
             b[r] = -wrenches[g, r]
         x = X[g]
@@ -260,7 +221,7 @@ def plan_batch(
     nb = len(idx)
     X = np.zeros((nb, program.n))
     frames = np.zeros((nb, k, 3, 3))
-    Gs = np.zeros((nb, 6, layout.n_vars))
+    G = np.zeros((nb, 6, layout.n_vars))
     info = np.zeros((nb, ipm.N_INFO))
     tb_q, tb_p = tie_break_terms(layout, 1.0)
     _batch_kernel(
@@ -268,8 +229,9 @@ def plan_batch(
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
         kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
         int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).reference,
-        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, backend.settings, X, frames, Gs, info,
+        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, backend.settings, X, frames, G, info,
     )
+    Gs = G * layout.scale
     z = X[:, kp.new_of]
     x = z[:, : layout.n_vars].copy()
     codes = info[:, 0].astype(np.int64)
@@ -289,7 +251,7 @@ def plan_batch(
     f_n, f_t, m, margins, eps = arrays.figures(c)
     objective_values = arrays.objectives(eps) if objective == "minmax" else (
         np.array([arrays.objective(e) for e in eps]) if nb else np.zeros(0))
-    residual = np.abs(np.einsum("bij,bj->bi", Gs, x) + W[idx]).max(axis=1) if nb else np.zeros(0)
+    residual = np.abs(np.einsum("bij,bj->bi", G, c) + W[idx]).max(axis=1) if nb else np.zeros(0)
     scale_w = 1.0 + np.abs(W[idx]).max(axis=1) + (np.abs(c).max(axis=1) if nb else 0.0)
     within = ((margins >= -MARGIN_TOL).all(axis=1) & (f_n >= layout.f_min - MARGIN_TOL).all(axis=1)
               & (f_n <= layout.f_crush + MARGIN_TOL).all(axis=1) & (residual <= 1e-9 * scale_w)

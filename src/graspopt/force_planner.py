@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt.contact import Contact, tangent_frames
-from graspopt.grasp import Grasp, grip_transform
+from graspopt.contact import Contact
+from graspopt.grasp import Grasp
+from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import OBJECTIVES, Layout
 from graspopt.solution import ContactArrays, ForcePlan
 from graspopt.solvers import make_backend
@@ -193,6 +194,7 @@ class ForcePlanner:
         self._arrays = ContactArrays.from_grasp(grasp)
         self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
+        self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
         self._grasp_dict = {key: v for key, v in grasp.__dict__.items() if key not in ("contacts", "G")}
@@ -244,8 +246,10 @@ class ForcePlanner:
         test checks it) at a fraction of the cost: the inputs were checked finite
         and non-zero by the caller, the contact parameters when the planner was built.
         """
-        n, frames = tangent_frames(normals)
-        G = grip_transform(positions, frames, self._soft, self._origin)
+        frames = np.empty((self.layout.k, 3, 3))
+        G = np.empty((6, self.layout.n_vars))
+        grip_transform_compiled(positions, normals, self._origin_arr, self.layout.soft, self.layout.offsets, frames, G)
+        n = frames[:, :, 2].copy()
         Gs = G * self.layout.scale
         grasp = object.__new__(_TickGrasp)
         grasp.__dict__.update(self._grasp_dict)

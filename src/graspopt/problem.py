@@ -64,7 +64,7 @@ MARGIN_FLOOR = 1e-9
 
 #: The one-solve tie-break t + w_tb R(x) uses w_tb = this times the size of eps
 #: (docs/decisions.md, "Tie-break weight").
-TIE_BREAK_WEIGHT = 2e-4
+TIE_BREAK_WEIGHT = 1e-4
 
 
 #: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
@@ -485,6 +485,9 @@ class TieBreakScale:
 
 
 def tie_break_terms(layout: Layout, weight: float) -> tuple[FloatArray, FloatArray]:
-    """(q_x, P diagonal on x) of weight * R(x), R(x) = sum_j (w_j (x_j - nominal_j))^2, up to a constant."""
-    w2 = weight * layout.weight**2
-    return -2.0 * w2 * layout.nominal, 2.0 * w2
+    """(q_x, P diagonal on x) of weight * R(x), R(x) = sum_j (w_j (x_j - nominal_j))^2, up to a constant.
+
+    Computed as weight times the unit terms, the same arithmetic as plan_batch's kernel.
+    """
+    w2 = layout.weight**2
+    return weight * (-2.0 * w2 * layout.nominal), weight * (2.0 * w2)

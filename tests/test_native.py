@@ -1,0 +1,295 @@
+"""graspopt's own interior-point solver (backend="native") and bulk planning (plan_batch).
+
+Checked against independent answers: Clarabel on the same cone program and
+plan_forces' cvxpy model (optimum, infeasibility verdicts), the cone algebra's
+own identities (Nesterov-Todd scaling), the Python grip transform, and single
+calls for the batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import random_grasp, random_wrench, tightened_torque_limits
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from graspopt import Grasp, Hand, InfeasibleGraspError, Sphere, plan_batch, plan_forces, plan_grasps
+from graspopt.contact import tangent_frames
+from graspopt.force_planner import ForcePlanner
+from graspopt.grasp import grip_transform
+from graspopt.kernels import grip_transform_compiled
+from graspopt.problem import Layout
+from graspopt.solvers import ipm
+from graspopt.solvers.native import NativeBackend
+
+
+# -- the cone algebra -----------------------------------------------------------------------------
+def _interior_soc(rng: np.random.Generator, depth: float) -> np.ndarray:
+    """A point of the 3-D second-order cone at relative distance ``depth`` from its boundary."""
+    v = rng.normal(size=2)
+    head = np.linalg.norm(v) * (1.0 + depth)
+    return np.concatenate([[head], v]) * rng.uniform(0.1, 10.0)
+
+
+@pytest.mark.parametrize("depth", [1.0, 1e-3, 1e-8])
+def test_nesterov_todd_scaling_maps_s_and_z_to_one_point(depth):
+    """W z = W^-1 s (= lambda), W W^-1 = I and W symmetric, also next to the cone boundary."""
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        s, z = _interior_soc(rng, depth), _interior_soc(rng, depth)
+        W, Winv, lam = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3)
+        assert ipm.soc_nt_scaling(s, z, 0, 3, W, Winv, lam)
+        assert np.allclose(W, W.T, rtol=0, atol=1e-12 * np.abs(W).max())
+        assert np.allclose(W @ Winv, np.eye(3), atol=1e-9)
+        assert np.allclose(W @ z, lam, rtol=1e-9, atol=1e-12 * np.abs(lam).max())
+        assert np.allclose(Winv @ s, lam, rtol=1e-7, atol=1e-9 * np.abs(lam).max())
+
+
+def test_compiled_grip_transform_equals_the_python_one():
+    rng = np.random.default_rng(1)
+    for k in (2, 5):
+        grasp = random_grasp(rng, k)
+        L = Layout.from_grasp(grasp)
+        normals = grasp.normals * rng.uniform(0.5, 2.0, size=(k, 1))  # un-normalised on purpose
+        frames, G = np.zeros((k, 3, 3)), np.zeros((6, L.n_vars))
+        grip_transform_compiled(grasp.positions, normals, grasp.origin, L.soft, L.offsets, frames, G)
+        _, want_frames = tangent_frames(normals)
+        assert np.allclose(frames, want_frames, atol=1e-15)
+        assert np.allclose(G, grip_transform(grasp.positions, want_frames, tuple(L.soft), grasp.origin), atol=1e-15)
+        # a huge normal keeps its direction
+        grip_transform_compiled(grasp.positions, normals * 1e200, grasp.origin, L.soft, L.offsets, frames, G)
+        assert np.allclose(frames, want_frames, atol=1e-15)
+
+
+# -- the same optimum as Clarabel and plan_forces ---------------------------------------------------
+def _draws(seed: int, n: int):
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        grasp = random_grasp(rng, int(rng.integers(2, 9)), model=[None, "soft", "point"][i % 3],
+                             passive=bool(i % 4 == 3))
+        yield grasp, random_wrench(rng, force=1.5, moment=0.015)
+
+
+@pytest.mark.parametrize("objective", ["minmax", "sum", "min_normal"])
+def test_native_and_clarabel_agree_on_the_cone_program(objective):
+    """Same program, two solvers: same verdict, same optimal value (1e-6), native's plan within
+    the limits and balanced to 1e-9 (it is projected onto equilibrium)."""
+    compared = 0
+    for grasp, w in _draws(7, 60):
+        L = Layout.from_grasp(grasp)
+        native = ForcePlanner(grasp, objective, backend="native", tie_break=False)
+        clarabel = ForcePlanner(grasp, objective, backend="clarabel", tie_break=False)
+        a, b = native.solve(w), clarabel.solve(w)
+        assert (a.status == "infeasible") == (b.status == "infeasible"), (a.info, b.info)
+        if b.status != "optimal":
+            continue
+        assert a.status == "optimal", a.info
+        assert a.equilibrium_residual() <= 1e-9 * (1.0 + np.abs(w).max() + np.abs(a.contact_vector).max())
+        assert a.is_slip_safe() and a.within_force_limits(1e-9)
+        if objective == "minmax":
+            assert a.objective == pytest.approx(b.objective, rel=1e-6, abs=1e-9)
+        else:
+            value = native.backend.program.q[: L.n_vars] @ (a.contact_vector / L.scale)
+            if objective == "min_normal":
+                assert value == pytest.approx(np.sum(b.normal_forces), rel=1e-6, abs=1e-9)
+            assert a.info["value"] == pytest.approx(b.info["value"], rel=1e-6, abs=1e-8)
+        compared += 1
+    assert compared >= 30
+
+
+def test_native_matches_plan_forces_with_torque_limits():
+    """With the Salisbury hand and torque limits tightened until they bind: the native plan's max
+    eps is plan_forces' optimum (1e-6), and every joint torque is within its limit."""
+    hand = Hand.salisbury()
+    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
+    q = hand.grasp_configuration(ball)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(6):
+        grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+        w = random_wrench(rng, force=0.8, moment=0.004)
+        try:
+            _, _, limits = tightened_torque_limits(hand, q, grasp, w)
+        except InfeasibleGraspError:
+            continue
+        tight = hand.with_torque_limits(limits)
+        try:
+            reference = plan_forces(grasp, w, hand=tight, q=q)
+        except InfeasibleGraspError:
+            continue
+        if reference.status != "optimal":
+            continue
+        plan = ForcePlanner(grasp, hand=tight, q=q).solve(w)
+        assert plan.status == "optimal", plan.info
+        assert plan.objective == pytest.approx(reference.objective, rel=1e-6)
+        assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-9) + 1e-12)
+        checked += 1
+    assert checked >= 3
+
+
+def test_infeasibility_comes_with_a_certificate():
+    """A wrench no contact set can hold: the kernel stops with z in K*, A'z ~ 0 and b'z = -1
+    (Farkas: no x has A x + s = b, s in K), and ForcePlanner flags it."""
+    rng = np.random.default_rng(4)
+    grasp = random_grasp(rng, 3, model="soft")
+    w = np.array([0.0, 0.0, -500.0, 0.0, 0.0, 0.0])  # far beyond F_crush * mu
+    planner = ForcePlanner(grasp)
+    plan = planner.solve(w)
+    assert plan.status == "infeasible" and not plan.is_optimal()
+    with pytest.raises(InfeasibleGraspError):
+        plan_forces(grasp, w)
+    backend = planner.backend
+    assert ipm.STATUS[int(backend._info[0])] == "primal_infeasible"
+    prog, kp = backend.program, backend.kp
+    z = backend._z
+    A = np.zeros((prog.m, prog.n))
+    for r in range(prog.m):
+        A[r, kp.indices[prog.indptr[r]:prog.indptr[r + 1]]] = backend._data[prog.indptr[r]:prog.indptr[r + 1]]
+    assert backend._b @ z == pytest.approx(-1.0)
+    assert np.abs(A.T @ z).max() <= 1e-6
+    for (kind, d), o in zip(prog.cones, kp.cone_start, strict=True):  # z in the dual cone
+        if kind == "nonneg":
+            assert z[o:o + d].min() >= -1e-12
+        elif kind == "soc":
+            assert z[o] >= np.linalg.norm(z[o + 1:o + d]) - 1e-12
+
+
+def test_uncertified_answers_go_to_clarabel(monkeypatch):
+    """A kernel stopped after 3 iterations cannot certify its plan: ForcePlanner's answer is then
+    Clarabel's (info says so), still the optimum, and the backend counts the fallback."""
+    rng = np.random.default_rng(5)
+    grasp = random_grasp(rng, 4, model="soft")
+    w = random_wrench(rng, force=1.0, moment=0.01)
+    reference = plan_forces(grasp, w)
+    planner = ForcePlanner(grasp)
+    planner.backend.settings[ipm.SETTINGS["max_iter"][0]] = 3
+    plan = planner.solve(w)
+    assert plan.status == "optimal"
+    assert plan.info["fallback_solver"] == "clarabel" and planner.backend.fallbacks == 1
+    assert plan.objective == pytest.approx(reference.objective, rel=1e-6)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(2, 6), scale=st.floats(0.05, 3.0))
+def test_property_native_is_a_checked_optimum_or_says_why(seed, k, scale):
+    """Any grasp and wrench: the native answer is either flagged, or balanced, inside every limit
+    and at plan_forces' optimum (1e-6)."""
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, k)
+    w = random_wrench(rng, force=scale, moment=0.01 * scale)
+    plan = ForcePlanner(grasp).solve(w)
+    try:
+        reference = plan_forces(grasp, w)
+    except InfeasibleGraspError:
+        assert plan.status in ("infeasible", "solver_error")
+        return
+    if reference.status != "optimal":
+        return
+    assert plan.status == "optimal", plan.info
+    assert plan.equilibrium_residual() <= 1e-9 * (1.0 + np.abs(w).max() + np.abs(plan.contact_vector).max())
+    assert plan.is_slip_safe() and plan.within_force_limits(1e-9)
+    assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
+
+
+# -- every backend: one battery ---------------------------------------------------------------------
+@pytest.mark.parametrize("backend", ["native", "clarabel", "qp", "qp:daqp"])
+class TestBackendConformance:
+    """What every ForcePlanner backend promises (a new backend gets the whole battery)."""
+
+    def test_plans_are_checked_or_flagged(self, backend):
+        for grasp, w in _draws(11, 25):
+            plan = ForcePlanner(grasp, backend=backend).solve(w)
+            if plan.status not in ("optimal", "optimal_inaccurate"):
+                assert plan.status in ("infeasible", "solver_error") and "fallback" in plan.info
+                continue
+            assert plan.equilibrium_residual() <= 1e-9 * (1.0 + np.abs(w).max()
+                                                          + np.abs(plan.contact_vector).max())
+            assert plan.is_slip_safe() and plan.within_force_limits(1e-9)
+            assert np.isfinite(plan.objective)
+
+    def test_bad_numbers_are_flagged_not_raised(self, backend):
+        rng = np.random.default_rng(12)
+        grasp = random_grasp(rng, 3, model="soft")
+        planner = ForcePlanner(grasp, backend=backend)
+        good = planner.solve(random_wrench(rng, force=0.5, moment=0.005))
+        for w, P, N in ((np.full(6, np.nan), None, None), (np.zeros(6), np.full((3, 3), np.inf), None),
+                        (np.zeros(6), None, np.zeros((3, 3)))):
+            plan = planner.solve(w, P, N)
+            assert plan.status == "bad_input" and not plan.is_optimal()
+        if good.is_optimal():  # the flagged plans fall back to the last good one
+            assert plan.info["fallback"] == "last_good"
+
+    def test_infeasible_is_flagged(self, backend):
+        rng = np.random.default_rng(13)
+        grasp = random_grasp(rng, 3, model="soft")
+        plan = ForcePlanner(grasp, backend=backend).solve([0.0, 0.0, -500.0, 0.0, 0.0, 0.0])
+        assert plan.status in ("infeasible", "solver_error") and not plan.is_optimal()
+
+
+# -- bulk planning ---------------------------------------------------------------------------------
+def _batch(rng: np.random.Generator, grasp: Grasp, B: int, jitter: float = 2e-3):
+    P = grasp.positions + rng.normal(scale=jitter, size=(B, len(grasp), 3))
+    N = grasp.normals + rng.normal(scale=0.1, size=(B, len(grasp), 3))
+    W = np.stack([random_wrench(rng, force=1.0, moment=0.01) for _ in range(B)])
+    return P, N, W
+
+
+@pytest.mark.parametrize("model", ["soft", None])
+def test_plan_batch_equals_single_calls(model):
+    rng = np.random.default_rng(21)
+    grasp = random_grasp(rng, 4, model=model)
+    P, N, W = _batch(rng, grasp, 40)
+    W[3] *= 400.0  # one infeasible load
+    batch = plan_batch(P, N, W, grasp)
+    assert len(batch) == 40 and batch.status[3] == "infeasible" and batch.objective[3] == np.inf
+    for i in range(40):
+        single = ForcePlanner(grasp).solve(W[i], P[i], N[i])  # a fresh planner: the same tie-break weight
+        assert batch.status[i] == single.status
+        if single.status == "optimal":
+            assert batch.objective[i] == pytest.approx(single.objective, rel=1e-9)
+            assert np.allclose(batch.forces_world[i], single.forces_world, rtol=1e-9, atol=1e-12)
+            assert batch.equilibrium_residual[i] <= 1e-9 * (1.0 + np.abs(W[i]).max() + 15.0)
+            assert batch.margins[i].min() >= -1e-9
+    order = batch.ranking()
+    ranked = batch.objective[order][batch.is_optimal()[order]]
+    assert np.all(np.diff(ranked) >= 0) and order[-1] == 3 or not batch.is_optimal()[order[-1]]
+
+
+def test_plan_batch_flags_bad_rows_and_plans_the_rest():
+    rng = np.random.default_rng(22)
+    grasp = random_grasp(rng, 3, model="soft")
+    P, N, W = _batch(rng, grasp, 6)
+    W *= 0.1
+    N[1] = 0.0  # zero normals
+    P[2, 0, 0] = np.nan
+    P[4] = P[4, 0]  # every contact at one point: rank < 6, no plan
+    N[4] = N[4, 0]
+    batch = plan_batch(P, N, W, grasp)
+    assert list(batch.status[[1, 2]]) == ["bad_input", "bad_input"]
+    assert batch.status[4] != "optimal" and not np.isfinite(batch.objective[4])
+    for i in (0, 3, 5):  # the good rows: as single calls
+        assert batch.status[i] == ForcePlanner(grasp).solve(W[i], P[i], N[i]).status
+    assert batch.is_optimal().any()
+
+
+def test_plan_grasps_takes_a_list_and_refuses_mixed_layouts():
+    rng = np.random.default_rng(23)
+    grasp = random_grasp(rng, 3, model="soft")
+    moved = [Grasp.from_arrays(grasp.positions + 1e-3 * i, grasp.normals, list(grasp.contacts), grasp.origin)
+             for i in range(4)]
+    W = np.stack([random_wrench(rng, force=0.5, moment=0.005) for _ in range(4)])
+    batch = plan_grasps(moved, W)
+    for g, w, value in zip(moved, W, batch.objective, strict=True):
+        assert value == pytest.approx(ForcePlanner(g).solve(w).objective, rel=1e-9)
+    other = random_grasp(rng, 3, model="soft")
+    with pytest.raises(ValueError, match=r"grasps\[1\]"):
+        plan_grasps([grasp, other], W[:2])
+    with pytest.raises(ValueError, match="positions"):
+        plan_batch(np.zeros((2, 4, 3)), np.ones((2, 3, 3)), np.zeros((2, 6)), grasp)
+
+
+def test_native_backend_rejects_unknown_settings():
+    grasp = random_grasp(np.random.default_rng(0), 2)
+    with pytest.raises(ValueError, match="tol_gapp"):
+        NativeBackend(Layout.from_grasp(grasp), "minmax", settings={"tol_gapp": 1e-9})
