@@ -16,10 +16,24 @@ surface is symmetric), so a signed planar ``f_t`` may be passed as is.
 ``beta = 0`` (alpha/beta = infinity, total confidence in mu) is allowed, and so
 is ``alpha = 0`` with ``beta > 0`` (no preference for F_nom: the law then asks for
 F_crush).  ``alpha = beta = 0`` makes eps identically zero and is rejected.
+
+Input checking.  The law functions (``optimal_normal_force_*``, ``error_figure_*``,
+``classify_contact``, ``regime``) refuse non-numeric or non-finite input with a
+ValueError naming the argument (F_crush may be +inf: no crush limit).  The
+evaluation kernels (``slip_margin_*``, ``slip_error_*``, ``force_error``,
+``limit_surface_norm``) do not check: they run on every planner tick and on solver
+output, where a NaN must propagate so the caller's own check sees it (NaN in, NaN
+out; documented, not refused).
+
+At the boundary.  With beta = 0 the optimum lies on the slip boundary; the closed
+forms return the least float f_n (up to a few ulps) at which :func:`slip_margin_2d` /
+:func:`slip_margin_3d`, evaluated in floating point, is >= 0, so the state is
+classified slip-safe (on the line), never SLIPPING by a rounding step.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from enum import IntEnum
 
 import numpy as np
@@ -44,16 +58,49 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _positive(name: str, value: ArrayLike) -> FloatArray:
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        raise ValueError(f"{name}={value!r}: must be finite and > 0")
+def _shown(value: object) -> str:
+    """repr of a user value for a message, cut to 80 characters."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _floats(name: str, value: ArrayLike, rule: str = "finite numbers") -> FloatArray:
+    """``value`` as a float array; ValueError naming ``name`` when it is not numeric."""
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name}={_shown(value)}: must be {rule}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name}={_shown(value)}: must be {rule}") from exc
     return arr
 
 
+def _finite(name: str, value: ArrayLike) -> FloatArray:
+    arr = _floats(name, value)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}={_shown(value)}: must be finite numbers")
+    return arr
+
+
+def _positive(name: str, value: ArrayLike) -> FloatArray:
+    arr = _floats(name, value, "finite and > 0")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ValueError(f"{name}={_shown(value)}: must be finite and > 0")
+    return arr
+
+
+def _force_limits(f_min: ArrayLike, f_crush: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """F_min finite, F_crush not NaN (+inf allowed: no limit), F_crush >= F_min."""
+    lo = _finite("f_min", f_min)
+    hi = _floats("f_crush", f_crush, "a number (+inf: no limit) >= f_min")
+    if np.any(np.isnan(hi)) or np.any(hi < lo):
+        raise ValueError(f"f_crush={_shown(f_crush)}: must be a number (+inf: no limit) >= f_min={_shown(f_min)}")
+    return lo, hi
+
+
 def _weights(alpha: ArrayLike, beta: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    a = np.asarray(alpha, dtype=float)
-    b = np.asarray(beta, dtype=float)
+    a = _floats("alpha", alpha, "finite and >= 0")
+    b = _floats("beta", beta, "finite and >= 0")
     if not np.all(np.isfinite(a)) or np.any(a < 0.0):
         raise ValueError(f"alpha={alpha!r}: must be finite and >= 0")
     if not np.all(np.isfinite(b)) or np.any(b < 0.0):
@@ -77,7 +124,8 @@ def limit_surface_norm(mu: ArrayLike, torsion: ArrayLike) -> FloatArray:
     """
     mu = np.asarray(mu, dtype=float)
     k = np.asarray(torsion, dtype=float)
-    return np.sqrt(k**2 + mu**2 + k**2 * mu**2)
+    # hypot: no overflow of the squares for large K' or mu (k mu itself must be finite)
+    return np.hypot(np.hypot(k, mu), k * mu)
 
 
 def force_error(f_n: ArrayLike, f_nom: ArrayLike) -> FloatArray:
@@ -156,6 +204,8 @@ def error_figure_2d(
     With beta = 0 the boundary itself is admissible (regime a).
     """
     a, b = _weights(alpha, beta)
+    f_n, f_t, f_nom = _finite("f_n", f_n), _finite("f_t", f_t), _finite("f_nom", f_nom)
+    mu = _positive("mu", mu)
     return _combine(a, b, force_error(f_n, f_nom), slip_margin_2d(f_n, f_t, mu))
 
 
@@ -172,14 +222,36 @@ def error_figure_3d(
 ) -> FloatArray:
     """eps = alpha eps_f + beta eps_s (eq. 3 with eq. 1 and eq. 10), soft finger."""
     a, b = _weights(alpha, beta)
+    f_n, f_t, m, f_nom = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m), _finite("f_nom", f_nom)
+    mu, torsion = _positive("mu", mu), _positive("torsion", torsion)
     return _combine(a, b, force_error(f_n, f_nom), slip_margin_3d(f_n, f_t, m, mu, torsion))
 
 
+#: At most this many one-ulp steps move a closed-form f_n^ onto the safe side of
+#: its slip boundary (measured: 1 for eq. 4, up to 3 for eq. 12 on 2e4 random inputs).
+_BOUNDARY_STEPS = 8
+
+
+def _onto_boundary(f_hat: FloatArray, margin: Callable[[FloatArray], FloatArray], beta: FloatArray) -> FloatArray:
+    """f_hat moved up by whole ulps until ``margin(f_hat)`` (the kernel the classifier uses) is
+    >= 0, or > 0 where beta > 0 (eps = inf on the boundary there).  f_hat is the exact optimum
+    rounded; the rounding of the quotient f_t/mu (and of the margin's own arithmetic) can put it
+    one to a few ulps outside the cone, which the law must not do."""
+    f = np.asarray(f_hat, dtype=float)
+    for _ in range(_BOUNDARY_STEPS):
+        d = margin(f)
+        out = np.isfinite(f) & ((d < 0.0) | ((d == 0.0) & (beta > 0.0)))
+        if not out.any():
+            break
+        f = np.where(out, np.nextafter(f, np.inf), f)
+    return f
+
+
 def _clip_law(
-    f_hat: FloatArray, f_min: ArrayLike, f_crush: ArrayLike
+    f_hat: FloatArray, f_min: FloatArray, f_crush: FloatArray
 ) -> FloatArray | np.float64:
-    f_star = np.minimum(np.asarray(f_crush, dtype=float), f_hat)
-    out = np.maximum(np.asarray(f_min, dtype=float), f_star)
+    f_star = np.minimum(f_crush, f_hat)
+    out = np.maximum(f_min, f_star)
     return out[()] if out.ndim == 0 else out
 
 
@@ -204,9 +276,15 @@ def optimal_normal_force_2d(
     """
     mu = _positive("mu", mu)
     a, b = _weights(alpha, beta)
-    sin_phi = mu / np.sqrt(1.0 + mu**2)
-    f_hat = np.maximum(f_nom, np.abs(f_t) / mu + np.sqrt(_beta_over_alpha(a, b) / sin_phi))
-    return _clip_law(f_hat, f_min, f_crush)
+    load = _finite("f_t", f_t)
+    nom = _finite("f_nom", f_nom)
+    lo, hi = _force_limits(f_min, f_crush)
+    # 1/sin phi = sqrt(1 + 1/mu^2): no overflow of mu^2 for large mu
+    inv_sin = np.sqrt(1.0 + (1.0 / mu) ** 2)
+    with np.errstate(over="ignore"):  # |f_t|/mu beyond the float range: f_n^ = inf, clipped below
+        f_hat = np.maximum(nom, np.abs(load) / mu + np.sqrt(_beta_over_alpha(a, b) * inv_sin))
+        f_hat = _onto_boundary(f_hat, lambda f: slip_margin_2d(f, load, mu), b)
+    return _clip_law(f_hat, lo, hi)
 
 
 def optimal_normal_force_3d(
@@ -231,12 +309,19 @@ def optimal_normal_force_3d(
     mu = _positive("mu", mu)
     k = _positive("torsion", torsion)
     a, b = _weights(alpha, beta)
+    load = _finite("f_t", f_t)
+    moment = _finite("m", m)
+    nom = _finite("f_nom", f_nom)
+    lo, hi = _force_limits(f_min, f_crush)
     n = limit_surface_norm(mu, k)
-    f_hat = np.maximum(
-        f_nom,
-        np.abs(f_t) / mu + np.abs(m) / k + np.sqrt(_beta_over_alpha(a, b) * n / (k * mu)),
-    )
-    return _clip_law(f_hat, f_min, f_crush)
+    with np.errstate(over="ignore"):  # loads beyond the float range: f_n^ = inf, clipped below
+        # N / (K' mu) = sqrt(1/mu^2 + 1/K'^2 + 1): no overflow for large mu, K'
+        n_over = np.sqrt((1.0 / mu) ** 2 + (1.0 / k) ** 2 + 1.0)
+        f_hat = np.maximum(
+            nom, np.abs(load) / mu + np.abs(moment) / k + np.sqrt(_beta_over_alpha(a, b) * n_over),
+        )
+        f_hat = _onto_boundary(f_hat, lambda f: slip_margin_3d(f, load, moment, mu, k, n), b)
+    return _clip_law(f_hat, lo, hi)
 
 
 class ContactState(IntEnum):
@@ -260,17 +345,22 @@ def classify_contact(
 ) -> FloatArray:
     """Classify contact states into the Fig. 2 regions.
 
+    A state exactly on the slip boundary (margin 0, e.g. the beta = 0 optimum) is SAFE:
+    the boundary belongs to the admissible set (regime a).
+
     Returns an integer array of :class:`ContactState` codes.  Where a state
     violates several limits the most urgent wins: slipping, then above
     F_crush, then below the sensor noise threshold F_min.  With ``torsion``
     given, slip is judged on the soft-finger limit surface (eq. 9), otherwise
     on the Coulomb cone (m ignored).
     """
-    f_n = np.asarray(f_n, dtype=float)
+    f_n, f_t, m = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m)
+    mu = _positive("mu", mu)
+    f_min, f_crush = _force_limits(f_min, f_crush)
     if torsion is None:
         margin = slip_margin_2d(f_n, f_t, mu)
     else:
-        margin = slip_margin_3d(f_n, f_t, m, mu, torsion)
+        margin = slip_margin_3d(f_n, f_t, m, mu, _positive("torsion", torsion))
     state = np.full(np.broadcast(f_n, margin).shape, int(ContactState.SAFE))
     state = np.where(f_n < f_min, int(ContactState.BELOW_NOISE), state)
     state = np.where(f_n > f_crush, int(ContactState.ABOVE_CRUSH), state)
@@ -296,13 +386,19 @@ def regime(
     """
     a, b = _weights(alpha, beta)
     mu_arr = _positive("mu", mu)
-    if float(b) == 0.0:
+    nom = _finite("f_nom", f_nom)
+    if a.size != 1 or b.size != 1 or mu_arr.size != 1 or nom.size != 1:
+        raise ValueError(f"mu={_shown(mu)}, f_nom={_shown(f_nom)}, alpha={_shown(alpha)}, beta={_shown(beta)}: "
+                         "must be single numbers")
+    if float(b.reshape(())) == 0.0:
         return "a"
     if torsion is None:
-        inv_sin = float(np.sqrt(1.0 + mu_arr**2) / mu_arr)
+        inv_sin = float(np.sqrt(1.0 + (1.0 / mu_arr) ** 2))  # 1/sin phi, no overflow of mu^2
     else:
         k = _positive("torsion", torsion)
-        inv_sin = float(limit_surface_norm(mu_arr, k) / (k * mu_arr))
+        if k.size != 1:
+            raise ValueError(f"torsion={_shown(torsion)}: must be a single number")
+        inv_sin = float(np.sqrt((1.0 / mu_arr) ** 2 + (1.0 / k) ** 2 + 1.0))  # N / (K' mu)
     # Compare sqrt(beta/alpha * inv_sin) <= F_nom: the offset at f_t = 0.
     offset = float(np.sqrt(_beta_over_alpha(a, b) * inv_sin))
-    return "b" if offset <= f_nom else "c"
+    return "b" if offset <= float(nom.reshape(())) else "c"
