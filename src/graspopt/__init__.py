@@ -17,6 +17,7 @@ Modules, one concept each:
 """
 
 from graspopt import analytic, control, experiments, robot, sensing, sim
+from graspopt.capacity import load_capacity
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError
 from graspopt.force_planner import ForcePlanner
@@ -45,6 +46,7 @@ __all__ = [
     "analytic",
     "control",
     "experiments",
+    "load_capacity",
     "plan_forces",
     "robot",
     "sensing",

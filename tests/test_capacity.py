@@ -1,0 +1,283 @@
+"""load_capacity (one SOCP) against independent formulations.
+
+Two references, neither sharing code with graspopt's cone program:
+
+- a bisection on feasibility, each step a phase-one problem in world-frame forces (its own cvxpy
+  model: minimise the largest violation t of the limits; feasible iff t <= 0), with the joint
+  torques from the hand's Jacobians (not Hand.torque_map);
+- a bracket from linear programs (scipy's HiGHS): the tangential disks replaced by inscribed and
+  circumscribed polygons give an inner and an outer capacity, s_inner <= s* <= s_outer.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from conftest import random_grasp, random_unit
+from scipy.optimize import linprog
+
+from graspopt import Contact, Grasp, Hand, InfeasibleGraspError, Sphere, load_capacity
+
+# ------------------------------------------------------------------ independent references
+
+
+def _world_model(grasp: Grasp, jac: np.ndarray | None, limits: np.ndarray | None):
+    """World-frame force variables and the violation t of every limit (phase one)."""
+    k = len(grasp)
+    f = cp.Variable((k, 3))
+    m = cp.Variable(k)
+    t = cp.Variable()
+    cons = []
+    for i, c in enumerate(grasp.contacts):
+        n = c.normal
+        f_n = f[i] @ n
+        tangential = f[i] - f_n * n
+        torsion = (c.mu / c.torsion) * cp.abs(m[i]) if c.is_soft else 0.0
+        if not c.is_soft:
+            cons.append(m[i] == 0)
+        scale = c.f_crush
+        cons += [cp.norm(tangential, 2) + torsion <= c.mu * f_n + c.mu * scale * t,
+                 f_n <= c.f_crush + scale * t, f_n >= c.f_min - scale * t]
+    tau = None
+    if jac is not None and limits is not None:
+        # tau = sum_i J_i^T [f_i; m_i n_i]  (the conventions' definition)
+        tau = sum(jac[i].T @ cp.hstack([f[i], m[i] * grasp.contacts[i].normal]) for i in range(k))
+        rows = np.isfinite(limits)
+        cons.append(cp.abs(tau[rows]) <= limits[rows] * (1 + t))
+    return f, m, t, cons
+
+
+class _Violation:
+    """Smallest relative violation t of the limits at which w can be balanced (<= 0: holdable).
+
+    The wrench is a cvxpy Parameter, so a bisection compiles the problem once.
+    """
+
+    def __init__(self, grasp: Grasp, jac=None, limits=None) -> None:
+        f, m, self.t, cons = _world_model(grasp, jac, limits)
+        self.w = cp.Parameter(6)
+        r = grasp.positions - grasp.origin
+        moments = sum(cp.hstack([r[i, 1] * f[i, 2] - r[i, 2] * f[i, 1], r[i, 2] * f[i, 0] - r[i, 0] * f[i, 2],
+                                 r[i, 0] * f[i, 1] - r[i, 1] * f[i, 0]]) + m[i] * c.normal
+                      for i, c in enumerate(grasp.contacts))
+        cons += [cp.sum(f, axis=0) + self.w[:3] == 0, moments + self.w[3:] == 0, self.t >= -1.0]
+        self.problem = cp.Problem(cp.Minimize(self.t), cons)
+
+    def __call__(self, w: np.ndarray) -> float:
+        self.w.value = np.asarray(w, dtype=float)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # optimal_inaccurate is fine for a sign
+            self.problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)
+        assert self.problem.status in ("optimal", "optimal_inaccurate"), self.problem.status
+        return float(self.t.value)
+
+
+def _violation(grasp: Grasp, w: np.ndarray, jac=None, limits=None) -> float:
+    return _Violation(grasp, jac, limits)(w)
+
+
+def bisection_capacity(grasp, direction, base=None, jac=None, limits=None, rtol=1e-8) -> float:
+    """Largest s with base + s d holdable, by bisection on the phase-one violation."""
+    base = np.zeros(6) if base is None else base
+    violation = _Violation(grasp, jac, limits)
+    assert violation(base) <= 1e-10
+    lo, hi = 0.0, 1.0
+    while violation(base + hi * direction) <= 0.0:
+        lo, hi = hi, 2.0 * hi
+        assert hi < 1e9
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        if violation(base + mid * direction) <= 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def lp_capacity(grasp: Grasp, direction, base=None, *, inner: bool, sides: int = 64) -> float:
+    """max s over a polygonal approximation of the limit surfaces (a linear program, HiGHS).
+
+    Variables per contact: world force (3) and moment m (1); the tangential disk ||t|| <= r is
+    replaced by u_k . t <= r cos(pi/sides) (inscribed polygon, inner) or u_k . t <= r (outer).
+    """
+    base = np.zeros(6) if base is None else base
+    k = len(grasp)
+    nv = 4 * k + 1  # [f_i (3), m_i] per contact, then s
+    shrink = np.cos(np.pi / sides) if inner else 1.0
+    a_ub, b_ub, a_eq = [], [], np.zeros((6, nv))
+    bounds = [(None, None)] * (4 * k) + [(0, None)]
+    for i, c in enumerate(grasp.contacts):
+        n, t1, t2 = c.normal, c.frame[:, 0], c.frame[:, 1]
+        col = slice(4 * i, 4 * i + 3)
+        a_eq[:3, col] = np.eye(3)
+        r = c.position - grasp.origin
+        a_eq[3:, col] = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+        a_eq[3:, 4 * i + 3] = n
+        if not c.is_soft:
+            bounds[4 * i + 3] = (0, 0)
+        torsion = c.mu / c.torsion if c.is_soft else 0.0
+        for ang in np.linspace(0, 2 * np.pi, sides, endpoint=False):
+            u = np.cos(ang) * t1 + np.sin(ang) * t2
+            for sign in (1.0, -1.0):
+                row = np.zeros(nv)
+                row[col] = u - shrink * c.mu * n  # u.f - shrink mu (n.f) + a |m| <= 0
+                row[4 * i + 3] = sign * torsion
+                a_ub.append(row)
+                b_ub.append(0.0)
+        row = np.zeros(nv)
+        row[col] = n
+        a_ub += [row, -row]
+        b_ub += [c.f_crush, -c.f_min]
+    a_eq[:, -1] = direction
+    cost = np.zeros(nv)
+    cost[-1] = -1.0
+    res = linprog(cost, A_ub=np.array(a_ub), b_ub=b_ub, A_eq=a_eq, b_eq=-base, bounds=bounds, method="highs")
+    assert res.status == 0, res.message
+    return float(res.x[-1])
+
+
+# ------------------------------------------------------------------ random grasps, no hand
+
+N_RANDOM = 40
+
+
+def _feasible_case(rng: np.random.Generator):
+    while True:
+        grasp = random_grasp(rng, int(rng.integers(2, 6)))
+        direction = np.concatenate([random_unit(rng), 0.03 * rng.normal(size=3)])
+        base = np.concatenate([0.5 * rng.normal(size=3), 0.005 * rng.normal(size=3)])
+        try:
+            if _violation(grasp, base) <= -1e-6:
+                return grasp, direction, base
+        except AssertionError:
+            continue
+
+
+def test_capacity_matches_bisection_and_lp_bracket() -> None:
+    rng = np.random.default_rng(1203)
+    worst = 0.0
+    for _ in range(N_RANDOM):
+        grasp, d, base = _feasible_case(rng)
+        result = load_capacity(grasp, d, base_wrench=base)
+        ref = bisection_capacity(grasp, d, base)
+        s_in = lp_capacity(grasp, d, base, inner=True)
+        s_out = lp_capacity(grasp, d, base, inner=False)
+        assert s_in * (1 - 1e-7) <= result.capacity <= s_out * (1 + 1e-7) + 1e-9
+        assert result.capacity == pytest.approx(ref, rel=2e-6, abs=1e-8)
+        worst = max(worst, abs(result.capacity - ref) / max(ref, 1e-9))
+        plan = result.plan
+        np.testing.assert_allclose(result.wrench, base + result.capacity * d)
+        assert plan.equilibrium_residual() <= 1e-8 * (1 + np.abs(result.wrench).max())
+        assert plan.is_slip_safe(tol=1e-7) and plan.within_force_limits(tol=1e-7)
+        assert result.binding and result.binding[0].slack <= 1e-6
+    print(f"load_capacity vs bisection: worst relative difference {worst:.2e} on {N_RANDOM} grasps")
+    assert worst < 2e-6
+
+
+def test_binding_limit_is_the_one_that_matters() -> None:
+    """Relaxing the reported limit by 5% raises the capacity (per the independent bisection)."""
+    rng = np.random.default_rng(77)
+    checked = 0
+    while checked < 4:
+        grasp, d, base = _feasible_case(rng)
+        result = load_capacity(grasp, d, base_wrench=base)
+        top = result.limit
+        if top.kind == "f_min" and grasp.contacts[top.contact].f_min == 0.0:
+            continue
+        i = top.contact
+        c = grasp.contacts[i]
+        change = {"slip": {"mu": c.mu * 1.05}, "crush": {"f_crush": c.f_crush * 1.05},
+                  "f_min": {"f_min": c.f_min * 0.95}}[top.kind]
+        if "f_crush" not in change:
+            change.setdefault("f_crush", c.f_crush)
+        relaxed = Grasp([k.replace(**change) if j == i else k for j, k in enumerate(grasp.contacts)],
+                        grasp.origin)
+        assert bisection_capacity(relaxed, d, base, rtol=1e-7) > result.capacity * (1 + 1e-5)
+        assert load_capacity(relaxed, d, base_wrench=base).capacity > result.capacity * (1 + 1e-5)
+        checked += 1
+
+
+def test_units_scale_with_the_direction() -> None:
+    rng = np.random.default_rng(5)
+    grasp, d, base = _feasible_case(rng)
+    one = load_capacity(grasp, d, base_wrench=base).capacity
+    assert load_capacity(grasp, 2.0 * d, base_wrench=base).capacity == pytest.approx(one / 2, rel=1e-6)
+
+
+def test_rank_deficient_direction_has_zero_capacity() -> None:
+    """Two opposed point contacts on the x axis cannot resist a moment about that axis."""
+    kw = dict(mu=0.5, f_nom=1.0, f_crush=10.0, model="point")
+    grasp = Grasp([Contact(position=(-0.05, 0, 0), normal=(1, 0, 0), **kw),
+                   Contact(position=(0.05, 0, 0), normal=(-1, 0, 0), **kw)])
+    twist = load_capacity(grasp, [0, 0, 0, 1.0, 0, 0])
+    assert twist.capacity == pytest.approx(0.0, abs=1e-8)
+    assert twist.limit.kind == "geometry"
+    # along the axis one finger's crush limit binds: F_crush - f_min of the other = 10 N
+    push = load_capacity(grasp, [1.0, 0, 0, 0, 0, 0])
+    assert push.capacity == pytest.approx(10.0, rel=1e-7)
+    assert {(b.kind, b.contact) for b in push.binding} >= {("crush", 1)}
+
+
+def test_errors() -> None:
+    rng = np.random.default_rng(9)
+    grasp, d, base = _feasible_case(rng)
+    with pytest.raises(ValueError, match="direction"):
+        load_capacity(grasp, np.zeros(6))
+    with pytest.raises(ValueError, match="direction"):
+        load_capacity(grasp, [1.0, 2.0])
+    with pytest.raises(ValueError, match="base_wrench"):
+        load_capacity(grasp, d, base_wrench=[np.nan] * 6)
+    with pytest.raises(ValueError, match="grasp"):
+        load_capacity(None, d)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="hand"):
+        load_capacity(grasp, d, hand="salisbury", q=[0.0])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="q"):
+        load_capacity(grasp, d, q=[0.0])
+    with pytest.raises(InfeasibleGraspError) as info:
+        load_capacity(grasp, d, base_wrench=[1e4, 0, 0, 0, 0, 0])
+    assert info.value.reason in ("crush", "friction", "degenerate_geometry")
+    with pytest.raises(InfeasibleGraspError, match="no contacts"):
+        load_capacity(Grasp([]), d)
+
+
+# ------------------------------------------------------------------ with a hand's torque limits
+
+
+@pytest.fixture(scope="module")
+def salisbury_case():
+    hand = Hand.salisbury()
+    obj = Sphere([0.0, 0.0, 0.105], 0.03)
+    q = hand.grasp_configuration(obj)
+    grasp = hand.grasp(q, obj, mu=0.8, torsion=0.005, f_nom=1.0, f_crush=20.0, beta=0.01)
+    return hand, q, grasp
+
+
+def test_capacity_with_torque_limits_matches_bisection(salisbury_case) -> None:
+    hand, q, grasp = salisbury_case
+    jac = hand.contact_jacobians(q, grasp.positions)
+    rng = np.random.default_rng(31)
+    kinds = set()
+    worst = 0.0
+    for trial in range(8):
+        d = np.concatenate([random_unit(rng), 0.02 * random_unit(rng)])
+        free = load_capacity(grasp, d)
+        # limits at 60% of the torques of the hand-free limit plan: the torque limits must bind
+        tau = np.abs(hand.torque_map(q, grasp) @ free.plan.contact_vector)
+        limits = np.where(tau > 1e-6, 0.6 * tau, 1.0) if trial % 2 == 0 else np.full(hand.nv, 100.0)
+        tight = hand.with_torque_limits(limits)
+        result = load_capacity(grasp, d, hand=tight, q=q)
+        ref = bisection_capacity(grasp, d, jac=jac, limits=limits)
+        assert result.capacity == pytest.approx(ref, rel=2e-6, abs=1e-8)
+        worst = max(worst, abs(result.capacity - ref) / ref)
+        assert result.capacity <= free.capacity * (1 + 1e-7)
+        assert np.all(np.abs(result.plan.joint_torques) <= limits * (1 + 1e-7))
+        kinds |= {b.kind for b in result.binding}
+        if result.limit.kind == "torque":
+            assert result.limit.name == hand.dof_names[result.limit.joint]
+            assert abs(result.plan.joint_torques[result.limit.joint]) == pytest.approx(
+                limits[result.limit.joint], rel=1e-6)
+    print(f"with torque limits: worst relative difference {worst:.2e} on 8 directions, binding kinds {kinds}")
+    assert "torque" in kinds
