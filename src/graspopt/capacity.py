@@ -79,10 +79,15 @@ class BindingLimit:
         for contact limits (slip: per N added to mu f_n - |f_t| ...), per N*m for torque limits,
         in units of the capacity.
     sensitivity : float
-        ``dual`` times the limit's scale (F_crush of the contact, or the joint's torque limit):
-        the capacity gained per unit *relative* relaxation; binding limits are sorted by it.
+        ``dual`` times the limit's scale: the capacity gained per unit *relative* relaxation of
+        the parameter behind the limit (an elasticity), so limits of different units compare.
+        Scales: mu f_n for slip (raising mu and K' by a fraction e widens the cone by e mu f_n;
+        a contact at f_n = 0 gains nothing from friction), F_crush for crush, F_crush for
+        f_min (F_min lowered by a fraction of F_crush; with F_min = 0 the finger would have to
+        pull), the joint's limit for torque.  Binding limits are sorted by it, largest first.
     slack : float
-        The limit's slack at the solution, relative to that scale (~0 when binding).
+        The limit's slack at the solution, relative to F_crush (contacts; slip: (mu f_n - ...
+        - |f_t|) / (mu F_crush)) or to the torque limit (~0 when binding).
     """
 
     kind: LimitKind
@@ -281,7 +286,9 @@ def load_capacity(
         else:
             slack = (contact.mu * ci[2] - load) / (contact.mu * ref)
         dual = float(sum(_dual(k).sum() for k in slip[i]))
-        found.append(BindingLimit("slip", i, None, f"contact {i}", dual / d_norm, dual * ref / d_norm, float(slack)))
+        # scale mu f_n: relaxing mu (and K') by a fraction e widens the cone by e mu f_n
+        found.append(BindingLimit("slip", i, None, f"contact {i}", dual / d_norm,
+                                  dual * contact.mu * max(float(ci[2]), 0.0) / d_norm, float(slack)))
         for kind, con, gap in (("crush", upper, f_crush[i] - f_n[i]), ("f_min", lower, f_n[i] - f_min[i])):
             dual = float(_dual(con)[i]) if _dual(con).size > i else 0.0
             found.append(BindingLimit(kind, i, None, f"contact {i}", dual / d_norm, dual * ref / d_norm,  # type: ignore[arg-type]
