@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from graspopt import Contact
 from graspopt.analytic import optimal_normal_force_2d, optimal_normal_force_3d
-from graspopt.control import DEFAULT_GAIN, AdaptiveGrip, GripCommand, NormalForceController
+from graspopt.control import DEFAULT_GAIN, ActuatorCommand, AdaptiveGrip, GripCommand, NormalForceController
 from graspopt.sim import Constant, Plant, simulate
 
 
@@ -53,9 +53,21 @@ class TestNormalForceController:
         assert c.step(3.0, math.nan) == 3.0
         assert c.step(6.0, math.inf) == 4.0  # still saturated
 
-    def test_bad_set_point_raises(self) -> None:
-        with pytest.raises(ValueError, match="f_set"):
-            NormalForceController().step(math.nan, 1.0)
+    def test_bad_set_point_holds_the_last_command_flagged(self) -> None:
+        c = NormalForceController(1.0, f_a_max=10.0, ff_bias=0.5)
+        assert c.command(math.nan, 1.0) == ActuatorCommand(0.5, open_loop=True, bad_set_point=True)  # F_bias
+        good = c.step(3.0, 2.0)
+        assert good == pytest.approx(4.5)
+        for bad in (math.nan, "x", None, [1.0, 2.0], 10**400, object()):
+            out = c.command(bad, 1.0)
+            assert out.force == good and out.bad_set_point and out.open_loop
+
+    @pytest.mark.parametrize("bad", ["x", b"1", [1.0, 2.0], 10**400, object(), True, complex(1, 1)])
+    def test_unusable_measurement_is_open_loop(self, bad) -> None:
+        c = NormalForceController(1.0, f_a_max=4.0)
+        out = c.command(3.0, bad)
+        assert out == ActuatorCommand(3.0, open_loop=True)
+        assert c.step(3.0, bad) == 3.0
 
     @pytest.mark.parametrize(
         ("kwargs", "field"),

@@ -39,6 +39,8 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown as _shown
+
 __all__ = [
     "ContactState",
     "classify_contact",
@@ -58,19 +60,13 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _shown(value: object) -> str:
-    """repr of a user value for a message, cut to 80 characters."""
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
 def _floats(name: str, value: ArrayLike, rule: str = "finite numbers") -> FloatArray:
     """``value`` as a float array; ValueError naming ``name`` when it is not numeric."""
     if isinstance(value, str | bytes):
         raise ValueError(f"{name}={_shown(value)}: must be {rule}")
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError) as exc:
+    except (TypeError, ValueError, OverflowError, RecursionError) as exc:
         raise ValueError(f"{name}={_shown(value)}: must be {rule}") from exc
     return arr
 
@@ -122,15 +118,15 @@ def limit_surface_norm(mu: ArrayLike, torsion: ArrayLike) -> FloatArray:
     N is the Euclidean norm of the limit-surface normal (K' mu, -K', -mu) in
     (f_n, f_t, m) space, so (K' mu f_n - mu |m| - K' f_t) / N is a distance.
     """
-    mu = np.asarray(mu, dtype=float)
-    k = np.asarray(torsion, dtype=float)
+    mu = _floats("mu", mu, "numbers")
+    k = _floats("torsion", torsion, "numbers")
     # hypot: no overflow of the squares for large K' or mu (k mu itself must be finite)
     return np.hypot(np.hypot(k, mu), k * mu)
 
 
 def force_error(f_n: ArrayLike, f_nom: ArrayLike) -> FloatArray:
     """eps_f = |f_n - F_nom| (eq. 1), in N."""
-    return np.abs(np.asarray(f_n, dtype=float) - np.asarray(f_nom, dtype=float))
+    return np.abs(_floats("f_n", f_n, "numbers") - _floats("f_nom", f_nom, "numbers"))
 
 
 def slip_margin_2d(f_n: ArrayLike, f_t: ArrayLike, mu: ArrayLike) -> FloatArray:
@@ -138,8 +134,9 @@ def slip_margin_2d(f_n: ArrayLike, f_t: ArrayLike, mu: ArrayLike) -> FloatArray:
 
     Positive inside the friction cone, negative when slipping.
     """
-    mu = np.asarray(mu, dtype=float)
-    return (mu * np.asarray(f_n, dtype=float) - np.abs(f_t)) / np.sqrt(mu**2 + 1.0)
+    mu = _floats("mu", mu, "numbers")
+    f_t = _floats("f_t", f_t, "numbers")
+    return (mu * _floats("f_n", f_n, "numbers") - np.abs(f_t)) / np.hypot(mu, 1.0)
 
 
 def slip_margin_3d(
@@ -152,10 +149,11 @@ def slip_margin_3d(
     (``norm``, when the caller has it: it depends on mu and K' only); positive
     when slip-safe.
     """
-    mu = np.asarray(mu, dtype=float)
-    k = np.asarray(torsion, dtype=float)
-    d = k * mu * np.asarray(f_n, dtype=float) - mu * np.abs(m) - k * np.abs(f_t)
-    return d / (limit_surface_norm(mu, k) if norm is None else norm)
+    mu = _floats("mu", mu, "numbers")
+    k = _floats("torsion", torsion, "numbers")
+    f_t, m = _floats("f_t", f_t, "numbers"), _floats("m", m, "numbers")
+    d = k * mu * _floats("f_n", f_n, "numbers") - mu * np.abs(m) - k * np.abs(f_t)
+    return np.asarray(d / (limit_surface_norm(mu, k) if norm is None else np.asarray(norm, dtype=float)))
 
 
 def _inverse_margin(margin: FloatArray) -> FloatArray:

@@ -15,9 +15,27 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, vector3
+from graspopt._validate import finite_number, shown, vector3
 
-__all__ = ["Contact", "ContactModel", "tangent_basis", "tangent_frames"]
+__all__ = ["MAX_MAGNITUDE", "MIN_MAGNITUDE", "Contact", "ContactModel", "tangent_basis", "tangent_frames"]
+
+#: Magnitudes a contact accepts (SI units; 0 too where a parameter allows it).  mu, K', the
+#: forces and the weights outside [MIN_MAGNITUDE, MAX_MAGNITUDE], or coordinates beyond
+#: MAX_MAGNITUDE, are refused up front: no hand is near them (mu ~ 0.1-2, K' ~ mm, forces
+#: mN-kN), and the planners form products of three such numbers (K' mu f_n, mu F_crush ...)
+#: and squares (N of eq. 10), which must stay normal doubles for a 1e-8..1e-10 solver tolerance
+#: to mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
+MIN_MAGNITUDE = 1e-12
+MAX_MAGNITUDE = 1e12
+
+
+def _plannable(name: str, value: float, unit: str, zero_ok: bool) -> float:
+    """``value`` if its magnitude can be planned, else ValueError saying so."""
+    if (value == 0.0 and zero_ok) or MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+        return value
+    allowed = "0 or " if zero_ok else ""
+    raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
+                     f"{' ' + unit if unit else ''}; values outside cannot be planned in double precision")
 
 ContactModel = Literal["soft", "point"]
 
@@ -36,7 +54,14 @@ def tangent_frames(normals: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
     """
     unit, frames = [], []
     for x, y, z in np.asarray(normals, dtype=float).reshape(-1, 3).tolist():
-        s = 1.0 / math.sqrt(x * x + y * y + z * z)
+        sq = x * x + y * y + z * z
+        if not 1e-150 < sq < 1e150:
+            # the squares of a huge (1e160) or tiny normal over/underflow: rescale first, or a
+            # huge normal would become the zero vector (one comparison per contact otherwise)
+            big = max(abs(x), abs(y), abs(z))
+            x, y, z = x / big, y / big, z / big
+            sq = x * x + y * y + z * z
+        s = 1.0 / math.sqrt(sq)
         x, y, z = x * s, y * s, z * s
         ax, ay, az = abs(x), abs(y), abs(z)
         # t1 = e_a - (e_a . n) n for the axis e_a least aligned with n
@@ -96,6 +121,15 @@ class Contact:
     active : bool, default True
         Active (sensorised) contacts enter the planner's objective; passive ones
         are only kept slip-safe and within their force limits.
+
+    Raises
+    ------
+    ValueError
+        For any field that breaks its rule (the message names field, value and rule),
+        including magnitudes that cannot be planned: mu, K', F_crush (and F_nom, F_min,
+        alpha, beta unless 0) outside [:data:`MIN_MAGNITUDE`, :data:`MAX_MAGNITUDE`] = [1e-12,
+        1e12], position coordinates beyond 1e12 m.  A normal of any finite non-zero length
+        (>= 1e-12) is normalised exactly, huge ones included.
     """
 
     position: NDArray[np.float64]
@@ -128,44 +162,57 @@ class Contact:
     ) -> None:
         set_ = object.__setattr__
         p = vector3("position", position)
+        if np.abs(p).max() > MAX_MAGNITUDE:
+            raise ValueError(f"position={shown(position)}: coordinates must be within +-{MAX_MAGNITUDE:g} m; "
+                             "larger ones cannot be planned in double precision")
         n = vector3("normal", normal)
-        norm = float(np.linalg.norm(n))
-        if norm < 1e-12:
-            raise ValueError(f"normal={normal!r}: must be a non-zero vector")
-        n = n / norm
-        if model not in ("soft", "point"):
-            raise ValueError(f"model={model!r}: must be 'soft' or 'point'")
+        # scale by the largest component first: the squares of a huge normal (1e200) overflow
+        big = float(np.abs(n).max())
+        unit = n / big if big > 0.0 else n
+        norm = float(np.linalg.norm(unit)) * big
+        if not norm >= 1e-12:
+            raise ValueError(f"normal={shown(normal)}: must be a non-zero vector (|normal| >= 1e-12)")
+        n = unit / float(np.linalg.norm(unit))
+        if not isinstance(model, str) or model not in ("soft", "point"):
+            raise ValueError(f"model={shown(model)}: must be 'soft' or 'point'")
         mu_ = finite_number("mu", mu)
         if mu_ <= 0.0:
-            raise ValueError(f"mu={mu!r}: must be > 0")
+            raise ValueError(f"mu={shown(mu)}: must be > 0")
+        _plannable("mu", mu_, "", zero_ok=False)
         k: float | None = None
         if model == "soft":
             if torsion is None:
                 raise ValueError("torsion=None: a soft contact needs its torsion coefficient K' > 0 (m)")
             k = finite_number("torsion", torsion)
             if k <= 0.0:
-                raise ValueError(f"torsion={torsion!r}: must be > 0 (m) for a soft contact")
+                raise ValueError(f"torsion={shown(torsion)}: must be > 0 (m) for a soft contact")
+            _plannable("torsion", k, "m", zero_ok=False)
         elif torsion is not None:
             k = finite_number("torsion", torsion)
         lo = finite_number("f_min", f_min)
         if lo < 0.0:
-            raise ValueError(f"f_min={f_min!r}: must be >= 0")
+            raise ValueError(f"f_min={shown(f_min)}: must be >= 0")
+        _plannable("f_min", lo, "N", zero_ok=True)
         hi = finite_number("f_crush", f_crush)
         if hi <= lo:
-            raise ValueError(f"f_crush={f_crush!r}: must be > f_min={lo!r}")
+            raise ValueError(f"f_crush={shown(f_crush)}: must be > f_min={lo!r}")
+        _plannable("f_crush", hi, "N", zero_ok=False)
         nom = finite_number("f_nom", f_nom)
         if not lo <= nom <= hi:
-            raise ValueError(f"f_nom={f_nom!r}: must lie in [f_min, f_crush] = [{lo}, {hi}]")
+            raise ValueError(f"f_nom={shown(f_nom)}: must lie in [f_min, f_crush] = [{lo}, {hi}]")
+        _plannable("f_nom", nom, "N", zero_ok=True)
         a = finite_number("alpha", alpha)
         b = finite_number("beta", beta)
         if a < 0.0:
-            raise ValueError(f"alpha={alpha!r}: must be >= 0")
+            raise ValueError(f"alpha={shown(alpha)}: must be >= 0")
         if b < 0.0:
-            raise ValueError(f"beta={beta!r}: must be >= 0 (beta = 0 means alpha/beta = inf)")
+            raise ValueError(f"beta={shown(beta)}: must be >= 0 (beta = 0 means alpha/beta = inf)")
         if a == 0.0 and b == 0.0:
             raise ValueError("alpha=0 and beta=0: at least one weight must be positive")
+        _plannable("alpha", a, "", zero_ok=True)
+        _plannable("beta", b, "", zero_ok=True)
         if not isinstance(active, bool | np.bool_):
-            raise ValueError(f"active={active!r}: must be True or False")
+            raise ValueError(f"active={shown(active)}: must be True or False")
         p.flags.writeable = False
         n.flags.writeable = False
         frame = tangent_basis(n)

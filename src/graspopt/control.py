@@ -10,7 +10,8 @@ Two pieces live here:
 
 :class:`NormalForceController`
     F_A = sat(F_ff + K_p (f_set - f_meas)),  F_ff = k_ff f_set + F_bias,
-    saturated to [F_A_min, F_A_max].  Stateless.
+    saturated to [F_A_min, F_A_max].  Never raises per tick; its only state is the
+    last valid command, repeated on an unusable set-point.
 :class:`AdaptiveGrip`
     One finger's adaptive grip: reading -> set-point (by the closed forms of
     :mod:`graspopt.analytic`) -> actuator command, returned as a
@@ -46,6 +47,7 @@ from graspopt.contact import Contact
 
 __all__ = [
     "DEFAULT_GAIN",
+    "ActuatorCommand",
     "AdaptiveGrip",
     "GraspCommand",
     "GraspController",
@@ -89,7 +91,7 @@ class NormalForceController:
         F_bias, the model term of the feedforward, N, finite.
     """
 
-    __slots__ = ("gain", "f_a_min", "f_a_max", "ff_gain", "ff_bias")
+    __slots__ = ("gain", "f_a_min", "f_a_max", "ff_gain", "ff_bias", "_last")
 
     def __init__(
         self,
@@ -111,6 +113,7 @@ class NormalForceController:
         if self.ff_gain < 0.0:
             raise ValueError(f"ff_gain={ff_gain!r}: must be >= 0")
         self.ff_bias = _finite("ff_bias", ff_bias)
+        self._last = self.saturate(self.ff_bias)
 
     def __repr__(self) -> str:
         return (
@@ -126,28 +129,60 @@ class NormalForceController:
         """Clip an actuator force to [F_A_min, F_A_max], in N."""
         return min(self.f_a_max, max(self.f_a_min, float(f_a)))
 
-    def step(self, f_set: float, f_meas: float | None) -> float:
-        """Actuator force command F_A, in N.
+    def step(self, f_set: Any, f_meas: Any) -> float:
+        """Actuator force command F_A, in N; never raises (a control-loop call).
 
         Parameters
         ----------
         f_set : float
-            Normal-force set-point, N; must be finite.
+            Normal-force set-point, N.  An unusable one (not one finite real number) is a
+            fault upstream: the command then repeats the last valid one (before any, the
+            saturated F_bias, what carries the actuator's known static load), flagged in
+            :meth:`command`.
         f_meas : float or None
-            Sensed normal force, N.  ``None`` or a non-finite value means
-            "no valid measurement": the command is the saturated feedforward
-            alone (open loop, hold the set-point).
-
-        Raises
-        ------
-        ValueError
-            If ``f_set`` is not finite.
+            Sensed normal force, N.  ``None``, a non-finite value or anything that is not
+            one real number means "no valid measurement": the command is the saturated
+            feedforward alone (open loop, hold the set-point).
         """
-        f_set = _finite("f_set", f_set)
-        ff = self.feedforward(f_set)
-        if f_meas is None or not math.isfinite(f_meas):
-            return self.saturate(ff)
-        return self.saturate(ff + self.gain * (f_set - float(f_meas)))
+        return self.command(f_set, f_meas).force
+
+    def command(self, f_set: Any, f_meas: Any) -> ActuatorCommand:
+        """:meth:`step` with its flags: the command and whether it ran open loop or held. Never raises."""
+        try:
+            target = _scalar_reading(f_set)
+            if target is None:
+                return ActuatorCommand(self._last, open_loop=True, bad_set_point=True)
+            ff = self.feedforward(target)
+            meas = _scalar_reading(f_meas)
+            if meas is None:
+                out = ActuatorCommand(self.saturate(ff), open_loop=True)
+            else:
+                out = ActuatorCommand(self.saturate(ff + self.gain * (target - meas)))
+            if not math.isfinite(out.force):  # ff of a 1e308 set-point: inf, saturated already; belt and braces
+                return ActuatorCommand(self._last, open_loop=True, bad_set_point=True)
+        except Exception:  # noqa: BLE001 - last line of defence: never raise in the loop
+            return ActuatorCommand(self._last, open_loop=True, bad_set_point=True)
+        self._last = out.force
+        return out
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What :meth:`NormalForceController.command` returns for one tick.
+
+    Attributes
+    ----------
+    force : float
+        Actuator force F_A, N, within [F_A_min, F_A_max].
+    open_loop : bool
+        No usable measurement (feedforward only), or a held command.
+    bad_set_point : bool
+        The set-point was unusable: ``force`` repeats the last valid command.
+    """
+
+    force: float
+    open_loop: bool = False
+    bad_set_point: bool = False
 
 
 @dataclass(frozen=True)
@@ -306,8 +341,10 @@ class AdaptiveGrip:
         f_n^ is the unclipped optimum (eq. 4 or eq. 12), f_n* = max(F_min,
         min(F_crush, f_n^)) (eq. 5 / eq. 11 with the sensor threshold).
         ``m`` is ignored for a point contact.  Vectorised inputs are not
-        accepted here; use :mod:`graspopt.analytic` directly for arrays.
+        accepted here (ValueError unless each is one finite number); use
+        :mod:`graspopt.analytic` directly for arrays.
         """
+        f_t, m = _finite("f_t", f_t), _finite("m", m)
         c = self.contact
         common = {"f_nom": c.f_nom, "alpha": c.alpha, "beta": c.beta}
         if c.is_soft:
@@ -337,7 +374,11 @@ class AdaptiveGrip:
         return np.asarray(out, dtype=float)
 
     def margin(self, f_n: float, f_t: float, m: float = 0.0) -> float:
-        """Signed distance of (f_n, f_t, m) from the friction limit, N (< 0: slipping)."""
+        """Signed distance of (f_n, f_t, m) from the friction limit, N (< 0: slipping).
+
+        ValueError unless each argument is one finite number.
+        """
+        f_n, f_t, m = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m)
         c = self.contact
         if c.is_soft:
             return float(slip_margin_3d(f_n, f_t, m, c.mu, self._torsion))

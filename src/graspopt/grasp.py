@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_vector, vector3
+from graspopt._validate import finite_vector, shown, vector3
 from graspopt.contact import _Y, _Z, Contact
 
 __all__ = ["Grasp", "as_wrench", "grip_transform", "skew"]
@@ -83,13 +83,24 @@ class Grasp:
         The fingertip contacts, in finger order.
     origin : (3,) array_like
         Point about which wrench moments are taken, world frame, m.
+
+    Raises
+    ------
+    ValueError
+        ``contacts`` is not an iterable of :class:`Contact`, or ``origin`` not three finite numbers.
     """
 
     def __init__(self, contacts: Iterable[Contact], origin: ArrayLike = (0.0, 0.0, 0.0)) -> None:
-        self.contacts: tuple[Contact, ...] = tuple(contacts)
+        if isinstance(contacts, Contact | str | bytes):
+            raise ValueError(f"contacts={shown(contacts)}: must be a sequence of graspopt.Contact "
+                             "(a single contact goes in a list)")
+        try:
+            self.contacts: tuple[Contact, ...] = tuple(contacts)
+        except TypeError as exc:  # Grasp(None), Grasp(5)
+            raise ValueError(f"contacts={shown(contacts)}: must be a sequence of graspopt.Contact") from exc
         for i, c in enumerate(self.contacts):
             if not isinstance(c, Contact):
-                raise ValueError(f"contacts[{i}]={c!r}: must be a graspopt.Contact")
+                raise ValueError(f"contacts[{i}]={shown(c)}: must be a graspopt.Contact")
         self.origin = vector3("origin", origin)
         dims = [c.dim for c in self.contacts]
         #: index of contact i's first local coordinate in the stacked vector c
