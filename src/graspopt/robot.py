@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import positive, vector3
+from graspopt._validate import finite_number, positive, shown, vector3
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp, skew
@@ -261,7 +261,7 @@ class Box(_ShapeMethods):
         set_(self, "center", _frozen(vector3("center", self.center)))
         try:
             rot = np.array(self.rotation, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
         if (
             rot.shape != (3, 3)
@@ -301,6 +301,13 @@ class Box(_ShapeMethods):
 
 
 # --------------------------------------------------------------------------- hand
+
+
+def _check_shape(obj: Any) -> None:
+    """ValueError unless ``obj`` is a Shape (a ``center`` and a callable ``project``)."""
+    if not (callable(getattr(obj, "project", None)) and hasattr(obj, "center")):
+        raise ValueError(f"obj={shown(obj)}: must be a Shape (Sphere, Cylinder, Box, or an object with "
+                         "center and project(point))")
 
 
 def salisbury_urdf_path() -> Path:
@@ -389,10 +396,14 @@ class Hand:
             raise ValueError(f"model={model!r}: must be a pinocchio.Model")
         self.model = model
         self.data = model.createData()
+        if name is not None and not isinstance(name, str):
+            raise ValueError(f"name={shown(name)}: must be a string or None")
         self.name = name or model.name
         if isinstance(fingertips, str):
             fingertips = [fingertips]
-        frames = tuple(str(f) for f in fingertips)
+        if not isinstance(fingertips, Sequence) or not all(isinstance(f, str) for f in fingertips):
+            raise ValueError(f"fingertips={shown(fingertips)}: must be a sequence of fingertip frame names (str)")
+        frames = tuple(fingertips)
         if not frames:
             raise ValueError("fingertips=[]: a hand needs at least one fingertip frame")
         if len(set(frames)) != len(frames):
@@ -405,10 +416,14 @@ class Hand:
         self.fingertip_frames: tuple[str, ...] = frames
         self.fingertip_frame_ids: tuple[int, ...] = tuple(ids)
         k = len(frames)
-        radii = np.array(
-            [fingertip_radii] * k if np.ndim(fingertip_radii) == 0 else fingertip_radii,
-            dtype=float,
-        ).reshape(-1)
+        try:
+            radii = np.array(
+                [fingertip_radii] * k if np.ndim(fingertip_radii) == 0 else fingertip_radii,
+                dtype=float,
+            ).reshape(-1)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"fingertip_radii={shown(fingertip_radii)}: must be {k} finite radii > 0 (m), "
+                             "one per fingertip") from exc
         if radii.shape != (k,) or not np.all(np.isfinite(radii)) or np.any(radii <= 0.0):
             raise ValueError(
                 f"fingertip_radii={fingertip_radii!r}: must be {k} finite radii > 0 (m), one per fingertip"
@@ -596,16 +611,18 @@ class Hand:
             return self.fingertip_frames.index(finger)
         try:
             i = int(finger)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"finger={finger!r}: must be an index or a fingertip frame name") from exc
         if not 0 <= i < self.n_fingers or i != finger:
             raise ValueError(f"finger={finger!r}: must be an integer in [0, {self.n_fingers})")
         return i
 
     def _q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
+        if isinstance(q, str | bytes):
+            raise ValueError(f"{name}={shown(q)}: must be {self.nq} finite numbers")
         try:
             arr = np.array(q, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{name}={q!r}: must be {self.nq} finite numbers") from exc
         if arr.shape != (self.nq,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}: must be {self.nq} finite numbers, got shape {arr.shape}")
@@ -614,7 +631,7 @@ class Hand:
     def _validated_limits(self, limits: ArrayLike) -> NDArray[np.float64]:
         try:
             arr = np.array(limits, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"torque_limits={limits!r}: must be {self.nv} finite numbers > 0") from exc
         if arr.ndim == 0:
             arr = np.full(self.nv, float(arr))
@@ -851,6 +868,7 @@ class Hand:
 
         > 0: gap, < 0: penetration (sphere-centre signed distance minus radius).
         """
+        _check_shape(obj)
         centres = self.fingertip_positions(q)
         return np.array([obj.project(c)[2] for c in centres]) - self.fingertip_radii
 
@@ -891,6 +909,7 @@ class Hand:
             If a fingertip is farther than ``tol`` from the object surface, or a
             per-finger list has the wrong length.
         """
+        _check_shape(obj)
         k = self.n_fingers
         per_finger: list[dict[str, Any]] = [{} for _ in range(k)]
         for key, value in contact_params.items():
@@ -971,7 +990,12 @@ class Hand:
             When the residuals stay above ``tol`` (out of reach, joint limits);
             the message names the worst finger and its residual distance.
         """
+        _check_shape(obj)
         q = self.clip(self.q_home if q0 is None else self._q(q0, "q0"))
+        tol, damping, max_step = positive("tol", tol, "m"), finite_number("damping", damping), \
+            positive("max_step", max_step, "rad")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer):
+            raise ValueError(f"max_iter={shown(max_iter)}: must be an integer >= 1")
         if not (tol > 0.0 and max_iter >= 1 and damping >= 0.0 and max_step > 0.0):
             raise ValueError(
                 f"tol={tol!r}, max_iter={max_iter!r}, damping={damping!r}, max_step={max_step!r}: "

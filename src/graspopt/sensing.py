@@ -120,7 +120,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, positive, vector3
+from graspopt._validate import finite_number, positive, shown, vector3
 
 __all__ = [
     "CapsuleTip",
@@ -365,7 +365,7 @@ class EllipsoidTip:
         center = vector3("center", self.center)
         try:
             rot = np.array(self.rotation, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
         if rot.shape != (3, 3) or not np.all(np.isfinite(rot)):
             raise ValueError(f"rotation={rot.tolist()!r}: must be a 3x3 rotation matrix")
@@ -633,7 +633,7 @@ def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArr
     try:
         f = np.array(force, dtype=float)
         m = np.array(moment, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(
             f"force={force!r}, moment={moment!r}: must be arrays of numbers, shape (3,) or (B, 3)"
         ) from exc
@@ -693,7 +693,7 @@ def estimate_contacts(
         raise ValueError(f"moment_threshold={moment_threshold!r}: must be >= 0 (N*m)")
     try:
         max_ratio = float(max_friction_ratio)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0") from exc
     if not max_ratio > 0.0:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
@@ -756,12 +756,27 @@ def sensor_reading(
     -------
     force, moment : ndarray
         The reading, N and N*m.
+
+    Raises
+    ------
+    ValueError
+        Non-numeric input or shapes other than (3,) / (B, 3) (NaN propagates: a forward model).
     """
-    c = np.asarray(point, dtype=float)
-    n = np.asarray(normal, dtype=float)
-    f = np.asarray(force_on_object, dtype=float)
-    t = np.asarray(torsion, dtype=float)
-    return -f, -(np.cross(c, f) + t[..., None] * n)
+    try:
+        c = np.asarray(point, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        f = np.asarray(force_on_object, dtype=float)
+        t = np.asarray(torsion, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"point={shown(point)}, normal={shown(normal)}, force_on_object={shown(force_on_object)}, "
+                         f"torsion={shown(torsion)}: must be arrays of numbers") from exc
+    if c.shape[-1:] != (3,) or n.shape[-1:] != (3,) or f.shape[-1:] != (3,):
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}: must be (3,) or (B, 3)")
+    try:
+        return -f, -(np.cross(c, f) + t[..., None] * n)
+    except ValueError as exc:  # shapes that do not broadcast
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}, torsion {t.shape}: "
+                         "must broadcast ((3,) or (B, 3) vectors, scalar or (B,) torsions)") from exc
 
 
 def estimate_contact(
@@ -852,7 +867,7 @@ def friction_coefficient_from_slip(
     try:
         fn = np.array(normal_force, dtype=float)
         ft = np.array(tangential_force, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError("normal_force, tangential_force: must be arrays of numbers") from exc
     if fn.ndim != 1:
         raise ValueError(f"normal_force of shape {fn.shape}: must be a 1-D time series (T,)")
