@@ -8,7 +8,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["finite_number", "finite_vector", "nonnegative", "positive", "shown", "vector3"]
+__all__ = [
+    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "nonnegative", "plannable",
+    "positive", "shown", "vector3",
+]
+
+#: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
+#: it).  Nothing physical is near the ends (mu ~ 0.1-2, K' ~ mm, forces mN-kN, fingertips ~ cm),
+#: and the computations form products of three such numbers (K' mu f_n, r^3 of a fingertip) and
+#: squares (N of eq. 10), which must stay normal doubles for a 1e-8..1e-10 solver tolerance to
+#: mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
+MIN_MAGNITUDE = 1e-12
+MAX_MAGNITUDE = 1e12
 
 
 def shown(value: Any, limit: int = 80) -> str:
@@ -63,3 +74,29 @@ def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[
 def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """Three finite numbers as a new float array of shape (3,)."""
     return finite_vector(name, value, 3, "three finite numbers")
+
+
+def direction3(name: str, value: ArrayLike, min_norm: float = 1e-12) -> NDArray[np.float64]:
+    """The unit vector along three finite numbers of length >= ``min_norm``.
+
+    Scaled by the largest component before normalising: the squares of a huge vector
+    (1e200) overflow and a plain v / |v| would give the zero vector.
+    """
+    v = vector3(name, value)
+    big = float(np.abs(v).max())
+    unit = v / big if big > 0.0 else v
+    length = float(np.linalg.norm(unit))
+    if not length * big >= min_norm:
+        raise ValueError(f"{name}={shown(value)}: must be a non-zero vector (length >= {min_norm:g})")
+    out: NDArray[np.float64] = unit / length
+    return out
+
+
+def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) -> float:
+    """``value`` if its magnitude lies in [MIN_MAGNITUDE, MAX_MAGNITUDE] (or is 0 and
+    ``zero_ok``), else ValueError saying it cannot be planned."""
+    if (value == 0.0 and zero_ok) or MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+        return value
+    allowed = "0 or " if zero_ok else ""
+    raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
+                     f"{' ' + unit if unit else ''}; values outside cannot be computed reliably in double precision")

@@ -19,7 +19,8 @@ F_crush).  ``alpha = beta = 0`` makes eps identically zero and is rejected.
 
 Input checking.  The law functions (``optimal_normal_force_*``, ``error_figure_*``,
 ``classify_contact``, ``regime``) refuse non-numeric or non-finite input with a
-ValueError naming the argument (F_crush may be +inf: no crush limit).  The
+ValueError naming the argument (F_crush may be +inf: no crush limit), and mu, K'
+outside [1e-12, 1e12] (as :class:`graspopt.Contact` does).  The
 evaluation kernels (``slip_margin_*``, ``slip_error_*``, ``force_error``,
 ``limit_surface_norm``) do not check: they run on every planner tick and on solver
 output, where a NaN must propagate so the caller's own check sees it (NaN in, NaN
@@ -39,6 +40,7 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE
 from graspopt._validate import shown as _shown
 
 __all__ = [
@@ -62,7 +64,7 @@ FloatArray = NDArray[np.float64]
 
 def _floats(name: str, value: ArrayLike, rule: str = "finite numbers") -> FloatArray:
     """``value`` as a float array; ValueError naming ``name`` when it is not numeric."""
-    if isinstance(value, str | bytes):
+    if isinstance(value, str | bytes | bool | np.bool_):  # True is not a force
         raise ValueError(f"{name}={_shown(value)}: must be {rule}")
     try:
         arr = np.asarray(value, dtype=float)
@@ -79,9 +81,13 @@ def _finite(name: str, value: ArrayLike) -> FloatArray:
 
 
 def _positive(name: str, value: ArrayLike) -> FloatArray:
+    """mu or K': > 0 and of a magnitude the law can evaluate ([MIN_MAGNITUDE, MAX_MAGNITUDE])."""
     arr = _floats(name, value, "finite and > 0")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
         raise ValueError(f"{name}={_shown(value)}: must be finite and > 0")
+    if np.any(arr < MIN_MAGNITUDE) or np.any(arr > MAX_MAGNITUDE):
+        raise ValueError(f"{name}={_shown(value)}: magnitude must be within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]; "
+                         "outside it K' mu f_n and the limit-surface norm leave double precision")
     return arr
 
 

@@ -15,27 +15,10 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, shown, vector3
+from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, shown, vector3
+from graspopt._validate import plannable as _plannable
 
 __all__ = ["MAX_MAGNITUDE", "MIN_MAGNITUDE", "Contact", "ContactModel", "tangent_basis", "tangent_frames"]
-
-#: Magnitudes a contact accepts (SI units; 0 too where a parameter allows it).  mu, K', the
-#: forces and the weights outside [MIN_MAGNITUDE, MAX_MAGNITUDE], or coordinates beyond
-#: MAX_MAGNITUDE, are refused up front: no hand is near them (mu ~ 0.1-2, K' ~ mm, forces
-#: mN-kN), and the planners form products of three such numbers (K' mu f_n, mu F_crush ...)
-#: and squares (N of eq. 10), which must stay normal doubles for a 1e-8..1e-10 solver tolerance
-#: to mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
-MIN_MAGNITUDE = 1e-12
-MAX_MAGNITUDE = 1e12
-
-
-def _plannable(name: str, value: float, unit: str, zero_ok: bool) -> float:
-    """``value`` if its magnitude can be planned, else ValueError saying so."""
-    if (value == 0.0 and zero_ok) or MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
-        return value
-    allowed = "0 or " if zero_ok else ""
-    raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
-                     f"{' ' + unit if unit else ''}; values outside cannot be planned in double precision")
 
 ContactModel = Literal["soft", "point"]
 
@@ -165,14 +148,7 @@ class Contact:
         if np.abs(p).max() > MAX_MAGNITUDE:
             raise ValueError(f"position={shown(position)}: coordinates must be within +-{MAX_MAGNITUDE:g} m; "
                              "larger ones cannot be planned in double precision")
-        n = vector3("normal", normal)
-        # scale by the largest component first: the squares of a huge normal (1e200) overflow
-        big = float(np.abs(n).max())
-        unit = n / big if big > 0.0 else n
-        norm = float(np.linalg.norm(unit)) * big
-        if not norm >= 1e-12:
-            raise ValueError(f"normal={shown(normal)}: must be a non-zero vector (|normal| >= 1e-12)")
-        n = unit / float(np.linalg.norm(unit))
+        n = direction3("normal", normal)
         if not isinstance(model, str) or model not in ("soft", "point"):
             raise ValueError(f"model={shown(model)}: must be 'soft' or 'point'")
         mu_ = finite_number("mu", mu)
@@ -213,9 +189,11 @@ class Contact:
         _plannable("beta", b, "", zero_ok=True)
         if not isinstance(active, bool | np.bool_):
             raise ValueError(f"active={shown(active)}: must be True or False")
+        # the normal stored is the frame's third column, bit for bit (G uses the frame)
+        units, frames = tangent_frames(n)
+        n, frame = units[0], frames[0]
         p.flags.writeable = False
         n.flags.writeable = False
-        frame = tangent_basis(n)
         frame.flags.writeable = False
         for name, value in (
             ("position", p), ("normal", n), ("mu", mu_), ("torsion", k), ("f_min", lo),

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, positive, shown, vector3
+from graspopt._validate import direction3, finite_number, positive, shown, vector3
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp, skew
@@ -196,11 +196,7 @@ class Cylinder(_ShapeMethods):
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "center", _frozen(vector3("center", self.center)))
-        axis = vector3("axis", self.axis)
-        norm = float(np.linalg.norm(axis))
-        if norm < _EPS:
-            raise ValueError(f"axis={self.axis!r}: must be a non-zero vector")
-        set_(self, "axis", _frozen(axis / norm))
+        set_(self, "axis", _frozen(direction3("axis", self.axis, _EPS)))
         set_(self, "radius", positive("radius", self.radius, "m"))
         set_(self, "height", positive("height", self.height, "m"))
 

@@ -120,7 +120,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, positive, shown, vector3
+from graspopt._validate import direction3, finite_number, plannable, positive, shown, vector3
 
 __all__ = [
     "CapsuleTip",
@@ -295,7 +295,7 @@ class SphereTip:
     center: FloatArray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "radius", positive("radius", self.radius, "m"))
+        object.__setattr__(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
         object.__setattr__(self, "center", _readonly(vector3("center", self.center)))
 
     @property
@@ -361,7 +361,9 @@ class EllipsoidTip:
         set_ = object.__setattr__
         axes = vector3("semi_axes", self.semi_axes)
         if np.any(axes <= 0.0):
-            raise ValueError(f"semi_axes={self.semi_axes!r}: each must be > 0 (m)")
+            raise ValueError(f"semi_axes={shown(self.semi_axes)}: each must be > 0 (m)")
+        for a in axes:
+            plannable("semi_axes", float(a), "m")  # their product (det) must stay a normal double
         center = vector3("center", self.center)
         try:
             rot = np.array(self.rotation, dtype=float)
@@ -455,15 +457,12 @@ class CapsuleTip:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "radius", positive("radius", self.radius, "m"))
-        set_(self, "length", positive("length", self.length, "m"))
+        set_(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
+        set_(self, "length", plannable("length", positive("length", self.length, "m"), "m"))
         center = vector3("center", self.center)
-        axis = vector3("axis", self.axis)
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-12:
-            raise ValueError(f"axis={self.axis!r}: must be a non-zero vector")
+        axis = direction3("axis", self.axis)
         set_(self, "center", _readonly(center))
-        set_(self, "axis", _readonly(axis / norm))
+        set_(self, "axis", _readonly(axis))
 
     @property
     def tip_center(self) -> FloatArray:

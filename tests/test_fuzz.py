@@ -1,0 +1,433 @@
+"""Fuzzing the non-solver public API (issue 12, item 5).
+
+Every constructor and function here gets hostile input (NaN, inf, 10**400, strings, None,
+nested lists, wrong shapes, huge and tiny magnitudes) and plausible input.  Two properties:
+
+- only documented exceptions escape: ValueError (naming the field) or a GraspOptError; per-tick
+  ``step`` methods raise nothing at all;
+- every accepted input gives a result that passes an independent check (a unit normal parallel to
+  the input, the closed form against a brute-force 1-D minimisation, G c against the wrench summed
+  contact by contact, a sensor reading estimated back to its contact...).
+
+The planners (plan_forces, ForcePlanner, solve_single_finger) are fuzzed with the solver work.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize_scalar
+
+import graspopt as go
+from graspopt import analytic as A
+from graspopt import sensing as S
+from graspopt.control import AdaptiveGrip, NormalForceController
+from graspopt.exceptions import GraspOptError
+
+FUZZ = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+CALLS: Counter[str] = Counter()
+ESCAPED: list[str] = []
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report():
+    yield
+    calls = sum(v for k, v in CALLS.items() if ":" not in k)
+    refused = sum(v for k, v in CALLS.items() if k.endswith(":refused"))
+    checks = {k: v for k, v in CALLS.items() if k.startswith("check:")}
+    print(f"\nfuzz: {calls} calls of {len([k for k in CALLS if ':' not in k])} entry points, {refused} refused "
+          f"with a documented exception; independent checks run: {checks}")
+
+
+def documented(label: str, fn):
+    """Call fn; return its result, or None when it raised a documented exception."""
+    CALLS[label] += 1
+    try:
+        return fn()
+    except (ValueError, GraspOptError) as exc:
+        CALLS[label + ":refused"] += 1
+        assert str(exc), f"{label}: an exception without a message"
+        return None
+
+
+# --------------------------------------------------------------------------- strategies
+
+huge_ints = st.integers(min_value=-(10**400), max_value=10**400)
+any_float = st.floats(allow_nan=True, allow_infinity=True)
+wide = st.floats(min_value=1e-300, max_value=1e300) | st.floats(min_value=-1e300, max_value=-1e-300)
+junk_scalar = st.one_of(any_float, huge_ints, st.none(), st.booleans(), st.text(max_size=3),
+                        st.complex_numbers(allow_nan=False, max_magnitude=10), st.just(object()))
+vec3 = st.lists(st.one_of(wide, st.just(0.0)), min_size=3, max_size=3)
+junk_vector = st.one_of(junk_scalar, vec3, st.lists(junk_scalar, max_size=4),
+                        st.lists(st.lists(any_float, max_size=3), max_size=3))
+log_uniform = st.floats(min_value=-3.0, max_value=3.0).map(lambda e: 10.0**e)
+
+
+def maybe(valid, junk=junk_scalar):
+    """Mostly valid values, some hostile ones."""
+    return st.one_of(valid, valid, valid, junk)
+
+
+def one_bad(valid: dict, junk: dict | None = None):
+    """A dict of valid values with, half of the time, one field replaced by a hostile one: so
+    both the refusals (one rule broken at a time) and the accepted results get exercised."""
+    junk = junk or {}
+    keys = sorted(valid)
+
+    def spoil(args):
+        values, key, bad = args
+        if key is not None:
+            values = {**values, key: bad[key]}
+        return values
+
+    return st.tuples(st.fixed_dictionaries(valid), st.none() | st.sampled_from(keys),
+                     st.fixed_dictionaries({k: junk.get(k, junk_scalar) for k in keys})).map(spoil)
+
+
+# --------------------------------------------------------------------------- Contact, Grasp
+
+log_wide = st.floats(min_value=-13.0, max_value=13.0).map(lambda e: 10.0**e)  # straddles [1e-12, 1e12]
+contact_kwargs = one_bad({
+    "position": st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3),
+    "normal": st.tuples(st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.floats(-300, 300)).map(
+        lambda t: (np.array(t[0]) * 10.0 ** t[1]).tolist()),
+    "mu": log_wide, "f_nom": st.floats(0.0, 1.0), "f_crush": st.floats(1.0, 1e3) | log_wide,
+    "torsion": log_wide, "f_min": st.just(0.0) | st.floats(0.0, 1.0),
+    "alpha": st.just(0.0) | log_wide, "beta": st.just(0.0) | log_wide,
+    "model": st.sampled_from(["soft", "point"]), "active": st.booleans(),
+}, {"position": junk_vector, "normal": junk_vector,
+    "model": st.one_of(st.text(max_size=4), st.none(), st.integers()),
+    "active": st.one_of(st.none(), st.integers(), st.text(max_size=2))})
+
+
+def _check_contact(c: go.Contact, kw: dict) -> None:
+    n_in = np.array(kw["normal"], dtype=float)
+    n_in = n_in / np.abs(n_in).max()  # exact scaling: no overflow, direction unchanged
+    assert abs(np.linalg.norm(c.normal) - 1.0) < 4e-16
+    assert np.linalg.norm(np.cross(c.normal, n_in)) <= 1e-15 * np.linalg.norm(n_in) and c.normal @ n_in > 0
+    frame = c.frame
+    np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-15)
+    assert np.linalg.det(frame) > 0 and np.array_equal(frame[:, 2], c.normal)
+    assert c.mu == float(kw["mu"]) and c.f_crush == float(kw["f_crush"]) and c.model == kw["model"]
+    assert 0.0 <= c.f_min <= c.f_nom <= c.f_crush and c.mu > 0
+    for value in (c.mu, c.f_crush):
+        assert go.contact.MIN_MAGNITUDE <= value <= go.contact.MAX_MAGNITUDE
+    k = c.torsion if c.is_soft else None
+    expected = math.hypot(k, c.mu, k * c.mu) if k is not None else math.hypot(c.mu, 1.0)
+    assert c.slip_norm == pytest.approx(expected, rel=1e-15)  # finite: the magnitudes were bounded
+
+
+@FUZZ
+@given(kw=contact_kwargs)
+def test_contact(kw: dict) -> None:
+    c = documented("Contact", lambda: go.Contact(**kw))
+    if c is not None:
+        CALLS["check:contact"] += 1
+        _check_contact(c, kw)
+
+
+@FUZZ
+@given(scale=st.floats(min_value=-300, max_value=300), d=st.lists(st.floats(-1, 1), min_size=3, max_size=3))
+def test_contact_normal_of_any_length(scale: float, d: list[float]) -> None:
+    """A non-unit normal of any finite length (1e-300..1e300) normalises to its direction."""
+    v = np.array(d) * 10.0**scale
+    kw = dict(position=(0, 0, 0), normal=v.tolist(), mu=0.5, f_nom=1.0, f_crush=5.0, torsion=0.01, model="soft")
+    c = documented("Contact.normal", lambda: go.Contact(**kw))
+    if np.linalg.norm(np.array(d)) * 10.0**scale >= 1e-12 and np.abs(d).max() > 0:
+        assert c is not None, "a finite normal of length >= 1e-12 must be accepted"
+    if c is not None:
+        CALLS["check:contact"] += 1
+        _check_contact(c, kw)
+
+
+def _contacts(rng: np.random.Generator, k: int) -> list[go.Contact]:
+    out = []
+    for _ in range(k):
+        soft = bool(rng.integers(2))
+        out.append(go.Contact(position=rng.normal(size=3) * 0.05, normal=rng.normal(size=3), mu=0.5,
+                              f_nom=1.0, f_crush=10.0, torsion=0.01 if soft else None,
+                              model="soft" if soft else "point"))
+    return out
+
+
+@FUZZ
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(0, 5), junk=junk_vector, which=st.integers(0, 3))
+def test_grasp(seed: int, k: int, junk, which: int) -> None:
+    rng = np.random.default_rng(seed)
+    contacts = _contacts(rng, k)
+    origin = rng.normal(size=3) * 0.01
+    args = [(contacts, origin), (junk, origin), (contacts, junk), (contacts + [junk], origin)][which]
+    g = documented("Grasp", lambda: go.Grasp(*args))
+    if g is None:
+        return
+    # independent: G c is the sum of each contact's force and (p - o) x f + m n
+    c = rng.normal(size=g.n_vars)
+    total = np.zeros(6)
+    for contact, piece in zip(g.contacts, g.split(c), strict=True):
+        f = contact.frame @ piece[:3]
+        total[:3] += f
+        total[3:] += np.cross(contact.position - g.origin, f) + (piece[3] * contact.normal if contact.is_soft else 0)
+    CALLS["check:grip_transform"] += 1
+    np.testing.assert_allclose(g.G @ c, total, atol=1e-12)
+    w = documented("Grasp.particular_solution", lambda: g.particular_solution(junk))
+    if w is not None:
+        assert w.shape == (g.n_vars,)
+
+
+# --------------------------------------------------------------------------- analytic
+
+def _brute_force_optimum(f_t, m, mu, k, f_nom, f_crush, f_min, alpha, beta) -> float:
+    """min of eq. 3 over the admissible f_n (bounded Brent), eps written out here."""
+    norm = math.hypot(k, mu, k * mu) if k else math.hypot(mu, 1.0)
+
+    def margin(f):
+        return (k * mu * f - mu * abs(m) - k * abs(f_t)) / norm if k else (mu * f - abs(f_t)) / norm
+
+    def eps(f):
+        d = margin(f)
+        if d < 0 or (d == 0 and beta > 0):
+            return math.inf
+        return alpha * abs(f - f_nom) + (beta / d if beta > 0 else 0.0)
+
+    boundary = abs(f_t) / mu + (abs(m) / k if k else 0.0)
+    lo = max(f_min, boundary)
+    if lo >= f_crush:
+        return f_crush, eps
+    grid = np.linspace(lo, f_crush, 2001)
+    values = [eps(f) for f in grid]
+    i = int(np.argmin(values))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    res = minimize_scalar(eps, bounds=(a, b), method="bounded", options={"xatol": 1e-13 * max(1.0, b)})
+    return min([grid[i], res.x, lo, f_crush], key=eps), eps
+
+
+def assert_as_good(f: float, ref: float, eps) -> None:
+    """The law's f_n is at least as good (eq. 3) as the brute-force minimiser, and admissible."""
+    e_law, e_ref = eps(f), eps(ref)
+    assert math.isfinite(e_law), (f, ref)
+    assert e_law <= e_ref + 1e-9 * (1.0 + abs(e_ref)), (f, e_law, ref, e_ref)
+
+
+law_params = one_bad({
+    "f_t": st.floats(-30, 30), "m": st.floats(-0.2, 0.2), "mu": st.floats(0.05, 3.0),
+    "torsion": st.floats(0.001, 0.05), "f_nom": st.floats(0.0, 10.0),
+    "f_crush": st.floats(1.0, 50.0), "f_min": st.floats(0.0, 1.0),
+    "alpha": st.floats(0.0, 5.0), "beta": st.sampled_from([0.0, 1e-4, 0.01, 0.3]) | st.floats(0, 1),
+    "soft": st.booleans(),
+}, {"soft": st.booleans()})
+
+
+@settings(max_examples=300, deadline=None)
+@given(p=law_params)
+def test_closed_form_vs_brute_force(p: dict) -> None:
+    kw = {key: p[key] for key in ("mu", "f_nom", "f_crush", "f_min", "alpha", "beta")}
+    if p["soft"]:
+        f = documented("optimal_normal_force_3d",
+                       lambda: A.optimal_normal_force_3d(p["f_t"], p["m"], torsion=p["torsion"], **kw))
+    else:
+        f = documented("optimal_normal_force_2d", lambda: A.optimal_normal_force_2d(p["f_t"], **kw))
+    if f is None:
+        return
+    f = float(f)
+    k = float(p["torsion"]) if p["soft"] else 0.0
+    m = float(p["m"]) if p["soft"] else 0.0
+    args = (float(p["f_t"]), m, float(p["mu"]), k, float(p["f_nom"]), float(p["f_crush"]), float(p["f_min"]),
+            float(p["alpha"]), float(p["beta"]))
+    ref, eps = _brute_force_optimum(*args)
+    assert float(p["f_min"]) <= f <= float(p["f_crush"])
+    boundary = abs(args[0]) / args[2] + (abs(m) / k if k else 0.0)
+    state = documented("classify_contact", lambda: A.classify_contact(
+        f, args[0], mu=args[2], f_crush=args[5], f_min=args[6], m=m, torsion=k if k else None))
+    if ref < args[5] and boundary < args[5]:
+        # reachable optimum: the law is there (the flat minimum: 1e-6 relative in f_n), never slipping
+        CALLS["check:closed_form_vs_brute_force"] += 1
+        assert_as_good(f, ref, eps)
+        assert state != A.ContactState.SLIPPING
+
+
+@FUZZ
+@given(f_n=maybe(st.floats(0, 20)), f_t=maybe(st.floats(-10, 10)), mu=maybe(st.floats(0.05, 3)),
+       f_nom=maybe(st.floats(0, 10)), alpha=maybe(st.floats(0, 5)), beta=maybe(st.floats(0, 1)))
+def test_error_figure_2d(f_n, f_t, mu, f_nom, alpha, beta) -> None:
+    eps = documented("error_figure_2d",
+                     lambda: A.error_figure_2d(f_n, f_t, mu=mu, f_nom=f_nom, alpha=alpha, beta=beta))
+    if eps is None:
+        return
+    d = mu * f_n - abs(f_t)
+    if d > 0:
+        expected = alpha * abs(f_n - f_nom) + beta * math.sqrt(mu * mu + 1) / d
+        assert float(eps) == pytest.approx(expected, rel=1e-9)
+    elif d < 0:
+        assert float(eps) == math.inf
+
+
+@FUZZ
+@given(mu=maybe(st.floats(0.05, 3)), f_nom=maybe(st.floats(0, 10)), alpha=maybe(st.floats(0, 5)),
+       beta=maybe(st.floats(0, 1)), torsion=maybe(st.none() | st.floats(0.001, 0.05)))
+def test_regime(mu, f_nom, alpha, beta, torsion) -> None:
+    r = documented("regime", lambda: A.regime(mu=mu, f_nom=f_nom, alpha=alpha, beta=beta, torsion=torsion))
+    if r is None:
+        return
+    # independent: the at-rest optimum of the closed form reaches F_nom exactly in regime b
+    if r == "a":
+        assert beta == 0
+        return
+    at_rest = (A.optimal_normal_force_3d(0.0, 0.0, mu=mu, torsion=torsion, f_nom=f_nom, f_crush=np.inf,
+                                         alpha=alpha, beta=beta) if torsion is not None else
+               A.optimal_normal_force_2d(0.0, mu=mu, f_nom=f_nom, f_crush=np.inf, alpha=alpha, beta=beta))
+    assert (float(at_rest) == pytest.approx(f_nom, rel=1e-12)) == (r == "b")
+
+
+@FUZZ
+@given(f_n=junk_vector, f_t=junk_vector, mu=junk_vector)
+def test_kernels_refuse_non_numbers(f_n, f_t, mu) -> None:
+    """The evaluation kernels do not check finiteness (NaN propagates, documented) but only ValueError
+    escapes for input that is not numbers."""
+    out = documented("slip_margin_2d", lambda: A.slip_margin_2d(f_n, f_t, mu))
+    if out is not None:
+        assert isinstance(out, np.ndarray | np.floating)
+
+
+# --------------------------------------------------------------------------- control
+
+@FUZZ
+@given(gain=maybe(st.floats(0, 5)), lo=maybe(st.floats(-5, 5)), hi=maybe(st.floats(0, 30)),
+       ff_gain=maybe(st.floats(0, 2)), ff_bias=maybe(st.floats(-1, 1)),
+       ticks=st.lists(st.tuples(junk_scalar | st.floats(-50, 50), junk_scalar | st.floats(-50, 50)), max_size=6))
+def test_normal_force_controller(gain, lo, hi, ff_gain, ff_bias, ticks) -> None:
+    ctrl = documented("NormalForceController", lambda: NormalForceController(
+        gain, f_a_min=lo, f_a_max=hi, ff_gain=ff_gain, ff_bias=ff_bias))
+    if ctrl is None:
+        return
+    for f_set, f_meas in ticks:
+        CALLS["NormalForceController.step"] += 1
+        out = ctrl.command(f_set, f_meas)  # must not raise
+        assert ctrl.f_a_min <= out.force <= ctrl.f_a_max and math.isfinite(out.force)
+        if not out.bad_set_point and not out.open_loop:
+            expected = ff_gain * float(f_set) + ff_bias + gain * (float(f_set) - float(f_meas))
+            assert out.force == pytest.approx(min(hi, max(lo, expected)), rel=1e-12, abs=1e-12)
+
+
+tick = st.tuples(st.floats(0, 30), st.floats(-30, 30) | st.tuples(st.floats(-20, 20), st.floats(-20, 20)),
+                 st.floats(-0.1, 0.1), st.none() | st.booleans())
+bad_tick = st.tuples(junk_scalar, junk_vector, junk_scalar, junk_scalar)
+
+
+@FUZZ
+@given(kw=contact_kwargs, ticks=st.lists(st.tuples(tick, bad_tick, st.none() | st.integers(0, 3)).map(
+    lambda t: tuple(t[1][i] if i == t[2] else t[0][i] for i in range(4))), max_size=6))
+def test_adaptive_grip(kw: dict, ticks) -> None:
+    contact = documented("Contact", lambda: go.Contact(**kw))
+    if contact is None:
+        contact = go.Contact(position=(0, 0, 0), normal=(0, 0, 1), mu=0.6, f_nom=1.0, f_crush=12.0, torsion=0.005)
+    grip = documented("AdaptiveGrip", lambda: AdaptiveGrip(contact))
+    assert grip is not None
+    for tick in ticks:
+        CALLS["AdaptiveGrip.step"] += 1
+        cmd = grip.step(*tick)  # must not raise
+        assert contact.f_min <= cmd.set_point <= contact.f_crush
+        assert grip.controller.f_a_min <= cmd.command <= grip.controller.f_a_max
+        if cmd.ok:
+            # independent: the set-point minimises eq. 3 at the sensed load (within the crush limit)
+            ft = float(np.hypot(*tick[1])) if np.ndim(tick[1]) else abs(float(tick[1]))
+            k = contact.torsion if contact.is_soft else 0.0
+            m = float(tick[2]) if contact.is_soft else 0.0
+            ref, eps = _brute_force_optimum(ft, m, contact.mu, k or 0.0, contact.f_nom, contact.f_crush,
+                                            contact.f_min, contact.alpha, contact.beta)
+            if ref < contact.f_crush:
+                CALLS["check:adaptive_grip_vs_brute_force"] += 1
+                assert_as_good(cmd.set_point, ref, eps)
+
+
+# --------------------------------------------------------------------------- sensing, hand, capacity
+
+@FUZZ
+@given(tip_kw=one_bad({"radius": st.floats(0.005, 0.03), "center": st.lists(st.floats(-0.05, 0.05), min_size=3,
+                                                                             max_size=3)}, {"center": junk_vector}),
+       point=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
+       push=st.floats(0.1, 10), shear=st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)),
+       force=junk_vector, moment=junk_vector)
+def test_sphere_tip_roundtrip(tip_kw, point, push, shear, force, moment) -> None:
+    tip = documented("SphereTip", lambda: S.SphereTip(**tip_kw))
+    if tip is None:
+        return
+    est = documented("estimate_contacts", lambda: S.estimate_contacts(tip, force, moment))
+    if est is not None:
+        # each row is either a contact on the surface, no contact, or refused (NaN), never a wrong point
+        for valid, touch, pt in zip(np.atleast_1d(est.valid), np.atleast_1d(est.in_contact),
+                                    np.atleast_2d(est.point), strict=True):
+            if valid and touch:
+                CALLS["check:estimate_on_surface"] += 1
+                assert abs(float(tip.implicit(pt))) <= 1e-9 * (tip.radius + np.linalg.norm(tip.center))
+            elif not valid:
+                assert np.all(np.isnan(pt))
+    u = np.array(point)
+    if np.linalg.norm(u) < 1e-3:
+        return
+    n = u / np.linalg.norm(u)
+    p = tip.center + tip.radius * n
+    t1 = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    # n: the tip's outward normal = the object's inward one, along which the finger pushes
+    f = push * n + shear[0] * push * t1 + shear[1] * push * t2
+    reading = documented("sensor_reading", lambda: S.sensor_reading(p, n, f))
+    assert reading is not None
+    est = documented("estimate_contact", lambda: S.estimate_contact(tip, *reading))
+    if est is not None and est.in_contact:
+        CALLS["check:sensing_roundtrip"] += 1
+        # the moment c x f of a sensor far from its tip carries |c| / r times the rounding error
+        cond = 1.0 + np.linalg.norm(tip.center) / tip.radius
+        np.testing.assert_allclose(est.point, p, atol=1e-13 * cond * (1 + np.abs(p).max()))
+        np.testing.assert_allclose(est.normal_force, push, rtol=1e-12 * cond)
+
+
+@FUZZ
+@given(radius=maybe(st.floats(0.005, 0.03)), length=maybe(st.floats(0.005, 0.05)), axis=maybe(vec3, junk_vector),
+       fn=junk_vector | st.lists(st.floats(0, 10), min_size=3, max_size=8), ft=junk_vector, drop=maybe(st.floats(0, 1)))
+def test_capsule_tip_and_friction_estimate(radius, length, axis, fn, ft, drop) -> None:
+    tip = documented("CapsuleTip", lambda: S.CapsuleTip(radius, length, axis=axis))
+    if tip is not None:
+        assert abs(np.linalg.norm(tip.axis) - 1.0) < 1e-15
+    mu = documented("friction_coefficient_from_slip", lambda: S.friction_coefficient_from_slip(fn, ft, drop=drop))
+    if mu is not None:
+        ratio = np.linalg.norm(np.atleast_2d(np.asarray(ft, dtype=float)).reshape(len(fn), -1), axis=1) / np.asarray(fn)
+        assert mu > 0 and np.any(np.isclose(ratio, mu, rtol=1e-12))
+
+
+@pytest.fixture(scope="module")
+def salisbury() -> go.Hand:
+    return go.Hand.salisbury()
+
+
+@FUZZ
+@given(fingertips=junk_vector | st.lists(st.text(max_size=3), max_size=3), radii=junk_vector,
+       limits=junk_vector, q=junk_vector, obj=junk_scalar)
+def test_hand_wrong_types(salisbury, fingertips, radii, limits, q, obj) -> None:
+    documented("Hand", lambda: go.Hand(salisbury.model, fingertips, 0.01))
+    h = documented("Hand", lambda: go.Hand(salisbury.model, list(salisbury.fingertip_frames), radii))
+    if h is not None:
+        assert h.fingertip_radii.shape == (3,) and np.all(h.fingertip_radii > 0)
+    documented("Hand.with_torque_limits", lambda: salisbury.with_torque_limits(limits))
+    documented("Hand.fingertip_positions", lambda: salisbury.fingertip_positions(q))
+    documented("Hand.grasp_configuration", lambda: salisbury.grasp_configuration(obj))
+    documented("Sphere", lambda: go.Sphere(q, obj))
+    documented("Box", lambda: go.Box(q, limits, radii))
+    documented("Cylinder", lambda: go.Cylinder(q, limits, obj, 0.1))
+
+
+@FUZZ
+@given(direction=junk_vector | st.lists(st.floats(-10, 10), min_size=6, max_size=6), base=st.none() | junk_vector)
+def test_load_capacity_input(direction, base) -> None:
+    kw = dict(mu=0.5, f_nom=1.0, f_crush=10.0, model="point")
+    grasp = go.Grasp([go.Contact(position=(-0.05, 0, 0), normal=(1, 0, 0), **kw),
+                      go.Contact(position=(0.05, 0, 0), normal=(-1, 0, 0), **kw)])
+    r = documented("load_capacity", lambda: go.load_capacity(grasp, direction, base_wrench=base))
+    if r is not None:
+        assert r.capacity >= 0 and math.isfinite(r.capacity)
+        assert r.plan.equilibrium_residual() <= 1e-7 * (1 + np.abs(r.wrench).max())
