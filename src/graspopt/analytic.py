@@ -283,12 +283,18 @@ def optimal_normal_force_2d(
     load = _finite("f_t", f_t)
     nom = _finite("f_nom", f_nom)
     lo, hi = _force_limits(f_min, f_crush)
+    return _clip_law(_f_hat_2d(load, mu, nom, a, b), lo, hi)
+
+
+def _f_hat_2d(load: ArrayLike, mu: ArrayLike, nom: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Eq. 4's f_n^ (unclipped), on the safe side of the slip line; arguments already validated
+    (the per-tick path of :class:`graspopt.control.AdaptiveGrip` calls it with a Contact's values)."""
+    a, b, mu = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(mu, dtype=float)
     # 1/sin phi = sqrt(1 + 1/mu^2): no overflow of mu^2 for large mu
     inv_sin = np.sqrt(1.0 + (1.0 / mu) ** 2)
-    with np.errstate(over="ignore"):  # |f_t|/mu beyond the float range: f_n^ = inf, clipped below
+    with np.errstate(over="ignore"):  # |f_t|/mu beyond the float range: f_n^ = inf, clipped later
         f_hat = np.maximum(nom, np.abs(load) / mu + np.sqrt(_beta_over_alpha(a, b) * inv_sin))
-        f_hat = _onto_boundary(f_hat, lambda f: slip_margin_2d(f, load, mu), b)
-    return _clip_law(f_hat, lo, hi)
+        return _onto_boundary(f_hat, lambda f: slip_margin_2d(f, load, mu), b)
 
 
 def optimal_normal_force_3d(
@@ -317,15 +323,23 @@ def optimal_normal_force_3d(
     moment = _finite("m", m)
     nom = _finite("f_nom", f_nom)
     lo, hi = _force_limits(f_min, f_crush)
+    return _clip_law(_f_hat_3d(load, moment, mu, k, nom, a, b), lo, hi)
+
+
+def _f_hat_3d(load: ArrayLike, moment: ArrayLike, mu: ArrayLike, k: ArrayLike, nom: ArrayLike, a: ArrayLike,
+              b: ArrayLike) -> FloatArray:
+    """Eq. 12's f_n^ (unclipped), on the safe side of the limit surface; arguments already
+    validated (as :func:`_f_hat_2d`)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    mu, k = np.asarray(mu, dtype=float), np.asarray(k, dtype=float)
     n = limit_surface_norm(mu, k)
-    with np.errstate(over="ignore"):  # loads beyond the float range: f_n^ = inf, clipped below
+    with np.errstate(over="ignore"):  # loads beyond the float range: f_n^ = inf, clipped later
         # N / (K' mu) = sqrt(1/mu^2 + 1/K'^2 + 1): no overflow for large mu, K'
         n_over = np.sqrt((1.0 / mu) ** 2 + (1.0 / k) ** 2 + 1.0)
         f_hat = np.maximum(
             nom, np.abs(load) / mu + np.abs(moment) / k + np.sqrt(_beta_over_alpha(a, b) * n_over),
         )
-        f_hat = _onto_boundary(f_hat, lambda f: slip_margin_3d(f, load, moment, mu, k, n), b)
-    return _clip_law(f_hat, lo, hi)
+        return _onto_boundary(f_hat, lambda f: slip_margin_3d(f, load, moment, mu, k, n), b)
 
 
 class ContactState(IntEnum):

@@ -38,6 +38,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import finite_number as _finite
 from graspopt.analytic import (
+    _f_hat_2d,
+    _f_hat_3d,
     optimal_normal_force_2d,
     optimal_normal_force_3d,
     slip_margin_2d,
@@ -344,22 +346,17 @@ class AdaptiveGrip:
         accepted here (ValueError unless each is one finite number); use
         :mod:`graspopt.analytic` directly for arrays.
         """
-        f_t, m = _finite("f_t", f_t), _finite("m", m)
+        return self._optimal(_finite("f_t", f_t), _finite("m", m))
+
+    def _optimal(self, f_t: float, m: float) -> tuple[float, float]:
+        # the closed forms' own f_n^ (eq. 4 / eq. 12, on the safe side of the slip boundary)
+        # without re-validating the Contact's parameters every tick, then eq. 5 / eq. 11's clip
         c = self.contact
-        common = {"f_nom": c.f_nom, "alpha": c.alpha, "beta": c.beta}
         if c.is_soft:
-            f_hat = optimal_normal_force_3d(
-                f_t, m, mu=c.mu, torsion=self._torsion, f_crush=np.inf, **common
-            )
-            f_star = optimal_normal_force_3d(
-                f_t, m, mu=c.mu, torsion=self._torsion, f_crush=c.f_crush, f_min=c.f_min, **common
-            )
+            f_hat = float(_f_hat_3d(abs(f_t), m, c.mu, self._torsion, c.f_nom, c.alpha, c.beta))
         else:
-            f_hat = optimal_normal_force_2d(f_t, mu=c.mu, f_crush=np.inf, **common)
-            f_star = optimal_normal_force_2d(
-                f_t, mu=c.mu, f_crush=c.f_crush, f_min=c.f_min, **common
-            )
-        return float(f_star), float(f_hat)
+            f_hat = float(_f_hat_2d(abs(f_t), c.mu, c.f_nom, c.alpha, c.beta))
+        return max(c.f_min, min(c.f_crush, f_hat)), f_hat
 
     def trajectory(self, f_t: ArrayLike, m: ArrayLike = 0.0) -> NDArray[np.float64]:
         """Vectorised f_n*(f_t, m), N: the optimal trajectory (eq. 5 / eq. 11), clipped to F_min."""
@@ -378,7 +375,9 @@ class AdaptiveGrip:
 
         ValueError unless each argument is one finite number.
         """
-        f_n, f_t, m = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m)
+        return self._margin(_finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m))
+
+    def _margin(self, f_n: float, f_t: float, m: float) -> float:
         c = self.contact
         if c.is_soft:
             return float(slip_margin_3d(f_n, f_t, m, c.mu, self._torsion))
@@ -437,8 +436,8 @@ class AdaptiveGrip:
         if fn < c.f_min:
             return self._hold(fn, no_contact=True, bad=False)
         with np.errstate(all="ignore"):
-            f_star, f_hat = self.optimal(ft, mm)
-            margin = self.margin(fn, ft, mm)
+            f_star, f_hat = self._optimal(ft, mm)  # readings checked above
+            margin = self._margin(fn, ft, mm)
         if not (math.isfinite(f_star) and math.isfinite(margin)) or math.isnan(f_hat):
             # Readings so large the arithmetic overflowed: not a physical state.
             return self._hold(None, no_contact=False, bad=True)
