@@ -117,3 +117,42 @@ def test_null_space_and_particular_solution():
 def test_grasp_rejects_non_contacts():
     with pytest.raises(ValueError, match="contacts\\[0\\]"):
         Grasp([object()])  # type: ignore[list-item]
+
+
+# ------------------------------------------------------------ issue 12: extreme input, refused or exact
+
+
+def test_huge_non_unit_normal_normalises_exactly():
+    for scale in (1e160, 1e200, 1e300, 1e-11):
+        c = make(normal=[scale, 0.0, 0.0])  # was ZeroDivisionError / a zero normal
+        assert np.array_equal(c.normal, [1.0, 0.0, 0.0])
+        c = make(normal=[3.0 * scale, 4.0 * scale, 0.0])
+        np.testing.assert_allclose(c.normal, [0.6, 0.8, 0.0], rtol=0, atol=2e-16)
+        assert np.array_equal(c.frame[:, 2], c.normal)
+    with pytest.raises(ValueError, match="normal.*non-zero"):  # the documented length rule
+        make(normal=[1e-100, 0.0, 0.0])
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("mu", 1e155), ("mu", 10**400), ("mu", 1e-13), ("torsion", 1e13), ("f_crush", 1e200),
+    ("f_crush", 10**400), ("alpha", 1e154), ("beta", 1e-300), ("f_nom", 5e-324),
+])
+def test_magnitudes_that_cannot_be_planned_are_refused(field, value):
+    params = dict(mu=0.5, f_nom=1.0, f_crush=10.0, torsion=0.005)
+    params[field] = value
+    with pytest.raises(ValueError, match=field):
+        make(**params)
+
+
+def test_grasp_of_non_sequences_is_refused():
+    for bad in (None, 5, "abc", make()):
+        with pytest.raises(ValueError, match="contacts"):
+            Grasp(bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="origin"):
+        Grasp([make()], origin=[10**400, 0, 0])
+
+
+def test_messages_cut_huge_values():
+    with pytest.raises(ValueError) as info:
+        make(position=list(range(100000)))
+    assert len(str(info.value)) < 300
