@@ -11,6 +11,7 @@ Two references, neither sharing code with graspopt's cone program:
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import cvxpy as cp
@@ -198,6 +199,17 @@ def test_binding_limit_is_the_one_that_matters() -> None:
         assert bisection_capacity(relaxed, d, base, rtol=1e-7) > result.capacity * (1 + 1e-5)
         assert load_capacity(relaxed, d, base_wrench=base).capacity > result.capacity * (1 + 1e-5)
         checked += 1
+
+
+def test_summary_and_json() -> None:
+    rng = np.random.default_rng(8)
+    grasp, d, base = _feasible_case(rng)
+    result = load_capacity(grasp, d, base_wrench=base)
+    data = json.loads(json.dumps(result.as_dict(), allow_nan=False))  # strict JSON: no Infinity
+    assert data["capacity"] == pytest.approx(result.capacity)
+    assert [b["kind"] for b in data["binding"]] == [b.kind for b in result.binding]
+    assert len(data["normal_forces"]) == len(grasp)
+    assert f"{result.capacity:.6g}" in result.summary() and result.limit.kind in result.summary()
 
 
 def test_units_scale_with_the_direction() -> None:

@@ -26,10 +26,11 @@ solution: see :class:`BindingLimit`.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import cvxpy as cp
 import numpy as np
@@ -142,9 +143,35 @@ class LoadCapacity:
         return self.binding[0]
 
     def summary(self) -> str:
-        """One line: the capacity and what binds, e.g. for the CLI."""
+        """One line: the capacity and what binds, e.g. for the CLI (names as given: escape them
+        before printing user-supplied joint names to a terminal)."""
         limits = ", ".join(f"{b.kind} at {b.name}" for b in self.binding)
         return f"capacity {self.capacity:.6g} per unit direction (limited by {limits})"
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (``json.dumps(..., allow_nan=False)`` works): the capacity, the
+        load, the binding limits and the plan's per-contact forces, margins and joint torques.
+        Non-finite numbers (the eq. 3 figures of contacts on their limit) become None."""
+        def num(x: Any) -> float | None:
+            x = float(x)
+            return x if math.isfinite(x) else None
+
+        def nums(a: Any) -> list[Any]:
+            return [nums(v) if np.ndim(v) else num(v) for v in np.asarray(a, dtype=float)]
+
+        plan = self.plan
+        return {
+            "capacity": num(self.capacity),
+            "direction": nums(self.direction), "base_wrench": nums(self.base_wrench), "wrench": nums(self.wrench),
+            "binding": [{"kind": b.kind, "contact": b.contact, "joint": b.joint, "name": b.name, "dual": num(b.dual),
+                         "sensitivity": num(b.sensitivity), "slack": num(b.slack)} for b in self.binding],
+            "status": self.status,
+            "normal_forces": nums(plan.normal_forces), "tangential_forces": nums(plan.tangential_forces),
+            "torsional_moments": nums(plan.torsional_moments), "margins": nums(plan.margins),
+            "epsilon": nums(plan.epsilon), "equilibrium_residual": num(plan.equilibrium_residual()),
+            "joint_torques": None if plan.joint_torques is None else nums(plan.joint_torques),
+            "solve_time": num(self.solve_time),
+        }
 
 
 def _solve(problem: cp.Problem) -> str:
