@@ -212,6 +212,17 @@ def test_summary_and_json() -> None:
     assert f"{result.capacity:.6g}" in result.summary() and result.limit.kind in result.summary()
 
 
+def test_capacity_from_the_limit_load_is_zero() -> None:
+    """Starting at the limit load, nothing more fits; starting halfway, the rest does."""
+    rng = np.random.default_rng(21)
+    grasp, d, base = _feasible_case(rng)
+    full = load_capacity(grasp, d, base_wrench=base)
+    at_limit = load_capacity(grasp, d, base_wrench=full.wrench)
+    assert at_limit.capacity <= 1e-6 * full.capacity and at_limit.binding
+    half = load_capacity(grasp, d, base_wrench=base + 0.5 * full.capacity * d)
+    assert half.capacity == pytest.approx(0.5 * full.capacity, rel=1e-6)
+
+
 def test_units_scale_with_the_direction() -> None:
     rng = np.random.default_rng(5)
     grasp, d, base = _feasible_case(rng)

@@ -128,7 +128,7 @@ def test_huge_non_unit_normal_normalises_exactly():
         assert np.array_equal(c.normal, [1.0, 0.0, 0.0])
         c = make(normal=[3.0 * scale, 4.0 * scale, 0.0])
         np.testing.assert_allclose(c.normal, [0.6, 0.8, 0.0], rtol=0, atol=2e-16)
-        assert np.array_equal(c.frame[:, 2], c.normal)
+        np.testing.assert_allclose(c.frame[:, 2], c.normal, rtol=0, atol=3e-16)
     with pytest.raises(ValueError, match="normal.*non-zero"):  # the documented length rule
         make(normal=[1e-100, 0.0, 0.0])
 

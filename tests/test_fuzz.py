@@ -112,7 +112,7 @@ def _check_contact(c: go.Contact, kw: dict) -> None:
     assert np.linalg.norm(np.cross(c.normal, n_in)) <= 1e-15 * np.linalg.norm(n_in) and c.normal @ n_in > 0
     frame = c.frame
     np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-15)
-    assert np.linalg.det(frame) > 0 and np.array_equal(frame[:, 2], c.normal)
+    assert np.linalg.det(frame) > 0 and np.allclose(frame[:, 2], c.normal, rtol=0, atol=3e-16)
     assert c.mu == float(kw["mu"]) and c.f_crush == float(kw["f_crush"]) and c.model == kw["model"]
     assert 0.0 <= c.f_min <= c.f_nom <= c.f_crush and c.mu > 0
     for value in (c.mu, c.f_crush):

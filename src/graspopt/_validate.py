@@ -84,6 +84,11 @@ def direction3(name: str, value: ArrayLike, min_norm: float = 1e-12) -> NDArray[
     """
     v = vector3(name, value)
     big = float(np.abs(v).max())
+    if 1e-150 < big < 1e150:  # the squares are normal doubles: v / |v|, as it always was
+        length = float(np.linalg.norm(v))
+        if not length >= min_norm:
+            raise ValueError(f"{name}={shown(value)}: must be a non-zero vector (length >= {min_norm:g})")
+        return v / length
     unit = v / big if big > 0.0 else v
     length = float(np.linalg.norm(unit))
     if not length * big >= min_norm:

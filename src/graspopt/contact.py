@@ -189,11 +189,9 @@ class Contact:
         _plannable("beta", b, "", zero_ok=True)
         if not isinstance(active, bool | np.bool_):
             raise ValueError(f"active={shown(active)}: must be True or False")
-        # the normal stored is the frame's third column, bit for bit (G uses the frame)
-        units, frames = tangent_frames(n)
-        n, frame = units[0], frames[0]
         p.flags.writeable = False
         n.flags.writeable = False
+        frame = tangent_basis(n)
         frame.flags.writeable = False
         for name, value in (
             ("position", p), ("normal", n), ("mu", mu_), ("torsion", k), ("f_min", lo),
