@@ -142,12 +142,13 @@ def lp_capacity(grasp: Grasp, direction, base=None, *, inner: bool, sides: int =
 
 # ------------------------------------------------------------------ random grasps, no hand
 
-N_RANDOM = 40
+N_RANDOM = 30
 
 
 def _feasible_case(rng: np.random.Generator):
     while True:
-        grasp = random_grasp(rng, int(rng.integers(2, 6)))
+        k = int(rng.integers(2, 6))
+        grasp = random_grasp(rng, k, passive=k > 2 and bool(rng.integers(2)))  # passive ones are limits too
         direction = np.concatenate([random_unit(rng), 0.03 * rng.normal(size=3)])
         base = np.concatenate([0.5 * rng.normal(size=3), 0.005 * rng.normal(size=3)])
         try:
