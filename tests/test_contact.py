@@ -156,3 +156,13 @@ def test_messages_cut_huge_values():
     with pytest.raises(ValueError) as info:
         make(position=list(range(100000)))
     assert len(str(info.value)) < 300
+
+
+def test_wrenches_are_numbers_of_the_right_shape():
+    from graspopt.grasp import as_wrench
+
+    for bad in (["1", "2", "3", "4", "5", "6"], np.zeros((2, 3)), [True] * 6, [0, 0, 0, 0, 0, 10**400], "123456"):
+        with pytest.raises(ValueError, match="wrench"):
+            as_wrench(bad)
+    for good in (np.zeros((1, 6)), np.arange(6.0).reshape(6, 1), [0, 0, 0, 0, 0, 2**70]):
+        assert as_wrench(good).shape == (6,)

@@ -63,12 +63,20 @@ def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[
     if isinstance(value, str | bytes):
         raise ValueError(f"{name}={shown(value)}: must be {rule}")
     try:
-        arr = np.array(value, dtype=float).reshape(-1)
+        raw = np.asarray(value)
+        # numbers only: numpy would turn ["1", "2", "3"] into floats; object arrays hold big ints
+        if raw.dtype.kind not in "iuf" and not (
+            raw.dtype.kind == "O" and all(isinstance(x, int | float | np.integer | np.floating)
+                                          and not isinstance(x, bool) for x in raw.reshape(-1))
+        ):
+            raise ValueError(f"{name}={shown(value)}: must be {rule}")
+        arr = np.array(raw, dtype=float)
     except (TypeError, ValueError, OverflowError, RecursionError) as exc:  # Overflow: a 10**400 int
         raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+    # a (6,), (1, 6) or (6, 1) wrench, not a (2, 3) array that happens to hold six numbers
+    if arr.size != size or (arr.ndim and max(arr.shape) != size) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}={shown(value)}: must be {rule}")
-    return arr
+    return arr.reshape(-1)
 
 
 def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
