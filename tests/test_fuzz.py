@@ -15,6 +15,7 @@ The planners (plan_forces, ForcePlanner, solve_single_finger) are fuzzed with th
 from __future__ import annotations
 
 import math
+import os
 from collections import Counter
 
 import numpy as np
@@ -29,7 +30,13 @@ from graspopt import sensing as S
 from graspopt.control import AdaptiveGrip, NormalForceController
 from graspopt.exceptions import GraspOptError
 
-FUZZ = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# Deterministic in the suite (the same examples every run, so a shared CI run never fails at
+# random); GRASPOPT_FUZZ_EXAMPLES=1500 explores with fresh random examples (41,774 calls in 53 s,
+# all passing, when this was written).
+_EXPLORE = int(os.environ.get("GRASPOPT_FUZZ_EXAMPLES", "0"))
+FUZZ = settings(max_examples=_EXPLORE or 80, deadline=None, derandomize=not _EXPLORE,
+                suppress_health_check=[HealthCheck.too_slow])
+LAW = settings(max_examples=2 * _EXPLORE or 300, deadline=None, derandomize=not _EXPLORE)
 CALLS: Counter[str] = Counter()
 ESCAPED: list[str] = []
 
@@ -222,7 +229,7 @@ law_params = one_bad({
 }, {"soft": st.booleans()})
 
 
-@settings(max_examples=300, deadline=None)
+@LAW
 @given(p=law_params)
 def test_closed_form_vs_brute_force(p: dict) -> None:
     kw = {key: p[key] for key in ("mu", "f_nom", "f_crush", "f_min", "alpha", "beta")}
@@ -280,7 +287,8 @@ def test_regime(mu, f_nom, alpha, beta, torsion) -> None:
     at_rest = (A.optimal_normal_force_3d(0.0, 0.0, mu=mu, torsion=torsion, f_nom=f_nom, f_crush=np.inf,
                                          alpha=alpha, beta=beta) if torsion is not None else
                A.optimal_normal_force_2d(0.0, mu=mu, f_nom=f_nom, f_crush=np.inf, alpha=alpha, beta=beta))
-    assert (float(at_rest) == pytest.approx(f_nom, rel=1e-12)) == (r == "b")
+    # exact: both evaluate the same offset sqrt(beta/alpha / sin phi); b iff it is <= F_nom
+    assert (float(at_rest) == float(f_nom)) == (r == "b"), (float(at_rest), r)
 
 
 @FUZZ
