@@ -21,6 +21,7 @@ from conftest import random_grasp, random_unit
 from scipy.optimize import linprog
 
 from graspopt import Contact, Grasp, Hand, InfeasibleGraspError, Sphere, load_capacity
+from graspopt.capacity import parse_direction
 
 # ------------------------------------------------------------------ independent references
 
@@ -222,6 +223,17 @@ def test_capacity_from_the_limit_load_is_zero() -> None:
     assert at_limit.capacity <= 1e-6 * full.capacity and at_limit.binding
     half = load_capacity(grasp, d, base_wrench=base + 0.5 * full.capacity * d)
     assert half.capacity == pytest.approx(0.5 * full.capacity, rel=1e-6)
+
+
+def test_parse_direction() -> None:
+    np.testing.assert_array_equal(parse_direction("+x"), [1, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(parse_direction("-Z"), [0, 0, -1, 0, 0, 0])
+    np.testing.assert_array_equal(parse_direction("mY"), [0, 0, 0, 0, 1, 0])
+    np.testing.assert_array_equal(parse_direction(" 1, 2,3,0,0,-1e-3"), [1, 2, 3, 0, 0, -1e-3])
+    for bad in ("+w", "--x", "1,2,3", "1,2,3,4,5,x", "nan,0,0,0,0,0", "1e400,0,0,0,0,0", "x" * 10000, None):
+        with pytest.raises(ValueError, match="direction") as info:
+            parse_direction(bad)  # type: ignore[arg-type]
+        assert len(str(info.value)) < 300
 
 
 def test_units_scale_with_the_direction() -> None:

@@ -36,6 +36,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.planner import diagnose_infeasibility, slip_constraints, torsion_scale
@@ -44,7 +45,7 @@ from graspopt.solution import ForcePlan
 if TYPE_CHECKING:
     from graspopt.robot import Hand
 
-__all__ = ["BindingLimit", "LoadCapacity", "load_capacity"]
+__all__ = ["BindingLimit", "LoadCapacity", "load_capacity", "parse_direction"]
 
 LimitKind = Literal["slip", "crush", "f_min", "torque", "geometry"]
 
@@ -172,6 +173,35 @@ class LoadCapacity:
             "joint_torques": None if plan.joint_torques is None else nums(plan.joint_torques),
             "solve_time": num(self.solve_time),
         }
+
+
+_AXES = {"x": 0, "y": 1, "z": 2, "mx": 3, "my": 4, "mz": 5}
+
+
+def parse_direction(spec: str) -> NDArray[np.float64]:
+    """A load direction from text, e.g. for ``graspopt plan --capacity``.
+
+    ``"+x"``, ``"-z"``, ``"y"`` (a unit force along a world axis, N), ``"+mx"``, ``"-mz"`` (a unit
+    moment, N*m), or six comma-separated numbers ``"fx,fy,fz,mx,my,mz"``.  ValueError for anything
+    else (the message quotes at most 80 characters of it).
+    """
+    if not isinstance(spec, str) or len(spec) > 400:
+        raise ValueError(f"direction={shown(spec)}: must be an axis (+x, -z, +mx...) or six numbers fx,...,mz")
+    text = spec.strip().lower()
+    sign = -1.0 if text.startswith("-") else 1.0
+    axis = text.lstrip("+-")
+    if axis in _AXES and len(text) - len(axis) <= 1:
+        out = np.zeros(6)
+        out[_AXES[axis]] = sign
+        return out
+    parts = text.split(",")
+    if len(parts) != 6:
+        raise ValueError(f"direction={shown(spec)}: must be an axis (+x, -z, +mx...) or six numbers fx,...,mz")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError as exc:
+        raise ValueError(f"direction={shown(spec)}: must be an axis (+x, -z, +mx...) or six numbers fx,...,mz") from exc
+    return as_wrench(values, "direction")
 
 
 def _solve(problem: cp.Problem) -> str:
