@@ -427,6 +427,39 @@ def test_hand_wrong_types(salisbury, fingertips, radii, limits, q, obj) -> None:
     documented("Sphere", lambda: go.Sphere(q, obj))
     documented("Box", lambda: go.Box(q, limits, radii))
     documented("Cylinder", lambda: go.Cylinder(q, limits, obj, 0.1))
+    q0 = salisbury.q_home
+    documented("Hand.from_urdf", lambda: go.Hand.from_urdf(obj, fingertips))
+    documented("Hand.contact_jacobian", lambda: salisbury.contact_jacobian(q0, obj, q))
+    documented("Hand.contact_jacobians", lambda: salisbury.contact_jacobians(q0, q))
+    documented("Hand.wrench_torques", lambda: salisbury.wrench_torques(q0, np.zeros((3, 3)), q, radii))
+    documented("Hand.joint_torques", lambda: salisbury.joint_torques(q0, obj))
+    documented("Hand.torque_map", lambda: salisbury.torque_map(q0, obj))
+    documented("Hand.gravity_torques", lambda: salisbury.gravity_torques(q0, q))
+    documented("Hand.clip", lambda: salisbury.clip(q))
+    documented("Hand.finger_index", lambda: salisbury.finger_index(obj))
+
+
+@FUZZ
+@given(seed=st.integers(0, 2**16), junk=junk_vector, scalar=junk_scalar)
+def test_grasp_and_tip_methods(seed: int, junk, scalar) -> None:
+    rng = np.random.default_rng(seed)
+    g = go.Grasp(_contacts(rng, 3))
+    documented("Grasp.split", lambda: g.split(junk))
+    documented("Grasp.world_wrenches", lambda: g.world_wrenches(junk))
+    documented("Grasp.contact_block", lambda: g.contact_block(scalar))
+    documented("Grasp.internal_forces", lambda: g.internal_forces(scalar))
+    documented("Grasp.from_arrays", lambda: go.Grasp.from_arrays(junk, junk, g.contacts[0]))
+    documented("Grasp.from_arrays", lambda: go.Grasp.from_arrays(g.positions, g.normals, scalar))
+    documented("Contact.replace", lambda: g.contacts[0].replace(mu=scalar))
+    tip = S.SphereTip(0.01)
+    documented("SphereTip.normal", lambda: tip.normal(junk))
+    documented("SphereTip.implicit", lambda: tip.implicit(junk))
+    documented("SphereTip.sample_surface", lambda: tip.sample_surface(scalar))
+    documented("CapsuleTip.sample_surface", lambda: S.CapsuleTip(0.01, 0.02).sample_surface(scalar, rng=scalar))
+    documented("EllipsoidTip", lambda: S.EllipsoidTip([0.01, 0.01, 0.02], rotation=junk))
+    documented("estimate_contacts", lambda: S.estimate_contacts(tip, [0, 0, -1.0], [0, 0, 0], moment_threshold=scalar))
+    ok = documented("Grasp.split", lambda: g.split(rng.normal(size=g.n_vars)))
+    assert ok is not None and [len(x) for x in ok] == [c.dim for c in g.contacts]
 
 
 @FUZZ

@@ -9,8 +9,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "nonnegative", "plannable",
-    "positive", "shown", "vector3",
+    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "nonnegative",
+    "plannable", "positive", "shown", "vector3",
 ]
 
 #: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
@@ -113,3 +113,15 @@ def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) ->
     allowed = "0 or " if zero_ok else ""
     raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
                      f"{' ' + unit if unit else ''}; values outside cannot be computed reliably in double precision")
+
+
+def float_array(name: str, value: ArrayLike, rule: str = "numbers") -> NDArray[np.float64]:
+    """``value`` as a float array of any shape, values unchecked (NaN passes); ValueError naming
+    ``name`` when it is not numbers (strings, bools, objects, 10**400, ragged nesting)."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"{name}={shown(value)}: must be {rule}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError, RecursionError) as exc:
+        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
+    return arr

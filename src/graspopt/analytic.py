@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE
+from graspopt._validate import float_array as _floats
 from graspopt._validate import shown as _shown
 
 __all__ = [
@@ -60,17 +61,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-def _floats(name: str, value: ArrayLike, rule: str = "finite numbers") -> FloatArray:
-    """``value`` as a float array; ValueError naming ``name`` when it is not numeric."""
-    if isinstance(value, str | bytes | bool | np.bool_):  # True is not a force
-        raise ValueError(f"{name}={_shown(value)}: must be {rule}")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError, RecursionError) as exc:
-        raise ValueError(f"{name}={_shown(value)}: must be {rule}") from exc
-    return arr
 
 
 def _finite(name: str, value: ArrayLike) -> FloatArray:

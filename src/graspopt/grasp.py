@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_vector, shown, vector3
+from graspopt._validate import finite_number, finite_vector, float_array, shown, vector3
 from graspopt.contact import _Y, _Z, Contact
 
 __all__ = ["Grasp", "as_wrench", "grip_transform", "skew"]
@@ -131,7 +131,9 @@ class Grasp:
         return np.array([c.normal for c in self.contacts]).reshape(len(self), 3)
 
     def contact_block(self, i: int) -> NDArray[np.float64]:
-        """G_i, the (6, dim_i) block of contact i."""
+        """G_i, the (6, dim_i) block of contact i (ValueError unless 0 <= i < len(grasp))."""
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < len(self):
+            raise ValueError(f"i={shown(i)}: must be a contact index in [0, {len(self)})")
         return self.G[:, self.offsets[i] : self.offsets[i] + self.contacts[i].dim]
 
     def _grip_transform(self) -> NDArray[np.float64]:
@@ -140,8 +142,10 @@ class Grasp:
         return grip_transform(self.positions, self.frames, tuple(c.is_soft for c in self.contacts), self.origin)
 
     def split(self, c: ArrayLike) -> list[NDArray[np.float64]]:
-        """Split a stacked local vector c into per-contact pieces."""
-        c = np.asarray(c, dtype=float)
+        """Split a stacked local vector c (n_vars numbers) into per-contact pieces."""
+        c = float_array("c", c, f"{self.n_vars} numbers (the stacked local contact vector)")
+        if c.shape != (self.n_vars,):
+            raise ValueError(f"c of shape {c.shape}: must be ({self.n_vars},), the stacked local contact vector")
         return [c[j : j + k.dim] for k, j in zip(self.contacts, self.offsets, strict=True)]
 
     def world_wrenches(self, c: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -162,8 +166,11 @@ class Grasp:
     def internal_forces(self, rtol: float = 1e-10) -> NDArray[np.float64]:
         """Orthonormal basis E (n_vars, r) of the null space of G: the internal forces.
 
-        Any equilibrium solution is c = c_p + E y.
+        Any equilibrium solution is c = c_p + E y.  ``rtol`` in (0, 1).
         """
+        rtol = finite_number("rtol", rtol)
+        if not 0.0 < rtol < 1.0:
+            raise ValueError(f"rtol={rtol!r}: must lie in (0, 1)")
         return np.asarray(scipy.linalg.null_space(self.G, rcond=rtol))
 
     def rank(self) -> int:
@@ -179,11 +186,17 @@ class Grasp:
         origin: ArrayLike = (0.0, 0.0, 0.0),
     ) -> Grasp:
         """Grasp with new contact points and normals, parameters from ``template``."""
-        p = np.asarray(positions, dtype=float).reshape(-1, 3)
-        n = np.asarray(normals, dtype=float).reshape(-1, 3)
-        if p.shape != n.shape:
+        p = float_array("positions", positions, "(k, 3) numbers")
+        n = float_array("normals", normals, "(k, 3) numbers")
+        if p.shape[-1:] != (3,) or p.shape != n.shape or p.ndim > 2:
             raise ValueError(f"positions {p.shape} and normals {n.shape}: must have the same shape (k, 3)")
-        temps = [template] * len(p) if isinstance(template, Contact) else list(template)
+        p, n = p.reshape(-1, 3), n.reshape(-1, 3)
+        if isinstance(template, Contact):
+            temps = [template] * len(p)
+        elif isinstance(template, Sequence) and all(isinstance(t, Contact) for t in template):
+            temps = list(template)
+        else:
+            raise ValueError(f"template={shown(template)}: must be a Contact or a sequence of Contacts")
         if len(temps) != len(p):
             raise ValueError(f"template: {len(temps)} contacts for {len(p)} positions")
         return cls((t.replace(position=pi, normal=ni) for t, pi, ni in zip(temps, p, n, strict=True)), origin)

@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import direction3, finite_number, positive, shown, vector3
+from graspopt._validate import direction3, finite_number, float_array, positive, shown, vector3
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp, skew
@@ -465,11 +465,17 @@ class Hand:
         **kwargs
             ``torque_limits``, ``q_home``, ``name`` of :class:`Hand`.
         """
+        if not isinstance(path, str | Path):
+            raise ValueError(f"path={shown(path)}: must be a file path (str or pathlib.Path)")
+        if isinstance(fingertips, str):
+            fingertips = [fingertips]
+        if not isinstance(fingertips, Sequence) or not all(isinstance(f, str) for f in fingertips):
+            raise ValueError(f"fingertips={shown(fingertips)}: must be a sequence of fingertip link names (str)")
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"path={str(path)!r}: no such URDF file")
         model = pin.buildModelFromUrdf(str(path))
-        for f in [fingertips] if isinstance(fingertips, str) else fingertips:
+        for f in fingertips:
             if not model.existFrame(f):
                 raise ValueError(f"fingertips: frame {f!r} is not in {str(path)!r}")
         if fingertip_radii is None:
@@ -728,7 +734,7 @@ class Hand:
         )
 
     def _points(self, points: ArrayLike, name: str = "points_world") -> NDArray[np.float64]:
-        arr = np.asarray(points, dtype=float)
+        arr = float_array(name, points, f"({self.n_fingers}, 3) finite numbers, one per finger")
         if arr.shape != (self.n_fingers, 3) or not np.all(np.isfinite(arr)):
             raise ValueError(
                 f"{name}: must be ({self.n_fingers}, 3) finite numbers, one per finger, got shape {arr.shape}"
@@ -738,6 +744,8 @@ class Hand:
     # ---------------------------------------------------------------- statics
 
     def _check_grasp(self, grasp: Grasp) -> None:
+        if not isinstance(grasp, Grasp):
+            raise ValueError(f"grasp={shown(grasp)}: must be a graspopt.Grasp")
         if len(grasp) != self.n_fingers:
             raise ValueError(
                 f"grasp: has {len(grasp)} contacts but the hand has {self.n_fingers} fingers "
@@ -796,9 +804,12 @@ class Hand:
         (nv,) numpy.ndarray
             Joint torques, N*m.
         """
-        grasp = plan.grasp
+        grasp = getattr(plan, "grasp", None)
+        if not hasattr(plan, "forces_world") or not isinstance(grasp, Grasp):
+            raise ValueError(f"plan={shown(plan)}: must have grasp (a Grasp), forces_world and moments_world "
+                             "(a graspopt.ForcePlan)")
         self._check_grasp(grasp)
-        return self.wrench_torques(q, grasp.positions, plan.forces_world, plan.moments_world)
+        return self.wrench_torques(q, grasp.positions, plan.forces_world, getattr(plan, "moments_world", None))
 
     def torque_map(self, q: ArrayLike, grasp: Grasp) -> NDArray[np.float64]:
         """Matrix T (nv, grasp.n_vars) with tau = T @ c for the stacked local contact vector c.
@@ -906,6 +917,8 @@ class Hand:
             per-finger list has the wrong length.
         """
         _check_shape(obj)
+        if tol is not None:
+            tol = finite_number("tol", tol)
         k = self.n_fingers
         per_finger: list[dict[str, Any]] = [{} for _ in range(k)]
         for key, value in contact_params.items():

@@ -120,7 +120,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import direction3, finite_number, plannable, positive, shown, vector3
+from graspopt._validate import direction3, finite_number, float_array, plannable, positive, shown, vector3
 
 __all__ = [
     "CapsuleTip",
@@ -189,7 +189,7 @@ def _readonly(arr: FloatArray) -> FloatArray:
 
 def _rows(name: str, value: ArrayLike) -> FloatArray:
     """Points as an (N, 3) float array (a single point becomes one row)."""
-    arr = np.asarray(value, dtype=float)
+    arr = float_array(name, value, "points of shape (3,) or (N, 3)")
     if arr.shape[-1:] != (3,) or arr.ndim > 2:
         raise ValueError(f"{name} of shape {arr.shape}: must have shape (3,) or (N, 3)")
     return arr.reshape(-1, 3)
@@ -207,7 +207,19 @@ def _unit(v: FloatArray) -> FloatArray:
 
 
 def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
-    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    if isinstance(rng, np.random.Generator):
+        return rng
+    try:
+        return np.random.default_rng(rng)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rng={shown(rng)}: must be a numpy Generator, an integer seed or None") from exc
+
+
+def _count(count: int) -> int:
+    """A sample count: an integer >= 0."""
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
+        raise ValueError(f"count={shown(count)}: must be an integer >= 0")
+    return int(count)
 
 
 def _unit_sphere_solve(
@@ -317,7 +329,7 @@ class SphereTip:
         self, count: int, rng: np.random.Generator | int | None = None
     ) -> tuple[FloatArray, FloatArray]:
         """``count`` points uniformly distributed on the sphere and their outward normals."""
-        n = _unit(_rng(rng).standard_normal((int(count), 3)))
+        n = _unit(_rng(rng).standard_normal((_count(count), 3)))
         return self.center + self.radius * n, n
 
     def _solve(
@@ -409,7 +421,7 @@ class EllipsoidTip:
         The points are images of uniform points on the unit sphere: they cover
         the whole surface but are not uniform in area.
         """
-        y = _unit(_rng(rng).standard_normal((int(count), 3)))
+        y = _unit(_rng(rng).standard_normal((_count(count), 3)))
         return self.center + y @ self._lin.T, _unit(y @ self._lin_inv)
 
     def _solve(
@@ -527,7 +539,7 @@ class CapsuleTip:
         if piece not in (None, "side", "cap"):
             raise ValueError(f"piece={piece!r}: must be 'side', 'cap' or None")
         gen = _rng(rng)
-        count = int(count)
+        count = _count(count)
         r, length = self.radius, self.length
         if piece is None:
             on_cap = gen.random(count) < r / (r + length)  # areas 2 pi r^2 : 2 pi r L
