@@ -219,4 +219,6 @@ def test_closed_stdout_ends_quietly():
     proc.stdout.read(1)
     proc.stdout.close()  # the reader goes away (as `| head -1` does)
     err = proc.stderr.read().decode()
-    assert proc.wait(timeout=120) == 3 and "Traceback" not in err and "Exception ignored" not in err
+    # 3 when the write met the closed pipe; 0 when the whole (small) output was already in the pipe's
+    # buffer before the reader left, as with `| head -1` (a race: both are quiet, neither may trace)
+    assert proc.wait(timeout=120) in (0, 3) and "Traceback" not in err and "Exception ignored" not in err

@@ -103,3 +103,22 @@ def test_conservative_beta_slips_less_in_the_closed_loop():
     again = salisbury_grasp_loop(beta=0.02, duration=0.3, seed=1)
     np.testing.assert_array_equal(again.slip, safe.slip)
     np.testing.assert_allclose(again.margins, safe.margins)
+
+
+def test_a_tick_runs_forward_kinematics_once(setup, monkeypatch):
+    """Sensing (fingertip placements) and planning (the torque map) share one kinematic pass."""
+    import graspopt.robot as robot
+
+    hand, q, grasp, planner = setup
+    w = np.array([0.1, 0.0, -0.981, 0.0, 0.001, 0.0])
+    F, M = readings_for(hand, q, grasp, planner.solve(w, q=q))
+    controller = GraspController(hand, planner)
+    calls = []
+    real = robot.pin.computeJointJacobians
+    monkeypatch.setattr(robot.pin, "computeJointJacobians", lambda *a: calls.append(1) or real(*a))
+    moved = q + 1e-4  # a configuration the hand has not seen yet
+    command = controller.tick(moved, F, M)
+    assert command.plan is not None and len(calls) == 1
+    # and the cached state is the right one: the torque map equals a fresh hand's
+    fresh = Hand.salisbury()
+    assert np.allclose(hand.torque_map(moved, command.plan.grasp), fresh.torque_map(moved, command.plan.grasp))

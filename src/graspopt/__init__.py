@@ -49,6 +49,7 @@ _EXPORTS: dict[str, str] = {
     "SolverError": "graspopt.exceptions",
     "Sphere": "graspopt.robot",
     "Verdict": "graspopt.solution",
+    "load_capacity": "graspopt.capacity",
     "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
     "plan_grasps": "graspopt.batch",
@@ -80,6 +81,7 @@ __all__ = [
     "analytic",
     "control",
     "experiments",
+    "load_capacity",
     "plan_batch",
     "plan_forces",
     "plan_grasps",
@@ -93,6 +95,7 @@ __all__ = [
 if TYPE_CHECKING:  # the static view of the same names, for type checkers and IDEs
     from graspopt import analytic, control, experiments, robot, sensing, sim
     from graspopt.batch import BatchPlan, plan_batch, plan_grasps
+    from graspopt.capacity import load_capacity
     from graspopt.contact import Contact
     from graspopt.control import GraspController
     from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError

@@ -9,19 +9,37 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["finite_number", "finite_vector", "nonnegative", "positive", "read_bounded", "vector3"]
+__all__ = [
+    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "nonnegative",
+    "plannable", "positive", "read_bounded", "shown", "vector3",
+]
+
+#: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
+#: it).  Nothing physical is near the ends (mu ~ 0.1-2, K' ~ mm, forces mN-kN, fingertips ~ cm),
+#: and the computations form products of three such numbers (K' mu f_n, r^3 of a fingertip) and
+#: squares (N of eq. 10), which must stay normal doubles for a 1e-8..1e-10 solver tolerance to
+#: mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
+MIN_MAGNITUDE = 1e-12
+MAX_MAGNITUDE = 1e12
+
+
+def shown(value: Any, limit: int = 80) -> str:
+    """repr of a user value for an error message, cut to ``limit`` characters (a 50 MB array
+    must not come back as a 50 MB message)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def finite_number(name: str, value: Any) -> float:
     """``value`` as a float; ValueError unless it is one finite real number (bools refused)."""
     if isinstance(value, bool | str | bytes):
-        raise ValueError(f"{name}={value!r}: must be a finite number")
+        raise ValueError(f"{name}={shown(value)}: must be a finite number")
     try:
         out = float(value)
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{name}={value!r}: must be a finite number") from exc
+        raise ValueError(f"{name}={shown(value)}: must be a finite number") from exc
     if not math.isfinite(out):
-        raise ValueError(f"{name}={value!r}: must be a finite number")
+        raise ValueError(f"{name}={shown(value)}: must be a finite number")
     return out
 
 
@@ -29,7 +47,7 @@ def positive(name: str, value: Any, unit: str = "") -> float:
     """A finite number > 0; ``unit`` (e.g. ``"m"``) goes into the message."""
     out = finite_number(name, value)
     if out <= 0.0:
-        raise ValueError(f"{name}={value!r}: must be > 0" + (f" ({unit})" if unit else ""))
+        raise ValueError(f"{name}={shown(value)}: must be > 0" + (f" ({unit})" if unit else ""))
     return out
 
 
@@ -37,19 +55,29 @@ def nonnegative(name: str, value: Any, unit: str = "") -> float:
     """A finite number >= 0."""
     out = finite_number(name, value)
     if out < 0.0:
-        raise ValueError(f"{name}={value!r}: must be >= 0" + (f" ({unit})" if unit else ""))
+        raise ValueError(f"{name}={shown(value)}: must be >= 0" + (f" ({unit})" if unit else ""))
     return out
 
 
 def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[np.float64]:
     """``size`` finite numbers as a new flat float array; ValueError "<name>=<value>: must be <rule>"."""
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name}={shown(value)}: must be {rule}")
     try:
-        arr = np.array(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}={value!r}: must be {rule}") from exc
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}={value!r}: must be {rule}")
-    return arr
+        raw = np.asarray(value)
+        # numbers only: numpy would turn ["1", "2", "3"] into floats; object arrays hold big ints
+        if raw.dtype.kind not in "iuf" and not (
+            raw.dtype.kind == "O" and all(isinstance(x, int | float | np.integer | np.floating)
+                                          and not isinstance(x, bool) for x in raw.reshape(-1))
+        ):
+            raise ValueError(f"{name}={shown(value)}: must be {rule}")
+        arr = np.array(raw, dtype=float)
+    except (TypeError, ValueError, OverflowError, RecursionError) as exc:  # Overflow: a 10**400 int
+        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
+    # a (6,), (1, 6) or (6, 1) wrench, not a (2, 3) array that happens to hold six numbers
+    if arr.size != size or (arr.ndim and max(arr.shape) != size) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}={shown(value)}: must be {rule}")
+    return arr.reshape(-1)
 
 
 def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -72,3 +100,46 @@ def read_bounded(path: Path, limit: int) -> bytes:
     if len(raw) > limit:
         raise ValueError(f"larger than {limit} bytes")
     return raw
+
+
+def direction3(name: str, value: ArrayLike, min_norm: float = 1e-12) -> NDArray[np.float64]:
+    """The unit vector along three finite numbers of length >= ``min_norm``.
+
+    Scaled by the largest component before normalising: the squares of a huge vector
+    (1e200) overflow and a plain v / |v| would give the zero vector.
+    """
+    v = vector3(name, value)
+    big = float(np.abs(v).max())
+    if 1e-150 < big < 1e150:  # the squares are normal doubles: v / |v|, as it always was
+        length = float(np.linalg.norm(v))
+        if not length >= min_norm:
+            raise ValueError(f"{name}={shown(value)}: must be a non-zero vector (length >= {min_norm:g})")
+        return v / length
+    unit = v / big if big > 0.0 else v
+    length = float(np.linalg.norm(unit))
+    if not length * big >= min_norm:
+        raise ValueError(f"{name}={shown(value)}: must be a non-zero vector (length >= {min_norm:g})")
+    out: NDArray[np.float64] = unit / length
+    return out
+
+
+def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) -> float:
+    """``value`` if its magnitude lies in [MIN_MAGNITUDE, MAX_MAGNITUDE] (or is 0 and
+    ``zero_ok``), else ValueError saying it cannot be planned."""
+    if (value == 0.0 and zero_ok) or MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+        return value
+    allowed = "0 or " if zero_ok else ""
+    raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
+                     f"{' ' + unit if unit else ''}; values outside cannot be computed reliably in double precision")
+
+
+def float_array(name: str, value: ArrayLike, rule: str = "numbers") -> NDArray[np.float64]:
+    """``value`` as a float array of any shape, values unchecked (NaN passes); ValueError naming
+    ``name`` when it is not numbers (strings, bools, objects, 10**400, ragged nesting)."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"{name}={shown(value)}: must be {rule}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError, RecursionError) as exc:
+        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
+    return arr

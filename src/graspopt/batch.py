@@ -281,7 +281,7 @@ def plan_batch(
         _replan(out, replan, template, objective, tie_break, P, N, W, origin_arr)
     bad = out["status"] != "optimal"
     out["objective"][bad] = np.inf
-    return BatchPlan(replanned=len(replan), **out)
+    return BatchPlan(replanned=len(replan), **out)  # type: ignore[arg-type]
 
 
 def _empty(B: int, layout: Layout, k: int) -> dict[str, np.ndarray]:

@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from graspopt import analytic
 from graspopt.baseline import analytic_law_plan
+from graspopt.bench_native import TARGETS, native_section
 from graspopt.contact import Contact, tangent_frames
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp
@@ -100,7 +101,9 @@ METHOD_LABELS = {
     "analytic_law_baseline": "analytic-law baseline (iterated)",
     "plan_forces": "plan_forces (cvxpy, rebuilt)",
     "dpp_cvxpy_clarabel": "reference: cvxpy DPP + Clarabel (stage one)",
-    "force_planner_clarabel": "ForcePlanner clarabel (default, one-solve tie-break)",
+    "force_planner_native": "ForcePlanner native (default: graspopt's IPM, tie-break)",
+    "force_planner_native_stage1": "ForcePlanner native, tie_break=False",
+    "force_planner_clarabel": "ForcePlanner clarabel (one-solve tie-break)",
     "force_planner_clarabel_stage1": "ForcePlanner clarabel, tie_break=False",
     "force_planner_qp": "ForcePlanner qp (OSQP)",
     "force_planner_qp_daqp": "ForcePlanner qp:daqp",
@@ -110,8 +113,8 @@ QP_METHODS = {"force_planner_qp": "qp", "force_planner_qp_daqp": "qp:daqp"}
 #: Short keys of the QP methods in the targets and quality sections ("qp", "qp_daqp").
 QP_KEYS = {name: name.removeprefix("force_planner_") for name in QP_METHODS}
 #: Timed a second time at TARGET_CONTACTS as single interleaved calls (cold caches).
-COLD_METHODS = ("dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1",
-                *QP_METHODS)
+COLD_METHODS = ("dpp_cvxpy_clarabel", "force_planner_native", "force_planner_native_stage1",
+                "force_planner_clarabel", "force_planner_clarabel_stage1", *QP_METHODS)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -464,6 +467,8 @@ def _speed(rng: np.random.Generator, sizes: dict[str, Any], progress: bool) -> d
             methods = _speed_methods(pool, loads, moments, sizes, law_kw)
             if FP is not None:
                 configs: list[tuple[str, dict[str, Any]]] = [
+                    ("force_planner_native", {"backend": "native"}),
+                    ("force_planner_native_stage1", {"backend": "native", "tie_break": False}),
                     ("force_planner_clarabel", {"backend": "clarabel"}),
                     ("force_planner_clarabel_stage1", {"backend": "clarabel", "tie_break": False}),
                     *((name, {"backend": b}) for name, b in QP_METHODS.items()),
@@ -561,6 +566,13 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
                 "p99_target_us": p99_target, "pass": bool(ok), "cold_median_us": c.get("median_us"),
                 "cold_p99_us": c.get("p99_us"), "cold_speedup": cold_speedup}
 
+    # issue 11: judged on single calls interleaved call by call with the reference (cold)
+    for key, name in (("native", "force_planner_native"), ("native_stage1", "force_planner_native_stage1")):
+        e = entry(name, TARGETS["native_speedup"], TARGETS["native_p99_us"])
+        e["pass"] = bool(e["cold_speedup"] is not None and e["cold_speedup"] >= TARGETS["native_speedup"]
+                         and e["cold_p99_us"] is not None and e["cold_p99_us"] < TARGETS["native_p99_us"])
+        e["criterion"] = "cold (single calls interleaved call by call with the reference)"
+        out[key] = e
     out["clarabel"] = entry("force_planner_clarabel", TARGET_CLARABEL_SPEEDUP, TARGET_CLARABEL_P99_US)
     out["clarabel_stage1"] = entry("force_planner_clarabel_stage1", TARGET_CLARABEL_SPEEDUP,
                                    TARGET_CLARABEL_P99_US)
@@ -571,9 +583,10 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
         qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
         out[label] = qp
     out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
-                   "criterion); cold = the same ratio from single calls interleaved with the others "
-                   "(cold caches, reported, not judged); 'clarabel' is the default "
-                   "ForcePlanner (one interior-point solve of min t + w_tb R, the tie-break), "
+                   "criterion of issue 4's targets); cold = the same ratio from single calls interleaved "
+                   "with the others (cold caches: the pass criterion of issue 11's native targets); 'native' "
+                   "is the default ForcePlanner; 'clarabel' is the "
+                   "Clarabel backend (one interior-point solve of min t + w_tb R, the tie-break), "
                    "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
                    "default QP backend (OSQP), 'qp_daqp' the same QP solved by DAQP")
     return out
@@ -595,6 +608,8 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
     qp_key = {backend: QP_KEYS[name] for name, backend in QP_METHODS.items()}
     fp_diff: list[float] = []
     fp_fail = 0
+    native_diff: list[float] = []
+    native_fail = native_fallbacks = 0
     infeasible = 0
     baseline_feasible = baseline_better = base_slipping_grasps = 0
     feasible_mask: list[bool] = []
@@ -632,13 +647,20 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
             base_slipping_grasps += b_unsafe > 0
             baseline_better += bool(ok and base.objective < plan.objective * (1 - 1e-6) - 1e-8)
             if FP is not None:
-                for backend in ("clarabel", *QP_METHODS.values()):
+                for backend in ("native", "clarabel", *QP_METHODS.values()):
                     try:
-                        other = FP(grasp, backend=backend).solve(w)
+                        fp = FP(grasp, backend=backend)
+                        other = fp.solve(w)
                     except Exception:  # noqa: BLE001 - counted as a failure
                         other = None
                     good = other is not None and other.is_optimal()
-                    if backend == "clarabel":
+                    if backend == "native":
+                        native_fallbacks += int(fp.backend.fallbacks) if other is not None else 0
+                        if good:
+                            native_diff.append((other.objective - plan.objective) / max(plan.objective, 1e-12))
+                        else:
+                            native_fail += 1
+                    elif backend == "clarabel":
                         if good:
                             fp_diff.append(abs(other.objective - plan.objective) / max(plan.objective, 1e-12))
                         else:
@@ -713,6 +735,12 @@ def _quality(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any]
             "objective_loss_rel_max": max(run["loss"]) if run["loss"] else None,
             "slip_unsafe_contacts": run["unsafe"],
         } for backend, run in qp_runs.items()},
+        "force_planner_native_vs_plan_forces": {
+            "n": len(native_diff), "failures": native_fail, "clarabel_fallbacks": native_fallbacks,
+            "objective_rel_diff_max": max(map(abs, native_diff)) if native_diff else None,
+            "objective_rel_excess_max": max(native_diff) if native_diff else None,
+            "within_1e-6": int(sum(abs(d) <= 1e-6 for d in native_diff)),
+        },
         "force_planner_clarabel_vs_plan_forces": {
             "n": len(fp_diff), "failures": fp_fail,
             "objective_rel_diff_max": max(fp_diff) if fp_diff else None,
@@ -853,7 +881,9 @@ def _markdown(result: dict[str, Any]) -> str:
               f"median {_fmt(tg['reference_median_us'])} us, p99 {_fmt(tg['reference_p99_us'])} us)", "",
               "| method | median [us] | p99 [us] | speed-up | target | result | cold: median [us] (p99) | "
               "cold speed-up |", "|---|---:|---:|---:|---|---|---:|---:|"]
-    for key, label in (("clarabel", "ForcePlanner clarabel (default, one-solve tie-break)"),
+    for key, label in (("native", "ForcePlanner native (default; judged cold)"),
+                       ("native_stage1", "ForcePlanner native, tie_break=False (judged cold)"),
+                       ("clarabel", "ForcePlanner clarabel (one-solve tie-break)"),
                        ("clarabel_stage1", "ForcePlanner clarabel, tie_break=False"),
                        ("qp", "ForcePlanner qp (OSQP)"), ("qp_daqp", "ForcePlanner qp:daqp")):
         e = tg[key]
@@ -865,6 +895,27 @@ def _markdown(result: dict[str, Any]) -> str:
         lines.append(f"| {label} | {_fmt(e['median_us'])} | {_fmt(e['p99_us'])} | "
                      f"{_fmt(e['speedup'])} | {target} | {_fmt(e['pass'])} | "
                      f"{_fmt(e['cold_median_us'])} ({_fmt(e['cold_p99_us'])}) | {_fmt(e['cold_speedup'])} |")
+    nat = result["native"]
+    g, bt, tk, fu = nat["growth"], nat["batch"], nat["controller_tick"], nat["first_use"]
+    nq = q["force_planner_native_vs_plan_forces"]
+    lines += ["", "## graspopt's own solver (issue 11 targets)", "",
+              "| target | measured | result |", "|---|---|---|",
+              f"| 16 contacts <= {g['target']:g}x the 4-contact time (interleaved) | "
+              f"{_fmt(g['ratio_16_over_4'])}x ({_fmt(g['stats']['native_k4']['median_us'])} vs "
+              f"{_fmt(g['stats']['native_k16']['median_us'])} us) | {_fmt(g['pass'])} |",
+              f"| plan_batch >= {bt['target']:g} plans/s (4 soft contacts, {bt['threads']} threads) | "
+              f"{_fmt(bt['plans_per_s'])} plans/s ({bt['grasps']} grasps, {bt['replanned']} re-planned) | "
+              f"{_fmt(bt['pass'])} |",
+              f"| GraspController tick, Salisbury hand, p99 < {tk['target_p99_us']:g} us | median "
+              f"{_fmt(tk['median_us'])} us, p99 {_fmt(tk['p99_us'])} us | {_fmt(tk['pass'])} |",
+              f"| first solve in a second process < {nat['targets']['first_solve_s']:g} s | "
+              f"{_fmt(fu.get('cached', {}).get('first_solve_s'))} s (numba compile, first process: "
+              f"{_fmt(fu.get('compile', {}).get('first_solve_s'))} s) | {_fmt(nat['first_solve_pass'])} |",
+              "",
+              f"Native vs plan_forces on the quality grasps: {nq['n']} plans, max |relative difference| "
+              f"{_fmt(nq['objective_rel_diff_max'])}, {nq['within_1e-6']} within 1e-6, {nq['failures']} failures, "
+              f"{nq['clarabel_fallbacks']} answers from the Clarabel fallback; plan_batch vs single calls: "
+              f"{_fmt(bt['single_call_max_rel_diff'])}.", ""]
     b, mm = q["baseline"], q["minmax"]
     lines += ["", tg["note"] + ".", "",
               f"## Quality: min-max plan vs the analytic-law baseline ({q['n_grasps']} random grasps)", "",
@@ -940,6 +991,8 @@ def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed:
     accuracy = _accuracy(r_acc, sizes["accuracy_cases"], progress)
     speed = _speed(r_speed, sizes, progress)
     targets = _targets(speed)
+    with _progress(2 * max(int(sizes["reps_fast"]) // 2, 10), "native", progress) as bar:
+        native = native_section(np.random.default_rng(seed + 11), sizes, bar.update)
     quality = _quality(r_quality, sizes["quality_grasps"], progress)
     result: dict[str, Any] = {
         "meta": {"quick": quick, "seed": seed, "sizes": sizes,
@@ -951,6 +1004,7 @@ def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed:
         "accuracy": accuracy,
         "speed": speed,
         "targets": targets,
+        "native": native,
         "quality": quality,
         "files": {"json": "bench.json", "markdown": "bench.md", "png": []},
     }

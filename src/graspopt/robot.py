@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import positive, read_bounded, vector3
+from graspopt._validate import direction3, finite_number, float_array, positive, read_bounded, shown, vector3
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError
 from graspopt.grasp import Grasp, skew
@@ -196,11 +196,7 @@ class Cylinder(_ShapeMethods):
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "center", _frozen(vector3("center", self.center)))
-        axis = vector3("axis", self.axis)
-        norm = float(np.linalg.norm(axis))
-        if norm < _EPS:
-            raise ValueError(f"axis={self.axis!r}: must be a non-zero vector")
-        set_(self, "axis", _frozen(axis / norm))
+        set_(self, "axis", _frozen(direction3("axis", self.axis, _EPS)))
         set_(self, "radius", positive("radius", self.radius, "m"))
         set_(self, "height", positive("height", self.height, "m"))
 
@@ -261,7 +257,7 @@ class Box(_ShapeMethods):
         set_(self, "center", _frozen(vector3("center", self.center)))
         try:
             rot = np.array(self.rotation, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
         if (
             rot.shape != (3, 3)
@@ -301,6 +297,13 @@ class Box(_ShapeMethods):
 
 
 # --------------------------------------------------------------------------- hand
+
+
+def _check_shape(obj: Any) -> None:
+    """ValueError unless ``obj`` is a Shape (a ``center`` and a callable ``project``)."""
+    if not (callable(getattr(obj, "project", None)) and hasattr(obj, "center")):
+        raise ValueError(f"obj={shown(obj)}: must be a Shape (Sphere, Cylinder, Box, or an object with "
+                         "center and project(point))")
 
 
 def salisbury_urdf_path() -> Path:
@@ -409,10 +412,15 @@ class Hand:
             raise ValueError(f"model={model!r}: must be a pinocchio.Model")
         self.model = model
         self.data = model.createData()
+        self._kinematics_q: bytes | None = None  # the q of the kinematic state in self.data (_update)
+        if name is not None and not isinstance(name, str):
+            raise ValueError(f"name={shown(name)}: must be a string or None")
         self.name = name or model.name
         if isinstance(fingertips, str):
             fingertips = [fingertips]
-        frames = tuple(str(f) for f in fingertips)
+        if not isinstance(fingertips, Sequence) or not all(isinstance(f, str) for f in fingertips):
+            raise ValueError(f"fingertips={shown(fingertips)}: must be a sequence of fingertip frame names (str)")
+        frames = tuple(fingertips)
         if not frames:
             raise ValueError("fingertips=[]: a hand needs at least one fingertip frame")
         if len(set(frames)) != len(frames):
@@ -425,10 +433,14 @@ class Hand:
         self.fingertip_frames: tuple[str, ...] = frames
         self.fingertip_frame_ids: tuple[int, ...] = tuple(ids)
         k = len(frames)
-        radii = np.array(
-            [fingertip_radii] * k if np.ndim(fingertip_radii) == 0 else fingertip_radii,
-            dtype=float,
-        ).reshape(-1)
+        try:
+            radii = np.array(
+                [fingertip_radii] * k if np.ndim(fingertip_radii) == 0 else fingertip_radii,
+                dtype=float,
+            ).reshape(-1)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"fingertip_radii={shown(fingertip_radii)}: must be {k} finite radii > 0 (m), "
+                             "one per fingertip") from exc
         if radii.shape != (k,) or not np.all(np.isfinite(radii)) or np.any(radii <= 0.0):
             raise ValueError(
                 f"fingertip_radii={fingertip_radii!r}: must be {k} finite radii > 0 (m), one per fingertip"
@@ -474,6 +486,12 @@ class Hand:
         **kwargs
             ``torque_limits``, ``q_home``, ``name`` of :class:`Hand`.
         """
+        if not isinstance(path, str | Path):
+            raise ValueError(f"path={shown(path)}: must be a file path (str or pathlib.Path)")
+        if isinstance(fingertips, str):
+            fingertips = [fingertips]
+        if not isinstance(fingertips, Sequence) or not all(isinstance(f, str) for f in fingertips):
+            raise ValueError(f"fingertips={shown(fingertips)}: must be a sequence of fingertip link names (str)")
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"path={str(path)!r}: no such URDF file")
@@ -482,7 +500,7 @@ class Hand:
             model = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
             raise ValueError(f"path={str(path)!r}: Pinocchio cannot build a model from it ({str(exc)[:200]})") from None
-        for f in [fingertips] if isinstance(fingertips, str) else fingertips:
+        for f in fingertips:
             if not model.existFrame(f):
                 raise ValueError(f"fingertips: frame {f!r} is not in {str(path)!r}")
         if fingertip_radii is None:
@@ -620,16 +638,18 @@ class Hand:
             return self.fingertip_frames.index(finger)
         try:
             i = int(finger)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"finger={finger!r}: must be an index or a fingertip frame name") from exc
         if not 0 <= i < self.n_fingers or i != finger:
             raise ValueError(f"finger={finger!r}: must be an integer in [0, {self.n_fingers})")
         return i
 
     def _q(self, q: ArrayLike, name: str = "q") -> NDArray[np.float64]:
+        if isinstance(q, str | bytes):
+            raise ValueError(f"{name}={shown(q)}: must be {self.nq} finite numbers")
         try:
             arr = np.array(q, dtype=float).reshape(-1)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{name}={q!r}: must be {self.nq} finite numbers") from exc
         if arr.shape != (self.nq,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}: must be {self.nq} finite numbers, got shape {arr.shape}")
@@ -638,7 +658,7 @@ class Hand:
     def _validated_limits(self, limits: ArrayLike) -> NDArray[np.float64]:
         try:
             arr = np.array(limits, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"torque_limits={limits!r}: must be {self.nv} finite numbers > 0") from exc
         if arr.ndim == 0:
             arr = np.full(self.nv, float(arr))
@@ -667,12 +687,24 @@ class Hand:
 
     # ---------------------------------------------------------------- kinematics
 
-    def _update(self, q: NDArray[np.float64], jacobians: bool) -> None:
-        if jacobians:
-            pin.computeJointJacobians(self.model, self.data, q)
-        else:
-            pin.forwardKinematics(self.model, self.data, q)
+    def _update(self, q: NDArray[np.float64], jacobians: bool = True) -> None:
+        """Forward kinematics and joint Jacobians at q, once per configuration.
+
+        The kinematic state of the last q is kept: a control tick that asks for the
+        fingertip placements (sensing) and then the torque map (planning) at the same q
+        runs Pinocchio's forward pass once (computeJointJacobians, which includes the
+        placements; ``jacobians`` is accepted for the callers' clarity).  Every other
+        Pinocchio call on ``self.data`` forgets it (:meth:`_forget_kinematics`).
+        """
+        key = q.tobytes()
+        if self._kinematics_q == key:
+            return
+        pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
+        self._kinematics_q = key
+
+    def _forget_kinematics(self) -> None:
+        self._kinematics_q = None
 
     def fingertip_placements(self, q: ArrayLike) -> list[pin.SE3]:
         """World placements (pinocchio.SE3) of the fingertip frames at q."""
@@ -739,7 +771,7 @@ class Hand:
         )
 
     def _points(self, points: ArrayLike, name: str = "points_world") -> NDArray[np.float64]:
-        arr = np.asarray(points, dtype=float)
+        arr = float_array(name, points, f"({self.n_fingers}, 3) finite numbers, one per finger")
         if arr.shape != (self.n_fingers, 3) or not np.all(np.isfinite(arr)):
             raise ValueError(
                 f"{name}: must be ({self.n_fingers}, 3) finite numbers, one per finger, got shape {arr.shape}"
@@ -749,6 +781,8 @@ class Hand:
     # ---------------------------------------------------------------- statics
 
     def _check_grasp(self, grasp: Grasp) -> None:
+        if not isinstance(grasp, Grasp):
+            raise ValueError(f"grasp={shown(grasp)}: must be a graspopt.Grasp")
         if len(grasp) != self.n_fingers:
             raise ValueError(
                 f"grasp: has {len(grasp)} contacts but the hand has {self.n_fingers} fingers "
@@ -807,9 +841,12 @@ class Hand:
         (nv,) numpy.ndarray
             Joint torques, N*m.
         """
-        grasp = plan.grasp
+        grasp = getattr(plan, "grasp", None)
+        if not hasattr(plan, "forces_world") or not isinstance(grasp, Grasp):
+            raise ValueError(f"plan={shown(plan)}: must have grasp (a Grasp), forces_world and moments_world "
+                             "(a graspopt.ForcePlan)")
         self._check_grasp(grasp)
-        return self.wrench_torques(q, grasp.positions, plan.forces_world, plan.moments_world)
+        return self.wrench_torques(q, grasp.positions, plan.forces_world, getattr(plan, "moments_world", None))
 
     def torque_map(self, q: ArrayLike, grasp: Grasp) -> NDArray[np.float64]:
         """Matrix T (nv, grasp.n_vars) with tau = T @ c for the stacked local contact vector c.
@@ -859,11 +896,13 @@ class Hand:
         """
         qq = self._q(q)
         if gravity is None:
+            self._forget_kinematics()
             return np.array(pin.computeGeneralizedGravity(self.model, self.data, qq))
         g = vector3("gravity", gravity)
         saved = pin.Motion(self.model.gravity)
         try:
             self.model.gravity = pin.Motion(g, np.zeros(3))
+            self._forget_kinematics()
             return np.array(pin.computeGeneralizedGravity(self.model, self.data, qq))
         finally:
             self.model.gravity = saved
@@ -875,6 +914,7 @@ class Hand:
 
         > 0: gap, < 0: penetration (sphere-centre signed distance minus radius).
         """
+        _check_shape(obj)
         centres = self.fingertip_positions(q)
         return np.array([obj.project(c)[2] for c in centres]) - self.fingertip_radii
 
@@ -915,6 +955,9 @@ class Hand:
             If a fingertip is farther than ``tol`` from the object surface, or a
             per-finger list has the wrong length.
         """
+        _check_shape(obj)
+        if tol is not None:
+            tol = finite_number("tol", tol)
         k = self.n_fingers
         per_finger: list[dict[str, Any]] = [{} for _ in range(k)]
         for key, value in contact_params.items():
@@ -995,7 +1038,12 @@ class Hand:
             When the residuals stay above ``tol`` (out of reach, joint limits);
             the message names the worst finger and its residual distance.
         """
+        _check_shape(obj)
         q = self.clip(self.q_home if q0 is None else self._q(q0, "q0"))
+        tol, damping, max_step = positive("tol", tol, "m"), finite_number("damping", damping), \
+            positive("max_step", max_step, "rad")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer):
+            raise ValueError(f"max_iter={shown(max_iter)}: must be an integer >= 1")
         if not (tol > 0.0 and max_iter >= 1 and damping >= 0.0 and max_step > 0.0):
             raise ValueError(
                 f"tol={tol!r}, max_iter={max_iter!r}, damping={damping!r}, max_step={max_step!r}: "

@@ -120,7 +120,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, positive, vector3
+from graspopt._validate import direction3, finite_number, float_array, plannable, positive, shown, vector3
 
 __all__ = [
     "CapsuleTip",
@@ -189,7 +189,7 @@ def _readonly(arr: FloatArray) -> FloatArray:
 
 def _rows(name: str, value: ArrayLike) -> FloatArray:
     """Points as an (N, 3) float array (a single point becomes one row)."""
-    arr = np.asarray(value, dtype=float)
+    arr = float_array(name, value, "points of shape (3,) or (N, 3)")
     if arr.shape[-1:] != (3,) or arr.ndim > 2:
         raise ValueError(f"{name} of shape {arr.shape}: must have shape (3,) or (N, 3)")
     return arr.reshape(-1, 3)
@@ -207,7 +207,19 @@ def _unit(v: FloatArray) -> FloatArray:
 
 
 def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
-    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    if isinstance(rng, np.random.Generator):
+        return rng
+    try:
+        return np.random.default_rng(rng)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rng={shown(rng)}: must be a numpy Generator, an integer seed or None") from exc
+
+
+def _count(count: int) -> int:
+    """A sample count: an integer >= 0."""
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
+        raise ValueError(f"count={shown(count)}: must be an integer >= 0")
+    return int(count)
 
 
 def _unit_sphere_solve(
@@ -295,7 +307,7 @@ class SphereTip:
     center: FloatArray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "radius", positive("radius", self.radius, "m"))
+        object.__setattr__(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
         object.__setattr__(self, "center", _readonly(vector3("center", self.center)))
 
     @property
@@ -317,7 +329,7 @@ class SphereTip:
         self, count: int, rng: np.random.Generator | int | None = None
     ) -> tuple[FloatArray, FloatArray]:
         """``count`` points uniformly distributed on the sphere and their outward normals."""
-        n = _unit(_rng(rng).standard_normal((int(count), 3)))
+        n = _unit(_rng(rng).standard_normal((_count(count), 3)))
         return self.center + self.radius * n, n
 
     def _solve(
@@ -361,11 +373,13 @@ class EllipsoidTip:
         set_ = object.__setattr__
         axes = vector3("semi_axes", self.semi_axes)
         if np.any(axes <= 0.0):
-            raise ValueError(f"semi_axes={self.semi_axes!r}: each must be > 0 (m)")
+            raise ValueError(f"semi_axes={shown(self.semi_axes)}: each must be > 0 (m)")
+        for a in axes:
+            plannable("semi_axes", float(a), "m")  # their product (det) must stay a normal double
         center = vector3("center", self.center)
         try:
             rot = np.array(self.rotation, dtype=float)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
         if rot.shape != (3, 3) or not np.all(np.isfinite(rot)):
             raise ValueError(f"rotation={rot.tolist()!r}: must be a 3x3 rotation matrix")
@@ -407,7 +421,7 @@ class EllipsoidTip:
         The points are images of uniform points on the unit sphere: they cover
         the whole surface but are not uniform in area.
         """
-        y = _unit(_rng(rng).standard_normal((int(count), 3)))
+        y = _unit(_rng(rng).standard_normal((_count(count), 3)))
         return self.center + y @ self._lin.T, _unit(y @ self._lin_inv)
 
     def _solve(
@@ -455,15 +469,12 @@ class CapsuleTip:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "radius", positive("radius", self.radius, "m"))
-        set_(self, "length", positive("length", self.length, "m"))
+        set_(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
+        set_(self, "length", plannable("length", positive("length", self.length, "m"), "m"))
         center = vector3("center", self.center)
-        axis = vector3("axis", self.axis)
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-12:
-            raise ValueError(f"axis={self.axis!r}: must be a non-zero vector")
+        axis = direction3("axis", self.axis)
         set_(self, "center", _readonly(center))
-        set_(self, "axis", _readonly(axis / norm))
+        set_(self, "axis", _readonly(axis))
 
     @property
     def tip_center(self) -> FloatArray:
@@ -528,7 +539,7 @@ class CapsuleTip:
         if piece not in (None, "side", "cap"):
             raise ValueError(f"piece={piece!r}: must be 'side', 'cap' or None")
         gen = _rng(rng)
-        count = int(count)
+        count = _count(count)
         r, length = self.radius, self.length
         if piece is None:
             on_cap = gen.random(count) < r / (r + length)  # areas 2 pi r^2 : 2 pi r L
@@ -633,7 +644,7 @@ def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArr
     try:
         f = np.array(force, dtype=float)
         m = np.array(moment, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(
             f"force={force!r}, moment={moment!r}: must be arrays of numbers, shape (3,) or (B, 3)"
         ) from exc
@@ -693,7 +704,7 @@ def estimate_contacts(
         raise ValueError(f"moment_threshold={moment_threshold!r}: must be >= 0 (N*m)")
     try:
         max_ratio = float(max_friction_ratio)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0") from exc
     if not max_ratio > 0.0:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
@@ -756,12 +767,27 @@ def sensor_reading(
     -------
     force, moment : ndarray
         The reading, N and N*m.
+
+    Raises
+    ------
+    ValueError
+        Non-numeric input or shapes other than (3,) / (B, 3) (NaN propagates: a forward model).
     """
-    c = np.asarray(point, dtype=float)
-    n = np.asarray(normal, dtype=float)
-    f = np.asarray(force_on_object, dtype=float)
-    t = np.asarray(torsion, dtype=float)
-    return -f, -(np.cross(c, f) + t[..., None] * n)
+    try:
+        c = np.asarray(point, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        f = np.asarray(force_on_object, dtype=float)
+        t = np.asarray(torsion, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"point={shown(point)}, normal={shown(normal)}, force_on_object={shown(force_on_object)}, "
+                         f"torsion={shown(torsion)}: must be arrays of numbers") from exc
+    if c.shape[-1:] != (3,) or n.shape[-1:] != (3,) or f.shape[-1:] != (3,):
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}: must be (3,) or (B, 3)")
+    try:
+        return -f, -(np.cross(c, f) + t[..., None] * n)
+    except ValueError as exc:  # shapes that do not broadcast
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}, torsion {t.shape}: "
+                         "must broadcast ((3,) or (B, 3) vectors, scalar or (B,) torsions)") from exc
 
 
 def estimate_contact(
@@ -852,7 +878,7 @@ def friction_coefficient_from_slip(
     try:
         fn = np.array(normal_force, dtype=float)
         ft = np.array(tangential_force, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError("normal_force, tangential_force: must be arrays of numbers") from exc
     if fn.ndim != 1:
         raise ValueError(f"normal_force of shape {fn.shape}: must be a 1-D time series (T,)")

@@ -85,23 +85,23 @@ class ContactArrays:
         slip_margin_3d / slip_margin_2d, eps as in error_figure_3d / _2d from the same
         margins), so the result equals the per-contact scalar calls.
         """
-        f_t = c[..., self._ft_index]  # type: ignore[attr-defined]
-        f_n = c[..., self._fn_index]  # type: ignore[attr-defined]
+        f_t = c[..., self._ft_index]  # type: ignore[attr-defined,index]
+        f_n = c[..., self._fn_index]  # type: ignore[attr-defined,index]
         t = np.hypot(f_t[..., 0], f_t[..., 1])
         e_f = analytic.force_error(f_n, self.f_nom)
-        if self._all_soft:  # type: ignore[attr-defined]
-            m = c[..., self._m_index]  # type: ignore[attr-defined]
-            margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion, self._s_norm)  # type: ignore[attr-defined]
+        if self._all_soft:  # type: ignore[attr-defined,index]
+            m = c[..., self._m_index]  # type: ignore[attr-defined,index]
+            margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion, self._s_norm)  # type: ignore[attr-defined,index]
         else:
-            s, p = self.soft, self._point  # type: ignore[attr-defined]
+            s, p = self.soft, self._point  # type: ignore[attr-defined,index]
             m = np.zeros(f_n.shape)
             margins = np.empty(f_n.shape)
             if s.any():
-                m[..., s] = c[..., self._m_index]  # type: ignore[attr-defined]
-                mu_s, k_s = self._s_params[0], self._s_params[1]  # type: ignore[attr-defined]
+                m[..., s] = c[..., self._m_index]  # type: ignore[attr-defined,index]
+                mu_s, k_s = self._s_params[0], self._s_params[1]  # type: ignore[attr-defined,index]
                 margins[..., s] = analytic.slip_margin_3d(f_n[..., s], t[..., s], m[..., s], mu_s, k_s,
-                                                          self._s_norm)  # type: ignore[attr-defined]
-            margins[..., p] = analytic.slip_margin_2d(f_n[..., p], t[..., p], self._p_params[0])  # type: ignore[attr-defined]
+                                                          self._s_norm)  # type: ignore[attr-defined,index]
+            margins[..., p] = analytic.slip_margin_2d(f_n[..., p], t[..., p], self._p_params[0])  # type: ignore[attr-defined,index]
         # error_figure_3d / _2d without re-validating alpha, beta (checked by Contact) or
         # recomputing the margins: the same function of the same numbers
         eps = analytic._combine(self.alpha, self.beta, e_f, margins)
@@ -109,11 +109,11 @@ class ContactArrays:
 
     def objective(self, eps: FloatArray) -> float:
         """max eps_i over the active contacts (0 when none is active)."""
-        return float(eps[self.active].max()) if self._any_active else 0.0  # type: ignore[attr-defined]
+        return float(eps[self.active].max()) if self._any_active else 0.0  # type: ignore[attr-defined,index]
 
     def objectives(self, eps: FloatArray) -> FloatArray:
         """:meth:`objective` of each row of a batch eps (B, k)."""
-        if not self._any_active:  # type: ignore[attr-defined]
+        if not self._any_active:  # type: ignore[attr-defined,index]
             return np.zeros(eps.shape[0])
         return eps[:, self.active].max(axis=1)
 

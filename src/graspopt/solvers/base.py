@@ -41,6 +41,8 @@ class Backend:
 
     #: backend name as given to ForcePlanner ("clarabel", "qp:osqp"...)
     name: str = "base"
+    #: ticks this backend handed to another solver because it could not certify its own answer
+    fallbacks: int = 0
 
     def __init__(self, layout: Layout, objective: str, *, n_torque: int = 0) -> None:
         self.layout = layout
