@@ -12,7 +12,8 @@ from graspopt.bench import DPPMinMax, grip_transform, random_grasp, random_wrenc
 from graspopt.planner import plan_forces
 
 METHODS = ["closed_form_scalar", "closed_form_vectorised", "solve_single_finger", "analytic_law_baseline",
-           "plan_forces", "dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1",
+           "plan_forces", "dpp_cvxpy_clarabel", "force_planner_native", "force_planner_native_stage1",
+           "force_planner_clarabel", "force_planner_clarabel_stage1",
            "force_planner_qp", "force_planner_qp_daqp"]
 
 
@@ -76,8 +77,21 @@ def test_json_has_every_field(quick):
     # the same targets timed again with cold caches (single interleaved calls), reported beside them
     cold = sp["cold"]
     assert cold["contacts"] == 4 and set(cold["methods"]) == set(bench.COLD_METHODS)
-    for key in ("clarabel", "clarabel_stage1", "qp", "qp_daqp"):
+    for key in ("native", "native_stage1", "clarabel", "clarabel_stage1", "qp", "qp_daqp"):
         assert tg[key]["cold_median_us"] > 0 and tg[key]["cold_speedup"] > 0
+    # issue 11: the native targets are judged on those cold timings
+    assert tg["native"]["speedup_target"] == 30.0 and tg["native"]["p99_target_us"] == 250.0
+    assert tg["native"]["pass"] == (tg["native"]["cold_speedup"] >= 30.0 and tg["native"]["cold_p99_us"] < 250.0)
+    for key in ("native_growth", "plan_batch", "tick_p99", "first_solve"):
+        assert {"measured", "target", "pass"} <= set(tg[key]), key
+    nat = r["native"]
+    assert nat["growth"]["stats"]["native_k16"]["median_us"] > 0
+    assert nat["batch"]["grasps"] == 400 and nat["batch"]["optimal"] > 0
+    assert nat["batch"]["single_call_max_rel_diff"] <= 1e-9  # plan_batch = single calls
+    assert nat["controller_tick"]["ticks"] == 200 and nat["controller_tick"]["p99_us"] > 0
+    assert nat["first_use"]["cached"]["status"] == "optimal"
+    nq = r["quality"]["force_planner_native_vs_plan_forces"]
+    assert nq["n"] > 0 and nq["objective_rel_diff_max"] <= 1e-6
 
     q = r["quality"]
     assert q["n_grasps"] == q["n_feasible"] + q["n_infeasible"] >= 20

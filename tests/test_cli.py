@@ -199,7 +199,8 @@ def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch,
     def stats(med, p99):
         return {"4": {"median_us": med, "p99_us": p99}}
 
-    names = ["dpp_cvxpy_clarabel", "force_planner_clarabel", "force_planner_clarabel_stage1", *bench.QP_KEYS]
+    names = ["dpp_cvxpy_clarabel", "force_planner_native", "force_planner_native_stage1", "force_planner_clarabel",
+             "force_planner_clarabel_stage1", *bench.QP_KEYS]
     speed = {"methods": {n: stats(1000.0, 1200.0) for n in names}, "qp_slip_safe": dict.fromkeys(bench.QP_KEYS,
                                                                                                   True)}
     speed["methods"]["force_planner_clarabel"] = stats(100.0, 10_000.0)  # fast median, slow tail

@@ -300,9 +300,9 @@ def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objec
             P: FloatArray, N: FloatArray, W: FloatArray, origin_arr: FloatArray) -> None:
     from graspopt.force_planner import ForcePlanner
 
-    for i in which:
-        grasp = Grasp.from_arrays(P[i], N[i], list(template.contacts), origin_arr[i])
-        plan = ForcePlanner(grasp, objective, tie_break=tie_break).solve(W[i])
+    for i in which:  # as a fresh planner of the template at this origin would plan it (the same geometry code)
+        grasp = Grasp(template.contacts, origin=origin_arr[i])
+        plan = ForcePlanner(grasp, objective, tie_break=tie_break).solve(W[i], P[i], N[i])
         if plan.status != "optimal":
             out["status"][i] = plan.status
             continue

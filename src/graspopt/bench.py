@@ -567,12 +567,12 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
                 "cold_p99_us": c.get("p99_us"), "cold_speedup": cold_speedup}
 
     # issue 11: judged on single calls interleaved call by call with the reference (cold)
-    for key, name in (("native", "force_planner_native"), ("native_stage1", "force_planner_native_stage1")):
+    for label, name in (("native", "force_planner_native"), ("native_stage1", "force_planner_native_stage1")):
         e = entry(name, TARGETS["native_speedup"], TARGETS["native_p99_us"])
         e["pass"] = bool(e["cold_speedup"] is not None and e["cold_speedup"] >= TARGETS["native_speedup"]
                          and e["cold_p99_us"] is not None and e["cold_p99_us"] < TARGETS["native_p99_us"])
         e["criterion"] = "cold (single calls interleaved call by call with the reference)"
-        out[key] = e
+        out[label] = e
     out["clarabel"] = entry("force_planner_clarabel", TARGET_CLARABEL_SPEEDUP, TARGET_CLARABEL_P99_US)
     out["clarabel_stage1"] = entry("force_planner_clarabel_stage1", TARGET_CLARABEL_SPEEDUP,
                                    TARGET_CLARABEL_P99_US)
@@ -993,6 +993,19 @@ def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed:
     targets = _targets(speed)
     with _progress(2 * max(int(sizes["reps_fast"]) // 2, 10), "native", progress) as bar:
         native = native_section(np.random.default_rng(seed + 11), sizes, bar.update)
+    g, bt, tk = native["growth"], native["batch"], native["controller_tick"]
+    cached = native["first_use"].get("cached", {}).get("first_solve_s")
+    targets.update({
+        "native_growth": {"measured": g["ratio_16_over_4"], "target": g["target"], "relation": "<=",
+                          "unit": "x (16 / 4 contacts)", "pass": g["pass"]},
+        "plan_batch": {"measured": bt["plans_per_s"], "target": bt["target"], "relation": ">=",
+                       "unit": "plans/s", "pass": bt["pass"]},
+        "tick_p99": {"measured": tk["p99_us"], "target": tk["target_p99_us"], "relation": "<", "unit": "us",
+                     "pass": tk["pass"]},
+        "first_solve": {"measured": cached if cached is not None else float("nan"),
+                        "target": TARGETS["first_solve_s"], "relation": "<", "unit": "s",
+                        "pass": native["first_solve_pass"]},
+    })
     quality = _quality(r_quality, sizes["quality_grasps"], progress)
     result: dict[str, Any] = {
         "meta": {"quick": quick, "seed": seed, "sizes": sizes,

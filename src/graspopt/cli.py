@@ -289,6 +289,18 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
 def _missed(entry: dict[str, Any]) -> list[str]:
     """Which criteria of one benchmark target failed (empty: met)."""
     out = []
+    if "measured" in entry:  # a target with one number (bench_native: growth, plans/s, tick p99, first use)
+        return [] if entry.get("pass") else [f"{entry['measured']} {entry.get('unit', '')} vs "
+                                             f"{entry.get('target')} {entry.get('unit', '')}".strip()]
+    if str(entry.get("criterion", "")).startswith("cold"):  # judged on single interleaved calls
+        if entry.get("cold_speedup") is None:
+            out.append("cold speed-up not measured")
+        elif entry["cold_speedup"] < entry["speedup_target"]:
+            out.append(f"cold speed-up {entry['cold_speedup']:.2f}x < {entry['speedup_target']:g}x")
+        if entry.get("p99_target_us") is not None and not (entry.get("cold_p99_us") is not None
+                                                            and entry["cold_p99_us"] < entry["p99_target_us"]):
+            out.append(f"cold p99 {entry.get('cold_p99_us')} us >= {entry['p99_target_us']:g} us")
+        return out or ([] if entry.get("pass") else ["failed"])
     if entry.get("speedup") is None:
         out.append("speed-up not measured")
     elif entry["speedup"] < entry["speedup_target"]:
@@ -322,7 +334,8 @@ def _bench_cmd(args: argparse.Namespace) -> int:
         result = run_benchmark(out, quick=args.quick, seed=args.seed, progress=not args.json)
     except OSError as exc:
         raise CLIError(EXIT_ENVIRONMENT, f"--out {clean(args.out, 200)}: {exc.strerror or exc}") from None
-    targets = {k: e for k, e in result["targets"].items() if isinstance(e, dict) and "speedup" in e}
+    targets = {k: e for k, e in result["targets"].items()
+               if isinstance(e, dict) and ("speedup" in e or "measured" in e)}
     missed = {k: _missed(e) for k, e in targets.items()}
     if args.json:
         print(json.dumps(result, indent=2, default=str))
@@ -330,9 +343,16 @@ def _bench_cmd(args: argparse.Namespace) -> int:
         print(f"benchmark written to {clean(args.out)}/ (bench.json, bench.md, *.png) "
               f"in {result['meta']['wall_s']:.0f} s")
         for key, entry in targets.items():
-            speedup = f"{entry['speedup']:.2f}x" if entry["speedup"] is not None else "n/a"
             mark = "PASS" if not missed[key] else "FAIL (" + "; ".join(missed[key]) + ")"
-            print(f"  {key:16s} speed-up {speedup:>8s} (target {entry['speedup_target']:g}x): {mark}")
+            if "measured" in entry:
+                print(f"  {key:16s} {entry['measured']:.4g} {entry.get('unit', '')} "
+                      f"(target {entry.get('relation', '')} {entry['target']:g}): {mark}")
+                continue
+            cold = str(entry.get("criterion", "")).startswith("cold")
+            value = entry["cold_speedup"] if cold else entry["speedup"]
+            speedup = f"{value:.2f}x" if value is not None else "n/a"
+            label = "cold speed-up" if cold else "speed-up"
+            print(f"  {key:16s} {label} {speedup:>8s} (target {entry['speedup_target']:g}x): {mark}")
     failed = [k for k, m in missed.items() if m]
     if failed:
         _error(f"benchmark target(s) missed: {', '.join(failed)}")
