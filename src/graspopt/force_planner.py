@@ -25,7 +25,7 @@ from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import OBJECTIVES, Layout
-from graspopt.solution import ContactArrays, ForcePlan
+from graspopt.solution import ContactArrays, ForcePlan, verdict
 from graspopt.solvers import make_backend
 from graspopt.solvers.base import ACCEPTED
 from graspopt.solvers.qp import DEFAULT_FACETS
@@ -380,10 +380,12 @@ class ForcePlanner:
         c = self.layout.scale * result.x
         tau = T @ c if T is not None else None
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
-        # = plan.is_slip_safe() and c finite (a NaN anywhere fails both comparisons)
-        if not (plan.margins.min() >= -1e-9 and math.isfinite(c.sum())):
+        # a plan is returned only when it passes the one rule (solution.verdict): every limit,
+        # equilibrium (1e-9 relative: backends project onto it), finite eps
+        checked = verdict(plan, torque_limits=self._limits)
+        if not checked.held:
             info["solver_status"] = result.status
-            info["reason"] = "solver returned a plan outside the slip limits"
+            info["reason"] = "solver returned a plan that fails its checks: " + "; ".join(checked.reasons)
             return self._fallback(grasp, frames, w, "solver_error", start, info)
         self._last_c = c
         return plan

@@ -40,6 +40,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     STAGE2_ACCEPT,
     STAGE2_ATOL,
     TIE_BREAK_WEIGHT,
+    Layout,
     distance_floor,
     eps_scale,
     meets_bound,
@@ -48,6 +49,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     torsion_scale,
 )
 from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures
+from graspopt.solvers.base import project_equilibrium, slack_weights
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
 
 if TYPE_CHECKING:
@@ -373,6 +375,13 @@ def plan_forces(
                 c_value, status = _stage_two(grasp, w, model, t2, c_value, status, info, torque_map,
                                              torque_limits, minimize_torques)
 
+    # balance the wrench exactly (the solver's residual is ~1e-10 of the forces; the correction
+    # goes to the contacts far from slip, as in every ForcePlanner backend)
+    layout = Layout.from_grasp(grasp)
+    x = c_value / layout.scale
+    delta = value_of(model.delta) if model.delta.value is not None else np.ones(len(grasp))
+    project_equilibrium(x, grasp.G * layout.scale, w, slack_weights(layout, layout.slack_over_distance() * delta))
+    c_value = layout.scale * x
     tau = torque_map @ c_value if torque_map is not None else None
     return ForcePlan.from_contact_vector(
         grasp, w, c_value, status=status, solve_time=time.perf_counter() - start,

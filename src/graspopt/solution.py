@@ -21,8 +21,10 @@ FloatArray = NDArray[np.float64]
 #: torques (N*m) may pass their limit by this much and still count as inside.
 LIMIT_TOL = 1e-9
 #: Largest equilibrium residual ||G c + w||_inf of a plan that holds, relative to
-#: 1 + the largest |wrench| or |contact force| component (N, N*m).
-EQUILIBRIUM_RTOL = 1e-6
+#: 1 + the largest |wrench| or |contact force| component (N, N*m).  Every planner
+#: projects its plan onto equilibrium (solvers.base.project_equilibrium), so its plans
+#: balance to ~1e-15; 1e-9 is issue 12's promise.
+EQUILIBRIUM_RTOL = 1e-9
 
 
 @dataclass(frozen=True)

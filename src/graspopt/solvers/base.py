@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from graspopt.problem import Layout
 
-__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED"]
+__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "project_equilibrium"]
 
 FloatArray = NDArray[np.float64]
 
@@ -59,3 +59,26 @@ class Backend:
         backend can check its own answer against the cone program's optimum.
         """
         raise NotImplementedError
+
+
+def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: FloatArray | None = None) -> None:
+    """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place: the closest point (metric M) that balances w exactly.
+
+    An interior-point iterate balances the wrench only to the solver's tolerance; the
+    correction is of that order.  ``weight`` (the diagonal of M) keeps it off the
+    contacts close to their slip boundary, whose eps a small move changes most.
+    A rank-deficient Gs leaves x as it is (the caller's checks decide).
+    """
+    r = Gs @ x + w
+    Minv = np.ones_like(x) if weight is None else 1.0 / weight
+    GM = Gs * Minv
+    try:
+        x -= Minv * (Gs.T @ np.linalg.solve(GM @ Gs.T, r))
+    except np.linalg.LinAlgError:
+        pass
+
+
+def slack_weights(layout: Layout, slack: FloatArray) -> FloatArray:
+    """Per-variable weights 1 / slack_i^2 of contact i's variables (project_equilibrium's metric)."""
+    dims = np.diff(np.append(layout.offsets, layout.n_vars))
+    return np.repeat(1.0 / np.maximum(slack, 1e-300) ** 2, dims)

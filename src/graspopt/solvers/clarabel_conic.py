@@ -41,7 +41,7 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult
+from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, project_equilibrium, slack_weights
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
@@ -229,6 +229,7 @@ class ClarabelBackend(Backend):
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
+        project_equilibrium(x1, Gs, w, slack_weights(L, z[self.program.i_delta]))
         if self.objective == "minmax":
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
@@ -237,6 +238,7 @@ class ClarabelBackend(Backend):
             if true_eps is not None and L.active.any() and (
                     status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
+                project_equilibrium(x1, Gs, w, slack_weights(L, z[self.program.i_delta]))
         else:
             info["value"] = float(self.q @ z)
         return BackendResult(x1, status, info)

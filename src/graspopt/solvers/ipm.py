@@ -46,7 +46,7 @@ SOLVED, ALMOST, PINF, DINF, MAXIT, NUMERR = 0, 1, 2, 3, 4, 5
 
 #: settings vector layout: name -> (index, default)
 SETTINGS: dict[str, tuple[int, float]] = {
-    "tol_gap_abs": (0, 1e-9), "tol_gap_rel": (1, 1e-9), "tol_feas": (2, 1e-9), "tol_infeas": (3, 1e-8),
+    "tol_gap_abs": (0, 1e-8), "tol_gap_rel": (1, 1e-8), "tol_feas": (2, 1e-9), "tol_infeas": (3, 1e-8),
     "max_iter": (4, 60.0), "static_reg": (5, 1e-8), "refine_steps": (6, 6.0),
     "reduced_tol_gap": (7, 5e-5), "reduced_tol_feas": (8, 1e-5), "step_fraction": (9, 0.99),
 }

@@ -29,8 +29,9 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
+from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult
+from graspopt.solvers.base import Backend, BackendResult, project_equilibrium, slack_weights
 
 __all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
 
@@ -151,7 +152,6 @@ class NativeBackend(Backend):
         self._info = np.zeros(ipm.N_INFO)
         self.scale = TieBreakScale(layout)
         self._weight = 0.0
-        self._dims = np.diff(np.append(layout.offsets, layout.n_vars))
         self._clarabel: Any = None
         #: ticks handed to Clarabel because the kernel could not certify its answer
         self.fallbacks = 0
@@ -188,15 +188,25 @@ class NativeBackend(Backend):
         info: dict[str, object] = {"backend": self.name}
         status, x, z = self._solve_kernel(Gs, w, info)
         if status == "optimal" and x is not None:
-            if self.objective != "minmax" or true_eps is None or not self.layout.active.any() or \
-                    meets_bound(float(true_eps(x)), float(z[self.program.i_t])):
+            missed = self._limits_missed(x, Ts, torque_limits)
+            if missed is None and (self.objective != "minmax" or true_eps is None or not self.layout.active.any()
+                                   or meets_bound(float(true_eps(x)), float(z[self.program.i_t]))):
                 return BackendResult(x, status, info)
-            info["native_status"] = "bound_missed"
+            info["native_status"] = missed or "bound_missed"
         elif status in ("infeasible", "unbounded"):
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
             info["native_status"] = status
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
+
+    def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
+        """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
+        f_n = x[self.layout.fn_index]
+        if not (np.all(f_n >= self.layout.f_min - LIMIT_TOL) and np.all(f_n <= self.layout.f_crush + LIMIT_TOL)):
+            return "force_limits_missed"
+        if Ts is not None and limits is not None and not np.all(np.abs(Ts @ x) <= limits + LIMIT_TOL):
+            return "torque_limits_missed"
+        return None
 
     def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object]
                       ) -> tuple[str, FloatArray | None, FloatArray]:
@@ -222,10 +232,8 @@ class NativeBackend(Backend):
             info["t"] = float(z[self.program.i_t])
         else:
             info["value"] = float(self.program.q @ z)
-        # weights 1/(c delta)^2 per contact (the solver's slip slack), so the correction
-        # goes to the contacts far from slip
-        slack = np.maximum(z[self.program.i_delta], 1e-300)
-        project_equilibrium(x, Gs, w, np.repeat(1.0 / slack**2, self._dims))
+        # the correction goes to the contacts far from slip (weights 1 / (c delta)^2)
+        project_equilibrium(x, Gs, w, slack_weights(self.layout, z[self.program.i_delta]))
         return status, x, z
 
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
@@ -240,19 +248,3 @@ class NativeBackend(Backend):
         result.info.update({key: v for key, v in info.items() if key not in result.info}, backend=self.name,
                            fallback_solver="clarabel")
         return result
-
-
-def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: FloatArray | None = None) -> None:
-    """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place: the closest point (in the metric M) that balances w exactly.
-
-    The interior-point iterate balances the wrench to the solver's tolerance; the
-    correction is of that order.  ``weight`` (the diagonal of M) keeps it off the
-    contacts close to their slip boundary, whose eps a small move changes most.
-    """
-    r = Gs @ x + w
-    Minv = np.ones_like(x) if weight is None else 1.0 / weight
-    GM = Gs * Minv
-    try:
-        x -= Minv * (Gs.T @ np.linalg.solve(GM @ Gs.T, r))
-    except np.linalg.LinAlgError:  # rank-deficient G: keep the solver's x (the caller checks)
-        pass
