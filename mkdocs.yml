@@ -12,6 +12,7 @@ nav:
   - Closed loop: closed_loop.md
   - Conventions: conventions.md
   - Theory: theory.md
+  - Decisions: decisions.md
   - API reference: api.md
 plugins:
   - search
