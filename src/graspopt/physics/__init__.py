@@ -1,0 +1,119 @@
+"""Physics validation in MuJoCo: do the planned torques hold a real hand model's grasp?
+
+Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headless).
+
+- :mod:`graspopt.physics.scene`: :func:`build_scene` compiles a hand's URDF with a free
+  object, fingertip F/T sensors, soft contacts with torsional friction and torque motors;
+  :func:`load_physics_scene` does it from a scene file;
+- :mod:`graspopt.physics.controllers`: the controllers compared (graspopt's loop, the
+  analytic law per finger, beta = 0, a constant squeeze, the open-loop plan);
+- :mod:`graspopt.physics.loop`: :func:`simulate`, the closed loop with its delay and
+  disturbances, and its :class:`SimulationResult`;
+- :func:`compare`: every controller on one scene and disturbance.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from graspopt.exceptions import SceneError
+from graspopt.physics.controllers import (
+    CONTROLLERS,
+    DEFAULT_IMPEDANCE,
+    AnalyticLawController,
+    ConstantTorqueController,
+    PlannerController,
+    constant_squeeze,
+    make_controller,
+    open_loop,
+    static_wrench,
+)
+from graspopt.physics.loop import (
+    DROP_DISTANCE,
+    ObjectWrench,
+    SimulationResult,
+    band_limited_wrench,
+    simulate,
+    vertical_sinusoid,
+)
+from graspopt.physics.scene import MujocoContact, PhysicsScene, build_scene, hand_urdf_path, mujoco_available
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_IMPEDANCE",
+    "DROP_DISTANCE",
+    "AnalyticLawController",
+    "ConstantTorqueController",
+    "MujocoContact",
+    "ObjectWrench",
+    "PhysicsScene",
+    "PlannerController",
+    "SimulationResult",
+    "band_limited_wrench",
+    "build_scene",
+    "compare",
+    "constant_squeeze",
+    "hand_urdf_path",
+    "load_physics_scene",
+    "make_controller",
+    "mujoco_available",
+    "open_loop",
+    "simulate",
+    "static_wrench",
+    "vertical_sinusoid",
+]
+
+
+def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
+    """A :class:`PhysicsScene` from a scene file with ``[hand]`` and an ``[object]`` shape.
+
+    The grasp (IK configuration and contact parameters) is :func:`graspopt.scene.load_scene`'s;
+    ``object.mass`` (kg, > 0) is the free body's mass.  ``kwargs`` go to :func:`build_scene`.
+
+    Raises
+    ------
+    SceneError
+        No ``[hand]``, no mass, an unreachable object, a missing mesh (named).
+    """
+    from graspopt.scene import _shape, load_scene
+
+    path = Path(path)
+    scene = load_scene(path)
+    if scene.hand is None:
+        raise SceneError(f"{path}: [hand]: a physics scene needs a hand model (and an [object] shape)")
+    data = tomllib.loads(path.read_text())
+    obj_table = data.get("object", {})
+    mass = obj_table.get("mass", 0.0)
+    if not isinstance(mass, int | float) or mass <= 0:
+        raise SceneError(f"{path}: object.mass = {mass!r}: a physics scene needs the object's mass > 0 (kg)")
+    hand_name = data["hand"].get("name")
+    urdf = None
+    if hand_name not in ("salisbury", "allegro"):
+        urdf = Path(hand_name) if Path(hand_name).is_absolute() else path.parent / hand_name
+    obj = _shape(str(path), obj_table)
+    gravity = obj_table.get("gravity", [0.0, 0.0, -9.81])
+    return build_scene(scene.hand, obj, mass=float(mass), grasp=scene.grasp, q=scene.q, urdf=urdf,
+                       gravity=gravity, **kwargs)
+
+
+def compare(scene: PhysicsScene, *, controllers: Any = CONTROLLERS, progress: bool = False,
+            **simulate_kwargs: Any) -> dict[str, SimulationResult]:
+    """Run each controller on ``scene`` with the same disturbance and loop settings.
+
+    ``"squeeze"`` uses the graspopt run's mean normal force per finger (run first); without
+    a ``"graspopt"`` run in ``controllers`` it is run anyway to get that force.
+    """
+    names = list(controllers)
+    results: dict[str, SimulationResult] = {}
+    if "squeeze" in names and "graspopt" not in names:
+        names = ["graspopt", *names]
+    order = sorted(names, key=lambda n: n != "graspopt")
+    for name in order:
+        kw: dict[str, Any] = {}
+        if name == "squeeze":
+            kw["squeeze_force"] = results["graspopt"].mean_normal_force
+        results[name] = simulate(scene, make_controller(name, **kw), progress=progress, **simulate_kwargs)
+    return {n: results[n] for n in controllers if n in results} | {n: results[n] for n in results
+                                                                 if n not in controllers}

@@ -1,0 +1,648 @@
+"""A MuJoCo model of a graspopt hand holding an object: :class:`PhysicsScene`.
+
+:func:`build_scene` compiles the hand's URDF with MuJoCo (primitives for the
+Salisbury hand, example-robot-data's STL meshes for the Allegro hand, ``package://``
+URIs resolved to files), and adds
+
+- a free object body (:class:`~graspopt.robot.Sphere`, :class:`~graspopt.robot.Cylinder`
+  or :class:`~graspopt.robot.Box`) with its mass and the solid's inertia (closed forms);
+- one explicit contact pair per fingertip sphere and the object, ``condim=4``
+  (sliding and torsional friction), elliptic cones, friction ``[mu, mu, K']`` from
+  the grasp's contact parameters: MuJoCo's elliptic limit
+  (f_t / mu)^2 + (m / K')^2 <= f_n^2 contains the paper's linearised limit
+  surface mu |m| + K' |f_t| <= K' mu f_n (eq. 9), so a plan that is slip-safe for
+  graspopt is slip-safe in MuJoCo.  Only these pairs collide: the grasp is made
+  by the fingertip spheres (the model :meth:`Hand.grasp_configuration` places);
+  the other links neither touch the object nor each other;
+- one torque motor per joint, its control range the hand's torque limits;
+- a 6-axis force/torque sensor at each fingertip frame (a site at the frame
+  origin, the centre of the fingertip sphere, with the frame's axes), read in
+  graspopt's convention by :meth:`PhysicsScene.sensor_readings`.
+
+Units: SI (m, kg, s, N, N*m).  World frame = the hand's base (palm) frame.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from graspopt.exceptions import SceneError
+from graspopt.grasp import Grasp
+
+__all__ = [
+    "DEFAULT_SOLIMP",
+    "DEFAULT_SOLREF",
+    "DEFAULT_TIMESTEP",
+    "MujocoContact",
+    "PhysicsScene",
+    "build_scene",
+    "hand_urdf_path",
+    "mujoco_available",
+    "object_inertia",
+    "resolve_package_uris",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Physics step, s (2 kHz).
+DEFAULT_TIMESTEP = 5e-4
+#: Contact softness of the fingertip pairs: MuJoCo ``solref`` (time constant 4 ms, critically
+#: damped) and ``solimp``.  A fingertip pad is compliant: with these numbers a 1 N contact on
+#: the 100 g demo objects penetrates about 0.1-0.3 mm.
+DEFAULT_SOLREF = (0.004, 1.0)
+DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+#: MuJoCo's ratio of frictional to normal constraint impedance: > 1 makes friction stiffer
+#: than the normal direction, which limits the creep of MuJoCo's soft friction under a
+#: steady tangential load (at rest on the Salisbury demo: 0.076 mm/s of slip at 10, 0.008 at 100).
+DEFAULT_IMPRATIO = 100.0
+#: Joint damping given to every hand joint, N*m*s/rad (the Allegro URDF's values,
+#: 3-10 N*m*s/rad with 5-12 N*m of Coulomb friction, would lock joints driven by 0.7 N*m
+#: motors; they are replaced by this value and no friction).
+DEFAULT_JOINT_DAMPING = 0.002
+#: Armature (reflected rotor inertia) of every hand joint, kg*m^2: keeps light distal links
+#: stable at the 2 kHz step.
+DEFAULT_ARMATURE = 1e-5
+#: Rolling friction of the fingertip pairs (MuJoCo needs 5 numbers; condim 4 ignores these).
+_ROLLING = 1e-4
+
+
+def mujoco_available() -> bool:
+    """True when the ``mujoco`` Python package (``graspopt[sim]``) can be imported."""
+    return importlib.util.find_spec("mujoco") is not None
+
+
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - the [sim] extra is in [test]
+        raise ImportError("graspopt.physics needs MuJoCo: pip install 'graspopt[sim]'") from exc
+    return mujoco
+
+
+# --------------------------------------------------------------------------- URDF
+
+
+def hand_urdf_path(hand: Any) -> Path:
+    """The URDF file of a built-in hand (``Hand.salisbury()``, ``Hand.allegro()``).
+
+    Raises
+    ------
+    SceneError
+        For another hand: pass its URDF to :func:`build_scene` as ``urdf``.
+    """
+    if hand.name == "salisbury_hand":
+        from graspopt.robot import salisbury_urdf_path
+
+        return salisbury_urdf_path()
+    if hand.name == "allegro_right_hand":
+        import example_robot_data
+
+        return Path(example_robot_data.load("allegro_right_hand").urdf).resolve()
+    raise SceneError(f"hand {hand.name!r}: not a built-in hand; pass urdf=PATH to build_scene")
+
+
+def _package_dir(package: str, urdf: Path) -> Path | None:
+    # ROS resolution: a folder named after the package above the URDF, or on ROS_PACKAGE_PATH
+    for parent in urdf.resolve().parents:
+        if parent.name == package:
+            return parent
+        if (parent / package).is_dir():
+            return parent / package
+    for root in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
+        if root and (Path(root) / package).is_dir():
+            return Path(root) / package
+    return None
+
+
+def resolve_package_uris(text: str, urdf: str | Path) -> tuple[str, list[Path]]:
+    """Replace every mesh ``filename`` of a URDF by an absolute path; check the files exist.
+
+    ``package://PKG/rest`` resolves to ``DIR/rest`` with ``DIR`` a folder named ``PKG``
+    above the URDF file (or on ``ROS_PACKAGE_PATH``); a relative path resolves against
+    the URDF's folder.
+
+    Returns
+    -------
+    text : str
+        The URDF with absolute mesh paths.
+    meshes : list of Path
+        The mesh files.
+
+    Raises
+    ------
+    SceneError
+        Naming the URDF, the URI and why it does not resolve (unknown package, missing file).
+    """
+    urdf = Path(urdf)
+    meshes: list[Path] = []
+
+    def replace(match: re.Match[str]) -> str:
+        uri = match.group(2)
+        if uri.startswith("package://"):
+            package, _, rest = uri[len("package://"):].partition("/")
+            root = _package_dir(package, urdf)
+            if root is None:
+                raise SceneError(f"{urdf}: mesh {uri!r}: package {package!r} not found above the URDF "
+                                 "or on ROS_PACKAGE_PATH")
+            path = root / rest
+        elif uri.startswith("file://"):
+            path = Path(uri[len("file://"):])
+        else:
+            path = Path(uri) if Path(uri).is_absolute() else urdf.parent / uri
+        if not path.is_file():
+            raise SceneError(f"{urdf}: mesh {uri!r}: file {str(path)!r} does not exist")
+        meshes.append(path.resolve())
+        return f"{match.group(1)}{path.resolve()}{match.group(3)}"
+
+    out = re.sub(r'(<mesh\b[^>]*?\bfilename\s*=\s*")([^"]*)(")', replace, text)
+    return out, meshes
+
+
+# --------------------------------------------------------------------------- object
+
+
+def object_inertia(obj: Any, mass: float) -> tuple[FloatArray, FloatArray]:
+    """Principal moments of inertia of a solid object (kg*m^2) and its frame's rotation.
+
+    Sphere 2/5 m r^2; cylinder m r^2 / 2 about its axis and m (3 r^2 + h^2) / 12 across;
+    box m (b^2 + c^2) / 12 about each axis (a, b, c the edge lengths).
+
+    Returns
+    -------
+    inertia : (3,) ndarray
+        Diagonal inertia in the body frame.
+    rotation : (3, 3) ndarray
+        Body frame axes in the world frame (a cylinder's z is its axis, a box's axes its edges).
+    """
+    from graspopt.robot import Box, Cylinder, Sphere
+
+    if isinstance(obj, Sphere):
+        i = 0.4 * mass * obj.radius**2
+        return np.full(3, i), np.eye(3)
+    if isinstance(obj, Cylinder):
+        r, h = obj.radius, obj.height
+        across = mass * (3.0 * r * r + h * h) / 12.0
+        z = obj.axis
+        x = np.cross(z, np.eye(3)[int(np.argmin(np.abs(z)))])
+        x /= np.linalg.norm(x)
+        return np.array([across, across, 0.5 * mass * r * r]), np.column_stack([x, np.cross(z, x), z])
+    if isinstance(obj, Box):
+        a, b, c = obj.size
+        return mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b]), np.array(obj.rotation)
+    raise SceneError(f"object {obj!r}: must be a graspopt Sphere, Cylinder or Box")
+
+
+def _quat(rotation: FloatArray) -> FloatArray:
+    mujoco = _mujoco()
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rotation, dtype=float).reshape(9))
+    return q
+
+
+# --------------------------------------------------------------------------- scene
+
+
+@dataclass(frozen=True)
+class MujocoContact:
+    """MuJoCo's own contact between fingertip i and the object (its ground truth).
+
+    ``in_contact`` False: no active contact (the other fields are NaN / 0).  Several
+    MuJoCo contacts of one pair are combined: forces summed, the point their
+    normal-force-weighted mean.
+
+    Attributes
+    ----------
+    in_contact : (k,) bool ndarray
+    point : (k, 3) ndarray
+        Contact point, world frame, m (MuJoCo's: the middle of the penetration).
+    normal : (k, 3) ndarray
+        The object's inward normal (from the fingertip into the object).
+    force : (k, 3) ndarray
+        Force fingertip i applies on the object, N.
+    torsion : (k,) ndarray
+        Torsional moment fingertip i applies on the object along ``normal``, N*m.
+    normal_force : (k,) ndarray
+        f_n = force . normal, N.
+    penetration : (k,) ndarray
+        Depth of the contact, m (> 0 penetrating).
+    """
+
+    in_contact: NDArray[np.bool_]
+    point: FloatArray
+    normal: FloatArray
+    force: FloatArray
+    torsion: FloatArray
+    normal_force: FloatArray
+    penetration: FloatArray
+
+
+@dataclass(eq=False)
+class PhysicsScene:
+    """A compiled MuJoCo model of a hand and an object, with graspopt's view of it.
+
+    Build one with :func:`build_scene` or :func:`graspopt.physics.load_physics_scene`.
+
+    Attributes
+    ----------
+    hand : graspopt.robot.Hand
+    obj : Sphere, Cylinder or Box
+        The object at its initial pose.
+    mass : float
+        Object mass, kg.
+    grasp : Grasp
+        The grasp at ``q0`` (contact parameters for the planners and the MuJoCo pairs).
+    q0 : (nq,) ndarray
+        The grasp configuration (Pinocchio order).
+    model, data : mujoco.MjModel, mujoco.MjData
+    urdf : Path
+        The hand's URDF.
+    qpos_index, dof_index : (nq,), (nv,) int ndarrays
+        MuJoCo qpos / dof address of each Pinocchio configuration / velocity index.
+    actuator_index : (nv,) int ndarray
+        MuJoCo actuator driving each Pinocchio velocity index.
+    object_body, object_geom : int
+        MuJoCo ids.
+    tip_bodies, tip_geoms, tip_sites : (k,) int ndarrays
+        MuJoCo ids of each fingertip's body, sphere geom and sensor site.
+    force_adr, torque_adr : (k,) int ndarrays
+        Addresses of the fingertip sensors in ``data.sensordata``.
+    tip_mass : (k,) ndarray
+        Mass of each fingertip body, kg (its weight is tared off the sensor readings).
+    tip_com : (k, 3) ndarray
+        Its centre of mass in the sensor frame, m.
+    gravity : (3,) ndarray
+        m/s^2.
+    meshes : list of Path
+        The mesh files the model loaded.
+    """
+
+    hand: Any
+    obj: Any
+    mass: float
+    grasp: Grasp
+    q0: FloatArray
+    model: Any
+    data: Any
+    urdf: Path
+    qpos_index: NDArray[np.intp]
+    dof_index: NDArray[np.intp]
+    actuator_index: NDArray[np.intp]
+    object_body: int
+    object_geom: int
+    object_qpos: int
+    object_dof: int
+    tip_bodies: NDArray[np.intp]
+    tip_geoms: NDArray[np.intp]
+    tip_sites: NDArray[np.intp]
+    force_adr: NDArray[np.intp]
+    torque_adr: NDArray[np.intp]
+    tip_mass: FloatArray
+    tip_com: FloatArray
+    gravity: FloatArray
+    meshes: list[Path] = field(default_factory=list)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def timestep(self) -> float:
+        """Physics step, s."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def n_fingers(self) -> int:
+        return int(self.hand.n_fingers)
+
+    def __repr__(self) -> str:
+        return (f"PhysicsScene({self.hand.name!r}, object={type(self.obj).__name__}, mass={self.mass:g} kg, "
+                f"nq={self.model.nq}, timestep={self.timestep:g} s)")
+
+    def reset(self) -> None:
+        """Hand at ``q0``, object at its initial pose, everything at rest; forces cleared."""
+        mujoco = _mujoco()
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[self.qpos_index] = self.q0
+        a = self.object_qpos
+        d.qpos[a:a + 3] = self.obj.center
+        d.qpos[a + 3:a + 7] = _quat(object_inertia(self.obj, self.mass)[1])
+        mujoco.mj_forward(self.model, d)
+
+    def hand_state(self) -> tuple[FloatArray, FloatArray]:
+        """(q, v) of the hand in Pinocchio order, rad and rad/s."""
+        return self.data.qpos[self.qpos_index].copy(), self.data.qvel[self.dof_index].copy()
+
+    def object_pose(self) -> tuple[FloatArray, FloatArray]:
+        """Object position (3,) m and orientation (3, 3) in the world (palm) frame."""
+        return self.data.xpos[self.object_body].copy(), self.data.xmat[self.object_body].reshape(3, 3).copy()
+
+    def set_torques(self, tau: ArrayLike) -> None:
+        """Command joint torques (Pinocchio order, N*m); MuJoCo clips them to the limits."""
+        self.data.ctrl[self.actuator_index] = np.asarray(tau, dtype=float)
+
+    def set_object_wrench(self, wrench: ArrayLike) -> None:
+        """External wrench on the object at its centre of mass, world frame [N, N*m]."""
+        self.data.xfrc_applied[self.object_body] = np.asarray(wrench, dtype=float)
+
+    # ------------------------------------------------------------------ sensing
+    def sensor_readings(self, *, tare: bool = True) -> tuple[FloatArray, FloatArray]:
+        """Fingertip F/T readings in graspopt's convention.
+
+        The wrench the object applies on each fingertip, in the fingertip (sensor)
+        frame, moment about the frame origin (docs/conventions.md).  MuJoCo's force and
+        torque sensors read the wrench the finger's link applies on the fingertip body;
+        the fingertip's static equilibrium turns it into the contact wrench:
+        F_c = -F_s - m_tip g, M_c = -M_s - r_com x m_tip g (g in the sensor frame).  With
+        ``tare`` False the weight term is left in (an untared sensor).  The fingertip's
+        inertia is not compensated: it is part of the sensing error.
+
+        Returns
+        -------
+        forces, moments : (k, 3) ndarrays
+            N and N*m.
+        """
+        s = self.data.sensordata
+        F = -np.array([s[a:a + 3] for a in self.force_adr])
+        M = -np.array([s[a:a + 3] for a in self.torque_adr])
+        if tare:
+            R = self.data.site_xmat[self.tip_sites].reshape(-1, 3, 3)
+            g = np.einsum("kji,j->ki", R, self.gravity) * self.tip_mass[:, None]
+            F -= g
+            M -= np.cross(self.tip_com, g)
+        return F, M
+
+    def contacts(self) -> MujocoContact:
+        """MuJoCo's own fingertip-object contacts (what the sensors should recover)."""
+        mujoco = _mujoco()
+        k = self.n_fingers
+        d = self.data
+        force = np.zeros((k, 3))
+        torsion = np.zeros(k)
+        weighted = np.zeros((k, 3))
+        fn = np.zeros(k)
+        normal = np.zeros((k, 3))
+        depth = np.zeros(k)
+        hits = np.zeros(k, dtype=bool)
+        local = np.zeros(6)
+        tips = {int(g): i for i, g in enumerate(self.tip_geoms)}
+        for j in range(d.ncon):
+            c = d.contact[j]
+            if c.efc_address < 0:
+                continue
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g2 == self.object_geom and g1 in tips:
+                i, sign = tips[g1], 1.0
+            elif g1 == self.object_geom and g2 in tips:
+                i, sign = tips[g2], -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(self.model, d, j, local)
+            frame = c.frame.reshape(3, 3)
+            # MuJoCo: the force geom1 applies on geom2, in the contact frame (normal first)
+            f_world = sign * (frame.T @ local[:3])
+            n_in = sign * frame[0]
+            force[i] += f_world
+            torsion[i] += local[3]  # along frame[0] on geom2; with sign the object's normal (same sign)
+            weighted[i] += local[0] * c.pos
+            fn[i] += local[0]
+            normal[i] += local[0] * n_in
+            depth[i] = max(depth[i], -float(c.dist))
+            hits[i] = True
+        point = np.full((k, 3), np.nan)
+        nrm = np.full((k, 3), np.nan)
+        ok = hits & (fn > 0.0)
+        point[ok] = weighted[ok] / fn[ok, None]
+        nrm[ok] = normal[ok] / np.linalg.norm(normal[ok], axis=1)[:, None]
+        return MujocoContact(in_contact=ok, point=point, normal=nrm, force=force, torsion=torsion,
+                             normal_force=np.where(ok, np.einsum("ki,ki->k", force, np.nan_to_num(nrm)), 0.0),
+                             penetration=depth)
+
+    # ------------------------------------------------------------------ dynamics
+    def gravity_torques(self, q: ArrayLike | None = None) -> FloatArray:
+        """MuJoCo's joint torques that hold the hand's weight at q (Pinocchio order), N*m.
+
+        Computed from ``qfrc_bias`` at zero velocity on a scratch MjData (the
+        simulation state is untouched); compare :meth:`graspopt.robot.Hand.gravity_torques`.
+        """
+        mujoco = _mujoco()
+        scratch = mujoco.MjData(self.model)
+        scratch.qpos[:] = self.data.qpos
+        scratch.qpos[self.qpos_index] = self.q0 if q is None else np.asarray(q, dtype=float)
+        scratch.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, scratch)
+        return scratch.qfrc_bias[self.dof_index].copy()
+
+    def point_velocity(self, body: int, point: FloatArray) -> FloatArray:
+        """Linear velocity (3,) of the point of ``body`` at ``point`` (world), m/s."""
+        mujoco = _mujoco()
+        jacp = np.zeros((3, self.model.nv))
+        mujoco.mj_jac(self.model, self.data, jacp, None, np.asarray(point, dtype=float), body)
+        return jacp @ self.data.qvel
+
+
+def _compiler_tag(text: str) -> str:
+    root = ET.fromstring(text)
+    for old in root.findall("mujoco"):
+        root.remove(old)
+    mj = ET.Element("mujoco")
+    ET.SubElement(mj, "compiler", {"strippath": "false", "fusestatic": "false", "discardvisual": "true",
+                                   "balanceinertia": "true"})
+    root.insert(0, mj)
+    return ET.tostring(root, encoding="unicode")
+
+
+def _find_tip_geom(spec: Any, body: Any, radius: float) -> Any:
+    mujoco = _mujoco()
+    for geom in body.geoms:
+        if (geom.type == mujoco.mjtGeom.mjGEOM_SPHERE and abs(geom.size[0] - radius) < 1e-9
+                and np.allclose(geom.pos, 0.0, atol=1e-9)):
+            return geom
+    return body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], mass=0.0)
+
+
+def build_scene(
+    hand: Any,
+    obj: Any,
+    *,
+    mass: float,
+    grasp: Grasp | None = None,
+    q: ArrayLike | None = None,
+    urdf: str | Path | None = None,
+    gravity: ArrayLike = (0.0, 0.0, -9.81),
+    timestep: float = DEFAULT_TIMESTEP,
+    solref: tuple[float, float] = DEFAULT_SOLREF,
+    solimp: tuple[float, ...] = DEFAULT_SOLIMP,
+    impratio: float = DEFAULT_IMPRATIO,
+    joint_damping: float = DEFAULT_JOINT_DAMPING,
+    armature: float = DEFAULT_ARMATURE,
+    **contact_params: Any,
+) -> PhysicsScene:
+    """Compile a MuJoCo model of ``hand`` grasping ``obj`` (module docstring).
+
+    Parameters
+    ----------
+    hand : graspopt.robot.Hand
+    obj : Sphere, Cylinder or Box
+        The object at its initial pose, world (palm) frame.
+    mass : float
+        Object mass, kg, > 0.
+    grasp : Grasp, optional
+        The grasp at ``q`` (its contacts' mu and K' set the MuJoCo friction).  Default:
+        ``hand.grasp(q, obj, **contact_params)``.
+    q : (nq,) array_like, optional
+        Grasp configuration; default :meth:`Hand.grasp_configuration` of ``obj``.
+    urdf : path, optional
+        The hand's URDF; default :func:`hand_urdf_path` (built-in hands).
+    gravity : (3,) array_like
+        m/s^2, world frame.
+    timestep : float
+        Physics step, s (default 0.5 ms, 2 kHz).
+    solref, solimp, impratio
+        MuJoCo contact softness of the fingertip pairs (see the module constants).
+    joint_damping, armature : float
+        Every hand joint's viscous damping (N*m*s/rad) and armature (kg*m^2); the URDF's
+        ``<dynamics>`` damping and friction are replaced.
+    **contact_params
+        Contact parameters for the default grasp (mu, torsion, f_nom, ...).
+
+    Raises
+    ------
+    SceneError
+        A mesh that does not resolve, an object out of the fingers' reach, a fingertip
+        frame that is not a URDF link, bad numbers; the message names the culprit.
+    """
+    mujoco = _mujoco()
+    from graspopt.robot import GraspConfigurationError
+
+    if not (isinstance(mass, int | float) and math.isfinite(mass) and mass > 0):
+        raise SceneError(f"mass={mass!r}: must be a finite number > 0 (kg)")
+    if not (math.isfinite(timestep) and 0 < timestep <= 5e-3):
+        raise SceneError(f"timestep={timestep!r}: must be in (0, 0.005] s")
+    g = np.asarray(gravity, dtype=float).reshape(3)
+    inertia, rot = object_inertia(obj, float(mass))
+    path = Path(urdf) if urdf is not None else hand_urdf_path(hand)
+    if not path.is_file():
+        raise SceneError(f"urdf={str(path)!r}: no such file")
+    if q is None:
+        try:
+            q = hand.grasp_configuration(obj)
+        except GraspConfigurationError as exc:
+            raise SceneError(f"object at {np.round(obj.center, 4).tolist()} m: out of the hand's reach: {exc}"
+                             ) from exc
+    q0 = np.asarray(q, dtype=float).reshape(-1).copy()
+    if grasp is None:
+        try:
+            grasp = hand.grasp(q0, obj, **contact_params)
+        except ValueError as exc:
+            raise SceneError(f"grasp: {exc}") from exc
+    if len(grasp) != hand.n_fingers:
+        raise SceneError(f"grasp: {len(grasp)} contacts for {hand.n_fingers} fingers")
+
+    text, meshes = resolve_package_uris(path.read_text(), path)
+    try:
+        spec = mujoco.MjSpec.from_string(_compiler_tag(text))
+    except ValueError as exc:
+        raise SceneError(f"{path}: MuJoCo cannot load the URDF: {exc}") from exc
+    spec.option.timestep = float(timestep)
+    spec.option.gravity = g
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = float(impratio)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    for geom in spec.geoms:  # only the explicit fingertip pairs collide
+        geom.contype = 0
+        geom.conaffinity = 0
+    for joint in spec.joints:
+        joint.damping = [float(joint_damping), 0.0, 0.0]
+        joint.frictionloss = 0.0
+        joint.armature = float(armature)
+
+    # object
+    body = spec.worldbody.add_body(name="graspopt_object", pos=obj.center, quat=_quat(rot))
+    body.add_freejoint(name="graspopt_object_free")
+    body.mass = float(mass)
+    body.inertia = inertia
+    body.explicitinertial = True
+    kind = type(obj).__name__
+    if kind == "Sphere":
+        size, gtype = [obj.radius, 0, 0], mujoco.mjtGeom.mjGEOM_SPHERE
+    elif kind == "Cylinder":
+        size, gtype = [obj.radius, 0.5 * obj.height, 0], mujoco.mjtGeom.mjGEOM_CYLINDER
+    else:
+        size, gtype = list(0.5 * np.asarray(obj.size)), mujoco.mjtGeom.mjGEOM_BOX
+    body.add_geom(name="graspopt_object_geom", type=gtype, size=size, contype=0, conaffinity=0,
+                  mass=0.0, rgba=[0.2, 0.45, 0.8, 0.6])
+
+    # fingertips: sphere geom, sensor site, F/T sensors, contact pair
+    for i, frame in enumerate(hand.fingertip_frames):
+        tip = spec.body(frame)
+        if tip is None:
+            raise SceneError(f"{path}: fingertip frame {frame!r} is not a link of the URDF")
+        geom = _find_tip_geom(spec, tip, float(hand.fingertip_radii[i]))
+        geom.name = f"graspopt_tip{i}"
+        tip.add_site(name=f"graspopt_ft{i}", pos=[0, 0, 0])
+        spec.add_sensor(name=f"graspopt_force{i}", type=mujoco.mjtSensor.mjSENS_FORCE,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"graspopt_ft{i}")
+        spec.add_sensor(name=f"graspopt_torque{i}", type=mujoco.mjtSensor.mjSENS_TORQUE,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"graspopt_ft{i}")
+        c = grasp.contacts[i]
+        torsion = float(c.torsion) if c.is_soft and c.torsion is not None else 0.0
+        spec.add_pair(name=f"graspopt_pair{i}", geomname1=f"graspopt_tip{i}", geomname2="graspopt_object_geom",
+                      condim=4 if c.is_soft else 3, friction=[c.mu, c.mu, max(torsion, 1e-9), _ROLLING, _ROLLING],
+                      solref=list(solref), solimp=list(solimp))
+
+    # motors, in Pinocchio's velocity order
+    names = [n for n in hand.model.names[1:]]
+    for j, name in enumerate(names):
+        if spec.joint(name) is None:
+            raise SceneError(f"{path}: joint {name!r} of the hand model is not in MuJoCo's model")
+        limit = float(hand.torque_limits[hand.model.joints[j + 1].idx_v])
+        kw: dict[str, Any] = {}
+        if math.isfinite(limit):
+            kw = {"ctrlrange": [-limit, limit], "ctrllimited": mujoco.mjtLimited.mjLIMITED_TRUE}
+        spec.add_actuator(name=f"graspopt_motor_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                          gear=[1, 0, 0, 0, 0, 0], **kw)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise SceneError(f"{path}: MuJoCo cannot compile the scene: {exc}") from exc
+    data = mujoco.MjData(model)
+
+    qpos_index = np.zeros(hand.nq, dtype=np.intp)
+    dof_index = np.zeros(hand.nv, dtype=np.intp)
+    act_index = np.zeros(hand.nv, dtype=np.intp)
+    for j, name in enumerate(names):
+        pj = hand.model.joints[j + 1]
+        if pj.nq != 1 or pj.nv != 1:
+            raise SceneError(f"joint {name!r}: only 1-dof joints are supported")
+        mj = model.joint(name)
+        qpos_index[pj.idx_q] = int(mj.qposadr[0])
+        dof_index[pj.idx_v] = int(mj.dofadr[0])
+        act_index[pj.idx_v] = model.actuator(f"graspopt_motor_{name}").id
+    obj_body = model.body("graspopt_object").id
+    obj_joint = model.joint("graspopt_object_free")
+    k = hand.n_fingers
+    tip_bodies = np.array([model.body(f).id for f in hand.fingertip_frames], dtype=np.intp)
+    scene = PhysicsScene(
+        hand=hand, obj=obj, mass=float(mass), grasp=grasp, q0=q0, model=model, data=data, urdf=path,
+        qpos_index=qpos_index, dof_index=dof_index, actuator_index=act_index,
+        object_body=obj_body, object_geom=model.geom("graspopt_object_geom").id,
+        object_qpos=int(obj_joint.qposadr[0]), object_dof=int(obj_joint.dofadr[0]),
+        tip_bodies=tip_bodies,
+        tip_geoms=np.array([model.geom(f"graspopt_tip{i}").id for i in range(k)], dtype=np.intp),
+        tip_sites=np.array([model.site(f"graspopt_ft{i}").id for i in range(k)], dtype=np.intp),
+        force_adr=np.array([model.sensor(f"graspopt_force{i}").adr[0] for i in range(k)], dtype=np.intp),
+        torque_adr=np.array([model.sensor(f"graspopt_torque{i}").adr[0] for i in range(k)], dtype=np.intp),
+        tip_mass=np.array([model.body_mass[b] for b in tip_bodies]),
+        tip_com=np.array([model.body_ipos[b] for b in tip_bodies]),
+        gravity=g, meshes=meshes,
+    )
+    scene.reset()
+    return scene
