@@ -1,0 +1,182 @@
+"""graspopt.physics: the MuJoCo scene, its sensors against MuJoCo's contacts, the closed loop (issue 13).
+
+Short runs (at most ~1 s simulated).  Every figure is checked against something computed
+independently: Pinocchio's kinematics and gravity for MuJoCo's, MuJoCo's own geom-derived
+inertia for the closed forms, MuJoCo's contact list for the sensing estimate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from graspopt import SceneError, Sphere  # noqa: E402
+from graspopt.physics import (  # noqa: E402
+    band_limited_wrench,
+    build_scene,
+    load_physics_scene,
+    make_controller,
+    simulate,
+    vertical_sinusoid,
+)
+from graspopt.physics.scene import object_inertia, resolve_package_uris  # noqa: E402
+from graspopt.robot import Box, Cylinder, Hand  # noqa: E402
+from graspopt.scene import demo_scene_path  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def salisbury():
+    return load_physics_scene(demo_scene_path("salisbury"))
+
+
+@pytest.fixture(scope="module")
+def allegro():
+    return load_physics_scene(demo_scene_path("allegro"))
+
+
+@pytest.fixture(scope="module")
+def held(salisbury):
+    """graspopt's loop on scene A (Salisbury, 100 g sphere, 3 N at 4 Hz), 0.6 s, 500 Hz, one tick delay."""
+    return simulate(salisbury, make_controller("graspopt"), duration=0.6, disturbance=vertical_sinusoid(),
+                    sensing_error_every=2)
+
+
+@pytest.mark.parametrize("name, nv, k, n_meshes", [("salisbury", 9, 3, 0), ("allegro", 16, 4, 21)])
+def test_scene_loads_both_hands(request, name, nv, k, n_meshes):
+    ps = request.getfixturevalue(name)
+    m = ps.model
+    assert m.nu == nv and m.nq == nv + 7 and m.nsensor == 2 * k and m.npair == k
+    assert len(ps.meshes) == n_meshes and all(p.is_file() for p in ps.meshes)
+    # MuJoCo's fingertip sites are Pinocchio's fingertip frames
+    for i, pl in enumerate(ps.hand.fingertip_placements(ps.q0)):
+        np.testing.assert_allclose(ps.data.site_xpos[ps.tip_sites[i]], pl.translation, atol=1e-12)
+        np.testing.assert_allclose(ps.data.site_xmat[ps.tip_sites[i]].reshape(3, 3), pl.rotation, atol=1e-12)
+    # motors: the hand's torque limits, in Pinocchio's joint order
+    np.testing.assert_allclose(m.actuator_ctrlrange[ps.actuator_index, 1], ps.hand.torque_limits)
+    # contact pairs: mu and K' of the grasp
+    for i, c in enumerate(ps.grasp.contacts):
+        np.testing.assert_allclose(m.pair_friction[i, :3], [c.mu, c.mu, c.torsion])
+        assert m.pair_dim[i] == 4
+
+
+@pytest.mark.parametrize("name", ["salisbury", "allegro"])
+def test_gravity_compensation_matches_mujoco(request, name):
+    ps = request.getfixturevalue(name)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q = ps.hand.clip(ps.q0 + rng.normal(scale=0.3, size=ps.hand.nq))
+        g_pin = ps.hand.gravity_torques(q)
+        np.testing.assert_allclose(ps.gravity_torques(q), g_pin, atol=1e-10 * max(1.0, np.abs(g_pin).max()))
+
+
+def test_object_inertia_matches_mujocos_solid():
+    import mujoco
+
+    shapes = [Sphere([0, 0, 0], 0.03), Cylinder([0, 0, 0], [0, 0, 1], 0.02, 0.09),
+              Box([0, 0, 0], np.eye(3), [0.04, 0.07, 0.02])]
+    xml = ("<mujoco><worldbody><body><freejoint/><geom type='sphere' size='0.03' mass='0.1'/></body>"
+           "<body><freejoint/><geom type='cylinder' size='0.02 0.045' mass='0.1'/></body>"
+           "<body><freejoint/><geom type='box' size='0.02 0.035 0.01' mass='0.1'/></body></worldbody></mujoco>")
+    m = mujoco.MjModel.from_xml_string(xml)
+    for b, shape in enumerate(shapes, start=1):
+        inertia, _ = object_inertia(shape, 0.1)
+        np.testing.assert_allclose(np.sort(inertia), np.sort(m.body_inertia[b]), rtol=1e-9)
+
+
+def test_sensor_estimate_matches_mujocos_contacts(held):
+    """graspopt.sensing on the tared fingertip readings recovers MuJoCo's contact point and force."""
+    err = held.estimate_errors()
+    # MuJoCo's contact point is mid-penetration, the estimate on the fingertip surface: half the
+    # depth apart (0.1-0.2 mm under these loads); forces differ by the fingertip's inertia only
+    assert err["point_m_max"] < 3e-4
+    assert err["force_N_median"] < 0.02 and err["force_N_max"] < 0.1
+    assert err["torsion_Nm_max"] < 1e-4
+    assert np.isfinite(held.estimate_point_error).sum() >= 3 * 100
+
+
+def test_sensing_sign_convention(salisbury):
+    """A reading is the object's wrench on the fingertip: minus MuJoCo's contact force, in the tip frame."""
+    res = simulate(salisbury, make_controller("graspopt"), duration=0.05)
+    assert res.held
+    F, M = salisbury.sensor_readings()
+    truth = salisbury.contacts()
+    R = salisbury.data.site_xmat[salisbury.tip_sites].reshape(-1, 3, 3)
+    F_world = np.einsum("kij,kj->ki", R, F)
+    np.testing.assert_allclose(F_world, -truth.force, atol=0.02)
+    assert np.all(truth.normal_force > 0.5)
+
+
+def test_closed_loop_holds_scene_a(held):
+    """graspopt's loop holds the sphere under gravity + 3 N at 4 Hz: drift and slip well inside the targets."""
+    assert held.held and not held.dropped
+    assert held.max_drift < 2e-3
+    assert held.max_slip < 1e-3 * 0.6 / 10  # the 10 s target (1 mm) prorated to the run
+    assert held.max_torque_use <= 1.0
+    assert held.ok.all()
+    assert held.in_contact.all()
+    # the loop balances the disturbance: contact forces follow the 4 Hz load
+    total_fn = held.normal_force.sum(axis=1)
+    assert total_fn.max() - total_fn.min() > 1.0
+
+
+def test_non_robust_law_slips_more(salisbury, held):
+    """beta = 0 (alpha/beta = inf) sits on the slip boundary: it slips >= 5x more or drops."""
+    res = simulate(salisbury, make_controller("beta0"), duration=0.6, disturbance=vertical_sinusoid())
+    assert res.dropped or res.max_slip >= 5 * held.max_slip
+
+
+def test_result_json_and_table(held):
+    import json
+
+    out = json.loads(held.to_json())
+    assert out["held"] is True and out["controller"] == "graspopt"
+    assert out["max_drift_m"] == pytest.approx(held.max_drift)
+    assert out["torques_within_limits"] is True
+    assert "slip [mm]" in held.table() and held.verdict().startswith("HELD")
+
+
+def test_band_limited_wrench_has_its_rms():
+    w = band_limited_wrench(2.0, 0.02, duration=5.0, seed=4)
+    samples = np.array([w(t) for t in np.linspace(0, 5, 2001)])
+    np.testing.assert_allclose(samples.std(axis=0), [2, 2, 2, 0.02, 0.02, 0.02], rtol=0.05)
+
+
+def test_object_out_of_reach_is_a_scene_error():
+    hand = Hand.salisbury()
+    with pytest.raises(SceneError, match="out of the hand's reach"):
+        build_scene(hand, Sphere([0.0, 0.0, 0.5], 0.03), mass=0.1, mu=0.8, torsion=0.004, f_nom=1.0,
+                    f_crush=15.0)
+
+
+def test_missing_mesh_is_a_scene_error(tmp_path):
+    urdf = tmp_path / "robots" / "hand" / "urdf" / "hand.urdf"
+    urdf.parent.mkdir(parents=True)
+    (tmp_path / "robots" / "hand" / "meshes").mkdir()
+    text = '<robot name="h"><link name="a"><visual><geometry><mesh filename="package://hand/meshes/gone.STL"/>' \
+           '</geometry></visual></link></robot>'
+    with pytest.raises(SceneError, match="gone.STL.*does not exist"):
+        resolve_package_uris(text, urdf)
+    with pytest.raises(SceneError, match="package 'nowhere' not found"):
+        resolve_package_uris(text.replace("package://hand", "package://nowhere"), urdf)
+    (tmp_path / "robots" / "hand" / "meshes" / "gone.STL").write_text("solid x\nendsolid x\n")
+    out, meshes = resolve_package_uris(text, urdf)
+    assert meshes == [(tmp_path / "robots" / "hand" / "meshes" / "gone.STL").resolve()]
+    assert str(meshes[0]) in out
+
+
+def test_physics_scene_needs_a_hand_and_a_mass(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(demo_scene_path("salisbury").read_text().replace("mass = 0.1", "mass = 0.0"))
+    with pytest.raises(SceneError, match="object.mass"):
+        load_physics_scene(path)
+    with pytest.raises(SceneError, match=r"\[hand\]"):
+        load_physics_scene(demo_scene_path())
+
+
+def test_simulate_rejects_bad_rates(salisbury):
+    with pytest.raises(ValueError, match="control_rate"):
+        simulate(salisbury, make_controller("graspopt"), duration=0.01, control_rate=300.0)
+    with pytest.raises(ValueError, match="delay"):
+        simulate(salisbury, make_controller("graspopt"), duration=0.01, delay=-1)
