@@ -906,8 +906,52 @@ def _markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: Simulated seconds of the physics section (issue 13: 10 s per scene; quick: 1 s).
+PHYSICS_DURATION = {"full": 10.0, "quick": 1.0}
+
+
+def physics_section(*, quick: bool = False, progress: bool = False) -> dict[str, Any]:
+    """The physics section (issue 13): every controller on scenes A and B in MuJoCo.
+
+    Scene A: the Salisbury demo (100 g sphere) under gravity and a 3 N vertical sinusoid at
+    4 Hz; scene B: the Allegro demo (100 g sphere) under a band-limited random wrench (2 N,
+    0.02 N*m rms per axis, 5 Hz).  500 Hz control, one tick delay, 2 kHz physics.  Returns
+    ``{"A": {controller: summary}, "B": ...}`` plus the settings; needs ``graspopt[sim]``.
+    """
+    from graspopt import physics
+    from graspopt.scene import demo_scene_path
+
+    duration = PHYSICS_DURATION["quick" if quick else "full"]
+    out: dict[str, Any] = {"duration_s": duration, "control_rate_hz": 500.0, "delay_ticks": 1, "scenes": {}}
+    for key, hand, dist in (("A", "salisbury", physics.vertical_sinusoid()),
+                            ("B", "allegro", physics.band_limited_wrench(duration=duration))):
+        scene = physics.load_physics_scene(demo_scene_path(hand))
+        runs = physics.compare(scene, duration=duration, control_rate=500.0, delay=1, disturbance=dist,
+                               progress=progress)
+        out["scenes"][key] = {"hand": hand, "disturbance": dist.label,
+                              "controllers": {n: r.summary() for n, r in runs.items()}}
+    return out
+
+
+def _physics_markdown(section: dict[str, Any]) -> str:
+    lines = ["## Physics (MuJoCo closed loop)", "",
+             f"{section['duration_s']:g} s simulated, control {section['control_rate_hz']:g} Hz, "
+             f"{section['delay_ticks']} tick delay, physics 2 kHz.", ""]
+    for key, sc in section["scenes"].items():
+        lines += [f"Scene {key}: {sc['hand']}, {sc['disturbance']}.", "",
+                  "| controller | held | drop at [s] | max drift [mm] | max slip [mm] | max torque use |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for name, r in sc["controllers"].items():
+            drift = "-" if r["max_drift_m"] is None else f"{r['max_drift_m'] * 1e3:.3f}"
+            drop = "-" if r["drop_time_s"] is None else f"{r['drop_time_s']:.3f}"
+            lines.append(f"| {name} | {'yes' if r['held'] else 'no'} | {drop} | {drift} | "
+                         f"{r['max_slip_m'] * 1e3:.3f} | {r['max_torque_use']:.0%} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed: int = 0,
-                  progress: bool = True) -> dict[str, Any]:
+                  progress: bool = True, physics: bool = False) -> dict[str, Any]:
     """Run the benchmark and write ``bench.json``, ``bench.md``, ``speed.png`` and ``quality.png``.
 
     Parameters
@@ -920,6 +964,8 @@ def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed:
         Seed of every random draw.
     progress : bool
         Show tqdm progress bars (on stderr).
+    physics : bool
+        Also run :func:`physics_section` (MuJoCo; key ``"physics"``, a markdown section).
 
     Returns
     -------
@@ -952,8 +998,12 @@ def run_benchmark(out_dir: str | os.PathLike[str], *, quick: bool = False, seed:
     }
     result["files"]["png"] = _plots(out, speed, quality)
     del quality["_plot"]
+    markdown_extra = ""
+    if physics:
+        result["physics"] = physics_section(quick=quick, progress=progress)
+        markdown_extra = "\n" + _physics_markdown(result["physics"])
     result["meta"]["wall_s"] = time.perf_counter() - start
-    (out / "bench.md").write_text(_markdown(_finite(result, keep_inf=True)))
+    (out / "bench.md").write_text(_markdown(_finite(result, keep_inf=True)) + markdown_extra)
     result = _finite(result)
     (out / "bench.json").write_text(json.dumps(result, indent=2))
     return result

@@ -2,10 +2,11 @@
 
     graspopt demo [--hand salisbury|allegro] [--json]
     graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--json]
-    graspopt bench [--quick] [--out DIR] [--json]
+    graspopt bench [--quick] [--out DIR] [--json] [--physics]
+    graspopt simulate SCENE.toml [--controller NAME] [--duration S] [--json] [--plot FILE]
 
-Exit status: 0 on success, 1 when a scene has no feasible plan, 2 on bad
-input (unreadable or invalid scene, bad arguments).
+Exit status: 0 on success, 1 when a scene has no feasible plan (simulate: the
+object was dropped), 2 on bad input (unreadable or invalid scene, bad arguments).
 """
 
 from __future__ import annotations
@@ -129,6 +130,47 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
     return 0 if failure is None else 1
 
 
+def simulate_command(args: argparse.Namespace) -> int:
+    """``graspopt simulate``: one controller in closed loop in MuJoCo; exit 0 held, 1 dropped."""
+    from graspopt import physics
+
+    scene = physics.load_physics_scene(args.scene)
+    if args.disturbance == "sinusoid":
+        dist: physics.ObjectWrench | None = physics.vertical_sinusoid(args.amplitude, args.frequency)
+    elif args.disturbance == "random":
+        dist = physics.band_limited_wrench(args.force_rms, args.moment_rms, duration=args.duration, seed=args.seed)
+    else:
+        dist = None
+    kwargs = {"duration": args.duration, "control_rate": args.rate, "delay": args.delay, "disturbance": dist,
+              "progress": not args.json and args.duration >= 2.0}
+    names = [args.controller] if args.controller != "all" else list(physics.CONTROLLERS)
+    results = physics.compare(scene, controllers=names, **kwargs)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+        for r in results.values():
+            r.plot(axes)
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=110)
+    main_result = results[names[0]]
+    if args.json:
+        print(json.dumps({"scene": str(args.scene), "results": {n: json.loads(r.to_json()) for n, r in results.items()}},
+                         indent=2))
+    else:
+        print(f"graspopt simulate: {scene!r}")
+        print(f"disturbance: {main_result.params['disturbance'] or 'none'}; control {args.rate:g} Hz, "
+              f"delay {args.delay} tick(s), physics {main_result.params['physics_rate_hz']:g} Hz")
+        for name, r in results.items():
+            print(f"\n[{name}]")
+            print(r.table())
+            print(f"verdict: {r.verdict()}")
+    return 0 if main_result.held else 1
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="graspopt",
@@ -150,6 +192,25 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="bench-out", help="output folder (default: bench-out)")
     bench.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     bench.add_argument("--json", action="store_true", help="print the JSON results")
+    bench.add_argument("--physics", action="store_true",
+                       help="also the physics section (MuJoCo closed loop, both hands, every controller)")
+    sim = sub.add_parser("simulate", help="closed-loop physics of a hand scene in MuJoCo (graspopt[sim])")
+    sim.add_argument("scene", help="path to a scene TOML file with [hand] and an [object] shape and mass")
+    sim.add_argument("--controller", default="graspopt", choices=("graspopt", "analytic", "beta0", "squeeze",
+                                                                   "open_loop", "all"),
+                     help="controller (default graspopt; squeeze also runs graspopt for its mean force)")
+    sim.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
+    sim.add_argument("--rate", type=float, default=500.0, help="control rate, Hz (default 500)")
+    sim.add_argument("--delay", type=int, default=1, help="control delay, ticks (default 1)")
+    sim.add_argument("--disturbance", choices=("sinusoid", "random", "none"), default="sinusoid",
+                     help="vertical sinusoid (scene A, default) or band-limited random wrench (scene B)")
+    sim.add_argument("--amplitude", type=float, default=3.0, help="sinusoid amplitude, N (default 3)")
+    sim.add_argument("--frequency", type=float, default=4.0, help="sinusoid frequency, Hz (default 4)")
+    sim.add_argument("--force-rms", type=float, default=2.0, help="random force rms per axis, N (default 2)")
+    sim.add_argument("--moment-rms", type=float, default=0.02, help="random moment rms per axis, N*m")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    sim.add_argument("--plot", metavar="FILE", help="write drift / slip / torque plots (PNG)")
     return parser
 
 
@@ -167,10 +228,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.objective:
                 scene.objective = args.objective
             return run_scene(scene, as_json=args.json, title="graspopt plan")
+        if args.command == "simulate":
+            return simulate_command(args)
         if args.command == "bench":
             from graspopt.bench import run_benchmark
 
-            result = run_benchmark(args.out, quick=args.quick, seed=args.seed, progress=not args.json)
+            result = run_benchmark(args.out, quick=args.quick, seed=args.seed, progress=not args.json,
+                                   physics=args.physics)
             if args.json:
                 print(json.dumps(result, indent=2, default=str))
                 return 0
