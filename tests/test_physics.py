@@ -180,3 +180,35 @@ def test_simulate_rejects_bad_rates(salisbury):
         simulate(salisbury, make_controller("graspopt"), duration=0.01, control_rate=300.0)
     with pytest.raises(ValueError, match="delay"):
         simulate(salisbury, make_controller("graspopt"), duration=0.01, delay=-1)
+
+
+def test_cli_simulate(tmp_path, capsys):
+    import json
+
+    from graspopt.cli import main
+
+    scene = str(demo_scene_path("salisbury"))
+    plot = tmp_path / "sim.png"
+    assert main(["simulate", scene, "--duration", "0.1", "--plot", str(plot)]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: HELD (graspopt)" in out and "slip [mm]" in out
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the open-loop plan drops the object under the 3 N sinusoid: exit status 1, strict JSON
+    assert main(["simulate", scene, "--controller", "open_loop", "--duration", "0.3", "--json"]) == 1
+    result = json.loads(capsys.readouterr().out)["results"]["open_loop"]
+    assert result["held"] is False and result["drop_time_s"] < 0.3
+    assert main(["simulate", str(demo_scene_path())]) == 2  # no [hand]: a clear error
+    assert "[hand]" in capsys.readouterr().err
+
+
+def test_bench_physics_section():
+    from graspopt.bench import _physics_markdown, physics_section
+
+    section = physics_section(quick=True)
+    a = section["scenes"]["A"]["controllers"]
+    assert set(a) == {"graspopt", "analytic", "beta0", "squeeze", "open_loop"}
+    assert a["graspopt"]["held"] and a["graspopt"]["max_drift_m"] < 2e-3
+    assert not a["open_loop"]["held"]
+    assert set(section["scenes"]["B"]["controllers"]) == set(a)
+    md = _physics_markdown(section)
+    assert "## Physics (MuJoCo closed loop)" in md and "| graspopt | yes |" in md

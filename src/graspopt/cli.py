@@ -158,8 +158,8 @@ def simulate_command(args: argparse.Namespace) -> int:
         fig.savefig(args.plot, dpi=110)
     main_result = results[names[0]]
     if args.json:
-        print(json.dumps({"scene": str(args.scene), "results": {n: json.loads(r.to_json()) for n, r in results.items()}},
-                         indent=2))
+        runs = {n: json.loads(r.to_json()) for n, r in results.items()}
+        print(json.dumps({"scene": str(args.scene), "results": runs}, indent=2))
     else:
         print(f"graspopt simulate: {scene!r}")
         print(f"disturbance: {main_result.params['disturbance'] or 'none'}; control {args.rate:g} Hz, "

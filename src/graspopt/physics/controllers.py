@@ -185,7 +185,7 @@ class PlannerController:
         if self.law:
             planner: Any = _LawPlanner(grasp, scene.hand, scene.q0, self.law_max_iter)
         else:
-            kw = {} if self.backend is None else {"backend": self.backend}
+            kw: dict[str, Any] = {} if self.backend is None else {"backend": self.backend}
             planner = ForcePlanner(grasp, hand=scene.hand, q=scene.q0, **kw)
         self._hand = scene.hand
         self._ctrl = GraspController(scene.hand, planner, threshold=self.threshold)
