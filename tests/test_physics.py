@@ -121,6 +121,18 @@ def test_closed_loop_holds_scene_a(held):
     assert total_fn.max() - total_fn.min() > 1.0
 
 
+def test_closed_loop_holds_scene_b(allegro):
+    """graspopt's loop holds the Allegro hand's sphere under the band-limited random wrench (0.5 s)."""
+    res = simulate(allegro, make_controller("graspopt"), duration=0.5,
+                   disturbance=band_limited_wrench(duration=0.5), sensing_error_every=0)
+    assert res.held
+    assert res.max_drift < 2e-3 and res.max_slip < 1e-3 * 0.5 / 10
+    assert res.max_torque_use <= 1.0 + 1e-9
+    # the open-loop plan, computed once for the weight, drops it under the same wrench
+    assert simulate(allegro, make_controller("open_loop"), duration=0.5,
+                    disturbance=band_limited_wrench(duration=0.5)).dropped
+
+
 def test_non_robust_law_slips_more(salisbury, held):
     """beta = 0 (alpha/beta = inf) sits on the slip boundary: it slips >= 5x more or drops."""
     res = simulate(salisbury, make_controller("beta0"), duration=0.6, disturbance=vertical_sinusoid())
@@ -138,9 +150,13 @@ def test_result_json_and_table(held):
 
 
 def test_band_limited_wrench_has_its_rms():
-    w = band_limited_wrench(2.0, 0.02, duration=5.0, seed=4)
-    samples = np.array([w(t) for t in np.linspace(0, 5, 2001)])
+    t = np.linspace(0, 5, 2001)
+    w = band_limited_wrench(2.0, 0.02, duration=5.0, seed=4, per_axis=True)
+    samples = np.array([w(x) for x in t])
     np.testing.assert_allclose(samples.std(axis=0), [2, 2, 2, 0.02, 0.02, 0.02], rtol=0.05)
+    v = np.array([band_limited_wrench(2.0, 0.02, duration=5.0, seed=4)(x) for x in t])
+    np.testing.assert_allclose(np.sqrt((v[:, :3] ** 2).sum(axis=1).mean()), 2.0, rtol=0.05)
+    np.testing.assert_allclose(np.sqrt((v[:, 3:] ** 2).sum(axis=1).mean()), 0.02, rtol=0.05)
 
 
 def test_object_out_of_reach_is_a_scene_error():

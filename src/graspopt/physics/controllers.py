@@ -71,6 +71,21 @@ def static_wrench(scene: Any) -> FloatArray:
     return w
 
 
+def _planning_hand(scene: Any) -> Any:
+    """The hand with its torque limits less the fingers' gravity torques at q0 (N*m).
+
+    The loop adds gravity compensation to the plan's torques; planning within the reduced
+    limits keeps the sum within the motors' range (the gravity torques change little over
+    the small motions of a held grasp).
+    """
+    hand = scene.hand
+    limits = np.asarray(hand.torque_limits, dtype=float)
+    if not np.all(np.isfinite(limits)):
+        return hand
+    spare = limits - np.abs(hand.gravity_torques(scene.q0))
+    return hand.with_torque_limits(np.maximum(spare, 0.05 * limits))
+
+
 def _with_beta(grasp: Grasp, beta: float | None) -> Grasp:
     if beta is None:
         return grasp
@@ -182,11 +197,12 @@ class PlannerController:
         from graspopt.force_planner import ForcePlanner
 
         grasp = _with_beta(scene.grasp, self.beta)
+        hand = _planning_hand(scene)
         if self.law:
             planner: Any = _LawPlanner(grasp, scene.hand, scene.q0, self.law_max_iter)
         else:
             kw: dict[str, Any] = {} if self.backend is None else {"backend": self.backend}
-            planner = ForcePlanner(grasp, hand=scene.hand, q=scene.q0, **kw)
+            planner = ForcePlanner(grasp, hand=hand, q=scene.q0, **kw)
         self._hand = scene.hand
         self._ctrl = GraspController(scene.hand, planner, threshold=self.threshold)
         self._w0 = static_wrench(scene)
@@ -269,7 +285,7 @@ class ConstantTorqueController:
 def _static_plan(scene: Any) -> Any:
     from graspopt.force_planner import ForcePlanner
 
-    planner = ForcePlanner(scene.grasp, hand=scene.hand, q=scene.q0)
+    planner = ForcePlanner(scene.grasp, hand=_planning_hand(scene), q=scene.q0)
     return planner.solve_checked(static_wrench(scene))
 
 

@@ -86,17 +86,21 @@ def vertical_sinusoid(amplitude: float = 3.0, frequency: float = 4.0) -> ObjectW
 
 
 def band_limited_wrench(force_rms: float = 2.0, moment_rms: float = 0.02, *, duration: float = 10.0,
-                        cutoff: float = 5.0, seed: int = 0) -> ObjectWrench:
-    """Scene B's disturbance: band-limited random force and moment, rms per axis (N, N*m).
+                        cutoff: float = 5.0, seed: int = 0, per_axis: bool = False) -> ObjectWrench:
+    """Scene B's disturbance: a band-limited random force and moment (rms in N, N*m).
 
     Six independent :class:`graspopt.sim.BandLimitedNoise` channels (4th-order Butterworth
-    at ``cutoff`` Hz, seeds ``seed`` .. ``seed + 5``), each rescaled to its rms over ``duration``.
+    at ``cutoff`` Hz, seeds ``seed`` .. ``seed + 5``), each rescaled over ``duration``.  The
+    rms values are those of the force and moment *vectors* (each axis gets rms / sqrt(3)),
+    or, with ``per_axis``, of each axis.
     """
+    scale = 1.0 if per_axis else 1.0 / math.sqrt(3.0)
     ch: dict[int, Disturbance] = {
-        a: BandLimitedNoise(std=force_rms if a < 3 else moment_rms, cutoff=cutoff,
+        a: BandLimitedNoise(std=(force_rms if a < 3 else moment_rms) * scale, cutoff=cutoff,
                             duration=duration, seed=seed + a) for a in range(6)}
+    kind = "per axis" if per_axis else "vector"
     return ObjectWrench(ch, label=f"band-limited random wrench, {force_rms:g} N / {moment_rms:g} N*m rms "
-                                  f"per axis, {cutoff:g} Hz")
+                                  f"({kind}), {cutoff:g} Hz")
 
 
 def _rotation_angle(R: FloatArray) -> float:

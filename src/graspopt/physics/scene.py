@@ -59,7 +59,7 @@ DEFAULT_TIMESTEP = 5e-4
 #: Contact softness of the fingertip pairs: MuJoCo ``solref`` (time constant 4 ms, critically
 #: damped) and ``solimp``.  A fingertip pad is compliant: with these numbers a 1 N contact on
 #: the 100 g demo objects penetrates about 0.1-0.3 mm.
-DEFAULT_SOLREF = (0.004, 1.0)
+DEFAULT_SOLREF = (0.001, 1.0)
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 #: MuJoCo's ratio of frictional to normal constraint impedance: > 1 makes friction stiffer
 #: than the normal direction, which limits the creep of MuJoCo's soft friction under a
@@ -68,7 +68,7 @@ DEFAULT_IMPRATIO = 100.0
 #: Joint damping given to every hand joint, N*m*s/rad (the Allegro URDF's values,
 #: 3-10 N*m*s/rad with 5-12 N*m of Coulomb friction, would lock joints driven by 0.7 N*m
 #: motors; they are replaced by this value and no friction).
-DEFAULT_JOINT_DAMPING = 0.002
+DEFAULT_JOINT_DAMPING = 0.02
 #: Armature (reflected rotor inertia) of every hand joint, kg*m^2: keeps light distal links
 #: stable at the 2 kHz step.
 DEFAULT_ARMATURE = 1e-5
