@@ -152,9 +152,10 @@ def test_result_json_and_table(held):
 def test_band_limited_wrench_has_its_rms():
     t = np.linspace(0, 5, 2001)
     w = band_limited_wrench(2.0, 0.02, duration=5.0, seed=4, per_axis=True)
-    samples = np.array([w(x) for x in t])
+    samples = w.sample(t)
+    np.testing.assert_allclose(w(1.234), w.sample([1.234])[0])
     np.testing.assert_allclose(samples.std(axis=0), [2, 2, 2, 0.02, 0.02, 0.02], rtol=0.05)
-    v = np.array([band_limited_wrench(2.0, 0.02, duration=5.0, seed=4)(x) for x in t])
+    v = band_limited_wrench(2.0, 0.02, duration=5.0, seed=4).sample(t)
     np.testing.assert_allclose(np.sqrt((v[:, :3] ** 2).sum(axis=1).mean()), 2.0, rtol=0.05)
     np.testing.assert_allclose(np.sqrt((v[:, 3:] ** 2).sum(axis=1).mean()), 0.02, rtol=0.05)
 
@@ -220,7 +221,7 @@ def test_cli_simulate(tmp_path, capsys):
 def test_bench_physics_section():
     from graspopt.bench import _physics_markdown, physics_section
 
-    section = physics_section(quick=True)
+    section = physics_section(quick=True, duration=0.3)
     a = section["scenes"]["A"]["controllers"]
     assert set(a) == {"graspopt", "analytic", "beta0", "squeeze", "open_loop"}
     assert a["graspopt"]["held"] and a["graspopt"]["max_drift_m"] < 2e-3

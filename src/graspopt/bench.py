@@ -25,7 +25,9 @@ folder and returns the JSON content as a dict.  Sections:
   against the analytic-law baseline (:func:`graspopt.baseline.analytic_law_plan`):
   worst eps, slip-unsafe contacts, margins, baseline convergence; and the QP
   backend's objective loss against the SOCP;
-- the machine and the library versions.
+- the machine and the library versions;
+- **physics** (``physics=True``, ``graspopt bench --physics``; needs ``graspopt[sim]``): every
+  controller of :mod:`graspopt.physics` on scenes A and B in MuJoCo (:func:`physics_section`).
 
 Times are wall-clock (``time.perf_counter``) on whatever machine runs it; on a
 shared machine only ratios measured within one run are meaningful.
@@ -910,18 +912,21 @@ def _markdown(result: dict[str, Any]) -> str:
 PHYSICS_DURATION = {"full": 10.0, "quick": 1.0}
 
 
-def physics_section(*, quick: bool = False, progress: bool = False) -> dict[str, Any]:
+def physics_section(*, quick: bool = False, progress: bool = False, duration: float | None = None) -> dict[str, Any]:
     """The physics section (issue 13): every controller on scenes A and B in MuJoCo.
 
     Scene A: the Salisbury demo (100 g sphere) under gravity and a 3 N vertical sinusoid at
     4 Hz; scene B: the Allegro demo (100 g sphere) under a band-limited random wrench (2 N,
-    0.02 N*m rms per axis, 5 Hz).  500 Hz control, one tick delay, 2 kHz physics.  Returns
-    ``{"A": {controller: summary}, "B": ...}`` plus the settings; needs ``graspopt[sim]``.
+    0.02 N*m rms force and moment vectors, 5 Hz).  500 Hz control, one tick delay, 2 kHz
+    physics; ``duration`` (s) overrides :data:`PHYSICS_DURATION`.  Returns
+    ``{"scenes": {"A": {"controllers": {name: summary}}, "B": ...}}`` plus the settings;
+    needs ``graspopt[sim]``.
     """
     from graspopt import physics
     from graspopt.scene import demo_scene_path
 
-    duration = PHYSICS_DURATION["quick" if quick else "full"]
+    if duration is None:
+        duration = PHYSICS_DURATION["quick" if quick else "full"]
     out: dict[str, Any] = {"duration_s": duration, "control_rate_hz": 500.0, "delay_ticks": 1, "scenes": {}}
     for key, hand, dist in (("A", "salisbury", physics.vertical_sinusoid()),
                             ("B", "allegro", physics.band_limited_wrench(duration=duration))):

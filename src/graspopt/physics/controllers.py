@@ -6,8 +6,10 @@ for the fingers to exert on the object; :func:`graspopt.physics.simulate` adds t
 fingers' gravity compensation (Pinocchio) and applies them one or more ticks later.
 
 - :class:`PlannerController` (``"graspopt"``): :class:`graspopt.control.GraspController`
-  on a :class:`graspopt.ForcePlanner`: sensed contacts, the wrench estimated from
-  equilibrium, the min-max plan within the torque limits, tau = T(q) c.
+  on a :class:`graspopt.ForcePlanner`: sensed contacts, the external wrench estimated from
+  equilibrium with the readings, plus an object impedance (the object's displacement
+  estimated from the fingertip kinematics) in the wrench it plans for, the min-max plan
+  within the torque limits, tau = T(q) c.
   ``beta=0`` gives the paper's non-robust law (alpha/beta = infinity, ``"beta0"``).
 - :class:`AnalyticLawController` (``"analytic"``): the same loop with the paper's
   closed form applied per finger (:func:`graspopt.baseline.analytic_law_plan`)

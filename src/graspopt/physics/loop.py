@@ -73,9 +73,14 @@ class ObjectWrench:
                 raise ValueError(f"channels[{axis}]={d!r}: must be a graspopt.sim.Disturbance")
 
     def __call__(self, t: float) -> FloatArray:
-        w = np.zeros(6)
+        return self.sample(np.array([float(t)]))[0]
+
+    def sample(self, t: ArrayLike) -> FloatArray:
+        """The wrench at each of the times ``t`` (s), shape (n, 6) (vectorised per channel)."""
+        ts = np.asarray(t, dtype=float).reshape(-1)
+        w = np.zeros((ts.size, 6))
         for axis, d in self.channels.items():
-            w[axis] = float(d(t))
+            w[:, axis] = np.asarray(d(ts), dtype=float).reshape(-1)
         return w
 
 
@@ -381,6 +386,9 @@ def simulate(
     k, nv = scene.n_fingers, hand.nv
     limits = np.asarray(hand.torque_limits, dtype=float)
     dist = disturbance if disturbance is not None else (lambda t: np.zeros(6))
+    history = None
+    if isinstance(disturbance, ObjectWrench):  # the whole run's wrench at once (one call per step is slow)
+        history = disturbance.sample(np.arange(n_ticks * sub) * dt)
     scene.reset()
     if gravity_compensation:  # the hand holds its own weight before the grasp starts
         scene.set_torques(hand.gravity_torques(scene.q0))
@@ -436,7 +444,7 @@ def simulate(
                 d.qvel[dof:dof + 6] = 0.0
                 scene.set_object_wrench(np.zeros(6))
             else:
-                scene.set_object_wrench(dist(ts))
+                scene.set_object_wrench(history[tick * sub + s] if history is not None else dist(ts))
             mujoco.mj_step(m, d)
             if acquiring:
                 continue

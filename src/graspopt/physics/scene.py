@@ -56,16 +56,19 @@ FloatArray = NDArray[np.float64]
 
 #: Physics step, s (2 kHz).
 DEFAULT_TIMESTEP = 5e-4
-#: Contact softness of the fingertip pairs: MuJoCo ``solref`` (time constant 4 ms, critically
-#: damped) and ``solimp``.  A fingertip pad is compliant: with these numbers a 1 N contact on
-#: the 100 g demo objects penetrates about 0.1-0.3 mm.
+#: Contact softness of the fingertip pairs: MuJoCo ``solref`` (time constant 1 ms, critically
+#: damped: MuJoCo's floor of two physics steps at 2 kHz) and ``solimp``.  MuJoCo scales contact
+#: stiffness with the effective mass, so light fingers get soft contacts: at 4 ms the Allegro
+#: fingertips sank ~3 mm into the object under 1-3 N and rolled off it, even with the object
+#: clamped; at 1 ms the penetration is a few tens of micrometres.
 DEFAULT_SOLREF = (0.001, 1.0)
 DEFAULT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 #: MuJoCo's ratio of frictional to normal constraint impedance: > 1 makes friction stiffer
 #: than the normal direction, which limits the creep of MuJoCo's soft friction under a
 #: steady tangential load (at rest on the Salisbury demo: 0.076 mm/s of slip at 10, 0.008 at 100).
 DEFAULT_IMPRATIO = 100.0
-#: Joint damping given to every hand joint, N*m*s/rad (the Allegro URDF's values,
+#: Joint damping given to every hand joint, N*m*s/rad (a small physical damping that the
+#: implicit integrator handles at 2 kHz; the Allegro URDF's values,
 #: 3-10 N*m*s/rad with 5-12 N*m of Coulomb friction, would lock joints driven by 0.7 N*m
 #: motors; they are replaced by this value and no friction).
 DEFAULT_JOINT_DAMPING = 0.02
