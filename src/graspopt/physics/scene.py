@@ -456,7 +456,7 @@ def _compiler_tag(text: str) -> str:
     for old in root.findall("mujoco"):
         root.remove(old)
     mj = ET.Element("mujoco")
-    ET.SubElement(mj, "compiler", {"strippath": "false", "fusestatic": "false", "discardvisual": "true",
+    ET.SubElement(mj, "compiler", {"strippath": "false", "fusestatic": "false", "discardvisual": "false",
                                    "balanceinertia": "true"})
     root.insert(0, mj)
     return ET.tostring(root, encoding="unicode")
@@ -566,6 +566,10 @@ def build_scene(
         joint.damping = [float(joint_damping), 0.0, 0.0]
         joint.frictionloss = 0.0
         joint.armature = float(armature)
+
+    # light for rendered frames (the URDF has none; MuJoCo's headlight alone leaves them dark)
+    spec.worldbody.add_light(name="graspopt_light", pos=[0.0, 0.0, 0.6], dir=[0.0, 0.0, -1.0],
+                             diffuse=[0.8, 0.8, 0.8])
 
     # object
     body = spec.worldbody.add_body(name="graspopt_object", pos=obj.center, quat=_quat(rot))
