@@ -192,6 +192,21 @@ def test_physics_scene_needs_a_hand_and_a_mass(tmp_path):
         load_physics_scene(demo_scene_path())
 
 
+def test_other_rates_delays_and_generators(salisbury):
+    """250 Hz with two ticks of delay, under an impulse plus a ramp (graspopt.sim's generators)."""
+    from graspopt.physics import ObjectWrench
+    from graspopt.sim import Impulse, Ramp
+
+    dist = ObjectWrench({0: Impulse(2.0, t0=0.05, width=0.02), 2: Ramp(-5.0, t0=0.05, limit=1.0)})
+    np.testing.assert_allclose(dist(0.06), [2.0, 0, -0.05, 0, 0, 0])
+    res = simulate(salisbury, make_controller("graspopt"), duration=0.25, control_rate=250.0, delay=2,
+                   disturbance=dist, sensing_error_every=0)
+    assert res.held and res.max_drift < 2e-3 and len(res.t) == 62
+    assert res.params["control_rate_hz"] == 250.0 and res.params["delay_ticks"] == 2
+    with pytest.raises(ValueError, match="axis"):
+        ObjectWrench({6: Impulse(1.0)})
+
+
 def test_simulate_rejects_bad_rates(salisbury):
     with pytest.raises(ValueError, match="control_rate"):
         simulate(salisbury, make_controller("graspopt"), duration=0.01, control_rate=300.0)

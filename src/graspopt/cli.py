@@ -137,6 +137,12 @@ def simulate_command(args: argparse.Namespace) -> int:
     scene = physics.load_physics_scene(args.scene)
     if args.disturbance == "sinusoid":
         dist: physics.ObjectWrench | None = physics.vertical_sinusoid(args.amplitude, args.frequency)
+    elif args.disturbance in ("impulse", "ramp"):
+        from graspopt.sim import Impulse, Ramp
+
+        shape = (Impulse(args.amplitude, t0=0.1, width=0.02) if args.disturbance == "impulse"
+                 else Ramp(args.amplitude, t0=0.1, limit=abs(args.amplitude)))
+        dist = physics.ObjectWrench({2: shape}, label=f"vertical {args.disturbance}, {args.amplitude:g} N")
     elif args.disturbance == "random":
         dist = physics.band_limited_wrench(args.force_rms, args.moment_rms, duration=args.duration, seed=args.seed)
     else:
@@ -202,9 +208,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
     sim.add_argument("--rate", type=float, default=500.0, help="control rate, Hz (default 500)")
     sim.add_argument("--delay", type=int, default=1, help="control delay, ticks (default 1)")
-    sim.add_argument("--disturbance", choices=("sinusoid", "random", "none"), default="sinusoid",
-                     help="vertical sinusoid (scene A, default) or band-limited random wrench (scene B)")
-    sim.add_argument("--amplitude", type=float, default=3.0, help="sinusoid amplitude, N (default 3)")
+    sim.add_argument("--disturbance", choices=("sinusoid", "random", "impulse", "ramp", "none"),
+                     default="sinusoid",
+                     help="vertical sinusoid (scene A, default), band-limited random wrench (scene B), a vertical "
+                          "20 ms impulse or a ramp (AMPLITUDE N/s up to AMPLITUDE N) from t = 0.1 s")
+    sim.add_argument("--amplitude", type=float, default=3.0,
+                     help="sinusoid / impulse / ramp amplitude, N (default 3)")
     sim.add_argument("--frequency", type=float, default=4.0, help="sinusoid frequency, Hz (default 4)")
     sim.add_argument("--force-rms", type=float, default=2.0, help="random force rms per axis, N (default 2)")
     sim.add_argument("--moment-rms", type=float, default=0.02, help="random moment rms per axis, N*m")
