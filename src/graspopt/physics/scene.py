@@ -275,6 +275,8 @@ class PhysicsScene:
         MuJoCo actuator driving each Pinocchio velocity index.
     object_body, object_geom : int
         MuJoCo ids.
+    object_qpos, object_dof : int
+        Addresses of the object's free joint in ``qpos`` (position, quaternion) and ``qvel``.
     tip_bodies, tip_geoms, tip_sites : (k,) int ndarrays
         MuJoCo ids of each fingertip's body, sphere geom and sensor site.
     force_adr, torque_adr : (k,) int ndarrays
@@ -443,13 +445,6 @@ class PhysicsScene:
         mujoco.mj_forward(self.model, scratch)
         return scratch.qfrc_bias[self.dof_index].copy()
 
-    def point_velocity(self, body: int, point: FloatArray) -> FloatArray:
-        """Linear velocity (3,) of the point of ``body`` at ``point`` (world), m/s."""
-        mujoco = _mujoco()
-        jacp = np.zeros((3, self.model.nv))
-        mujoco.mj_jac(self.model, self.data, jacp, None, np.asarray(point, dtype=float), body)
-        return jacp @ self.data.qvel
-
 
 def _compiler_tag(text: str) -> str:
     root = ET.fromstring(text)
@@ -462,7 +457,7 @@ def _compiler_tag(text: str) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def _find_tip_geom(spec: Any, body: Any, radius: float) -> Any:
+def _find_tip_geom(body: Any, radius: float) -> Any:
     mujoco = _mujoco()
     for geom in body.geoms:
         if (geom.type == mujoco.mjtGeom.mjGEOM_SPHERE and abs(geom.size[0] - radius) < 1e-9
@@ -592,7 +587,7 @@ def build_scene(
         tip = spec.body(frame)
         if tip is None:
             raise SceneError(f"{path}: fingertip frame {frame!r} is not a link of the URDF")
-        geom = _find_tip_geom(spec, tip, float(hand.fingertip_radii[i]))
+        geom = _find_tip_geom(tip, float(hand.fingertip_radii[i]))
         geom.name = f"graspopt_tip{i}"
         tip.add_site(name=f"graspopt_ft{i}", pos=[0, 0, 0])
         spec.add_sensor(name=f"graspopt_force{i}", type=mujoco.mjtSensor.mjSENS_FORCE,
