@@ -89,10 +89,11 @@ def test_sensor_estimate_matches_mujocos_contacts(held):
     """graspopt.sensing on the tared fingertip readings recovers MuJoCo's contact point and force."""
     err = held.estimate_errors()
     # MuJoCo's contact point is mid-penetration, the estimate on the fingertip surface: half the
-    # depth apart (0.1-0.2 mm under these loads); forces differ by the fingertip's inertia only
-    assert err["point_m_max"] < 3e-4
-    assert err["force_N_median"] < 0.02 and err["force_N_max"] < 0.1
-    assert err["torsion_Nm_max"] < 1e-4
+    # depth apart (a few micrometres with the 1 ms contacts; measured max 11 um); forces differ
+    # by the fingertip's inertia, which the tare leaves in (measured median 0.7 mN, max 3.5 mN)
+    assert err["point_m_max"] < 5e-5
+    assert err["force_N_median"] < 5e-3 and err["force_N_max"] < 0.02
+    assert err["torsion_Nm_max"] < 1e-5
     assert np.isfinite(held.estimate_point_error).sum() >= 3 * 100
 
 
