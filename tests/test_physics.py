@@ -234,6 +234,15 @@ def test_cli_simulate(tmp_path, capsys):
     assert "[hand]" in capsys.readouterr().err
 
 
+def test_cli_simulate_without_mujoco(monkeypatch, capsys):
+    from graspopt import physics
+    from graspopt.cli import main
+
+    monkeypatch.setattr(physics, "mujoco_available", lambda: False)
+    assert main(["simulate", str(demo_scene_path("salisbury"))]) == 2
+    assert "pip install 'graspopt[sim]'" in capsys.readouterr().err
+
+
 def test_bench_physics_section():
     from graspopt.bench import _physics_markdown, physics_section
 

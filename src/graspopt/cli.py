@@ -134,6 +134,9 @@ def simulate_command(args: argparse.Namespace) -> int:
     """``graspopt simulate``: one controller in closed loop in MuJoCo; exit 0 held, 1 dropped."""
     from graspopt import physics
 
+    if not physics.mujoco_available():
+        print("graspopt: error: simulate needs MuJoCo: pip install 'graspopt[sim]'", file=sys.stderr)
+        return 2
     scene = physics.load_physics_scene(args.scene)
     if args.disturbance == "sinusoid":
         dist: physics.ObjectWrench | None = physics.vertical_sinusoid(args.amplitude, args.frequency)
