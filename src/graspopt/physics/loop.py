@@ -275,7 +275,7 @@ class SimulationResult:
         axes[1].set_ylabel("max contact slip [mm]")
         axes[2].plot(self.t, self.torque_use, label=self.controller)
         axes[2].axhline(1.0, color="k", lw=0.8, ls="--")
-        axes[2].set_ylabel("torque / limit")
+        axes[2].set_ylabel("torque / limit [-]")
         axes[2].set_xlabel("t [s]")
         axes[0].legend(loc="upper left", fontsize=8)
         axes[0].set_title(self.scene)
