@@ -239,7 +239,7 @@ def test_cli_simulate_without_mujoco(monkeypatch, capsys):
     from graspopt.cli import main
 
     monkeypatch.setattr(physics, "mujoco_available", lambda: False)
-    assert main(["simulate", str(demo_scene_path("salisbury"))]) == 2
+    assert main(["simulate", str(demo_scene_path("salisbury"))]) == 3  # an environment problem
     assert "pip install 'graspopt[sim]'" in capsys.readouterr().err
 
 
