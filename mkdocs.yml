@@ -10,6 +10,7 @@ nav:
   - Command line: cli.md
   - Your own hand: own_hand.md
   - Closed loop: closed_loop.md
+  - Physics (MuJoCo): physics.md
   - Conventions: conventions.md
   - Theory: theory.md
   - Decisions: decisions.md
