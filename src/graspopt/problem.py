@@ -64,7 +64,7 @@ MARGIN_FLOOR = 1e-9
 
 #: The one-solve tie-break t + w_tb R(x) uses w_tb = this times the size of eps
 #: (docs/decisions.md, "Tie-break weight").
-TIE_BREAK_WEIGHT = 1e-4
+TIE_BREAK_WEIGHT = 5e-5
 
 
 #: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
@@ -466,7 +466,7 @@ class TieBreakScale:
     weight from eps_scale alone shifted the optimum by up to 2% where eps* << eps_scale).
     """
 
-    RESCALE = 1.5
+    RESCALE = 2.5
 
     def __init__(self, layout: Layout) -> None:
         self.reference = eps_scale_of(layout)
