@@ -41,8 +41,11 @@ def test_matches_plan_forces_across_geometry_updates(rng, k):
                 continue
             compared += 1
             assert plan.status in ("optimal", "optimal_inaccurate"), plan.info
-            assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9), \
-                (plan.info, reference.info, reference.status)
+            if plan.status == "optimal":  # certified: the optimum; else flagged, with its gap
+                assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9), \
+                    (plan.info, reference.info, reference.status)
+            else:
+                assert plan.info["bound_gap"] > 1e-6
             assert plan.equilibrium_residual() <= 1e-6
             assert plan.is_slip_safe() and plan.within_force_limits(1e-7)
             assert np.allclose(plan.grasp.G, reference.grasp.G, atol=1e-12)

@@ -239,6 +239,10 @@ class ClarabelBackend(Backend):
                     status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
                 project_equilibrium(x1, Gs, w, slack_weights(L, z[self.program.i_delta]))
+                eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
+                if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
+                    status = "optimal_inaccurate"
+                    info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
         else:
             info["value"] = float(self.q @ z)
         return BackendResult(x1, status, info)
