@@ -120,7 +120,7 @@ def test_native_matches_plan_forces_with_torque_limits():
             continue
         if reference.status != "optimal":
             continue
-        plan = ForcePlanner(grasp, hand=tight, q=q).solve(w)
+        plan = ForcePlanner(grasp, backend="native", hand=tight, q=q).solve(w)
         assert plan.status == "optimal", plan.info
         assert plan.objective == pytest.approx(reference.objective, rel=1e-6)
         assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-9) + 1e-12)
@@ -134,7 +134,7 @@ def test_infeasibility_comes_with_a_certificate():
     rng = np.random.default_rng(4)
     grasp = random_grasp(rng, 3, model="soft")
     w = np.array([0.0, 0.0, -500.0, 0.0, 0.0, 0.0])  # far beyond F_crush * mu
-    planner = ForcePlanner(grasp)
+    planner = ForcePlanner(grasp, backend="native")
     plan = planner.solve(w)
     assert plan.status == "infeasible" and not plan.is_optimal()
     with pytest.raises(InfeasibleGraspError):
@@ -162,7 +162,7 @@ def test_uncertified_answers_go_to_clarabel(monkeypatch):
     grasp = random_grasp(rng, 4, model="soft")
     w = random_wrench(rng, force=1.0, moment=0.01)
     reference = plan_forces(grasp, w)
-    planner = ForcePlanner(grasp)
+    planner = ForcePlanner(grasp, backend="native")
     planner.backend.settings[ipm.SETTINGS["max_iter"][0]] = 3
     plan = planner.solve(w)
     assert plan.status == "optimal"
@@ -178,7 +178,7 @@ def test_property_native_is_a_checked_optimum_or_says_why(seed, k, scale):
     rng = np.random.default_rng(seed)
     grasp = random_grasp(rng, k)
     w = random_wrench(rng, force=scale, moment=0.01 * scale)
-    plan = ForcePlanner(grasp).solve(w)
+    plan = ForcePlanner(grasp, backend="native").solve(w)
     try:
         reference = plan_forces(grasp, w)
     except InfeasibleGraspError:
@@ -244,7 +244,7 @@ def test_plan_batch_equals_single_calls(model):
     batch = plan_batch(P, N, W, grasp)
     assert len(batch) == 40 and batch.status[3] == "infeasible" and batch.objective[3] == np.inf
     for i in range(40):
-        single = ForcePlanner(grasp).solve(W[i], P[i], N[i])  # a fresh planner: the same tie-break weight
+        single = ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i])  # fresh: the same tie-break weight
         assert batch.status[i] == single.status
         if single.status == "optimal":
             assert batch.objective[i] == pytest.approx(single.objective, rel=1e-9)
@@ -269,7 +269,7 @@ def test_plan_batch_flags_bad_rows_and_plans_the_rest():
     assert list(batch.status[[1, 2]]) == ["bad_input", "bad_input"]
     assert batch.status[4] != "optimal" and not np.isfinite(batch.objective[4])
     for i in (0, 3, 5):  # the good rows: as single calls
-        assert batch.status[i] == ForcePlanner(grasp).solve(W[i], P[i], N[i]).status
+        assert batch.status[i] == ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i]).status
     assert batch.is_optimal().any()
 
 
@@ -281,7 +281,7 @@ def test_plan_grasps_takes_a_list_and_refuses_mixed_layouts():
     W = np.stack([random_wrench(rng, force=0.5, moment=0.005) for _ in range(4)])
     batch = plan_grasps(moved, W)
     for g, w, value in zip(moved, W, batch.objective, strict=True):
-        assert value == pytest.approx(ForcePlanner(g).solve(w).objective, rel=1e-9)
+        assert value == pytest.approx(ForcePlanner(g, backend="native").solve(w).objective, rel=1e-9)
     other = random_grasp(rng, 3, model="soft")
     with pytest.raises(ValueError, match=r"grasps\[1\]"):
         plan_grasps([grasp, other], W[:2])

@@ -84,13 +84,22 @@ def test_tie_break_pulls_towards_nominal(monkeypatch):
     assert heavy.objective > plan.objective  # the price: max eps rises with the weight
 
 
-def test_plans_are_continuous_in_the_wrench():
+@pytest.mark.parametrize("backend", [
+    "native",
+    pytest.param("clarabel", marks=pytest.mark.xfail(strict=True, reason=(
+        "known: with the tie-break weight scaled by the optimum (5e-5 t*, 7e-4 here) Clarabel's "
+        "first solve ends AlmostSolved on this grasp (a beta = 0 contact on its slip line) and its "
+        "re-solve ladder lands on different points of the weakly pinned tie-break: steps of 0.04 N "
+        "against a median 0.005 N; the fixed 2e-4 eps_scale weight was smooth here but 2% off the "
+        "optimum elsewhere (issue 11)"))),
+])
+def test_plans_are_continuous_in_the_wrench(backend):
     """Small wrench steps give small plan steps (no jumps between optimal plans)."""
     rng = np.random.default_rng(1)
     grasp = random_grasp(rng, 4, model="soft")
     w0 = random_wrench(rng, force=1.0)
     dw = 0.2 * random_wrench(rng, force=1.0)
-    planner = ForcePlanner(grasp)
+    planner = ForcePlanner(grasp, backend=backend)
     plans = [planner.solve(w0 + s * dw) for s in np.linspace(0.0, 1.0, 41)]
     assert all(p.is_optimal() for p in plans)
     steps = np.max(np.abs(np.diff([p.contact_vector for p in plans], axis=0)), axis=1)

@@ -117,22 +117,26 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
         x = X[g]
         s = np.zeros(b.shape[0])
         z = np.zeros(b.shape[0])
-        t_ref = t_ref0
-        solves = 2 if tie_break else 1
+        # problem.TieBreakScale's rule, as a fresh ForcePlanner applies it: calibrate on the pure
+        # min-max problem (weight 0), solve at w(t*), again at w(t) when t is off by > rescale
+        t_ref = -1.0
         its = 0.0
-        for _attempt in range(solves):
+        for _attempt in range(3 if tie_break else 1):
             if tie_break:
-                weight = tie_weight * t_ref
+                weight = tie_weight * (t_ref if t_ref > 0.0 else 0.0)
                 for e in range(x_new.shape[0]):
                     q[x_new[e]] = weight * tb_q[e]
                     p[x_new[e]] = weight * tb_p[e]
             ipm.conic_solve(indptr, indices, data, b, q, p, cone_type, cone_start, cone_dim, blk_start, row_kind,
                             upos, settings, x, s, z, info[g])
             its += info[g, 1]
-            if not tie_break or info[g, 0] != 0:
+            if not tie_break:
                 break
-            t = x[i_t]
-            if not (t > 0.0) or (t_ref / rescale <= t <= t_ref * rescale):
+            t = x[i_t] if info[g, 0] == 0 else -1.0
+            if t_ref < 0.0:  # calibration
+                t_ref = t if t > 0.0 else t_ref0
+                continue
+            if info[g, 0] != 0 or not (t > 0.0) or (t_ref / rescale <= t <= t_ref * rescale):
                 break
             t_ref = t
         info[g, 1] = its
@@ -228,7 +232,7 @@ def plan_batch(
         P[idx], N[idx], W[idx], origin_arr[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
         kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
-        int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).reference,
+        int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
         TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, backend.settings, X, frames, G, info,
     )
     Gs = G * layout.scale
@@ -302,7 +306,7 @@ def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objec
 
     for i in which:  # as a fresh planner of the template at this origin would plan it (the same geometry code)
         grasp = Grasp(template.contacts, origin=origin_arr[i])
-        plan = ForcePlanner(grasp, objective, tie_break=tie_break).solve(W[i], P[i], N[i])
+        plan = ForcePlanner(grasp, objective, "native", tie_break=tie_break).solve(W[i], P[i], N[i])
         if plan.status != "optimal":
             out["status"][i] = plan.status
             continue

@@ -38,7 +38,7 @@ from graspopt.bench import SPEED_TEMPLATE, _geometry
 rng = np.random.default_rng(0)
 grasp = go.Grasp.from_arrays(*_geometry(rng, 4), SPEED_TEMPLATE)
 t1 = time.perf_counter()
-plan = go.ForcePlanner(grasp).solve([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
+plan = go.ForcePlanner(grasp, backend="native").solve([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
 t2 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "first_solve_s": t2 - t1, "status": plan.status}))
 """
@@ -69,7 +69,7 @@ def _growth(rng: np.random.Generator, reps: int, progress: Any) -> dict[str, Any
     planners = {}
     for k in (4, 16):
         pool = _speed_pool(rng, k, 20)
-        planners[k] = ForcePlanner(pool[0]["grasp"])
+        planners[k] = ForcePlanner(pool[0]["grasp"], backend="native")
         methods[f"native_k{k}"] = (_planner_tick(planners[k], pool), reps)
     times = _time_round_robin(methods, 5, progress)
     stats = {name: _stats_us(t) for name, t in times.items()}
@@ -104,7 +104,7 @@ def _batch(rng: np.random.Generator, size: int) -> dict[str, Any]:
     assert result is not None
     diffs = []
     for i in range(min(size, 50)):
-        single = ForcePlanner(grasp).solve(W[i], P[i], N[i])
+        single = ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i])
         if single.is_optimal() and result.status[i] == "optimal":
             diffs.append(abs(single.objective - result.objective[i]) / max(single.objective, 1e-12))
     rate = size / float(np.median(runs))
@@ -133,7 +133,7 @@ def _controller_tick(rng: np.random.Generator, ticks: int) -> dict[str, Any]:
     ball = Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
     q0 = hand.grasp_configuration(ball)
     grasp = hand.grasp(q0, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
-    planner = ForcePlanner(grasp, hand=hand, q=q0)
+    planner = ForcePlanner(grasp, backend="native", hand=hand, q=q0)
     controller = GraspController(hand, planner)
     weight = np.array([0.0, 0.0, -0.981, 0.0, 0.0, 0.0])
     plan = planner.solve(weight, q=q0)

@@ -89,11 +89,19 @@ class ForcePlanner:
     objective : {"minmax", "sum", "min_normal"}
         As :func:`graspopt.plan_forces`.  The QP backend supports "minmax" only.
     backend : str
-        ``"clarabel"`` (default): plan_forces' SOCP, assembled once as sparse
-        conic data with a fixed pattern and solved by calling Clarabel directly
-        (``solver.update`` of A's values and b each tick; Clarabel is an
-        interior-point method, so there is no warm start of the iterate).  Same
-        optimum as plan_forces.
+        ``"clarabel"`` (default): plan_forces' SOCP (:mod:`graspopt.problem`),
+        assembled once as sparse conic data with a fixed pattern and solved by
+        calling Clarabel directly (``solver.update`` of A's values and b each
+        tick; Clarabel is an interior-point method, so there is no warm start of
+        the iterate).  Same optimum as plan_forces.
+        ``"native"``: the same cone program solved by graspopt's own compiled
+        interior-point method (:mod:`graspopt.solvers.ipm`: the KKT system
+        factorised per contact block and a small Schur complement, cost linear in
+        the number of contacts, infeasibility with a certificate); every answer is
+        certified (equilibrium, limits, the bound) or re-solved by Clarabel
+        (``backend.fallbacks`` counts them).  The engine of :func:`graspopt.plan_batch`.
+        Measured (``graspopt bench``): ~1.5-2x slower than "clarabel" per tick today,
+        hence not the default (docs/theory.md, section 7).
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);
         ``"qp:daqp"``: one persistent DAQP model (dual active-set, the exact QP
@@ -106,7 +114,7 @@ class ForcePlanner:
         median +7.8% with OSQP's loose solve, +4.8% with DAQP's exact one); see
         :mod:`graspopt.solvers.qp` for which path each string takes and why.
     tie_break : bool, default True
-        Clarabel "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
+        "clarabel" and "native", "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
         squared distance from the nominal plan (plan_forces' second-stage
         distance) and w_tb = :func:`graspopt.planner.tie_break_weight`: a unique
         plan, continuous in the wrench, whose max eps is the min-max optimum
@@ -148,7 +156,7 @@ class ForcePlanner:
         self,
         grasp: Grasp,
         objective: str = "minmax",
-        backend: str = "native",
+        backend: str = "clarabel",
         *,
         tie_break: bool = True,
         hand: object | None = None,

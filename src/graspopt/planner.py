@@ -49,7 +49,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     torsion_scale,
 )
 from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures
-from graspopt.solvers.base import project_equilibrium, slack_weights
+from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
 
 if TYPE_CHECKING:
@@ -379,8 +379,7 @@ def plan_forces(
     # goes to the contacts far from slip, as in every ForcePlanner backend)
     layout = Layout.from_grasp(grasp)
     x = c_value / layout.scale
-    delta = value_of(model.delta) if model.delta.value is not None else np.ones(len(grasp))
-    project_equilibrium(x, grasp.G * layout.scale, w, slack_weights(layout, layout.slack_over_distance() * delta))
+    project_equilibrium(x, grasp.G * layout.scale, w, slack_weights(layout, slip_slack(layout, x)))
     c_value = layout.scale * x
     tau = torque_map @ c_value if torque_map is not None else None
     return ForcePlan.from_contact_vector(

@@ -457,29 +457,42 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_brea
 
 
 class TieBreakScale:
-    """The weight w of the tie-break t + w R(x): TIE_BREAK_WEIGHT times a reference size of eps.
+    """The weight w of the tie-break t + w R(x): TIE_BREAK_WEIGHT times the size of eps at the optimum.
 
     The excess of max eps over the pure min-max optimum grows as (w / t*)^2 (docs/theory.md,
-    "Tie-break weight"), so w follows the optimum itself: the reference starts at
-    :func:`eps_scale_of` and becomes each solved tick's bound t; a tick whose t is off the
-    reference by more than ``RESCALE`` is solved again with the reference set to t (a
-    weight from eps_scale alone shifted the optimum by up to 2% where eps* << eps_scale).
+    section 7), so w follows the optimum itself.  A backend's first tick *calibrates* it:
+    one solve of the pure min-max problem (w = 0) gives t*, then the tie-break is solved
+    with w = TIE_BREAK_WEIGHT t*.  Every later tick uses the last solved bound, which
+    changes smoothly with the grasp (plans stay continuous in the wrench); a tick whose t
+    is off the reference by more than ``RESCALE`` is solved again at w(t).  (A weight from
+    eps_scale alone shifted the optimum by up to 2% where eps* << eps_scale.)
     """
 
     RESCALE = 2.5
 
     def __init__(self, layout: Layout) -> None:
-        self.reference = eps_scale_of(layout)
+        self.reference: float | None = None
+        self.fallback = eps_scale_of(layout)  # used only if calibration fails
+
+    @property
+    def calibrated(self) -> bool:
+        return self.reference is not None
 
     @property
     def weight(self) -> float:
-        return TIE_BREAK_WEIGHT * self.reference
+        return TIE_BREAK_WEIGHT * (self.reference if self.reference is not None else self.fallback)
+
+    def calibrate(self, t: float | None) -> None:
+        """Set the reference from a pure min-max solve's bound t (None or bad: eps_scale)."""
+        ok = t is not None and t > 0.0 and math.isfinite(t)
+        self.reference = float(t) if ok else self.fallback  # type: ignore[arg-type]
 
     def rescale(self, t: float) -> bool:
         """Record a solved tick's bound t; True when the tick must be solved again (its weight was off)."""
         if not (t > 0.0 and math.isfinite(t)):
             return False
-        off = not (self.reference / self.RESCALE <= t <= self.reference * self.RESCALE)
+        ref = self.reference if self.reference is not None else self.fallback
+        off = not (ref / self.RESCALE <= t <= ref * self.RESCALE)
         self.reference = t
         return off
 

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from graspopt.problem import Layout
 
-__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "project_equilibrium"]
+__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
 
 FloatArray = NDArray[np.float64]
 
@@ -79,6 +79,47 @@ def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: Fl
 
 
 def slack_weights(layout: Layout, slack: FloatArray) -> FloatArray:
-    """Per-variable weights 1 / slack_i^2 of contact i's variables (project_equilibrium's metric)."""
+    """Per-variable weights 1 / slack_i^2 of contact i's variables (project_equilibrium's metric).
+
+    The slacks are floored at 1e-6 of the largest, so that the 6 x 6 system of the
+    projection stays well conditioned (a contact on its floor next to one far from
+    slip made it singular: a 1e17 weight ratio, and the correction was lost).
+    """
     dims = np.diff(np.append(layout.offsets, layout.n_vars))
-    return np.repeat(1.0 / np.maximum(slack, 1e-300) ** 2, dims)
+    s = np.abs(slack)
+    top = float(s.max(initial=0.0))
+    s = np.maximum(s, 1e-6 * top if top > 0 else 1.0)
+    return np.repeat(1.0 / s**2, dims)
+
+
+def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: FloatArray) -> None:
+    """A solver's answer put exactly onto equilibrium and back inside every slip floor, in place.
+
+    1. :func:`project_equilibrium` in the metric of :func:`slack_weights` (``slack``: the
+       solver's c delta per contact), so the correction goes to contacts far from slip;
+    2. a contact that the tolerances left short of its floor (the cone's slack
+       r_i = mu f_n - mu |m / K'| - ||f_t|| below c_i delta_floor_i) gets the missing f_n,
+       the smallest change that restores it, and equilibrium is projected again with
+       that contact held (weight 1e8 x the heaviest other); two rounds.
+    The caller's checks (ForcePlanner: solution.verdict) judge the result.
+    """
+    project_equilibrium(x, Gs, w, slack_weights(layout, slack))
+    target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)
+    dims = np.diff(np.append(layout.offsets, layout.n_vars))
+    for _ in range(2):
+        r = slip_slack(layout, x)
+        short = r < target
+        if not short.any():
+            return
+        x[layout.fn_index[short]] += (target[short] - r[short]) / layout.mu[short]
+        free = 1.0 / np.maximum(r, target) ** 2
+        held = 1e8 * (free[~short].max() if (~short).any() else 1.0)
+        project_equilibrium(x, Gs, w, np.repeat(np.where(short, held, free), dims))
+
+
+def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
+    """Per contact, the slack of the program's slip cone at x: mu f_n - mu |m / K'| - ||f_t|| (N)."""
+    o = layout.offsets
+    ft = np.hypot(x[o], x[o + 1])
+    m = np.where(layout.soft, np.abs(x[np.minimum(o + 3, layout.n_vars - 1)]), 0.0)
+    return layout.mu * x[o + 2] - layout.mu * m - ft

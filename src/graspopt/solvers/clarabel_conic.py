@@ -41,7 +41,7 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, project_equilibrium, slack_weights
+from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
@@ -216,10 +216,16 @@ class ClarabelBackend(Backend):
         L = self.layout
         n = L.n_vars
         self.program.fill(self.A_data, self.b, Gs, w, Ts, torque_limits)
+        iterations = 0
+        if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
+            self._set_weight(0.0)
+            status, z = self._run(self.solver, self.A_data, self.b)
+            iterations += self.last_iterations
+            self.scale.calibrate(float(z[self.i_t]) if z is not None and status == "optimal" else None)
         if self.tie_break:
             self._set_weight(self.scale.weight)
         status, z = self._run(self.solver, self.A_data, self.b)
-        info: dict[str, object] = {"backend": self.name, "iterations": self.last_iterations}
+        info: dict[str, object] = {"backend": self.name, "iterations": iterations + self.last_iterations}
         if self.tie_break and z is not None and status == "optimal" and self.scale.rescale(float(z[self.i_t])):
             self._set_weight(self.scale.weight)
             status, z = self._run(self.solver, self.A_data, self.b)
@@ -229,7 +235,7 @@ class ClarabelBackend(Backend):
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
-        project_equilibrium(x1, Gs, w, slack_weights(L, z[self.program.i_delta]))
+        polish(x1, Gs, w, L, z[self.program.i_delta])
         if self.objective == "minmax":
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
@@ -238,11 +244,13 @@ class ClarabelBackend(Backend):
             if true_eps is not None and L.active.any() and (
                     status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
-                project_equilibrium(x1, Gs, w, slack_weights(L, z[self.program.i_delta]))
+                polish(x1, Gs, w, L, z[self.program.i_delta])
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
                 if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
                     status = "optimal_inaccurate"
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
+                elif self.tie_break and status == "optimal":
+                    self.scale.rescale(bound)  # the reference follows the optimum on this path too
         else:
             info["value"] = float(self.q @ z)
         return BackendResult(x1, status, info)

@@ -708,7 +708,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         # iterative refinement against the unregularised system, while it helps
         err, scale = residual_norm(rhs_x, rhs_z, out_x, out_z)
         for _ in range(refine):
-            if err <= 1e-14 * scale:
+            if err <= 1e-10 * scale:
                 break
             _solve_once(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                         elim_rows, coupling, Kb, Db, V, S, Sd, ng, ub, y, rt, upos, first)

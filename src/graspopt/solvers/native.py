@@ -31,7 +31,7 @@ from graspopt.problem import (
 )
 from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult, project_equilibrium, slack_weights
+from graspopt.solvers.base import Backend, BackendResult, polish
 
 __all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
 
@@ -210,10 +210,16 @@ class NativeBackend(Backend):
 
     def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object]
                       ) -> tuple[str, FloatArray | None, FloatArray]:
+        iterations = 0
+        if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
+            self._set_weight(0.0)
+            status, z = self.run()
+            iterations += self.last_iterations
+            self.scale.calibrate(float(z[self.program.i_t]) if status == "optimal" else None)
         if self.tie_break:
             self._set_weight(self.scale.weight)
         status, z = self.run()
-        iterations = self.last_iterations
+        iterations += self.last_iterations
         if self.tie_break:
             if status == "optimal" and self.scale.rescale(float(z[self.program.i_t])):
                 self._set_weight(self.scale.weight)
@@ -232,8 +238,7 @@ class NativeBackend(Backend):
             info["t"] = float(z[self.program.i_t])
         else:
             info["value"] = float(self.program.q @ z)
-        # the correction goes to the contacts far from slip (weights 1 / (c delta)^2)
-        project_equilibrium(x, Gs, w, slack_weights(self.layout, z[self.program.i_delta]))
+        polish(x, Gs, w, self.layout, z[self.program.i_delta])
         return status, x, z
 
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
