@@ -103,9 +103,9 @@ METHOD_LABELS = {
     "analytic_law_baseline": "analytic-law baseline (iterated)",
     "plan_forces": "plan_forces (cvxpy, rebuilt)",
     "dpp_cvxpy_clarabel": "reference: cvxpy DPP + Clarabel (stage one)",
-    "force_planner_native": "ForcePlanner native (default: graspopt's IPM, tie-break)",
+    "force_planner_native": "ForcePlanner native (graspopt's IPM, tie-break)",
     "force_planner_native_stage1": "ForcePlanner native, tie_break=False",
-    "force_planner_clarabel": "ForcePlanner clarabel (one-solve tie-break)",
+    "force_planner_clarabel": "ForcePlanner clarabel (default, one-solve tie-break)",
     "force_planner_clarabel_stage1": "ForcePlanner clarabel, tie_break=False",
     "force_planner_qp": "ForcePlanner qp (OSQP)",
     "force_planner_qp_daqp": "ForcePlanner qp:daqp",
@@ -587,7 +587,7 @@ def _targets(speed: dict[str, Any]) -> dict[str, Any]:
     out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
                    "criterion of issue 4's targets); cold = the same ratio from single calls interleaved "
                    "with the others (cold caches: the pass criterion of issue 11's native targets); 'native' "
-                   "is the default ForcePlanner; 'clarabel' is the "
+                   "is graspopt's own solver; 'clarabel' is the default "
                    "Clarabel backend (one interior-point solve of min t + w_tb R, the tie-break), "
                    "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
                    "default QP backend (OSQP), 'qp_daqp' the same QP solved by DAQP")
@@ -883,9 +883,9 @@ def _markdown(result: dict[str, Any]) -> str:
               f"median {_fmt(tg['reference_median_us'])} us, p99 {_fmt(tg['reference_p99_us'])} us)", "",
               "| method | median [us] | p99 [us] | speed-up | target | result | cold: median [us] (p99) | "
               "cold speed-up |", "|---|---:|---:|---:|---|---|---:|---:|"]
-    for key, label in (("native", "ForcePlanner native (default; judged cold)"),
+    for key, label in (("native", "ForcePlanner native (judged cold)"),
                        ("native_stage1", "ForcePlanner native, tie_break=False (judged cold)"),
-                       ("clarabel", "ForcePlanner clarabel (one-solve tie-break)"),
+                       ("clarabel", "ForcePlanner clarabel (default, one-solve tie-break)"),
                        ("clarabel_stage1", "ForcePlanner clarabel, tie_break=False"),
                        ("qp", "ForcePlanner qp (OSQP)"), ("qp_daqp", "ForcePlanner qp:daqp")):
         e = tg[key]
