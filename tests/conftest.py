@@ -101,3 +101,52 @@ moment = [0.0, 0.01, 0.0]
 wrench = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 amplitudes = [0.0, 0.5]
 """
+
+
+#: The checks of issue 12, item 1, on a plan returned as a solution: equilibrium to this
+#: relative to max(1, |w|, |c|), every contact within this (N) of its slip limit and of
+#: [f_min, F_crush].
+PLAN_TOL = 1e-9
+
+
+def plan_defects(plan: ForcePlan, grasp: Grasp, wrench, tol: float = PLAN_TOL) -> list[str]:
+    """What is wrong with ``plan`` as a plan for ``grasp`` against ``wrench`` (empty: nothing).
+
+    Independent of the planners' own figures: the contact vector is mapped to world forces
+    and moments contact by contact (frame, position, origin) and summed with the wrench, and
+    the slip distances are recomputed from eq. 7 / eq. 9 in the contacts' local coordinates.
+    """
+    w = np.asarray(wrench, dtype=float)
+    c = np.asarray(plan.contact_vector, dtype=float)
+    out = []
+    if c.shape != (grasp.n_vars,) or not np.all(np.isfinite(c)):
+        return [f"contact vector not {grasp.n_vars} finite numbers: {c}"]
+    total = w.copy()
+    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
+        f = contact.frame @ c[j : j + 3]
+        total[:3] += f
+        total[3:] += np.cross(contact.position - grasp.origin, f)
+        if contact.is_soft:
+            total[3:] += c[j + 3] * contact.normal
+    scale = max(1.0, float(np.abs(w).max()), float(np.abs(c).max()))
+    if np.abs(total).max() > tol * scale:
+        out.append(f"equilibrium residual {np.abs(total).max():.3g} > {tol:g} * {scale:.3g}")
+    for i, (contact, j) in enumerate(zip(grasp.contacts, grasp.offsets, strict=True)):
+        f_t, f_n = float(np.hypot(c[j], c[j + 1])), float(c[j + 2])
+        mu = contact.mu
+        if contact.is_soft:
+            k = contact.torsion
+            d = (k * mu * f_n - mu * abs(c[j + 3]) - k * f_t) / float(np.sqrt(k * k + mu * mu + (k * mu) ** 2))
+        else:
+            d = (mu * f_n - f_t) / float(np.hypot(mu, 1.0))
+        if d < -tol:
+            out.append(f"contact {i} slips: margin {d:.3g} N")
+        if not contact.f_min - tol <= f_n <= contact.f_crush + tol:
+            out.append(f"contact {i}: f_n = {f_n!r} outside [{contact.f_min}, {contact.f_crush}]")
+    return out
+
+
+def max_eps(grasp: Grasp, plan: ForcePlan) -> float:
+    """max eps_i (eq. 3) over the active contacts of a plan (its reported figures)."""
+    active = np.array([c.active for c in grasp.contacts])
+    return float(np.max(plan.epsilon[active])) if active.any() else 0.0

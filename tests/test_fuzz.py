@@ -472,3 +472,93 @@ def test_load_capacity_input(direction, base) -> None:
     if r is not None:
         assert r.capacity >= 0 and math.isfinite(r.capacity)
         assert r.plan.equilibrium_residual() <= 1e-7 * (1 + np.abs(r.wrench).max())
+
+
+# --------------------------------------------------------------------------- the planners' inputs
+
+from conftest import plan_defects, random_grasp, random_wrench  # noqa: E402
+
+
+def _brute_eps(contact: go.Contact, load: float, moment: float) -> float:
+    """The least eq. 3 figure over the admissible f_n of one contact (Brent, written out here)."""
+    k = contact.torsion if contact.is_soft else 0.0
+    ref, eps = _brute_force_optimum(load, moment if k else 0.0, contact.mu, k, contact.f_nom, contact.f_crush,
+                                    contact.f_min, contact.alpha, contact.beta)
+    return eps(ref)
+
+
+single_contact = one_bad({
+    "position": st.just([0.0, 0.0, -0.05]), "normal": st.just([0.0, 0.0, 1.0]),
+    # rounded: sub-1e-12 parameters are refused by Contact (fuzzed in test_contact), not wanted here
+    "mu": st.floats(0.1, 2.0), "torsion": st.floats(0.001, 0.05), "f_nom": st.floats(1.0, 5.0),
+    "f_crush": st.floats(5.0, 50.0), "f_min": st.floats(0.0, 1.0).map(lambda x: round(x, 3)),
+    "alpha": st.floats(0.1, 3.0),
+    "beta": st.sampled_from([0.0, 0.003, 0.3]), "model": st.sampled_from(["soft", "point"]),
+})
+
+
+@settings(FUZZ, max_examples=_EXPLORE or 200)
+@given(kw=single_contact, contact_junk=st.one_of(st.none(), st.none(), st.none(), junk_scalar),
+       f_t=maybe(st.floats(-20, 20) | st.lists(st.floats(-15, 15), min_size=2, max_size=2), junk_vector),
+       m=maybe(st.floats(-0.1, 0.1)))
+def test_solve_single_finger(kw, contact_junk, f_t, m) -> None:
+    contact = documented("Contact", lambda: go.Contact(**kw))
+    if contact is None or contact_junk is not None:
+        documented("solve_single_finger", lambda: go.solve_single_finger(contact_junk, f_t, m))
+        return
+    plan = documented("solve_single_finger", lambda: go.solve_single_finger(contact, f_t, m))
+    if plan is None:
+        return
+    load = float(np.linalg.norm(np.atleast_1d(np.asarray(f_t, dtype=float))))
+    moment = float(m) if contact.is_soft else 0.0
+    assert contact.f_min - 1e-9 <= plan.normal_force <= contact.f_crush + 1e-9
+    best = _brute_eps(contact, load, moment)
+    if plan.slipping:  # even F_crush cannot hold the load: no admissible f_n has a finite eps
+        assert not math.isfinite(best) or best > 1e6, (plan, best)
+        return
+    CALLS["check:single_finger_vs_brute_force"] += 1
+    assert plan.epsilon <= best * (1 + 1e-5) + 1e-7, (plan, best)
+
+
+@pytest.fixture(scope="module")
+def _planner_grasps() -> list[go.Grasp]:
+    return [random_grasp(np.random.default_rng(s), k) for s, k in ((1, 2), (2, 3), (3, 4))]
+
+
+@settings(max_examples=_EXPLORE or 40, deadline=None, derandomize=not _EXPLORE,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(which=st.integers(0, 2), seed=st.integers(0, 2**16), junk=junk_vector, scale=st.floats(0.0, 3.0),
+       objective=st.sampled_from(["minmax", "sum", "min_normal"]), junk_objective=st.text(max_size=3) | junk_scalar,
+       hand=st.none() | junk_scalar, q=st.none() | junk_vector, bad=st.integers(0, 5))
+def test_plan_forces_input(salisbury, _planner_grasps, which, seed, junk, scale, objective, junk_objective, hand, q,
+                           bad) -> None:
+    grasp = _planner_grasps[which]
+    w = random_wrench(np.random.default_rng(seed)) * scale
+    if bad == 0:
+        documented("plan_forces", lambda: go.plan_forces(grasp, junk, objective))
+        return
+    if bad == 1:
+        documented("plan_forces", lambda: go.plan_forces(grasp, w, junk_objective, hand=hand, q=q))
+        documented("plan_forces", lambda: go.plan_forces(grasp, w, objective, hand=hand, q=q))
+        return
+    if bad == 2:  # a hand with a grasp of the wrong size, or junk q
+        documented("plan_forces", lambda: go.plan_forces(_planner_grasps[1], w, hand=salisbury, q=q))
+        return
+    plan = documented("plan_forces", lambda: go.plan_forces(grasp, w, objective))
+    if plan is not None and plan.status == "optimal":
+        CALLS["check:plan_forces_independent"] += 1
+        assert plan_defects(plan, grasp, w) == []
+
+
+def test_planner_exceptions_of_issue_12() -> None:
+    """The escaping exceptions the issue lists are ValueErrors naming the field now."""
+    c = go.Contact(position=[0, 0, -0.05], normal=[0, 0, 1], mu=0.5, torsion=0.005, f_nom=1.0, f_crush=20.0)
+    for args, field in (((None, 0.5), "contact="), ((c, object()), "f_t="), ((c, [10**400]), "f_t="),
+                        ((c, 0.5, "x"), "m="), ((c, 1e300), "magnitude")):
+        with pytest.raises(ValueError, match=field):
+            go.solve_single_finger(*args)
+    grasp = random_grasp(np.random.default_rng(2), 3)
+    with pytest.raises(ValueError, match="hand="):
+        go.plan_forces(grasp, np.zeros(6), hand="x", q=[0])
+    with pytest.raises(ValueError, match="q: given without a hand"):
+        go.plan_forces(grasp, np.zeros(6), q=[0])

@@ -30,9 +30,10 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import MAX_MAGNITUDE, finite_number, float_array, shown
 from graspopt.analytic import error_figure_2d, error_figure_3d, slip_margin_2d, slip_margin_3d
 from graspopt.contact import Contact
-from graspopt.exceptions import InfeasibleGraspError, SolverError
+from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
     MARGIN_FLOOR,
@@ -181,6 +182,9 @@ def value_of(expr: cp.Expression | cp.Variable) -> NDArray[np.float64]:
 
 
 def _solve(problem: cp.Problem, options: dict[str, float] | None = None) -> str:
+    """Solve with Clarabel; the status, or graspopt's SolverError for any failure of cvxpy or the
+    solver (cvxpy's SolverError, its ValueError "Problem data contains NaN or Inf" when the
+    problem's numbers overflow, an arithmetic error inside the solver)."""
     try:
         with warnings.catch_warnings():
             # cvxpy warns on "optimal_inaccurate"; the status is returned and handled
@@ -188,6 +192,9 @@ def _solve(problem: cp.Problem, options: dict[str, float] | None = None) -> str:
             problem.solve(solver=cp.CLARABEL, **(options or CLARABEL_OPTIONS))
     except cp.error.SolverError as exc:
         raise SolverError(f"Clarabel failed: {exc}", status="solver_error", problem=problem) from exc
+    except (ValueError, ArithmeticError) as exc:  # the problem's data overflowed (inf/NaN entries)
+        raise SolverError(f"the cone program could not be solved: {type(exc).__name__}: {shown(str(exc), 200)}",
+                          status="bad_data", problem=problem) from exc
     return str(problem.status)
 
 
@@ -333,33 +340,53 @@ def plan_forces(
     Raises
     ------
     ValueError
-        ``wrench`` is not six finite numbers, or ``objective`` is unknown.
+        ``wrench`` is not six finite numbers, ``objective`` is unknown, ``grasp`` is not a
+        Grasp, ``hand`` is not a Hand, ``q`` is missing (with a hand) or malformed, or
+        ``minimize_torques`` is not a bool.
     InfeasibleGraspError
-        No plan exists; the message says why (degenerate geometry, friction,
-        F_crush, torque limits).
+        No plan exists; the message says why (``reason``: degenerate geometry, friction,
+        F_crush, torque limits; ``"numerical"`` when the relaxed problems are feasible but the
+        solver finds no plan).
+    SolverError
+        Clarabel failed (or the problem's numbers overflowed) on a problem whose
+        infeasibility could not be established either; never cvxpy's own exceptions.
     """
     start = time.perf_counter()
     w = as_wrench(wrench)
-    if objective not in OBJECTIVES:
-        raise ValueError(f"objective={objective!r}: must be one of {OBJECTIVES}")
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise ValueError(f"objective={shown(objective)}: must be one of {OBJECTIVES}")
     if not isinstance(grasp, Grasp):
-        raise ValueError(f"grasp={grasp!r}: must be a graspopt.Grasp")
+        raise ValueError(f"grasp={shown(grasp)}: must be a graspopt.Grasp")
+    if not isinstance(minimize_torques, bool | np.bool_):
+        raise ValueError(f"minimize_torques={shown(minimize_torques)}: must be True or False")
     if len(grasp) == 0:
         raise InfeasibleGraspError("grasp has no contacts: nothing can resist the wrench",
                                    reason="no_contacts", grasp=grasp, wrench=w)
     torque_map = torque_limits = None
+    names: tuple[str, ...] | None = None
     if hand is not None:
+        from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
+
+        if not isinstance(hand, _Hand):
+            raise ValueError(f"hand={shown(hand)}: must be a graspopt.Hand")
         if q is None:
             raise ValueError("q=None: planning with a hand needs its joint configuration q")
-        torque_map = np.asarray(hand.torque_map(np.asarray(q, dtype=float), grasp), dtype=np.float64)
+        torque_map = np.asarray(hand.torque_map(float_array("q", q, "joint angles (rad)"), grasp),
+                                dtype=np.float64)
         torque_limits = np.asarray(hand.torque_limits, dtype=np.float64)
+        names = tuple(hand.dof_names)
+    elif q is not None:
+        raise ValueError("q: given without a hand; pass hand= too (or drop q)")
 
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits)
     problem, t = _stage_one(grasp, w, objective, model)
-    status = _solve(problem, PLAN_OPTIONS)
+    try:
+        status = _solve(problem, PLAN_OPTIONS)
+    except SolverError as exc:
+        # the solver gave up: an infeasible problem is named as such; else the failure stands
+        raise _explained(exc, grasp, w, torque_map, torque_limits, names) from exc
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        names = tuple(hand.dof_names) if hand is not None else None
-        raise diagnose_infeasibility(grasp, w, status, torque_map, torque_limits, names)
+        raise _diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = model.c_value()
     info: dict[str, object] = {"stage_one": float(problem.value)}
     if objective == "minmax":
@@ -378,6 +405,30 @@ def plan_forces(
         grasp, w, c_value, status=status, solve_time=time.perf_counter() - start,
         objective_name=objective, joint_torques=tau, info=info,
     )
+
+
+def _diagnosed(
+    grasp: Grasp, w: NDArray[np.float64], status: str, torque_map: NDArray[np.float64] | None,
+    torque_limits: NDArray[np.float64] | None, names: tuple[str, ...] | None,
+) -> GraspOptError:
+    """diagnose_infeasibility, or the SolverError of a relaxed problem it could not solve."""
+    try:
+        return diagnose_infeasibility(grasp, w, status, torque_map, torque_limits, names)
+    except SolverError as exc:
+        return SolverError(f"the solver reported {status!r} and the infeasibility diagnosis failed: {exc}",
+                           status=status)
+
+
+def _explained(
+    exc: SolverError, grasp: Grasp, w: NDArray[np.float64], torque_map: NDArray[np.float64] | None,
+    torque_limits: NDArray[np.float64] | None, names: tuple[str, ...] | None,
+) -> GraspOptError:
+    """After a solver failure: the InfeasibleGraspError of a problem shown infeasible (a named
+    limit), else the SolverError itself."""
+    found = _diagnosed(grasp, w, exc.status or "solver_error", torque_map, torque_limits, names)
+    if isinstance(found, InfeasibleGraspError) and found.reason != "numerical":
+        return found
+    return exc
 
 
 def diagnose_infeasibility(
@@ -458,13 +509,24 @@ def solve_single_finger(
     When the required normal force is above F_crush the plan is F_crush,
     flagged ``crush_limited`` (and ``slipping`` when even F_crush cannot stop
     the slip); this never raises for valid input, so it can run in a loop.
+
+    Raises
+    ------
+    ValueError
+        ``contact`` is not a Contact, ``f_t`` is not one finite number or two, ``m`` is not a
+        finite number, or the load's magnitude cannot be planned (outside
+        ``graspopt._validate.MAX_MAGNITUDE``).
     """
     start = time.perf_counter()
-    f_t_arr = np.atleast_1d(np.asarray(f_t, dtype=float))
+    if not isinstance(contact, Contact):
+        raise ValueError(f"contact={shown(contact)}: must be a graspopt.Contact")
+    f_t_arr = np.atleast_1d(float_array("f_t", f_t, "a finite magnitude or 2-vector, N"))
     if f_t_arr.shape not in ((1,), (2,)) or not np.all(np.isfinite(f_t_arr)):
-        raise ValueError(f"f_t={f_t!r}: must be a finite magnitude or 2-vector, N")
-    if not np.isfinite(m):
-        raise ValueError(f"m={m!r}: must be a finite moment, N*m")
+        raise ValueError(f"f_t={shown(f_t)}: must be a finite magnitude or 2-vector, N")
+    m = finite_number("m", m)
+    if max(float(np.abs(f_t_arr).max()), abs(m)) > MAX_MAGNITUDE:
+        raise ValueError(f"f_t={shown(f_t)}, m={shown(m)}: magnitude must be <= {MAX_MAGNITUDE:g} (N, N*m); "
+                         "larger loads cannot be planned reliably in double precision")
     load = float(np.linalg.norm(f_t_arr))
     moment = float(m) if contact.is_soft else 0.0
 
