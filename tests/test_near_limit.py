@@ -1,0 +1,173 @@
+"""Plans near the load limit (issue 12, "Tests", first bullet; item 1's checks).
+
+Random grasps (conftest.random_grasp) get a random load direction d (conftest.random_wrench);
+s* = load_capacity(grasp, d).capacity is the largest holdable multiple of d (cross-checked for a
+few grasps against test_capacity's bisection on an independent world-frame feasibility model),
+and every backend plans the wrench (1 - e) s* d for e in 1e-2, 1e-4, 1e-6.
+
+Each returned plan must be either right or flagged:
+
+- right: equilibrium residual <= 1e-9 max(1, |w|, |c|), every contact margin >= -1e-9 N and
+  f_min - 1e-9 <= f_n <= F_crush + 1e-9 (conftest.plan_defects, computed independently of the
+  planners' figures), and, for the SOCP backends (plan_forces, native, clarabel, plan_batch),
+  max eps within 1e-6 relative of the best SOCP optimum among them (the QP backends are not the
+  exact min-max: feasibility only);
+- flagged: status other than "optimal", or plan_forces raising InfeasibleGraspError /
+  SolverError.  ForcePlanner.solve and plan_batch must not raise at all.
+
+The pass / flag counts per backend and level are printed at the end of the module (-s).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from conftest import max_eps, plan_defects, random_grasp, random_wrench
+from test_capacity import bisection_capacity
+
+from graspopt import ForcePlan, ForcePlanner, InfeasibleGraspError, SolverError, load_capacity, plan_batch, plan_forces
+
+LEVELS = (1e-2, 1e-4, 1e-6)
+SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
+BACKENDS = SOCP + ("qp", "qp:daqp")
+#: max eps of an SOCP plan within this of the best SOCP optimum found (issue 12, item 1)
+EPS_RTOL = 1e-6
+SEEDS = tuple(range(6))  # grasps per level (each with 2-4 contacts); a few ms to ~0.3 s per plan
+BISECTED = 2  # the first cases whose capacity is cross-checked by bisection
+COUNTS: dict[tuple[str, float], Counter[str]] = {}
+
+
+def _case(seed: int):
+    rng = np.random.default_rng(seed)
+    grasp = random_grasp(rng, int(rng.integers(2, 5)), passive=seed % 3 == 2)
+    d = random_wrench(rng)
+    return grasp, d, load_capacity(grasp, d)
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """The first len(SEEDS) seeds from 7000 whose grasp holds no load and some load along d
+    (random grasps that cannot squeeze the object, or only along a subspace, are skipped)."""
+    out = []
+    seed = 7000
+    while len(out) < len(SEEDS):
+        try:
+            grasp, d, cap = _case(seed)
+        except InfeasibleGraspError:
+            cap = None
+        if cap is not None and cap.capacity > 1e-3:
+            out.append((seed, grasp, d, cap.capacity))
+        seed += 1
+        assert seed < 7200, "too few random grasps with a load capacity"
+    return out
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report():
+    yield
+    print("\nnear-limit plans (right / flagged / refused / wrong), per backend and 1 - s/s*:")
+    for (backend, e), c in sorted(COUNTS.items(), key=lambda kv: (BACKENDS.index(kv[0][0]), -kv[0][1])):
+        print(f"  {backend:12s} e={e:.0e}: right {c['right']:2d}  flagged {c['flagged']:2d}  "
+              f"refused {c['refused']:2d}  wrong {c['wrong']:2d}")
+
+
+def test_capacity_against_bisection(cases) -> None:
+    """The capacity the levels are built on is the independent bisection's (to 1e-6 relative)."""
+    for seed, grasp, d, s in cases[:BISECTED]:
+        if True:
+            ref = bisection_capacity(grasp, d, rtol=1e-9)
+            assert abs(s - ref) <= 1e-6 * ref, (seed, s, ref)
+            # just below it plan_forces holds the load; just above no backend may
+            assert plan_defects(plan_forces(grasp, (1 - 1e-3) * s * d), grasp, (1 - 1e-3) * s * d) == []
+            with pytest.raises(InfeasibleGraspError):
+                plan_forces(grasp, (1 + 1e-3) * s * d)
+
+
+def _plan(backend: str, grasp, w) -> ForcePlan | None:
+    """The backend's plan, or None when it refused (plan_forces' documented exceptions)."""
+    if backend == "plan_forces":
+        try:
+            return plan_forces(grasp, w)
+        except (InfeasibleGraspError, SolverError):
+            return None
+    if backend == "plan_batch":
+        b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
+        c = b.contact_vector[0]
+        if not np.all(np.isfinite(c)):
+            assert b.status[0] != "optimal", "an optimal batch plan without a contact vector"
+            return None
+        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0)
+    return ForcePlanner(grasp, backend=backend).solve(w)
+
+
+_OPTIMA: dict[tuple[int, float], dict[str, float]] = {}
+
+
+def _optima(cases, e: float) -> dict[str, float]:
+    """Per seed: the best max eps of the SOCP backends' optimal, defect-free plans."""
+    if e not in _OPTIMA:
+        best: dict = {}
+        for seed, grasp, d, s in cases:
+            w = (1 - e) * s * d
+            values = []
+            for backend in SOCP:
+                plan = _plan(backend, grasp, w)
+                if plan is not None and plan.status == "optimal" and not plan_defects(plan, grasp, w):
+                    values.append(max_eps(grasp, plan))
+            best[seed] = min(values, default=np.nan)
+        _OPTIMA[e] = best
+    return _OPTIMA[e]
+
+
+# Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
+# (seed 7006: 3 contacts, s* = 0.6257, w = (1 - 1e-4) s* d; seed 7007: s* = 11.36)
+_FALLBACK_BUG = ("bug: the native kernel stops at optimal_inaccurate on seed 7006 and its Clarabel fallback's plan "
+                 "is returned as 'optimal' uncertified: equilibrium residual 2.75e-8 N, contact 1 f_n 2.1e-8 N above "
+                 "F_crush, true max eps 41449 above the solver's bound t = 36441")
+KNOWN_BUGS: dict[tuple[str, float], str] = {
+    ("plan_forces", 1e-4): "bug: plan_forces returns 'optimal' plans outside the limits: seed 7006 equilibrium "
+                           "residual 5.6e-8 N, f_n 4.3e-8 N above F_crush, max eps 67006 vs 41449 (native); seed 7007 "
+                           "f_n 1.5e-9 N above F_crush",
+    ("native", 1e-4): _FALLBACK_BUG,
+    ("clarabel", 1e-4): _FALLBACK_BUG.replace("the native kernel stops at optimal_inaccurate on seed 7006 and its "
+                                              "Clarabel fallback's", "the clarabel backend's"),
+    ("plan_batch", 1e-4): _FALLBACK_BUG.replace("is returned", "is returned (re-planned singly)"),
+}
+
+
+def _params():
+    for backend in BACKENDS:
+        for e in LEVELS:
+            bug = KNOWN_BUGS.get((backend, e))
+            marks = [pytest.mark.xfail(strict=True, reason=bug)] if bug else []
+            yield pytest.param(backend, e, marks=marks, id=f"{backend}-{e:.0e}")
+
+
+@pytest.mark.parametrize(("backend", "e"), list(_params()))
+def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> None:
+    counts = COUNTS.setdefault((backend, e), Counter())
+    counts.clear()
+    optima = _optima(cases, e) if backend in SOCP else {}
+    wrong = []
+    for seed, grasp, d, s in cases:
+        w = (1 - e) * s * d
+        plan = _plan(backend, grasp, w)
+        if plan is None:
+            counts["refused"] += 1
+            continue
+        if plan.status != "optimal":
+            counts["flagged"] += 1
+            continue
+        defects = plan_defects(plan, grasp, w)
+        if backend in SOCP and not defects:
+            best, mine = optima[seed], max_eps(grasp, plan)
+            if not mine <= best * (1 + EPS_RTOL):
+                defects.append(f"max eps {mine!r} > best SOCP optimum {best!r} (1 + {EPS_RTOL:g})")
+        if defects:
+            counts["wrong"] += 1
+            wrong.append(f"seed {seed} ({len(grasp)} contacts, s* = {s!r}): " + "; ".join(defects))
+        else:
+            counts["right"] += 1
+    assert not wrong, f"{backend} at 1 - {e:g} of capacity:\n" + "\n".join(wrong)
