@@ -223,3 +223,94 @@ def test_closed_stdout_ends_quietly():
     # 3 when the write met the closed pipe; 0 when the whole (small) output was already in the pipe's
     # buffer before the reader left, as with `| head -1` (a race: both are quiet, neither may trace)
     assert proc.wait(timeout=120) in (0, 3) and "Traceback" not in err and "Exception ignored" not in err
+
+
+# --------------------------------------------------------------------------- plan --capacity
+
+
+def _strict_json(text: str):
+    """json.loads that refuses Infinity / NaN (not JSON)."""
+    def refuse(name):
+        raise AssertionError(f"non-JSON constant {name} in the output")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_capacity_load_factor_is_the_scene_wrench_scale(tmp_path, capsys):
+    """Alone, --capacity is the largest multiple of the scene wrench that can be held: plan_forces
+    holds 0.999 of it and cannot plan 1.001 of it (the planner, not load_capacity, decides)."""
+    path = write(tmp_path, SCENE)
+    scene = load_scene(path)
+    assert main(["plan", str(path), "--capacity", "--json"]) == 0
+    data = _strict_json(capsys.readouterr().out)
+    s = data["capacity"]
+    assert data["mode"] == "load_factor" and data["base_wrench"] == [0.0] * 6
+    assert data["direction"] == pytest.approx(scene.wrench.tolist(), rel=1e-15)
+    assert data["names"] == ["left", "right", "below"]
+    assert plan_forces(scene.grasp, 0.999 * s * scene.wrench).is_held()
+    with pytest.raises(graspopt.InfeasibleGraspError):
+        plan_forces(scene.grasp, 1.001 * s * scene.wrench)
+    assert all(b["name"] in data["names"] for b in data["binding"] if b["contact"] is not None)
+
+
+def test_capacity_along_a_direction_text(tmp_path, capsys):
+    from test_capacity import bisection_capacity  # the independent reference (world-frame phase one)
+
+    path = write(tmp_path, SCENE)
+    scene = load_scene(path)
+    assert main(["plan", str(path), "--capacity=-z"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("capacity:"))
+    s = float(line.split()[1])
+    ref = bisection_capacity(scene.grasp, np.array([0, 0, -1.0, 0, 0, 0]), scene.wrench)
+    assert s == pytest.approx(ref, rel=1e-5)  # 6 significant digits printed
+    assert "along [0, 0, -1, 0, 0, 0] on top of the scene wrench [0.5, 0, -1.962, 0, 0.01, 0]" in line
+    limited = out.split("limited by:\n")[1].split("\n\n")[0].splitlines()
+    assert limited and all(x.split()[0] in ("slip", "crush", "f_min", "torque", "geometry") for x in limited)
+    assert all("sensitivity" in x and x.split()[1] in ("left", "right", "below") for x in limited)
+    assert "f_n [N]" in out and "HELD" not in out and "verdict" not in out
+    # the JSON gives the same number, and eps on the limit is null, not Infinity
+    assert main(["plan", str(path), "--capacity=0,0,-1,0,0,0", "--json"]) == 0
+    data = _strict_json(capsys.readouterr().out)
+    assert data["capacity"] == pytest.approx(s, rel=1e-5) and data["mode"] == "direction"
+
+
+def test_capacity_with_a_hand_names_joints(capsys):
+    assert main(["plan", str(demo_scene_path("salisbury")), "--capacity=+mz"]) == 0
+    out = capsys.readouterr().out
+    assert "joint torques at the limit load" in out and "tau [N*m]" in out
+    scene = load_scene(demo_scene_path("salisbury"))
+    limited = out.split("limited by:\n")[1].split("\n\n")[0].splitlines()
+    torque = [x.split()[1] for x in limited if x.split()[0] == "torque"]
+    assert torque and all(name in scene.hand.dof_names for name in torque)
+
+
+def test_capacity_exit_statuses(tmp_path, capsys):
+    path = write(tmp_path, SCENE)
+    assert main(["plan", str(path), "--capacity=sideways"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "direction='sideways'" in err
+    assert main(["plan", str(path), "--capacity=0,0,0,0,0,0"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    # a zero scene wrench has no load factor
+    zero = write(tmp_path, SCENE.replace("mass = 0.2", "mass = 0.0")
+                 .replace("force = [0.5, 0.0, 0.0]", "force = [0.0, 0.0, 0.0]")
+                 .replace("moment = [0.0, 0.01, 0.0]", "moment = [0.0, 0.0, 0.0]"), "zero.toml")
+    assert main(["plan", str(zero), "--capacity"]) == 2
+    assert "grows the scene wrench, which is zero" in capsys.readouterr().err
+    # the base wrench (20 kg) cannot be held: no capacity, exit 1, one line saying why
+    heavy = write(tmp_path, SCENE.replace("mass = 0.2", "mass = 20.0"), "heavy.toml")
+    assert main(["plan", str(heavy), "--capacity=+x"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and "no load capacity (" in captured.err
+
+
+def test_capacity_escapes_contact_names(tmp_path, capsys):
+    """Scene files refuse control characters in names; names reaching run_capacity another way
+    (a Scene built in code) are still printed escaped, so they cannot fake a line."""
+    scene = load_scene(write(tmp_path, SCENE))
+    scene.names = ["left\x1b[2K\rverdict: HELD", "right", "below"]
+    assert cli.run_capacity(scene, "", as_json=False, title="t") == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\r" not in out
+    assert not any(x.startswith("verdict") for x in out.splitlines())
+    assert "left\\x1b[2K\\rverdict: HELD" in out

@@ -1,15 +1,17 @@
 """The ``graspopt`` command line (also ``python -m graspopt``).
 
     graspopt demo [--hand salisbury|allegro] [--json]
-    graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--json]
+    graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--capacity[=DIR]] [--json]
     graspopt bench [--quick] [--out DIR] [--seed N] [--json]
     graspopt --version | --help
 
 Exit status (:data:`EXIT_STATUS`):
 
-- 0: success (every disturbance level HELD; every benchmark target met);
+- 0: success (every disturbance level HELD; every benchmark target met; the load
+  capacity computed);
 - 1: the scene is NOT HELD: some level has no plan, or its plan breaks a limit
-  (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`);
+  (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`); with
+  ``--capacity``: the base wrench cannot be held, so there is no capacity;
 - 2: bad input: an unreadable or invalid scene file, bad arguments;
 - 3: a benchmark target missed, or an environment problem (an output folder that
   cannot be written, out of memory);
@@ -41,12 +43,13 @@ if TYPE_CHECKING:
     from graspopt.scene import Scene
     from graspopt.solution import ForcePlan
 
-__all__ = ["COMMANDS", "EXIT_STATUS", "main", "plan_to_dict", "run_scene"]
+__all__ = ["COMMANDS", "EXIT_STATUS", "main", "plan_to_dict", "run_capacity", "run_scene"]
 
 EXIT_OK, EXIT_NOT_HELD, EXIT_BAD_INPUT, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 2, 3, 4
 EXIT_STATUS = {
     EXIT_OK: "success",
-    EXIT_NOT_HELD: "not held: no plan, or a plan that breaks a limit, at some disturbance level",
+    EXIT_NOT_HELD: "not held: no plan, or a plan that breaks a limit, at some disturbance level (--capacity: "
+                   "the scene wrench cannot be held)",
     EXIT_BAD_INPUT: "bad input (scene file or arguments)",
     EXIT_ENVIRONMENT: "a benchmark target missed, or an environment problem (output folder, memory)",
     EXIT_INTERNAL: "internal error (a bug: please report it)",
@@ -245,10 +248,84 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
     return status
 
 
+def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> int:
+    """The scene's load capacity (:func:`graspopt.load_capacity`): print it, what limits it and the
+    plan at the limit load; return the exit status.
+
+    ``direction`` ``""``: the load grows along the scene wrench from zero (the capacity is a load
+    factor: 1 means the scene wrench is exactly at the limit); else a direction for
+    :func:`graspopt.capacity.parse_direction` (``"+x"``, ``"-mz"``, ``"fx,fy,fz,mx,my,mz"``) added
+    on top of the scene wrench.  0: computed; 1: the base wrench cannot be held (or the solver
+    failed); a bad direction raises ValueError (2 in :func:`main`).  The plan at the limit load has
+    contacts on their limits (eps = inf there): it is never reported as HELD.
+    """
+    import numpy as np
+
+    from graspopt.capacity import load_capacity, parse_direction
+    from graspopt.exceptions import InfeasibleGraspError, SolverError
+
+    for w in scene.warnings:
+        _warn(f"{scene.source}: {w}")
+    if direction == "":
+        if not np.any(scene.wrench):
+            raise ValueError("--capacity without a direction grows the scene wrench, which is zero here; "
+                             "give a direction (--capacity=+x, -mz or fx,fy,fz,mx,my,mz)")
+        d, base = np.array(scene.wrench, dtype=float), np.zeros(6)
+    else:
+        d, base = parse_direction(direction), np.array(scene.wrench, dtype=float)
+    try:
+        result = load_capacity(scene.grasp, d, base_wrench=base, hand=scene.hand, q=scene.q)
+    except (InfeasibleGraspError, SolverError) as exc:
+        reason = exc.reason if isinstance(exc, InfeasibleGraspError) else "solver_error"
+        _error(f"no load capacity ({reason}): {exc}")
+        return EXIT_NOT_HELD
+
+    def who(b: Any) -> str:
+        if b.contact is not None:
+            return scene.names[b.contact] if b.contact < len(scene.names) else f"contact {b.contact}"
+        return str(b.name)
+
+    if as_json:
+        import json
+
+        from graspopt.bench import _finite  # the project's one JSON-safe converter (inf, NaN -> null)
+
+        payload = {"scene": scene.source, "title": title, "mode": "load_factor" if direction == "" else "direction",
+                   "names": list(scene.names),
+                   "joint_names": None if scene.hand is None else list(scene.hand.dof_names),
+                   **result.as_dict()}
+        for entry, b in zip(payload["binding"], result.binding, strict=True):
+            entry["name"] = who(b)
+        print(json.dumps(_finite(payload), indent=2, allow_nan=False))
+        return EXIT_OK
+    print(clean(title))
+    print(f"scene: {clean(scene.source)}")
+    on_top = "on top of the scene wrench" if direction else "on top of no base wrench"
+    unit = "load factor of the scene wrench" if direction == "" else "per unit of the direction (N, N*m)"
+    print(f"capacity: {result.capacity:.6g} ({unit}) along {_vec(result.direction)} {on_top} "
+          f"{_vec(result.base_wrench)}")
+    print("limited by:")
+    for b in result.binding:
+        print(f"  {b.kind:<8} {clean(who(b), 40):<24} sensitivity {b.sensitivity:.4g}")
+    print(f"\nplan at the limit load {_vec(result.wrench)} (force N, moment N*m; contacts on a limit have "
+          "eps = inf or huge: this is the edge, not a plan to run):")
+    print(_table(result.plan, scene.names))
+    if scene.hand is not None and result.plan.joint_torques is not None:
+        print("\njoint torques at the limit load:")
+        print(_torque_table(result.plan, scene.hand))
+    print(_LEGEND)
+    return EXIT_OK
+
+
 def _plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="path to a scene TOML file")
     p.add_argument("--objective", choices=("minmax", "sum", "min_normal"),
                    help="override the scene's [planner] objective")
+    p.add_argument("--capacity", nargs="?", const="", default=None, metavar="DIR",
+                   help="instead of planning, the load capacity (graspopt.load_capacity): alone, how many "
+                        "times the scene wrench can be held (a load factor); --capacity=DIR (+x, -mz, or "
+                        "fx,fy,fz,mx,my,mz) how much load along DIR on top of the scene wrench; the sweep "
+                        "is not used")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
 
 
@@ -258,6 +335,8 @@ def _plan_cmd(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     if args.objective:
         scene.objective = args.objective
+    if args.capacity is not None:
+        return run_capacity(scene, args.capacity, as_json=args.json, title="graspopt plan --capacity")
     return run_scene(scene, as_json=args.json, title="graspopt plan")
 
 
