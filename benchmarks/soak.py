@@ -1,0 +1,272 @@
+"""Soak: ForcePlanner and GraspController under faulty geometry and sensor data (issue 12, "Tests").
+
+    python benchmarks/soak.py [--ticks N] [--seed S] [--json]     (default 100,000 ticks, ~3-5 min)
+
+Two loops share the tick budget (70% / 30%):
+
+- **planner**: ``ForcePlanner`` (default backend) on random grasps of 2-5 contacts
+  (tests/conftest.py ``random_grasp``), re-planned every tick with new positions, normals and
+  wrench; most ticks are a small random walk around a nominal state, the others carry a fault:
+  NaN / inf entries, position and wrench jumps, flipped normals, zero or subnormal normals,
+  huge (1e200) non-unit normals, huge (1e300) wrenches and positions, saturated wrenches;
+- **controller**: ``GraspController`` on the Salisbury hand holding a ball, fed the fingertip
+  F/T readings of a plan (tests/test_grasp_controller.py ``readings_for``) with noise and the same
+  kinds of faults on the readings and on q (NaN, jumps, sign flips, per-axis saturation, zero
+  readings, huge values).
+
+Per tick: no exception may escape; every plan flagged ``optimal`` is checked independently
+(tests/conftest.py ``plan_defects``: equilibrium to 1e-9 relative, margins and [f_min, F_crush]
+to 1e-9 N) against the geometry and wrench that were *given* (a planner that silently kept an
+old or zeroed geometry fails), and a controller's torques must be finite and within the hand's
+limits; the tick time is recorded.  :func:`run_soak` returns the counts; tests/test_soak.py runs
+it for ~3 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT / "tests") not in sys.path:  # the test helpers: one random grasp, one plan check
+    sys.path.insert(0, str(ROOT / "tests"))
+
+from conftest import plan_defects, random_grasp, random_wrench  # noqa: E402
+from test_grasp_controller import PARAMS, readings_for  # noqa: E402
+
+import graspopt as go  # noqa: E402
+from graspopt.control import GraspController  # noqa: E402
+
+PLANNER_FAULTS = ("nan_wrench", "inf_position", "nan_normal", "zero_normal", "tiny_normal", "huge_normal",
+                  "flipped_normal", "position_jump", "wrench_jump", "huge_wrench", "huge_position",
+                  "saturated_wrench")
+SENSOR_FAULTS = ("nan_force", "nan_moment", "nan_q", "q_jump", "flipped_force", "saturated", "zero_reading",
+                 "huge_force", "reading_jump", "tangent_only", "huge_wrench_given")
+FAULT_RATE = 0.3  # fraction of ticks with a fault
+
+
+def _unit_rows(n: np.ndarray) -> np.ndarray:
+    big = np.abs(n).max(axis=1, keepdims=True)
+    m = n / np.where(big > 0, big, 1.0)
+    return m / np.linalg.norm(m, axis=1, keepdims=True)
+
+
+def _planner_fault(kind: str, P: np.ndarray, N: np.ndarray, w: np.ndarray, rng: np.random.Generator
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    P, N, w = P.copy(), N.copy(), w.copy()
+    i = int(rng.integers(len(P)))
+    if kind == "nan_wrench":
+        w[int(rng.integers(6))] = np.nan
+    elif kind == "inf_position":
+        P[i, int(rng.integers(3))] = np.inf * rng.choice([-1, 1])
+    elif kind == "nan_normal":
+        N[i, int(rng.integers(3))] = np.nan
+    elif kind == "zero_normal":
+        N[i] = 0.0
+    elif kind == "tiny_normal":
+        N[i] *= 5e-324 / np.abs(N[i]).max()
+    elif kind == "huge_normal":
+        N[i] *= 1e200
+    elif kind == "flipped_normal":
+        N[i] = -N[i]
+    elif kind == "position_jump":
+        P[i] += rng.normal(scale=0.05, size=3)
+    elif kind == "wrench_jump":
+        w *= 10.0 ** rng.uniform(0.5, 2.0)
+    elif kind == "huge_wrench":
+        w[int(rng.integers(6))] = 1e300 * rng.choice([-1, 1])
+    elif kind == "huge_position":
+        P[i] = 1e300 * rng.choice([-1, 1])
+    elif kind == "saturated_wrench":
+        w = np.clip(w * 20.0, -5.0, 5.0)
+    return P, N, w
+
+
+def _geometry_matches(plan: Any, P: np.ndarray, N: np.ndarray) -> bool:
+    """The plan was made for the geometry given this tick (unit normals along the given ones)."""
+    return bool(np.allclose(plan.grasp.positions, P, rtol=0, atol=1e-12)
+                and np.allclose(plan.grasp.normals, _unit_rows(N), rtol=0, atol=1e-12))
+
+
+def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage]
+                 ) -> None:
+    stats["ticks"][loop] += 1
+    if dt > stats["max_tick_s"][loop]:
+        stats["max_tick_s"][loop] = dt
+        stats["slowest"][loop] = kind
+    for w in caught:  # what a tick would print on the console (numpy's overflow warnings...)
+        stats["warnings"][f"{Path(w.filename).name}:{w.lineno} {w.category.__name__}: {w.message}"[:160]] += 1
+
+
+def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None) -> None:
+    """``ticks`` ForcePlanner ticks over a few random grasps (one planner each)."""
+    per_grasp = max(ticks // 8, 1)
+    done = 0
+    seed = 0
+    while done < ticks:
+        seed += 1
+        grasp = random_grasp(np.random.default_rng(10_000 + seed), int(rng.integers(2, 6)))
+        planner = go.ForcePlanner(grasp)
+        P0, N0 = grasp.positions.copy(), grasp.normals.copy()
+        w0 = 0.3 * random_wrench(rng)
+        for _ in range(min(per_grasp, ticks - done)):
+            # a small random walk around the nominal state (sensor noise, a moving object)
+            P = P0 + rng.normal(scale=1e-3, size=P0.shape)
+            N = _unit_rows(N0 + rng.normal(scale=0.02, size=N0.shape))
+            w = w0 + rng.normal(scale=0.05, size=6)
+            kind = "good"
+            if rng.random() < FAULT_RATE:
+                kind = str(rng.choice(PLANNER_FAULTS))
+                P, N, w = _planner_fault(kind, P, N, w, rng)
+            start = time.perf_counter()
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    plan = planner.solve(w, P, N)
+            except Exception as exc:  # noqa: BLE001 - counting what escapes is the point
+                stats["exceptions"].append(f"planner {kind}: {type(exc).__name__}: {exc}"[:300])
+                continue
+            finally:
+                _record_tick(stats, "planner", f"seed {seed} {kind}", time.perf_counter() - start, caught)
+                done += 1
+                if progress is not None:
+                    progress.update(1)
+            stats["status"][f"planner:{kind}:{plan.status}"] += 1
+            if plan.status == "optimal":
+                stats["optimal"]["planner"] += 1
+                defects = plan_defects(plan, plan.grasp, w)
+                if not _geometry_matches(plan, P, N):
+                    defects.append("the plan is not for the geometry given this tick")
+                if defects:
+                    stats["unsafe_optimal"].append(f"planner seed {seed} {kind}: " + "; ".join(defects)[:300])
+
+
+def _sensor_fault(kind: str, q: np.ndarray, F: np.ndarray, M: np.ndarray, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+    q, F, M = q.copy(), F.copy(), M.copy()
+    i = int(rng.integers(len(F)))
+    wrench = None
+    if kind == "nan_force":
+        F[i, int(rng.integers(3))] = np.nan
+    elif kind == "nan_moment":
+        M[i, int(rng.integers(3))] = np.nan
+    elif kind == "nan_q":
+        q[int(rng.integers(len(q)))] = np.nan
+    elif kind == "q_jump":
+        q += rng.normal(scale=0.3, size=q.shape)
+    elif kind == "flipped_force":
+        F[i], M[i] = -F[i], -M[i]
+    elif kind == "saturated":
+        F, M = np.clip(F * 5.0, -2.0, 2.0), np.clip(M * 5.0, -0.02, 0.02)
+    elif kind == "zero_reading":
+        F[i], M[i] = 0.0, 0.0
+    elif kind == "huge_force":
+        F[i] *= 1e300
+    elif kind == "reading_jump":
+        F[i] *= rng.uniform(3.0, 30.0)
+        M[i] *= rng.uniform(3.0, 30.0)
+    elif kind == "tangent_only":
+        F[i] = np.cross(F[i], rng.normal(size=3))
+    elif kind == "huge_wrench_given":
+        wrench = np.array([0.0, 0.0, -1e300, 0.0, 0.0, 0.0])
+    return q, F, M, wrench
+
+
+def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None) -> None:
+    """``ticks`` GraspController ticks (Salisbury hand, a ball) on noisy and faulty readings."""
+    hand = go.Hand.salisbury()
+    ball = go.Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
+    q0 = hand.grasp_configuration(ball)
+    grasp = hand.grasp(q0, ball, **PARAMS)
+    planner = go.ForcePlanner(grasp, hand=hand, q=q0)
+    controller = GraspController(hand, planner)
+    limits = np.asarray(hand.torque_limits, dtype=float)
+    base = planner.solve([0.0, 0.0, -0.981, 0.0, 0.0, 0.0], q=q0)
+    F0, M0 = readings_for(hand, q0, grasp, base)
+    for _ in range(ticks):
+        q = q0 + rng.normal(scale=1e-3, size=q0.shape)
+        F = F0 * (1.0 + rng.normal(scale=0.05)) + rng.normal(scale=0.02, size=F0.shape)
+        M = M0 + rng.normal(scale=2e-4, size=M0.shape)
+        kind, wrench = "good", None
+        if rng.random() < FAULT_RATE:
+            kind = str(rng.choice(SENSOR_FAULTS))
+            q, F, M, wrench = _sensor_fault(kind, q, F, M, rng)
+        start = time.perf_counter()
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                cmd = controller.tick(q, F, M, wrench=wrench)
+        except Exception as exc:  # noqa: BLE001
+            stats["exceptions"].append(f"controller {kind}: {type(exc).__name__}: {exc}"[:300])
+            continue
+        finally:
+            _record_tick(stats, "controller", kind, time.perf_counter() - start, caught)
+            if progress is not None:
+                progress.update(1)
+        stats["status"][f"controller:{kind}:{cmd.reason if cmd.held else 'ok'}"] += 1
+        tau = np.asarray(cmd.joint_torques, dtype=float)
+        if tau.shape != (hand.nv,) or not np.all(np.isfinite(tau)) or np.any(np.abs(tau) > limits + 1e-9):
+            stats["unsafe_optimal"].append(f"controller {kind}: torques {tau.tolist()} outside the limits")
+        plan = cmd.plan
+        if plan is not None and plan.status == "optimal" and not cmd.held:
+            stats["optimal"]["controller"] += 1
+            defects = plan_defects(plan, plan.grasp, plan.wrench)
+            if not np.allclose(plan.wrench, cmd.wrench, rtol=0, atol=0):
+                defects.append("the plan's wrench is not the tick's")
+            if defects:
+                stats["unsafe_optimal"].append(f"controller {kind}: " + "; ".join(defects)[:300])
+
+
+def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False) -> dict[str, Any]:
+    """Run both loops for ``ticks`` ticks in total; the counts (JSON-ready)."""
+    from tqdm import tqdm
+
+    rng = np.random.default_rng(seed)
+    stats: dict[str, Any] = {"ticks": Counter(), "max_tick_s": {"planner": 0.0, "controller": 0.0},
+                             "optimal": Counter(), "status": Counter(), "exceptions": [], "unsafe_optimal": [],
+                             "warnings": Counter(), "slowest": {}}
+    n_planner = int(round(0.7 * ticks))
+    start = time.perf_counter()
+    with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr) as bar:
+        soak_planner(n_planner, rng, stats, bar)
+        soak_controller(ticks - n_planner, rng, stats, bar)
+    wall = time.perf_counter() - start
+    return {
+        "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()), "wall_s": wall,
+        "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
+        "slowest_tick": stats["slowest"],
+        "optimal": dict(stats["optimal"]), "exceptions": stats["exceptions"],
+        "unsafe_optimal": stats["unsafe_optimal"], "warnings": dict(stats["warnings"]),
+        "status": dict(sorted(stats["status"].items())),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=100_000, help="ticks in total (default 100,000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--json", action="store_true", help="print the full result as JSON")
+    args = parser.parse_args(argv)
+    result = run_soak(args.ticks, args.seed, progress=not args.json)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"soak: {result['total_ticks']} ticks ({result['ticks']}) in {result['wall_s']:.1f} s, "
+              f"{result['ticks_per_s']:.0f} ticks/s; max tick {result['max_tick_s']} ({result['slowest_tick']}); optimal plans checked "
+              f"{result['optimal']}; exceptions {len(result['exceptions'])}; unsafe optimal "
+              f"{len(result['unsafe_optimal'])}; ticks that warned {sum(result['warnings'].values())}")
+        for line in (result["exceptions"] + result["unsafe_optimal"])[:20]:
+            print("  " + line)
+    return 0 if not result["exceptions"] and not result["unsafe_optimal"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
