@@ -260,8 +260,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result, indent=2))
     else:
         print(f"soak: {result['total_ticks']} ticks ({result['ticks']}) in {result['wall_s']:.1f} s, "
-              f"{result['ticks_per_s']:.0f} ticks/s; max tick {result['max_tick_s']} ({result['slowest_tick']}); optimal plans checked "
-              f"{result['optimal']}; exceptions {len(result['exceptions'])}; unsafe optimal "
+              f"{result['ticks_per_s']:.0f} ticks/s; max tick {result['max_tick_s']} ({result['slowest_tick']}); "
+              f"optimal plans checked {result['optimal']}; exceptions {len(result['exceptions'])}; unsafe optimal "
               f"{len(result['unsafe_optimal'])}; ticks that warned {sum(result['warnings'].values())}")
         for line in (result["exceptions"] + result["unsafe_optimal"])[:20]:
             print("  " + line)
