@@ -96,6 +96,12 @@ def _geometry_matches(plan: Any, P: np.ndarray, N: np.ndarray) -> bool:
                 and np.allclose(plan.grasp.normals, _unit_rows(N), rtol=0, atol=1e-12))
 
 
+def _keep(stats: dict[str, Any], case: dict[str, Any], limit: int = 20) -> None:
+    """Keep the inputs of a failing tick (the first ``limit``), JSON-ready, to reproduce it."""
+    if len(stats["repro"]) < limit:
+        stats["repro"].append({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in case.items()})
+
+
 def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage]
                  ) -> None:
     stats["ticks"][loop] += 1
@@ -147,6 +153,8 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
                     defects.append("the plan is not for the geometry given this tick")
                 if defects:
                     stats["unsafe_optimal"].append(f"planner seed {seed} {kind}: " + "; ".join(defects)[:300])
+                    _keep(stats, {"loop": "planner", "grasp_seed": 10_000 + seed, "tick": done - 1, "kind": kind,
+                                  "positions": P, "normals": N, "wrench": w, "defects": defects})
 
 
 def _sensor_fault(kind: str, q: np.ndarray, F: np.ndarray, M: np.ndarray, rng: np.random.Generator
@@ -191,7 +199,7 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
     limits = np.asarray(hand.torque_limits, dtype=float)
     base = planner.solve([0.0, 0.0, -0.981, 0.0, 0.0, 0.0], q=q0)
     F0, M0 = readings_for(hand, q0, grasp, base)
-    for _ in range(ticks):
+    for tick in range(ticks):
         q = q0 + rng.normal(scale=1e-3, size=q0.shape)
         F = F0 * (1.0 + rng.normal(scale=0.05)) + rng.normal(scale=0.02, size=F0.shape)
         M = M0 + rng.normal(scale=2e-4, size=M0.shape)
@@ -215,6 +223,9 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
         tau = np.asarray(cmd.joint_torques, dtype=float)
         if tau.shape != (hand.nv,) or not np.all(np.isfinite(tau)) or np.any(np.abs(tau) > limits + 1e-9):
             stats["unsafe_optimal"].append(f"controller {kind}: torques {tau.tolist()} outside the limits")
+            _keep(stats, {"loop": "controller", "tick": tick, "kind": kind, "q": q, "forces": F, "moments": M,
+                          "wrench": wrench, "held": cmd.held, "reason": cmd.reason,
+                          "excess": float(np.max(np.abs(tau) - limits))})
         plan = cmd.plan
         if plan is not None and plan.status == "optimal" and not cmd.held:
             stats["optimal"]["controller"] += 1
@@ -232,7 +243,7 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False) -> dic
     rng = np.random.default_rng(seed)
     stats: dict[str, Any] = {"ticks": Counter(), "max_tick_s": {"planner": 0.0, "controller": 0.0},
                              "optimal": Counter(), "status": Counter(), "exceptions": [], "unsafe_optimal": [],
-                             "warnings": Counter(), "slowest": {}}
+                             "warnings": Counter(), "slowest": {}, "repro": []}
     n_planner = int(round(0.7 * ticks))
     start = time.perf_counter()
     with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr) as bar:
@@ -244,7 +255,7 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False) -> dic
         "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
         "slowest_tick": stats["slowest"],
         "optimal": dict(stats["optimal"]), "exceptions": stats["exceptions"],
-        "unsafe_optimal": stats["unsafe_optimal"], "warnings": dict(stats["warnings"]),
+        "unsafe_optimal": stats["unsafe_optimal"], "repro": stats["repro"], "warnings": dict(stats["warnings"]),
         "status": dict(sorted(stats["status"].items())),
     }
 
