@@ -15,11 +15,15 @@ Each returned plan must be either right or flagged:
 - flagged: status other than "optimal", or plan_forces raising InfeasibleGraspError /
   SolverError.  ForcePlanner.solve and plan_batch must not raise at all.
 
-The pass / flag counts per backend and level are printed at the end of the module (-s).
+The pass / flag counts per backend and level are printed at the end of the module (-s).  The
+cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
+40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans; the parametrizations
+that fail because of those bugs are strict xfails naming them (KNOWN_BUGS).
 """
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 
 import numpy as np
@@ -34,7 +38,13 @@ SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
 BACKENDS = SOCP + ("qp", "qp:daqp")
 #: max eps of an SOCP plan within this of the best SOCP optimum found (issue 12, item 1)
 EPS_RTOL = 1e-6
-SEEDS = tuple(range(6))  # grasps per level (each with 2-4 contacts); a few ms to ~0.3 s per plan
+# grasps per level (each with 2-4 contacts; a few ms to ~0.3 s per plan);
+# GRASPOPT_NEAR_LIMIT_GRASPS=40 explores more (the strict xfails below are for the default 6)
+SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
+#: Seeds where a 40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans, kept in
+#: the suite so those bugs stay visible (the counts of the suite are therefore not an unbiased
+#: sample: the exploration's are, see the module notes and the issue's closing note)
+REGRESSION_SEEDS = (7010, 7017, 7022, 7027, 7035, 7045)
 BISECTED = 2  # the first cases whose capacity is cross-checked by bisection
 COUNTS: dict[tuple[str, float], Counter[str]] = {}
 
@@ -61,6 +71,10 @@ def cases():
             out.append((seed, grasp, d, cap.capacity))
         seed += 1
         assert seed < 7200, "too few random grasps with a load capacity"
+    for seed in REGRESSION_SEEDS:
+        if seed not in [c[0] for c in out]:
+            grasp, d, cap = _case(seed)
+            out.append((seed, grasp, d, cap.capacity))
     return out
 
 
@@ -70,7 +84,9 @@ def _report():
     print("\nnear-limit plans (right / flagged / refused / wrong), per backend and 1 - s/s*:")
     for (backend, e), c in sorted(COUNTS.items(), key=lambda kv: (BACKENDS.index(kv[0][0]), -kv[0][1])):
         print(f"  {backend:12s} e={e:.0e}: right {c['right']:2d}  flagged {c['flagged']:2d}  "
-              f"refused {c['refused']:2d}  wrong {c['wrong']:2d}")
+              f"refused {c['refused']:2d}  wrong {c['wrong']:2d}  "
+              + ", ".join(f"{k[7:]} {v}" for k, v in sorted(c.items()) if k.startswith("status ")))
+    print(f"  plan_forces refusals (all calls, reference optima included): {dict(REFUSALS)}")
 
 
 def test_capacity_against_bisection(cases) -> None:
@@ -85,12 +101,19 @@ def test_capacity_against_bisection(cases) -> None:
                 plan_forces(grasp, (1 + 1e-3) * s * d)
 
 
+REFUSALS: Counter[str] = Counter()
+
+
 def _plan(backend: str, grasp, w) -> ForcePlan | None:
     """The backend's plan, or None when it refused (plan_forces' documented exceptions)."""
     if backend == "plan_forces":
         try:
             return plan_forces(grasp, w)
-        except (InfeasibleGraspError, SolverError):
+        except InfeasibleGraspError as exc:
+            REFUSALS[f"InfeasibleGraspError({exc.reason})"] += 1
+            return None
+        except SolverError as exc:
+            REFUSALS[f"SolverError({exc.status})"] += 1
             return None
     if backend == "plan_batch":
         b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
@@ -122,18 +145,35 @@ def _optima(cases, e: float) -> dict[str, float]:
 
 
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
-# (seed 7006: 3 contacts, s* = 0.6257, w = (1 - 1e-4) s* d; seed 7007: s* = 11.36)
-_FALLBACK_BUG = ("bug: the native kernel stops at optimal_inaccurate on seed 7006 and its Clarabel fallback's plan "
-                 "is returned as 'optimal' uncertified: equilibrium residual 2.75e-8 N, contact 1 f_n 2.1e-8 N above "
-                 "F_crush, true max eps 41449 above the solver's bound t = 36441")
+# Seeds: w = (1 - e) s* d of _case(seed).  "kernel": the native interior-point method's own
+# certified plan; "fallback": its Clarabel fallback's plan, returned without the certificate.
+_FALLBACK = ("the native kernel gives up (optimal_inaccurate / solver_error) and the Clarabel fallback's plan is "
+             "returned as 'optimal' uncertified: ")
+_NATIVE_1E2 = ("bug (native kernel, certified): f_n outside [f_min, F_crush] after the equilibrium projection: "
+               "seed 7017 contact 1 f_n 2.7e-9 N above F_crush; seed 7045 contact 0 2.5e-9 N below f_min and contact 2 "
+               "3.3e-9 N above F_crush")
+_NATIVE_1E4 = ("bug: " + _FALLBACK + "seed 7006 equilibrium residual 2.75e-8 N, contact 1 f_n 2.1e-8 N above F_crush, "
+               "true max eps 41449 above the solver's bound t = 36441")
+_NATIVE_1E6 = ("bug: " + _FALLBACK + "seed 7027 residual 3.5e-7 N, f_n 6.1e-8 N above F_crush; seed 7045 residual "
+               "3.4e-6 N, f_n 4.1e-7 N below f_min and 2.9e-6 N above F_crush")
 KNOWN_BUGS: dict[tuple[str, float], str] = {
     ("plan_forces", 1e-4): "bug: plan_forces returns 'optimal' plans outside the limits: seed 7006 equilibrium "
                            "residual 5.6e-8 N, f_n 4.3e-8 N above F_crush, max eps 67006 vs 41449 (native); seed 7007 "
                            "f_n 1.5e-9 N above F_crush",
-    ("native", 1e-4): _FALLBACK_BUG,
-    ("clarabel", 1e-4): _FALLBACK_BUG.replace("the native kernel stops at optimal_inaccurate on seed 7006 and its "
-                                              "Clarabel fallback's", "the clarabel backend's"),
-    ("plan_batch", 1e-4): _FALLBACK_BUG.replace("is returned", "is returned (re-planned singly)"),
+    ("plan_forces", 1e-6): "bug: plan_forces returns an 'optimal' plan with f_n 9.1e-9 N above F_crush (seed 7035, "
+                           "contact 0)",
+    ("native", 1e-2): _NATIVE_1E2,
+    ("native", 1e-4): _NATIVE_1E4,
+    ("native", 1e-6): _NATIVE_1E6,
+    ("clarabel", 1e-4): "bug: the clarabel backend returns 'optimal' uncertified: seed 7006 residual 2.75e-8 N, f_n "
+                        "2.1e-8 N above F_crush, true max eps 41449 above its bound t = 36441",
+    ("clarabel", 1e-6): "bug: the clarabel backend returns 'optimal' uncertified: seeds 7027 and 7045 (residuals "
+                        "3.5e-7 and 3.4e-6 N, f_n outside [f_min, F_crush])",
+    ("plan_batch", 1e-2): _NATIVE_1E2 + "; and (batch only) seed 7010 an 'optimal' plan with max eps 55.27727 vs "
+                          "the optimum 55.27715 (2.1e-6 relative; single native calls fall back to Clarabel there)",
+    ("plan_batch", 1e-4): _NATIVE_1E4,
+    ("plan_batch", 1e-6): _NATIVE_1E6 + "; and (batch only) seed 7022 an 'optimal' plan with eps = inf (margin "
+                          "-3.4e-11 N on a beta > 0 contact) where single native calls miss the bound and fall back",
 }
 
 
@@ -159,6 +199,7 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
             continue
         if plan.status != "optimal":
             counts["flagged"] += 1
+            counts[f"status {plan.status}"] += 1
             continue
         defects = plan_defects(plan, grasp, w)
         if backend in SOCP and not defects:
