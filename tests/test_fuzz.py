@@ -562,3 +562,6 @@ def test_planner_exceptions_of_issue_12() -> None:
         go.plan_forces(grasp, np.zeros(6), hand="x", q=[0])
     with pytest.raises(ValueError, match="q: given without a hand"):
         go.plan_forces(grasp, np.zeros(6), q=[0])
+    # was Clarabel's failure (a SolverError); the magnitude cannot be planned
+    with pytest.raises(ValueError, match="wrench=.*magnitude"):
+        go.plan_forces(grasp, [1e300, 0, 0, 0, 0, 0])

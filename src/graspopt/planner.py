@@ -340,9 +340,9 @@ def plan_forces(
     Raises
     ------
     ValueError
-        ``wrench`` is not six finite numbers, ``objective`` is unknown, ``grasp`` is not a
-        Grasp, ``hand`` is not a Hand, ``q`` is missing (with a hand) or malformed, or
-        ``minimize_torques`` is not a bool.
+        ``wrench`` is not six finite numbers of magnitude <= 1e12 (``MAX_MAGNITUDE``),
+        ``objective`` is unknown, ``grasp`` is not a Grasp, ``hand`` is not a Hand, ``q`` is
+        missing (with a hand) or malformed, or ``minimize_torques`` is not a bool.
     InfeasibleGraspError
         No plan exists; the message says why (``reason``: degenerate geometry, friction,
         F_crush, torque limits; ``"numerical"`` when the relaxed problems are feasible but the
@@ -353,6 +353,9 @@ def plan_forces(
     """
     start = time.perf_counter()
     w = as_wrench(wrench)
+    if float(np.abs(w).max()) > MAX_MAGNITUDE:  # its squares overflow in the solver: refused up front
+        raise ValueError(f"wrench={shown(wrench)}: magnitude must be <= {MAX_MAGNITUDE:g} (N, N*m); larger loads "
+                         "cannot be planned reliably in double precision")
     if not isinstance(objective, str) or objective not in OBJECTIVES:
         raise ValueError(f"objective={shown(objective)}: must be one of {OBJECTIVES}")
     if not isinstance(grasp, Grasp):
