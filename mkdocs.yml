@@ -10,8 +10,10 @@ nav:
   - Command line: cli.md
   - Your own hand: own_hand.md
   - Closed loop: closed_loop.md
+  - Physics (MuJoCo): physics.md
   - Conventions: conventions.md
   - Theory: theory.md
+  - Decisions: decisions.md
   - API reference: api.md
 plugins:
   - search

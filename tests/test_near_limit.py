@@ -41,7 +41,8 @@ EPS_RTOL = 1e-6
 # grasps per level (each with 2-4 contacts; a few ms to ~0.3 s per plan);
 # GRASPOPT_NEAR_LIMIT_GRASPS=40 explores more (the strict xfails below are for the default 6)
 SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
-#: Seeds where a 40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans, kept in
+#: Seeds where a 40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40, before main's 1725995 and
+#: 0bdf633 fixed the native and Clarabel backends' certificates) found wrong plans, kept in
 #: the suite so those bugs stay visible (the counts of the suite are therefore not an unbiased
 #: sample: the exploration's are, see the module notes and the issue's closing note)
 REGRESSION_SEEDS = (7010, 7017, 7022, 7027, 7035, 7045)
@@ -145,35 +146,20 @@ def _optima(cases, e: float) -> dict[str, float]:
 
 
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
-# Seeds: w = (1 - e) s* d of _case(seed).  "kernel": the native interior-point method's own
-# certified plan; "fallback": its Clarabel fallback's plan, returned without the certificate.
-_FALLBACK = ("the native kernel gives up (optimal_inaccurate / solver_error) and the Clarabel fallback's plan is "
-             "returned as 'optimal' uncertified: ")
-_NATIVE_1E2 = ("bug (native kernel, certified): f_n outside [f_min, F_crush] after the equilibrium projection: "
-               "seed 7017 contact 1 f_n 2.7e-9 N above F_crush; seed 7045 contact 0 2.5e-9 N below f_min and contact 2 "
-               "3.3e-9 N above F_crush")
-_NATIVE_1E4 = ("bug: " + _FALLBACK + "seed 7006 equilibrium residual 2.75e-8 N, contact 1 f_n 2.1e-8 N above F_crush, "
-               "true max eps 41449 above the solver's bound t = 36441")
-_NATIVE_1E6 = ("bug: " + _FALLBACK + "seed 7027 residual 3.5e-7 N, f_n 6.1e-8 N above F_crush; seed 7045 residual "
-               "3.4e-6 N, f_n 4.1e-7 N below f_min and 2.9e-6 N above F_crush")
+# Seeds: w = (1 - e) s* d of _case(seed).  Measured after merging main at 0bdf633 (the native
+# and Clarabel backends now certify limits and fall back or flag: no wrong plan from them here).
+_BATCH_LIMITS = "bug (plan_batch's kernel path): 'optimal' plans with f_n above F_crush after the projection: "
 KNOWN_BUGS: dict[tuple[str, float], str] = {
-    ("plan_forces", 1e-4): "bug: plan_forces returns 'optimal' plans outside the limits: seed 7006 equilibrium "
-                           "residual 5.6e-8 N, f_n 4.3e-8 N above F_crush, max eps 67006 vs 41449 (native); seed 7007 "
-                           "f_n 1.5e-9 N above F_crush",
-    ("plan_forces", 1e-6): "bug: plan_forces returns an 'optimal' plan with f_n 9.1e-9 N above F_crush (seed 7035, "
-                           "contact 0)",
-    ("native", 1e-2): _NATIVE_1E2,
-    ("native", 1e-4): _NATIVE_1E4,
-    ("native", 1e-6): _NATIVE_1E6,
-    ("clarabel", 1e-4): "bug: the clarabel backend returns 'optimal' uncertified: seed 7006 residual 2.75e-8 N, f_n "
-                        "2.1e-8 N above F_crush, true max eps 41449 above its bound t = 36441",
-    ("clarabel", 1e-6): "bug: the clarabel backend returns 'optimal' uncertified: seeds 7027 and 7045 (residuals "
-                        "3.5e-7 and 3.4e-6 N, f_n outside [f_min, F_crush])",
-    ("plan_batch", 1e-2): _NATIVE_1E2 + "; and (batch only) seed 7010 an 'optimal' plan with max eps 55.27727 vs "
-                          "the optimum 55.27715 (2.1e-6 relative; single native calls fall back to Clarabel there)",
-    ("plan_batch", 1e-4): _NATIVE_1E4,
-    ("plan_batch", 1e-6): _NATIVE_1E6 + "; and (batch only) seed 7022 an 'optimal' plan with eps = inf (margin "
-                          "-3.4e-11 N on a beta > 0 contact) where single native calls miss the bound and fall back",
+    ("plan_forces", 1e-4): "bug: plan_forces returns 'optimal' plans above F_crush: seed 7006 contact 1 by 8.3e-8 N, "
+                           "seed 7007 contact 2 by 1.5e-9 N",
+    ("plan_forces", 1e-6): "bug: plan_forces returns an 'optimal' plan above F_crush: seed 7035 contacts 0 and 2 by "
+                           "5.2e-9 and 1.7e-9 N",
+    ("plan_batch", 1e-2): _BATCH_LIMITS + "seed 7001 contact 0 by 1.0e-9 N, seed 7045 contact 2 by 1.5e-9 N; and "
+                          "max eps above the optimum: seed 7006 369.023 vs 368.947 (2.0e-4 relative), seed 7010 "
+                          "55.2794 vs 55.2771 (4.0e-5), seed 7005 437.7938 vs 437.7930 (1.7e-6)",
+    ("plan_batch", 1e-4): _BATCH_LIMITS + "seed 7017 contact 1 by 2.2e-8 N, seed 7035 contact 2 by 1.8e-8 N",
+    ("plan_batch", 1e-6): "bug (plan_batch): seed 7022 an 'optimal' plan with eps = inf (margin -3.4e-11 N on a "
+                          "beta > 0 contact); single native calls miss the bound there and fall back",
 }
 
 

@@ -42,9 +42,9 @@ def test_short_soak(soak) -> None:
     assert result["optimal"]["planner"] > 300 and result["optimal"]["controller"] > 150
 
 
-# Unsafe "optimal" plans the 1e5-tick soak found (python benchmarks/soak.py, seed 0), reduced to
-# a few ticks.  Strict xfails: they pass (and must be un-marked) once the native backend's
-# certificate covers F_crush and the torque limits to LIMIT_TOL.
+# Unsafe "optimal" plans the 1e5-tick soak found (python benchmarks/soak.py, seed 0) on the native
+# backend before main's 1725995 (the native backend checks force and torque limits before
+# certifying), reduced to a few ticks: regression tests now.
 
 # grasp seed 10005 (conftest.random_grasp(default_rng(10005), 3)); planner ticks 41715-41716 of
 # the soak: the second tick's plan depends on the first (the tie-break weight is carried over)
@@ -68,23 +68,23 @@ _TWO_TICKS = [
 ]
 
 
-@pytest.mark.xfail(strict=True, reason="bug (native backend): an 'optimal' plan with contact 1's f_n 1.2e-8 N above "
-                                       "F_crush = 24.801611335 (second of two ticks; a fresh planner is fine)")
 def test_native_plan_within_crush_after_a_previous_tick() -> None:
+    """Was 'optimal' with contact 1's f_n 1.2e-8 N above F_crush = 24.801611335 (the second of two
+    ticks; a fresh planner was fine)."""
     import numpy as np
     from conftest import plan_defects, random_grasp
 
     from graspopt import ForcePlanner
 
-    planner = ForcePlanner(random_grasp(np.random.default_rng(10005), 3))
+    planner = ForcePlanner(random_grasp(np.random.default_rng(10005), 3), backend="native")
     for w, P, N in _TWO_TICKS:
         plan = planner.solve(w, P, N)
     assert plan.status != "optimal" or plan_defects(plan, plan.grasp, _TWO_TICKS[-1][0]) == []
 
 
-@pytest.mark.xfail(strict=True, reason="bug (native backend): an 'optimal' plan whose thumb_joint2 torque is 3.9e-9 "
-                                       "N*m above its 0.7 N*m limit (clarabel: 3e-11, plan_forces: 2e-14)")
 def test_native_plan_within_torque_limits() -> None:
+    """Was 'optimal' with thumb_joint2's torque 3.9e-9 N*m above its 0.7 N*m limit (clarabel: 3e-11,
+    plan_forces: 2e-14)."""
     import numpy as np
     from test_grasp_controller import PARAMS
 
@@ -106,5 +106,5 @@ def test_native_plan_within_torque_limits() -> None:
          [0.9991349054133204, 0.004436385145962116, -0.04134923544096279]]
     w = [-7.848568689615894, -0.04098404512658996, -1.9022059388759238, -0.0027139615970045456,
          -0.01454439789019625, -7.336308704376598e-05]
-    plan = ForcePlanner(grasp, hand=hand, q=q0).solve(w, P, N, q=q)
+    plan = ForcePlanner(grasp, backend="native", hand=hand, q=q0).solve(w, P, N, q=q)
     assert plan.status != "optimal" or np.all(np.abs(plan.joint_torques) <= hand.torque_limits + LIMIT_TOL)

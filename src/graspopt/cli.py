@@ -2,7 +2,8 @@
 
     graspopt demo [--hand salisbury|allegro] [--json]
     graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--capacity[=DIR]] [--json]
-    graspopt bench [--quick] [--out DIR] [--seed N] [--json]
+    graspopt bench [--quick] [--out DIR] [--seed N] [--json] [--physics]
+    graspopt simulate SCENE.toml [--controller NAME] [--duration S] [--json] [--plot FILE]
     graspopt --version | --help
 
 Exit status (:data:`EXIT_STATUS`):
@@ -11,10 +12,11 @@ Exit status (:data:`EXIT_STATUS`):
   capacity computed);
 - 1: the scene is NOT HELD: some level has no plan, or its plan breaks a limit
   (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`); with
-  ``--capacity``: the base wrench cannot be held, so there is no capacity;
+  ``--capacity``: the base wrench cannot be held, so there is no capacity; ``simulate``:
+  the object was dropped;
 - 2: bad input: an unreadable or invalid scene file, bad arguments;
 - 3: a benchmark target missed, or an environment problem (an output folder that
-  cannot be written, out of memory);
+  cannot be written, out of memory, ``simulate`` without MuJoCo);
 - 4: an internal error (a bug in graspopt: please report it);
 - 130: interrupted (Ctrl-C).  A closed standard output (``graspopt demo | head``) ends
   quietly with 3.
@@ -363,6 +365,8 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="bench-out", help="output folder (default: bench-out)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the JSON results")
+    p.add_argument("--physics", action="store_true",
+                   help="also the physics section (MuJoCo closed loop, both hands, every controller)")
 
 
 def _missed(entry: dict[str, Any]) -> list[str]:
@@ -410,7 +414,8 @@ def _bench_cmd(args: argparse.Namespace) -> int:
     from graspopt.bench import run_benchmark
 
     try:
-        result = run_benchmark(out, quick=args.quick, seed=args.seed, progress=not args.json)
+        result = run_benchmark(out, quick=args.quick, seed=args.seed, progress=not args.json,
+                               physics=args.physics)
     except OSError as exc:
         raise CLIError(EXIT_ENVIRONMENT, f"--out {clean(args.out, 200)}: {exc.strerror or exc}") from None
     targets = {k: e for k, e in result["targets"].items()
@@ -439,6 +444,82 @@ def _bench_cmd(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- simulate
+
+
+def _simulate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="path to a scene TOML file with [hand] and an [object] shape and mass")
+    p.add_argument("--controller", default="graspopt",
+                   choices=("graspopt", "analytic", "beta0", "squeeze", "open_loop", "all"),
+                   help="controller (default graspopt; squeeze also runs graspopt for its mean force)")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
+    p.add_argument("--rate", type=float, default=500.0, help="control rate, Hz (default 500)")
+    p.add_argument("--delay", type=int, default=1, help="control delay, ticks (default 1)")
+    p.add_argument("--disturbance", choices=("sinusoid", "random", "impulse", "ramp", "none"),
+                   default="sinusoid",
+                   help="vertical sinusoid (scene A, default), band-limited random wrench (scene B), a vertical "
+                        "20 ms impulse or a ramp (AMPLITUDE N/s up to AMPLITUDE N) from t = 0.1 s")
+    p.add_argument("--amplitude", type=float, default=3.0, help="sinusoid / impulse / ramp amplitude, N (default 3)")
+    p.add_argument("--frequency", type=float, default=4.0, help="sinusoid frequency, Hz (default 4)")
+    p.add_argument("--force-rms", type=float, default=2.0, help="random force vector rms, N (default 2)")
+    p.add_argument("--moment-rms", type=float, default=0.02, help="random moment vector rms, N*m (default 0.02)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    p.add_argument("--plot", metavar="FILE", help="write drift / slip / torque plots (PNG)")
+
+
+def _simulate_cmd(args: argparse.Namespace) -> int:
+    """One controller (or all) in closed loop in MuJoCo; exit 0 held, 1 dropped."""
+    import json
+
+    from graspopt import physics
+
+    if not physics.mujoco_available():
+        raise CLIError(EXIT_ENVIRONMENT, "simulate needs MuJoCo: pip install 'graspopt[sim]'")
+    scene = physics.load_physics_scene(args.scene)
+    dist: physics.ObjectWrench | None = None
+    if args.disturbance == "sinusoid":
+        dist = physics.vertical_sinusoid(args.amplitude, args.frequency)
+    elif args.disturbance in ("impulse", "ramp"):
+        from graspopt.sim import Impulse, Ramp
+
+        shape = (Impulse(args.amplitude, t0=0.1, width=0.02) if args.disturbance == "impulse"
+                 else Ramp(args.amplitude, t0=0.1, limit=abs(args.amplitude)))
+        dist = physics.ObjectWrench({2: shape}, label=f"vertical {args.disturbance}, {args.amplitude:g} N")
+    elif args.disturbance == "random":
+        dist = physics.band_limited_wrench(args.force_rms, args.moment_rms, duration=args.duration, seed=args.seed)
+    names = [args.controller] if args.controller != "all" else list(physics.CONTROLLERS)
+    results = physics.compare(scene, controllers=names, duration=args.duration, control_rate=args.rate,
+                              delay=args.delay, disturbance=dist, progress=not args.json and args.duration >= 2.0)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+        for r in results.values():
+            r.plot(axes)
+        fig.tight_layout()
+        try:
+            fig.savefig(args.plot, dpi=110)
+        except OSError as exc:
+            raise CLIError(EXIT_ENVIRONMENT, f"--plot {clean(args.plot, 200)}: {exc.strerror or exc}") from None
+    main_result = results[names[0]]
+    if args.json:
+        runs = {n: json.loads(r.to_json()) for n, r in results.items()}
+        print(json.dumps({"scene": str(args.scene), "results": runs}, indent=2, allow_nan=False))
+    else:
+        print(f"graspopt simulate: {clean(repr(scene))}")
+        print(f"disturbance: {main_result.params['disturbance'] or 'none'}; control {args.rate:g} Hz, "
+              f"delay {args.delay} tick(s), physics {main_result.params['physics_rate_hz']:g} Hz")
+        for name, r in results.items():
+            print(f"\n[{name}]")
+            print(r.table())
+            print(f"verdict: {r.verdict()}")
+    return EXIT_OK if main_result.held else EXIT_NOT_HELD
+
+
 # --------------------------------------------------------------------------- parser, main
 
 #: name -> (help, add its arguments, run it); one entry per subcommand
@@ -446,6 +527,7 @@ COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Callab
     "demo": ("plan the embedded demo scene (three fingers on a cylinder)", _demo_args, _demo_cmd),
     "plan": ("plan a scene file (TOML; format in README)", _plan_args, _plan_cmd),
     "bench": ("run the benchmark (accuracy, speed, quality)", _bench_args, _bench_cmd),
+    "simulate": ("closed-loop physics of a hand scene in MuJoCo (graspopt[sim])", _simulate_args, _simulate_cmd),
 }
 
 
