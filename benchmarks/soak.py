@@ -1,6 +1,6 @@
 """Soak: ForcePlanner and GraspController under faulty geometry and sensor data (issue 12, "Tests").
 
-    python benchmarks/soak.py [--ticks N] [--seed S] [--json]     (default 100,000 ticks, ~3-5 min)
+    python benchmarks/soak.py [--ticks N] [--seed S] [--backend NAME] [--json]   (default 100,000 ticks, ~2 min)
 
 Two loops share the tick budget (70% / 30%):
 
@@ -112,15 +112,17 @@ def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught:
         stats["warnings"][f"{Path(w.filename).name}:{w.lineno} {w.category.__name__}: {w.message}"[:160]] += 1
 
 
-def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None) -> None:
-    """``ticks`` ForcePlanner ticks over a few random grasps (one planner each)."""
+def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None,
+                 backend: dict[str, str] | None = None) -> None:
+    """``ticks`` ForcePlanner ticks over a few random grasps (one planner each); ``backend``:
+    ForcePlanner keyword arguments (``{}``: its default backend)."""
     per_grasp = max(ticks // 8, 1)
     done = 0
     seed = 0
     while done < ticks:
         seed += 1
         grasp = random_grasp(np.random.default_rng(10_000 + seed), int(rng.integers(2, 6)))
-        planner = go.ForcePlanner(grasp)
+        planner = go.ForcePlanner(grasp, **(backend or {}))
         P0, N0 = grasp.positions.copy(), grasp.normals.copy()
         w0 = 0.3 * random_wrench(rng)
         for _ in range(min(per_grasp, ticks - done)):
@@ -188,13 +190,14 @@ def _sensor_fault(kind: str, q: np.ndarray, F: np.ndarray, M: np.ndarray, rng: n
     return q, F, M, wrench
 
 
-def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None) -> None:
+def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None,
+                    backend: dict[str, str] | None = None) -> None:
     """``ticks`` GraspController ticks (Salisbury hand, a ball) on noisy and faulty readings."""
     hand = go.Hand.salisbury()
     ball = go.Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
     q0 = hand.grasp_configuration(ball)
     grasp = hand.grasp(q0, ball, **PARAMS)
-    planner = go.ForcePlanner(grasp, hand=hand, q=q0)
+    planner = go.ForcePlanner(grasp, hand=hand, q=q0, **(backend or {}))
     controller = GraspController(hand, planner)
     limits = np.asarray(hand.torque_limits, dtype=float)
     base = planner.solve([0.0, 0.0, -0.981, 0.0, 0.0, 0.0], q=q0)
@@ -236,8 +239,10 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
                 stats["unsafe_optimal"].append(f"controller {kind}: " + "; ".join(defects)[:300])
 
 
-def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False) -> dict[str, Any]:
-    """Run both loops for ``ticks`` ticks in total; the counts (JSON-ready)."""
+def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backend: str | None = None
+             ) -> dict[str, Any]:
+    """Run both loops for ``ticks`` ticks in total (ForcePlanner ``backend``, default its own);
+    the counts (JSON-ready)."""
     from tqdm import tqdm
 
     rng = np.random.default_rng(seed)
@@ -247,11 +252,13 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False) -> dic
     n_planner = int(round(0.7 * ticks))
     start = time.perf_counter()
     with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr) as bar:
-        soak_planner(n_planner, rng, stats, bar)
-        soak_controller(ticks - n_planner, rng, stats, bar)
+        kw = {} if backend is None else {"backend": backend}
+        soak_planner(n_planner, rng, stats, bar, kw)
+        soak_controller(ticks - n_planner, rng, stats, bar, kw)
     wall = time.perf_counter() - start
     return {
-        "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()), "wall_s": wall,
+        "backend": backend or "default", "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()),
+        "wall_s": wall,
         "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
         "slowest_tick": stats["slowest"],
         "optimal": dict(stats["optimal"]), "exceptions": stats["exceptions"],
@@ -264,9 +271,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=100_000, help="ticks in total (default 100,000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--backend", help="ForcePlanner backend (default: ForcePlanner's default)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON")
     args = parser.parse_args(argv)
-    result = run_soak(args.ticks, args.seed, progress=not args.json)
+    result = run_soak(args.ticks, args.seed, progress=not args.json, backend=args.backend)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -1,8 +1,9 @@
 """A short soak (issue 12, "Tests"): benchmarks/soak.py's code for ~3 s.
 
 The >= 1e5-tick run is ``python benchmarks/soak.py`` (its numbers are in the benchmark notes);
-this runs the same loops for 1,500 ticks: ForcePlanner (default backend) and GraspController
-(Salisbury hand) under NaN, jumps, flipped / zero / huge normals, saturation and huge values.
+this runs the same loops for 800 ticks per backend (ForcePlanner's default, and native):
+ForcePlanner and GraspController (Salisbury hand) under NaN, jumps, flipped / zero / huge
+normals, saturation and huge values.
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ def soak():
     return module
 
 
-def test_short_soak(soak) -> None:
-    result = soak.run_soak(1_500, seed=1)
+@pytest.mark.parametrize("backend", [None, "native"])  # ForcePlanner's default, and the native solver
+def test_short_soak(soak, backend) -> None:
+    result = soak.run_soak(800, seed=1, backend=backend)
     print(f"\nsoak: {result['total_ticks']} ticks, {result['ticks_per_s']:.0f}/s, max tick {result['max_tick_s']}, "
           f"optimal checked {result['optimal']}, warnings {sum(result['warnings'].values())}")
     assert result["exceptions"] == []
@@ -39,7 +41,7 @@ def test_short_soak(soak) -> None:
     assert result["status"].get("planner:nan_wrench:bad_input", 0) > 0
     assert result["status"].get("planner:zero_normal:bad_input", 0) > 0
     assert not any(key.startswith("planner:nan") and key.endswith(":optimal") for key in result["status"])
-    assert result["optimal"]["planner"] > 300 and result["optimal"]["controller"] > 150
+    assert result["optimal"]["planner"] > 150 and result["optimal"]["controller"] > 75
 
 
 # Unsafe "optimal" plans the 1e5-tick soak found (python benchmarks/soak.py, seed 0) on the native
