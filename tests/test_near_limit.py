@@ -148,19 +148,11 @@ def _optima(cases, e: float) -> dict[str, float]:
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
 # Seeds: w = (1 - e) s* d of _case(seed).  Measured after merging main at 0bdf633 (the native
 # and Clarabel backends now certify limits and fall back or flag: no wrong plan from them here).
-_BATCH_LIMITS = "bug (plan_batch's kernel path): 'optimal' plans with f_n above F_crush after the projection: "
-KNOWN_BUGS: dict[tuple[str, float], str] = {
-    ("plan_forces", 1e-4): "bug: plan_forces returns 'optimal' plans above F_crush: seed 7006 contact 1 by 8.3e-8 N, "
-                           "seed 7007 contact 2 by 1.5e-9 N",
-    ("plan_forces", 1e-6): "bug: plan_forces returns an 'optimal' plan above F_crush: seed 7035 contacts 0 and 2 by "
-                           "5.2e-9 and 1.7e-9 N",
-    ("plan_batch", 1e-2): _BATCH_LIMITS + "seed 7001 contact 0 by 1.0e-9 N, seed 7045 contact 2 by 1.5e-9 N; and "
-                          "max eps above the optimum: seed 7006 369.023 vs 368.947 (2.0e-4 relative), seed 7010 "
-                          "55.2794 vs 55.2771 (4.0e-5), seed 7005 437.7938 vs 437.7930 (1.7e-6)",
-    ("plan_batch", 1e-4): _BATCH_LIMITS + "seed 7017 contact 1 by 2.2e-8 N, seed 7035 contact 2 by 1.8e-8 N",
-    ("plan_batch", 1e-6): "bug (plan_batch): seed 7022 an 'optimal' plan with eps = inf (margin -3.4e-11 N on a "
-                          "beta > 0 contact); single native calls miss the bound there and fall back",
-}
+#: None left: plan_forces and plan_batch returned "optimal" plans above F_crush or off the
+#: optimum here (seeds 7001-7045, by 1e-9..8e-8 N and up to 2e-4 in eps); both now check the
+#: plan by solution.verdict (and plan_batch polishes and certifies as single native calls do)
+#: and flag or re-plan what fails.
+KNOWN_BUGS: dict[tuple[str, float], str] = {}
 
 
 def _params():

@@ -28,16 +28,15 @@ from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale, meets_bound, tie_break_terms
-from graspopt.solution import ContactArrays
+from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
+from graspopt.solvers.base import polish
 from graspopt.solvers.native import STATUS_MAP, NativeBackend
 
 __all__ = ["BatchPlan", "plan_batch", "plan_grasps"]
 
 FloatArray = NDArray[np.float64]
 
-#: the tolerance of the checks of a batch plan (as ForcePlanner: margins >= -1e-9 N)
-MARGIN_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -240,32 +239,32 @@ def plan_batch(
     x = z[:, : layout.n_vars].copy()
     codes = info[:, 0].astype(np.int64)
     solved = codes == 0
-    # equilibrium restored exactly (the metric of NativeBackend: contacts near slip move least)
-    slack = np.maximum(z[:, program.i_delta], 1e-300)
-    Minv = np.repeat(slack**2, np.diff(np.append(layout.offsets, layout.n_vars)), axis=1)
-    r = np.einsum("bij,bj->bi", Gs, x) + W[idx]
-    GM = Gs * Minv[:, None, :]
-    S = np.einsum("bij,bkj->bik", GM, Gs)
-    ok_rank = np.linalg.cond(S) < 1e14
-    corr = np.zeros_like(r)
-    corr[ok_rank] = np.linalg.solve(S[ok_rank], r[ok_rank][:, :, None])[:, :, 0]
-    x -= Minv * np.einsum("bij,bi->bj", Gs, corr)
+    # each answer polished as a single native call polishes it (solvers.base.polish:
+    # equilibrium exactly, contacts back on their slip floor), then checked by the same rules
+    rank = np.linalg.matrix_rank(Gs, tol=1e-9) if nb else np.zeros(0, dtype=int)
+    ok_rank = rank == 6
+    for g in np.flatnonzero(solved & ok_rank):
+        polish(x[g], Gs[g], W[idx[g]], layout, z[g, program.i_delta])
     c = layout.scale * x
     arrays = ContactArrays.from_grasp(template)
     f_n, f_t, m, margins, eps = arrays.figures(c)
     objective_values = arrays.objectives(eps) if objective == "minmax" else (
         np.array([arrays.objective(e) for e in eps]) if nb else np.zeros(0))
     residual = np.abs(np.einsum("bij,bj->bi", G, c) + W[idx]).max(axis=1) if nb else np.zeros(0)
-    scale_w = 1.0 + np.abs(W[idx]).max(axis=1) + (np.abs(c).max(axis=1) if nb else 0.0)
-    within = ((margins >= -MARGIN_TOL).all(axis=1) & (f_n >= layout.f_min - MARGIN_TOL).all(axis=1)
-              & (f_n <= layout.f_crush + MARGIN_TOL).all(axis=1) & (residual <= 1e-9 * scale_w)
-              & np.isfinite(c).all(axis=1))
+    scale_w = 1.0 + np.maximum(np.abs(W[idx]).max(axis=1), np.abs(c).max(axis=1)) if nb else np.zeros(0)
+    # solution.verdict's rule (limits, finite eps at active contacts, equilibrium), vectorised
+    active_eps = np.where(layout.active, eps, 0.0)
+    within = ((margins >= -LIMIT_TOL).all(axis=1) & (f_n >= layout.f_min - LIMIT_TOL).all(axis=1)
+              & (f_n <= layout.f_crush + LIMIT_TOL).all(axis=1) & (residual <= EQUILIBRIUM_RTOL * scale_w)
+              & np.isfinite(c).all(axis=1) & np.isfinite(active_eps).all(axis=1))
     if objective == "minmax" and layout.active.any():
         t = z[:, program.i_t]
         within &= np.array([meets_bound(float(e), float(tt)) for e, tt in zip(objective_values, t, strict=True)],
                            dtype=bool)
+    kernel_status = np.array([STATUS_MAP[ipm.STATUS[ci]] for ci in codes], dtype=object)
+    # a kernel answer that fails a check is not a solution: flagged (and re-planned below)
     status_good = np.where(solved & within & ok_rank, "optimal",
-                           np.array([STATUS_MAP[ipm.STATUS[ci]] for ci in codes], dtype=object))
+                           np.where(solved, "optimal_inaccurate", kernel_status))
     # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
     out = _empty(B, layout, k)
     out["status"][:] = "bad_input"

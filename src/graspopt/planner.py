@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Literal
 
 import cvxpy as cp
@@ -49,7 +49,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     tie_break_weight,
     torsion_scale,
 )
-from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures
+from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures, verdict
 from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
 
@@ -412,10 +412,17 @@ def plan_forces(
     project_equilibrium(x, grasp.G * layout.scale, w, slack_weights(layout, slip_slack(layout, x)))
     c_value = layout.scale * x
     tau = torque_map @ c_value if torque_map is not None else None
-    return ForcePlan.from_contact_vector(
+    plan = ForcePlan.from_contact_vector(
         grasp, w, c_value, status=status, solve_time=time.perf_counter() - start,
         objective_name=objective, joint_torques=tau, info=info,
     )
+    # "optimal" only for a plan that passes the one rule (limits, equilibrium, finite eps):
+    # next to the load limit the solver's tolerance can leave f_n a hair above F_crush
+    checked = verdict(plan, torque_limits=torque_limits)
+    if not checked.held and plan.status == "optimal":
+        info["checks"] = list(checked.reasons)
+        plan = replace(plan, status="optimal_inaccurate")
+    return plan
 
 
 def _diagnosed(
