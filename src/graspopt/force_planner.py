@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
@@ -75,6 +76,9 @@ class _TickGrasp(Grasp):
     @property
     def frames(self) -> FloatArray:
         return self._tick[2].copy()
+
+
+_MAX_SQUARED = MAX_MAGNITUDE**2
 
 
 class ForcePlanner:
@@ -336,17 +340,20 @@ class ForcePlanner:
             qq = self._check_q(qq)
         grasp, Gs, frames = self._grasp, self._Gs, self._frames
         bad = None
-        # one finite sum of squares proves every input finite (the usual tick); else find the culprit
-        # (Python floats: an overflow to inf raises no NumPy warning)
-        total = float(w @ w)
-        if P is not None:
-            total += float(np.vdot(P, P))
-        if N is not None:
-            norms = (N * N).sum(axis=1)
-            total += float(norms.sum())
-        if qq is not None:
-            total += float(qq @ qq)
-        if math.isfinite(total) and (N is None or norms.min() >= 1e-24):
+        # one finite sum of squares proves every input finite and plannable (the usual tick);
+        # else find the culprit.  Magnitudes above _validate.MAX_MAGNITUDE (1e12 N, N*m, m, rad)
+        # are refused here: they cannot be planned at a 1e-9 tolerance.  Normals only need to be
+        # finite and non-zero (a huge one is scaled down in the compiled geometry).  No NumPy
+        # warning may reach the console from a control loop.
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = float(w @ w)
+            if P is not None:
+                total += float(np.vdot(P, P))
+            if qq is not None:
+                total += float(qq @ qq)
+            if N is not None:
+                norms = (N * N).sum(axis=1)
+        if total <= _MAX_SQUARED and (N is None or (norms.min() >= 1e-24 and np.isfinite(N).all())):
             pass
         elif not np.all(np.isfinite(w)):
             bad = "wrench is not finite"
@@ -358,6 +365,8 @@ class ForcePlanner:
             bad = "a normal is zero"
         elif qq is not None and not np.all(np.isfinite(qq)):
             bad = "q is not finite"
+        else:
+            bad = f"an input's magnitude exceeds {MAX_MAGNITUDE:g} (N, N*m, m or rad): it cannot be planned"
         if bad is not None:
             return self._fallback(grasp, frames, w, "bad_input", start, {"reason": bad})
         if P is not None or N is not None:
