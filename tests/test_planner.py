@@ -63,6 +63,8 @@ def _independent_minmax(grasp, wrench, s):
             if c.beta > 0:
                 eps = eps + c.beta * N / s[i] * cp.inv_pos(d / s[i])
             cons.append(eps <= t)
+        elif c.beta > 0:  # a passive contact: its slip term alone
+            cons.append(c.beta * N / s[i] * cp.inv_pos(d / s[i]) <= t)
     cons.append(moment == 0)
     prob = cp.Problem(cp.Minimize(t), cons)
     with warnings.catch_warnings():
@@ -86,9 +88,11 @@ def true_objective(grasp: Grasp, f: np.ndarray, m: np.ndarray) -> float:
             N = np.sqrt(K**2 + c.mu**2 + K**2 * c.mu**2)
         else:
             d, N = c.mu * f_n - f_t, np.sqrt(c.mu**2 + 1)
-        eps = c.alpha * abs(f_n - c.f_nom) + (c.beta * N / d if c.beta > 0 else 0.0)
+        slip = c.beta * N / d if c.beta > 0 else 0.0
         if c.active:
-            worst = max(worst, eps)
+            worst = max(worst, c.alpha * abs(f_n - c.f_nom) + slip)
+        elif c.beta > 0:  # passive: the slip term alone
+            worst = max(worst, slip)
     return worst
 
 
@@ -306,3 +310,33 @@ def test_near_slip_grasp_plan_meets_its_bound():
     other = ForcePlanner(grasp).solve(wrench)
     assert plan.objective == pytest.approx(other.objective, rel=1e-6)
     assert plan.is_slip_safe() and plan.equilibrium_residual() < 1e-6
+
+
+@pytest.mark.parametrize("planner", ["plan_forces", "native", "clarabel"])
+def test_passive_contacts_keep_the_margin_the_model_promises(planner):
+    """A passive contact with beta > 0 counts by its slip term beta N / d in the max (issue 12,
+    item 4), so no plan leaves it closer to slip than d >= beta N / t: it sat a rounding error from
+    slipping before (issue 12: 91 of 131 passive contacts within 1e-6 of their scale)."""
+    from graspopt.force_planner import ForcePlanner
+
+    rng = np.random.default_rng(77)
+    checked = 0
+    for _ in range(20):
+        grasp = random_grasp(rng, int(rng.integers(3, 6)), passive=True)
+        passive = [i for i, c in enumerate(grasp.contacts) if not c.active and c.beta > 0]
+        if not passive:
+            continue
+        w = random_wrench(rng, force=1.0, moment=0.01)
+        try:
+            plan = plan_forces(grasp, w) if planner == "plan_forces" else ForcePlanner(grasp, backend=planner).solve(w)
+        except InfeasibleGraspError:
+            continue
+        if plan.status != "optimal":
+            continue
+        for i in passive:
+            c = grasp.contacts[i]
+            # the margin is eq. 10's / eq. 2's distance d, its slip term beta / d <= t
+            assert plan.margins[i] >= c.beta / plan.objective * (1 - 1e-6), (i, plan.margins[i])
+            assert plan.epsilon[i] <= plan.objective * (1 + 1e-6)
+        checked += 1
+    assert checked >= 5

@@ -229,7 +229,7 @@ class DPPMinMax:
             cons += slip_constraints(c, self.x[j : j + 2], f_n, self.x[j + 3] if c.is_soft else None,
                                      delta[i])
             cons += [delta[i] >= distance_floor(c), f_n >= c.f_min, f_n <= c.f_crush]
-            if c.active:
+            if c.active or c.beta > 0:
                 e, extra, _ = error_expression(c, f_n, delta[i])
                 cons += extra + [e <= self.t]
         self.problem = cp.Problem(cp.Minimize(self.t), cons)

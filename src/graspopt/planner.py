@@ -88,9 +88,13 @@ def slip_constraints(
 
 
 def error_expression(
-    contact: Contact, f_n: cp.Expression, delta: cp.Expression, balance: float | None = None
+    contact: Contact, f_n: cp.Expression, delta: cp.Expression, balance: float | None = None,
+    nominal: bool | None = None,
 ) -> tuple[cp.Expression, list[cp.Constraint], cp.Variable | None]:
     """eps = alpha |f_n - F_nom| + u with u >= beta / delta (eq. 3), the cone for u, and u.
+
+    In a grasp a passive contact keeps only its slip term u (it is not asked to stay near
+    F_nom): ``nominal`` defaults to ``contact.active``; the single-finger problem passes True.
 
     u delta >= beta is the rotated cone ||(2 sqrt(beta), a - b)|| <= a + b with
     a = s u, b = delta / s.  The cone is well conditioned only when a ~ b, so s
@@ -98,7 +102,9 @@ def error_expression(
     by default (exact at the single-finger optimum, where u / delta = alpha), or
     sqrt(delta / u) from a previous solve.
     """
-    expr: cp.Expression = contact.alpha * cp.abs(f_n - contact.f_nom)
+    with_nominal = contact.active if nominal is None else nominal
+    expr: cp.Expression = (contact.alpha * cp.abs(f_n - contact.f_nom) if with_nominal
+                           else cp.Constant(0.0))
     cons: list[cp.Constraint] = []
     u = None
     if contact.beta > 0:
@@ -162,7 +168,7 @@ def _build(
         if crush:
             cons.append(f_n <= contact.f_crush)
         f_ns.append(f_n)
-        if contact.active:
+        if contact.active or contact.beta > 0:  # passive: the slip term alone
             e, extra, u = error_expression(contact, f_n, delta[i],
                                            None if balance is None else float(balance[i]))
             eps.append(e)
@@ -554,7 +560,7 @@ def solve_single_finger(
     cons = slip_constraints(contact, cp.Constant(np.array([load, 0.0])), f_n, m_scaled, delta)
     cons += [delta >= distance_floor(contact), f_n >= contact.f_min]
     upper = f_n <= contact.f_crush
-    eps_expr, extra, _ = error_expression(contact, f_n, delta)
+    eps_expr, extra, _ = error_expression(contact, f_n, delta, nominal=True)
     problem = cp.Problem(cp.Minimize(eps_expr), cons + extra + [upper])
     # f_n is fixed by a flat minimum (eps - eps* ~ (f_n - f_n*)^2): tight gaps
     # are needed for 1e-5 in f_n, and this tiny problem reaches them.

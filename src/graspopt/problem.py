@@ -18,7 +18,8 @@ with z = [x, delta, s, u, (t | e)]:
 * s_i >= |m_i / K'| (soft contacts), so one 3-D cone carries both signs of m;
 * u_i >= beta_i / delta_i (active contacts with beta > 0): the rotated cone
   u delta >= beta, written balanced as ||(2 sqrt(beta), b u - delta / b)|| <= b u + delta / b;
-* ``"minmax"``: t >= eps_i = alpha_i |f_n - F_nom| + u_i (two linear rows per contact);
+* ``"minmax"``: t >= eps_i = alpha_i |f_n - F_nom| + u_i (two linear rows per active contact;
+  a passive contact with beta > 0 keeps its slip term alone, t >= u_i);
   ``"sum"``: e_i >= |f_n - F_nom|, objective sum alpha e + u; ``"min_normal"``: sum f_n.
 
 The cones, in row order: 6 equality rows (G S x = -w), the non-negative rows
@@ -207,8 +208,8 @@ class Layout:
         return np.sqrt(c) * np.where(self.alpha > 0, 1.0 / np.sqrt(np.where(self.alpha > 0, self.alpha, 1.0)), 1.0)
 
     def with_u(self, objective: str) -> NDArray[np.bool_]:
-        """Contacts that carry the barrier term u >= beta / delta."""
-        return self.active & (self.beta > 0) & (objective != "min_normal")
+        """Contacts that carry the barrier term u >= beta / delta: active or passive, beta > 0."""
+        return (self.beta > 0) & (objective != "min_normal")
 
 
 #: cone kinds of ConicProgram.cones
@@ -393,7 +394,9 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_brea
     if objective == "minmax":
         rows.row([(i_t, -1.0)], 0.0)
         for i in range(k):
-            if not L.active[i]:
+            if not L.active[i]:  # a passive contact: its slip term alone, u_i <= t
+                if i_u[i] >= 0:
+                    rows.row([(int(i_u[i]), 1.0), (i_t, -1.0)], 0.0)
                 continue
             a = float(L.alpha[i])
             u = [(int(i_u[i]), 1.0)] if i_u[i] >= 0 else []

@@ -70,7 +70,12 @@ class ContactArrays:
         object.__setattr__(self, "_m_index", o[s] + 3)
         object.__setattr__(self, "_all_soft", bool(s.all()))
         object.__setattr__(self, "_point", ~s)
-        object.__setattr__(self, "_any_active", bool(self.active.any()))
+        # the contacts the objective counts: every active one (eq. 3), and every passive one with
+        # beta > 0 by its slip term beta / d alone (docs/theory.md, "Passive contacts")
+        counted = self.active | (self.beta > 0)
+        object.__setattr__(self, "_counted", counted)
+        object.__setattr__(self, "_any_active", bool(counted.any()))
+        object.__setattr__(self, "_alpha_eff", np.where(self.active, self.alpha, 0.0))
         # the point-contact parameters, sliced once (mixed layouts only)
         p = ~s
         object.__setattr__(self, "_p_params", (self.mu[p], self.f_nom[p], self.alpha[p], self.beta[p]))
@@ -106,18 +111,18 @@ class ContactArrays:
             margins[..., p] = analytic.slip_margin_2d(f_n[..., p], t[..., p], self._p_params[0])  # type: ignore[attr-defined,index]
         # error_figure_3d / _2d without re-validating alpha, beta (checked by Contact) or
         # recomputing the margins: the same function of the same numbers
-        eps = analytic._combine(self.alpha, self.beta, e_f, margins)
+        eps = analytic._combine(self._alpha_eff, self.beta, e_f, margins)  # type: ignore[attr-defined]
         return f_n, f_t, m, margins, eps
 
     def objective(self, eps: FloatArray) -> float:
-        """max eps_i over the active contacts (0 when none is active)."""
-        return float(eps[self.active].max()) if self._any_active else 0.0  # type: ignore[attr-defined,index]
+        """max eps_i over the active contacts and the passive ones with beta > 0 (0 when none)."""
+        return float(eps[self._counted].max()) if self._any_active else 0.0  # type: ignore[attr-defined,index]
 
     def objectives(self, eps: FloatArray) -> FloatArray:
         """:meth:`objective` of each row of a batch eps (B, k)."""
         if not self._any_active:  # type: ignore[attr-defined,index]
             return np.zeros(eps.shape[0])
-        return eps[:, self.active].max(axis=1)
+        return eps[:, self._counted].max(axis=1)  # type: ignore[attr-defined,index]
 
 
 def contact_figures(grasp: Grasp, c: ArrayLike) -> dict[str, FloatArray]:
@@ -157,11 +162,12 @@ class ForcePlan:
     torsional_moments : (k,) ndarray
         Signed moment about the inward normal, N*m (0 for point contacts).
     epsilon : (k,) ndarray
-        Error figure eps_i of eq. 3 per contact (passive contacts included, for reference).
+        Error figure eps_i of eq. 3 per contact; for a passive contact its slip term
+        beta N / d alone (what the plan keeps small for it: docs/theory.md).
     margins : (k,) ndarray
         Distance of each contact state from its slip boundary (eq. 2 / eq. 10), >= 0 when safe.
     objective : float
-        max eps_i over the active contacts (0 when none is active).
+        max eps_i over the active contacts and the passive ones with beta > 0 (0 when none).
     status : str
         ``"optimal"`` or the solver's status (``"optimal_inaccurate"``...).
     solve_time : float

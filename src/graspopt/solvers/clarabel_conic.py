@@ -241,7 +241,7 @@ class ClarabelBackend(Backend):
             info["t"] = t_bound
             if self.tie_break:
                 info.update(unique=True, tie_break_weight=self._weight)
-            if true_eps is not None and L.active.any() and (
+            if true_eps is not None and (L.active.any() or L.with_u(self.objective).any()) and (
                     status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
                 polish(x1, Gs, w, L, z[self.program.i_delta])

@@ -189,7 +189,8 @@ class NativeBackend(Backend):
         status, x, z = self._solve_kernel(Gs, w, info)
         if status == "optimal" and x is not None:
             missed = self._limits_missed(x, Ts, torque_limits)
-            if missed is None and (self.objective != "minmax" or true_eps is None or not self.layout.active.any()
+            counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
+            if missed is None and (self.objective != "minmax" or true_eps is None or not counted
                                    or meets_bound(float(true_eps(x)), float(z[self.program.i_t]))):
                 return BackendResult(x, status, info)
             info["native_status"] = missed or "bound_missed"
