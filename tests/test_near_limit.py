@@ -190,3 +190,19 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
         else:
             counts["right"] += 1
     assert not wrong, f"{backend} at 1 - {e:g} of capacity:\n" + "\n".join(wrong)
+
+
+def test_a_failure_at_the_load_limit_says_so(cases):
+    """Within 1e-6 of capacity plan_forces either plans (checked above) or refuses; a refusal of a
+    solver that gave up there names the load limit (issue 12, item 2), never a bare solver error."""
+    reasons = Counter()
+    for _seed, grasp, d, capacity in cases:
+        try:
+            plan_forces(grasp, (1 - 1e-6) * capacity * d)
+        except InfeasibleGraspError as exc:
+            reasons[exc.reason] += 1
+            if exc.reason == "at_load_limit":
+                assert abs(exc.details["capacity_ratio"] - 1.0) <= 1e-4
+        except SolverError:
+            reasons["solver_error"] += 1
+    assert reasons["solver_error"] == 0, reasons

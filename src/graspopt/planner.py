@@ -353,8 +353,10 @@ def plan_forces(
         missing (with a hand) or malformed, or ``minimize_torques`` is not a bool.
     InfeasibleGraspError
         No plan exists; the message says why (``reason``: degenerate geometry, friction,
-        F_crush, torque limits; ``"numerical"`` when the relaxed problems are feasible but the
-        solver finds no plan).
+        F_crush, torque limits; ``"at_load_limit"`` when the wrench is within 1e-4 of the
+        largest load along its direction (``details["capacity_ratio"]``), where the slip
+        distances vanish and the solver cannot converge; ``"numerical"`` when the relaxed
+        problems are feasible but the solver finds no plan).
     SolverError
         Clarabel failed (or the problem's numbers overflowed) on a problem whose
         infeasibility could not be established either; never cvxpy's own exceptions.
@@ -452,7 +454,33 @@ def _explained(
     found = _diagnosed(grasp, w, exc.status or "solver_error", torque_map, torque_limits, names)
     if isinstance(found, InfeasibleGraspError) and found.reason != "numerical":
         return found
-    return exc
+    at_limit = _at_load_limit(grasp, w) if torque_map is None else None
+    return at_limit if at_limit is not None else exc
+
+
+#: A wrench within this (relative) of the grasp's load capacity along its own direction is "at
+#: the load limit": the slip distances go to zero and eps = beta / d to infinity there.
+AT_LOAD_LIMIT_RTOL = 1e-4
+
+
+def _at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None:
+    """InfeasibleGraspError(reason="at_load_limit") when w is within AT_LOAD_LIMIT_RTOL of the
+    largest load along its direction (graspopt.load_capacity, one SOCP), else None."""
+    from graspopt.capacity import load_capacity  # capacity imports this module
+
+    if not np.any(w):
+        return None
+    try:
+        ratio = float(load_capacity(grasp, w).capacity)
+    except GraspOptError:
+        return None
+    if abs(ratio - 1.0) > AT_LOAD_LIMIT_RTOL:
+        return None
+    return InfeasibleGraspError(
+        f"at the load limit: the grasp holds at most {ratio:.8g} times this wrench along its direction, "
+        "so no plan keeps any contact away from slip (eps -> inf); reduce the load or change the grasp",
+        reason="at_load_limit", grasp=grasp, wrench=w, details={"capacity_ratio": ratio},
+    )
 
 
 def diagnose_infeasibility(
