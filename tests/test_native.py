@@ -253,7 +253,10 @@ def test_plan_batch_equals_single_calls(model):
             assert batch.margins[i].min() >= -1e-9
     order = batch.ranking()
     ranked = batch.objective[order][batch.is_optimal()[order]]
-    assert np.all(np.diff(ranked) >= 0) and order[-1] == 3 or not batch.is_optimal()[order[-1]]
+    assert np.all(np.diff(ranked) >= 0)  # the most robust first
+    n_optimal = int(batch.is_optimal().sum())
+    assert batch.is_optimal()[order[:n_optimal]].all()  # grasps without a plan last
+    assert 3 in order[n_optimal:]
 
 
 def test_plan_batch_flags_bad_rows_and_plans_the_rest():

@@ -120,11 +120,12 @@ class ForcePlanner:
     tie_break : bool, default True
         "clarabel" and "native", "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
         squared distance from the nominal plan (plan_forces' second-stage
-        distance) and w_tb = :func:`graspopt.planner.tie_break_weight`: a unique
-        plan, continuous in the wrench, whose max eps is the min-max optimum
-        within ~4e-7 relative (measured; the tests hold it to 1e-6 against
-        plan_forces).  plan_forces reaches its plan in two solves (min t, then
-        the nearest plan at level t* (1 + 2e-7)); the two plans differ by the
+        distance) and w_tb from :class:`graspopt.problem.TieBreakScale` (5e-5 times the
+        optimum, calibrated by a pure min-max solve on the first tick): a unique plan
+        whose max eps is the min-max optimum within 1e-6 relative (the tests hold it
+        to that against plan_forces; docs/decisions.md has the measurements).
+        plan_forces reaches its plan in two solves (min t, then the nearest plan at
+        level t* (1 + 2e-7)); the two plans differ by the
         slack that level allows (measured up to 1.8e-2 N).
         False: min t only, the same optimum; when it is not unique (the
         non-worst contacts have slack) the plan is whichever optimal plan the

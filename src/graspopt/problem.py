@@ -145,7 +145,7 @@ def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f
 
 
 def tie_break_weight(grasp: Grasp) -> float:
-    """w_tb of the one-solve tie-break t + w_tb R(x) before re-scaling: TIE_BREAK_WEIGHT * eps_scale."""
+    """The tie-break weight before calibration (TieBreakScale.fallback): TIE_BREAK_WEIGHT * eps_scale."""
     return TIE_BREAK_WEIGHT * eps_scale(grasp)
 
 
@@ -170,7 +170,6 @@ class Layout:
     scale: FloatArray  # torsion_scale (n_vars,)
     nominal: FloatArray  # nominal_plan (scaled x)
     weight: FloatArray  # nominal_plan weights (n_vars,)
-    tie_break_weight: float  # tie_break_weight
 
     @classmethod
     def from_grasp(cls, grasp: Grasp) -> Layout:
@@ -190,7 +189,7 @@ class Layout:
             f_crush=arr([c.f_crush for c in cs]), f_min=arr([c.f_min for c in cs]),
             alpha=arr([c.alpha for c in cs]), beta=arr([c.beta for c in cs]),
             floor=arr([distance_floor(c) for c in cs]), scale=torsion_scale(grasp),
-            nominal=nominal, weight=weight, tie_break_weight=tie_break_weight(grasp),
+            nominal=nominal, weight=weight,
         )
 
     @property
@@ -228,7 +227,6 @@ class ConicProgram:
     layout: Layout
     objective: str
     n_torque: int
-    tie_break: bool
     n: int
     m: int
     indptr: IntArray
@@ -284,10 +282,6 @@ class ConicProgram:
         balance[has_u] = np.sqrt(d / np.maximum(z[self.i_u[has_u]], 1e-15))
         return balance
 
-    def row_of(self) -> IntArray:
-        """Row index of every entry of data."""
-        return np.repeat(np.arange(self.m), np.diff(self.indptr))
-
     def cone_of_rows(self) -> IntArray:
         """Index of the cone (in self.cones) of each row."""
         return np.repeat(np.arange(len(self.cones)), [d for _, d in self.cones])
@@ -315,16 +309,14 @@ class _Rows:
         return len(self.data)
 
 
-def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = False) -> ConicProgram:
+def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> ConicProgram:
     """The cone program of ``layout`` for ``objective`` (see the module notes), its per-tick slots empty.
 
-    ``tie_break`` (minmax only) adds R(x) = sum_j (weight_j (x_j - nominal_j))^2
-    with weight :attr:`Layout.tie_break_weight` to the objective; a caller re-scales
-    it through ``p_diag``/``q`` (:func:`tie_break_terms`).
+    P is zero: a backend that adds the tie-break writes weight * R(x) into its own copies
+    of ``q`` and P (:func:`tie_break_terms`, the weight from :class:`TieBreakScale`).
     """
     L = layout
     n, k = L.n_vars, L.k
-    tie_break = bool(tie_break) and objective == "minmax"
     i_delta = n + np.arange(k)
     i_s = -np.ones(k, dtype=np.int64)
     i_s[L.soft] = n + k + np.arange(int(L.soft.sum()))
@@ -346,8 +338,6 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_brea
     p_diag = np.zeros(nz)
     if objective == "minmax":
         q[i_t] = 1.0
-        if tie_break:
-            q[:n], p_diag[:n] = tie_break_terms(L, L.tie_break_weight)
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
@@ -446,7 +436,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0, tie_brea
         cones.append((SOC_CONE, 3))
     ints = np.int64
     program = ConicProgram(
-        layout=L, objective=objective, n_torque=n_torque, tie_break=tie_break, n=nz, m=len(rows.b),
+        layout=L, objective=objective, n_torque=n_torque, n=nz, m=len(rows.b),
         indptr=np.asarray(rows.indptr, dtype=ints), indices=np.asarray(rows.indices, dtype=ints),
         data=np.asarray(rows.data, dtype=float), b=np.asarray(rows.b, dtype=float), q=q, p_diag=p_diag,
         cones=tuple(cones), column_block=column_block, i_delta=i_delta, i_s=i_s, i_u=i_u, i_e=i_e, i_t=i_t,

@@ -111,12 +111,13 @@ class ClarabelBackend(Backend):
     ) -> None:
         super().__init__(layout, objective, n_torque=n_torque)
         self.tie_break = bool(tie_break) and objective == "minmax"
-        program = build_program(layout, objective, n_torque=n_torque, tie_break=self.tie_break)
+        program = build_program(layout, objective, n_torque=n_torque)
         self.program = program
         self.n_z, self.i_t = program.n, program.i_t
         self.q = program.q.copy()
         n_p = layout.n_vars if self.tie_break else 0
-        self.P = sp.csc_matrix((program.p_diag[:n_p], (np.arange(n_p), np.arange(n_p))), shape=(program.n, program.n))
+        # P's pattern: the diagonal of x with the tie-break (its values written by _set_weight)
+        self.P = sp.csc_matrix((np.ones(n_p), (np.arange(n_p), np.arange(n_p))), shape=(program.n, program.n))
         self.scale = TieBreakScale(layout)
         self._weight = 0.0
         if self.tie_break:

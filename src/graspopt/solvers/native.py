@@ -135,7 +135,7 @@ class NativeBackend(Backend):
     ) -> None:
         super().__init__(layout, objective, n_torque=n_torque)
         self.tie_break = bool(tie_break) and objective == "minmax"
-        self.program = build_program(layout, objective, n_torque=n_torque, tie_break=False)
+        self.program = build_program(layout, objective, n_torque=n_torque)
         self.kp = KernelProblem.from_program(self.program)
         self.settings = ipm.default_settings()
         for key, value in (settings or {}).items():
