@@ -681,6 +681,12 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     hz = np.zeros(m)
 
     kkt_err = np.zeros(1)
+    # the best iterate so far (by its distance from the tolerances): near the solution the
+    # Newton systems lose digits and a run can end (stalled or worse) after passing it
+    bx = np.zeros(n)
+    bs = np.zeros(m)
+    bzv = np.zeros(m)
+    best = np.array([1e300, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # merit, tau, kappa, pobj, dobj, gap, res_p, res_d
 
     def residual_norm(rhs_x, rhs_z, out_x, out_z):
         """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|)."""
@@ -828,6 +834,13 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         if res_p <= tol_feas and res_d <= tol_feas and (gap <= tol_gap_abs or rel <= tol_gap_rel):
             status = SOLVED
             break
+        merit = max(res_p / tol_feas, res_d / tol_feas, min(gap / tol_gap_abs, rel / tol_gap_rel))
+        if merit < best[0] and kappa <= tau:
+            best[0], best[1], best[2], best[3], best[4], best[5], best[6], best[7] = (
+                merit, tau, kappa, pobj, dobj, gap, res_p, res_d)
+            bx[:] = x
+            bs[:] = s
+            bzv[:] = z
         # infeasibility certificates (Clarabel's tests, on the unnormalised iterate, once kappa > tau)
         if kappa > tau:
             if bz < -tol_infeas:
@@ -939,6 +952,11 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             z[r] += alpha * dza[r]
         tau += alpha * dtau
         kappa += alpha * dkap
+    if (status == MAXIT or status == NUMERR) and best[0] < 1e300:
+        x[:] = bx
+        s[:] = bs
+        z[:] = bzv
+        tau, kappa, pobj, dobj, gap, res_p, res_d = best[1], best[2], best[3], best[4], best[5], best[6], best[7]
     if status == MAXIT or status == NUMERR:
         rel = gap / max(1.0, min(abs(pobj), abs(dobj)))
         if res_p <= red_feas and res_d <= red_feas and (gap <= red_gap or rel <= red_gap):

@@ -44,6 +44,10 @@ STATUS_MAP: dict[str, str] = {
     "dual_infeasible": "unbounded", "max_iterations": "user_limit", "numerical_error": "solver_error",
 }
 
+#: an "almost solved" answer counts when its duality gap (relative) and dual residual are below these
+CERTIFY_GAP = 1e-7
+CERTIFY_DUAL = 1e-8
+
 _CONE_CODE = {ZERO_CONE: ipm.ZERO, NONNEG_CONE: ipm.NONNEG, SOC_CONE: ipm.SOC}
 
 
@@ -187,18 +191,33 @@ class NativeBackend(Backend):
         self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
         status, x, z = self._solve_kernel(Gs, w, info)
-        if status == "optimal" and x is not None:
+        if x is not None and (status == "optimal" or self._dual_certified()):
             missed = self._limits_missed(x, Ts, torque_limits)
             counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
             if missed is None and (self.objective != "minmax" or true_eps is None or not counted
                                    or meets_bound(float(true_eps(x)), float(z[self.program.i_t]))):
-                return BackendResult(x, status, info)
+                if status != "optimal":
+                    info["kernel_status"] = status
+                return BackendResult(x, "optimal", info)
             info["native_status"] = missed or "bound_missed"
         elif status in ("infeasible", "unbounded"):
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
             info["native_status"] = status
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
+
+    def _dual_certified(self) -> bool:
+        """An "almost solved" kernel answer whose dual side still proves it optimal.
+
+        Near the solution the Newton systems lose digits and the kernel can stall with
+        the primal residual a little above its tolerance while the gap and the dual
+        residual are tiny.  The plan is then checked like a solved one (polished onto
+        equilibrium, every limit, its true max eps against t), and t is within the gap
+        of the dual objective, a lower bound on the optimum.
+        """
+        info = self._info
+        pobj, gap, res_d = float(info[2]), float(info[4]), float(info[6])
+        return gap <= CERTIFY_GAP * max(1.0, abs(pobj)) and res_d <= CERTIFY_DUAL
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
