@@ -14,7 +14,10 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["grip_transform_compiled"]
+__all__ = [
+    "grip_transform_compiled", "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled",
+    "slip_slack_compiled",
+]
 
 
 @njit(cache=True, error_model="numpy")
@@ -64,3 +67,122 @@ def grip_transform_compiled(positions: np.ndarray, normals: np.ndarray, origin: 
         if soft[i]:
             for r in range(3):
                 G[3 + r, j + 3] = F[r, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def project_equilibrium_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, weight: np.ndarray) -> bool:
+    """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place, M = diag(weight); False (x kept) when singular.
+
+    The 6 x 6 system is symmetric positive definite for a grip transform of rank 6;
+    a Cholesky pivot below 1e-14 of the largest diagonal entry means it is not.
+    """
+    n = x.shape[0]
+    r = np.empty(6)
+    for i in range(6):
+        acc = w[i]
+        for j in range(n):
+            acc += Gs[i, j] * x[j]
+        r[i] = acc
+    A = np.zeros((6, 6))
+    for i in range(6):
+        for k in range(i + 1):
+            acc = 0.0
+            for j in range(n):
+                acc += Gs[i, j] * Gs[k, j] / weight[j]
+            A[i, k] = acc
+    top = 0.0
+    for i in range(6):
+        top = max(top, A[i, i])
+    for j in range(6):  # Cholesky, lower triangle in place
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not (d > 1e-14 * top):
+            return False
+        d = math.sqrt(d)
+        A[j, j] = d
+        for i in range(j + 1, 6):
+            acc = A[i, j]
+            for k in range(j):
+                acc -= A[i, k] * A[j, k]
+            A[i, j] = acc / d
+    for i in range(6):  # A y = r
+        acc = r[i]
+        for k in range(i):
+            acc -= A[i, k] * r[k]
+        r[i] = acc / A[i, i]
+    for i in range(5, -1, -1):
+        acc = r[i]
+        for k in range(i + 1, 6):
+            acc -= A[k, i] * r[k]
+        r[i] = acc / A[i, i]
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += Gs[i, j] * r[i]
+        x[j] -= acc / weight[j]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def slip_slack_compiled(x: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu: np.ndarray, out: np.ndarray) -> None:
+    """Per contact, the slip cone's slack mu f_n - mu |m / K'| - ||f_t|| at the scaled vector x (N)."""
+    for i in range(offsets.shape[0]):
+        o = offsets[i]
+        m = abs(x[o + 3]) if soft[i] else 0.0
+        out[i] = mu[i] * x[o + 2] - mu[i] * m - math.hypot(x[o], x[o + 1])
+
+
+@njit(cache=True, error_model="numpy")
+def polish_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, offsets: np.ndarray, soft: np.ndarray,
+                    mu: np.ndarray, target: np.ndarray, slack: np.ndarray) -> None:
+    """:func:`graspopt.solvers.base.polish` (see there), compiled: equilibrium, then the slip floors."""
+    k = offsets.shape[0]
+    weight = np.empty(x.shape[0])
+    per = np.empty(k)
+    slack_weights_compiled(slack, offsets, weight)
+    project_equilibrium_compiled(x, Gs, w, weight)
+    r = np.empty(k)
+    for _ in range(2):
+        slip_slack_compiled(x, offsets, soft, mu, r)
+        short = 0
+        heaviest = 0.0
+        for i in range(k):
+            if r[i] < target[i]:
+                short += 1
+                x[offsets[i] + 2] += (target[i] - r[i]) / mu[i]
+            else:
+                heaviest = max(heaviest, 1.0 / (r[i] * r[i]))
+        if short == 0:
+            return
+        held = 1e8 * (heaviest if short < k else 1.0)
+        for i in range(k):
+            per[i] = held if r[i] < target[i] else 1.0 / (r[i] * r[i])
+        _spread(per, offsets, weight)
+        project_equilibrium_compiled(x, Gs, w, weight)
+
+
+@njit(cache=True, error_model="numpy")
+def slack_weights_compiled(slack: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
+    """out[j] = 1 / slack_i^2 for contact i's variables, slacks floored at 1e-6 of the largest
+    (:func:`graspopt.solvers.base.slack_weights`)."""
+    k = offsets.shape[0]
+    per = np.empty(k)
+    top = 0.0
+    for i in range(k):
+        top = max(top, abs(slack[i]))
+    lo = 1e-6 * top if top > 0.0 else 1.0
+    for i in range(k):
+        s = max(abs(slack[i]), lo)
+        per[i] = 1.0 / (s * s)
+    _spread(per, offsets, out)
+
+
+@njit(cache=True, error_model="numpy")
+def _spread(per: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
+    """out[j] = per[i] for every variable j of contact i."""
+    k = offsets.shape[0]
+    for i in range(k):
+        end = offsets[i + 1] if i + 1 < k else out.shape[0]
+        for j in range(offsets[i], end):
+            out[j] = per[i]

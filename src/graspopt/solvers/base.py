@@ -17,6 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt.kernels import (
+    polish_compiled,
+    project_equilibrium_compiled,
+    slack_weights_compiled,
+    slip_slack_compiled,
+)
 from graspopt.problem import Layout
 
 __all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
@@ -67,15 +73,11 @@ def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: Fl
     An interior-point iterate balances the wrench only to the solver's tolerance; the
     correction is of that order.  ``weight`` (the diagonal of M) keeps it off the
     contacts close to their slip boundary, whose eps a small move changes most.
-    A rank-deficient Gs leaves x as it is (the caller's checks decide).
+    A rank-deficient Gs leaves x as it is (the caller's checks decide).  Compiled:
+    :func:`graspopt.kernels.project_equilibrium_compiled`.
     """
-    r = Gs @ x + w
-    Minv = np.ones_like(x) if weight is None else 1.0 / weight
-    GM = Gs * Minv
-    try:
-        x -= Minv * (Gs.T @ np.linalg.solve(GM @ Gs.T, r))
-    except np.linalg.LinAlgError:
-        pass
+    project_equilibrium_compiled(x, np.ascontiguousarray(Gs, dtype=float), np.asarray(w, dtype=float),
+                                 np.ones_like(x) if weight is None else np.asarray(weight, dtype=float))
 
 
 def slack_weights(layout: Layout, slack: FloatArray) -> FloatArray:
@@ -85,11 +87,9 @@ def slack_weights(layout: Layout, slack: FloatArray) -> FloatArray:
     projection stays well conditioned (a contact on its floor next to one far from
     slip made it singular: a 1e17 weight ratio, and the correction was lost).
     """
-    dims = np.diff(np.append(layout.offsets, layout.n_vars))
-    s = np.abs(slack)
-    top = float(s.max(initial=0.0))
-    s = np.maximum(s, 1e-6 * top if top > 0 else 1.0)
-    return np.repeat(1.0 / s**2, dims)
+    out = np.empty(layout.n_vars)
+    slack_weights_compiled(np.asarray(slack, dtype=float), layout.offsets, out)
+    return out
 
 
 def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: FloatArray) -> None:
@@ -98,28 +98,19 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
     1. :func:`project_equilibrium` in the metric of :func:`slack_weights` (``slack``: the
        solver's c delta per contact), so the correction goes to contacts far from slip;
     2. a contact that the tolerances left short of its floor (the cone's slack
-       r_i = mu f_n - mu |m / K'| - ||f_t|| below c_i delta_floor_i) gets the missing f_n,
-       the smallest change that restores it, and equilibrium is projected again with
-       that contact held (weight 1e8 x the heaviest other); two rounds.
-    The caller's checks (ForcePlanner: solution.verdict) judge the result.
+       r_i = mu f_n - mu |m / K'| - ||f_t|| below c_i delta_floor_i, with a 1e-6 relative
+       margin) gets the missing f_n, the smallest change that restores it, and equilibrium
+       is projected again with that contact held (weight 1e8 x the heaviest other); two rounds.
+    The caller's checks (ForcePlanner: solution.verdict) judge the result.  Compiled
+    (:func:`graspopt.kernels.polish_compiled`): it runs every tick.
     """
-    project_equilibrium(x, Gs, w, slack_weights(layout, slack))
     target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)
-    dims = np.diff(np.append(layout.offsets, layout.n_vars))
-    for _ in range(2):
-        r = slip_slack(layout, x)
-        short = r < target
-        if not short.any():
-            return
-        x[layout.fn_index[short]] += (target[short] - r[short]) / layout.mu[short]
-        free = 1.0 / np.maximum(r, target) ** 2
-        held = 1e8 * (free[~short].max() if (~short).any() else 1.0)
-        project_equilibrium(x, Gs, w, np.repeat(np.where(short, held, free), dims))
+    polish_compiled(x, np.ascontiguousarray(Gs, dtype=float), np.asarray(w, dtype=float), layout.offsets,
+                    layout.soft, layout.mu, target, np.asarray(slack, dtype=float))
 
 
 def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
     """Per contact, the slack of the program's slip cone at x: mu f_n - mu |m / K'| - ||f_t|| (N)."""
-    o = layout.offsets
-    ft = np.hypot(x[o], x[o + 1])
-    m = np.where(layout.soft, np.abs(x[np.minimum(o + 3, layout.n_vars - 1)]), 0.0)
-    return layout.mu * x[o + 2] - layout.mu * m - ft
+    out = np.empty(layout.k)
+    slip_slack_compiled(np.asarray(x, dtype=float), layout.offsets, layout.soft, layout.mu, out)
+    return out
