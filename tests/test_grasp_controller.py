@@ -105,20 +105,31 @@ def test_conservative_beta_slips_less_in_the_closed_loop():
     np.testing.assert_allclose(again.margins, safe.margins)
 
 
+#: Pinocchio's entry points that run a forward-kinematics pass (placements of every joint)
+FK_PASSES = ("forwardKinematics", "framesForwardKinematics", "computeJointJacobians", "computeFrameJacobian",
+             "computeJointJacobian", "computeAllTerms")
+
+
 def test_a_tick_runs_forward_kinematics_once(setup, monkeypatch):
     """Sensing (fingertip placements) and planning (the torque map) share one kinematic pass."""
-    import graspopt.robot as robot
+    import pinocchio as pin
 
     hand, q, grasp, planner = setup
     w = np.array([0.1, 0.0, -0.981, 0.0, 0.001, 0.0])
     F, M = readings_for(hand, q, grasp, planner.solve(w, q=q))
     controller = GraspController(hand, planner)
     calls = []
-    real = robot.pin.computeJointJacobians
-    monkeypatch.setattr(robot.pin, "computeJointJacobians", lambda *a: calls.append(1) or real(*a))
+    for name in FK_PASSES:
+        real = getattr(pin, name)
+        monkeypatch.setattr(pin, name, lambda *a, _real=real, _name=name: calls.append(_name) or _real(*a))
     moved = q + 1e-4  # a configuration the hand has not seen yet
     command = controller.tick(moved, F, M)
-    assert command.plan is not None and len(calls) == 1
-    # and the cached state is the right one: the torque map equals a fresh hand's
+    assert command.plan is not None and not command.held
+    assert calls == ["computeJointJacobians"]
+    controller.tick(moved, F, M)  # the same q again: nothing to compute
+    assert calls == ["computeJointJacobians"]
+    controller.tick(moved + 1e-4, F, M)  # the counter sees every pass: a new q is one more
+    assert calls == ["computeJointJacobians"] * 2
+    # and the kept state is the right one: the torque map equals a fresh hand's
     fresh = Hand.salisbury()
     assert np.allclose(hand.torque_map(moved, command.plan.grasp), fresh.torque_map(moved, command.plan.grasp))

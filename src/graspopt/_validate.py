@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "nonnegative",
-    "plannable", "positive", "read_bounded", "shown", "vector3",
+    "plannable", "positive", "read_bounded", "readonly", "shown", "vector3",
 ]
 
 #: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
@@ -28,6 +28,12 @@ def shown(value: Any, limit: int = 80) -> str:
     must not come back as a 50 MB message)."""
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``arr`` itself, made read-only: the arrays a frozen value object hands out."""
+    arr.flags.writeable = False
+    return arr
 
 
 def finite_number(name: str, value: Any) -> float:

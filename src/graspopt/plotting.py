@@ -213,8 +213,9 @@ class HandSkeleton(NamedTuple):
 def hand_skeleton(hand: Hand, q: ArrayLike) -> HandSkeleton:
     """Joint placements and link segments of ``hand`` at ``q`` (Pinocchio forward kinematics).
 
-    Runs ``pinocchio.forwardKinematics`` and ``updateFramePlacements`` on
-    ``hand.data`` (overwriting it, as every :class:`~graspopt.robot.Hand` method does).
+    Runs ``pinocchio.forwardKinematics`` and ``updateFramePlacements`` on ``hand.data``,
+    the hand's work space (its :class:`~graspopt.robot.HandState` keeps copies, so the
+    hand's kinematics at another q are not disturbed).
     """
     import pinocchio as pin
 
