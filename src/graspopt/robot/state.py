@@ -86,10 +86,12 @@ class HandState:
         """
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
+        # one read of each placement (the 4x4 [R p; 0 1]): each data.oMf access costs a wrapper
+        placements = np.array([data.oMf[f].homogeneous for f in frame_ids])
         return cls(
             q=readonly(np.array(q, dtype=float)),
-            fingertip_positions=readonly(np.array([data.oMf[f].translation for f in frame_ids])),
-            fingertip_rotations=readonly(np.array([data.oMf[f].rotation for f in frame_ids])),
+            fingertip_positions=readonly(placements[:, :3, 3].copy()),
+            fingertip_rotations=readonly(placements[:, :3, :3].copy()),
             fingertip_jacobians=readonly(
                 np.array([pin.getFrameJacobian(model, data, f, LOCAL_WORLD_ALIGNED) for f in frame_ids])
             ),
