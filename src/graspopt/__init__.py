@@ -40,7 +40,7 @@ _EXPORTS: dict[str, str] = {
     "ForcePlanner": "graspopt.force_planner",
     "Grasp": "graspopt.grasp",
     "GraspConfigurationError": "graspopt.exceptions",
-    "GraspController": "graspopt.control",
+    "GraspController": "graspopt.control.loop",
     "GraspOptError": "graspopt.exceptions",
     "Hand": "graspopt.robot.hand",
     "InfeasibleGraspError": "graspopt.exceptions",

@@ -1,0 +1,218 @@
+"""The multi-finger grasp loop: F/T readings -> contacts -> ForcePlanner -> joint torques.
+
+:class:`GraspController` runs the paper's sensor-driven loop for every finger of a
+hand at once: it estimates each contact from its fingertip reading
+(:mod:`graspopt.sensing`), re-plans the grasp forces with a
+:class:`graspopt.ForcePlanner` and returns the joint torques of the plan as a
+:class:`GraspCommand`.  One tick runs the hand's forward kinematics once
+(:class:`graspopt.robot.HandState`).  SI units: N, N*m, m, rad.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from graspopt._validate import finite_number as _finite
+from graspopt.analytic import slip_margin_2d, slip_margin_3d
+from graspopt.contact import Contact
+from graspopt.sensing import SphereTip, estimate_contacts
+
+__all__ = ["GraspCommand", "GraspController"]
+
+@dataclass(frozen=True)
+class GraspCommand:
+    """One tick of :class:`GraspController`.
+
+    Attributes
+    ----------
+    joint_torques : (nv,) ndarray
+        Torques to command, N*m: the plan's, or the last good ones on a flagged tick.
+    plan : ForcePlan or None
+        The tick's plan (None when planning was skipped).
+    slip : (k,) bool ndarray
+        The *measured* contact state of finger i is outside its limit surface.
+    no_contact : (k,) bool ndarray
+        Finger i's reading is below the sensing threshold: its last valid contact
+        geometry was used.
+    bad_reading : (k,) bool ndarray
+        Finger i's reading was refused (non-finite, tangent force, pure moment...).
+    infeasible : bool
+        The planner found no plan (``reason`` says why); the last torques are held.
+    crush_limited : bool
+        No plan within F_crush (the planner's reason is ``"crush"``).
+    held : bool
+        The torques are the held last command, not this tick's plan.
+    reason : str
+        ``"ok"`` or why the tick is flagged.
+    wrench : (6,) ndarray
+        External wrench used for planning (given, or estimated from the readings), N, N*m.
+    tick_time : float
+        Wall time of the tick, s.
+    """
+
+    joint_torques: NDArray[np.float64]
+    plan: Any
+    slip: NDArray[np.bool_]
+    no_contact: NDArray[np.bool_]
+    bad_reading: NDArray[np.bool_]
+    infeasible: bool
+    crush_limited: bool
+    held: bool
+    reason: str
+    wrench: NDArray[np.float64]
+    tick_time: float
+
+    @property
+    def ok(self) -> bool:
+        """True when the tick planned normally and no finger flagged anything."""
+        return not (self.held or self.slip.any() or self.no_contact.any() or self.bad_reading.any())
+
+
+class GraspController:
+    """Multi-finger sensor-driven grasp loop (the paper's loop, for every finger).
+
+    Each :meth:`tick` takes the joint configuration and one fingertip F/T reading
+    per finger (the wrench the object applies on the fingertip, in the fingertip
+    frame, moment about its origin: docs/conventions.md), and
+
+    1. estimates each contact (point, normal, f_n, f_t, torsion) with
+       :func:`graspopt.sensing.estimate_contacts` on the finger's tip surface and
+       maps it to the world frame with the fingertip placement (Pinocchio FK);
+    2. flags slip where the measured state is outside the limit surface;
+    3. estimates the external wrench from equilibrium, w = -sum_i [f_i; (p_i - o) x f_i + m_i n_i],
+       unless one is given;
+    4. re-plans with ``planner.solve(w, positions, normals, q=q)``
+       (a :class:`graspopt.ForcePlanner` built on the same contacts), and
+    5. returns the joint torques tau = T(q) c of the plan.
+
+    It never raises inside the loop: bad readings, lost contacts, an infeasible
+    plan or anything unexpected give a flagged :class:`GraspCommand` that holds
+    the last good torques (zeros before the first).  The constructor validates.
+
+    Parameters
+    ----------
+    hand : graspopt.robot.Hand
+    planner : graspopt.ForcePlanner
+        Built for a grasp with one contact per finger, in finger order (its
+        contact parameters are used for the slip flags).
+    tips : sequence of sensing tip surfaces, optional
+        One per finger, in the fingertip frame; default a
+        :class:`graspopt.sensing.SphereTip` of the finger's fingertip radius,
+        centred at the frame origin (the model :meth:`Hand.grasp` uses).
+    threshold : float, default 0.05
+        Force below which a finger is taken to be out of contact, N.
+    """
+
+    def __init__(self, hand: Any, planner: Any, *, tips: Any = None, threshold: float = 0.05) -> None:
+        self.hand = hand
+        self.planner = planner
+        self.contacts: tuple[Contact, ...] = tuple(planner.grasp.contacts)
+        k = hand.n_fingers
+        if len(self.contacts) != k:
+            raise ValueError(f"planner has {len(self.contacts)} contacts for a hand with {k} fingers")
+        self.tips = tuple(tips) if tips is not None else tuple(
+            SphereTip(radius=float(r)) for r in hand.fingertip_radii)
+        if len(self.tips) != k:
+            raise ValueError(f"tips: {len(self.tips)} surfaces for {k} fingers")
+        self.threshold = _finite("threshold", threshold)
+        if self.threshold <= 0:
+            raise ValueError(f"threshold={threshold!r}: must be > 0 (N)")
+        self.origin = np.array(planner.grasp.origin)
+        self._positions = np.array([c.position for c in self.contacts])
+        self._normals = np.array([c.normal for c in self.contacts])
+        self._tau = np.zeros(hand.nv)
+
+    def reset(self) -> None:
+        """Forget the held torques and the last geometry (back to the planner's grasp)."""
+        self._positions = np.array([c.position for c in self.contacts])
+        self._normals = np.array([c.normal for c in self.contacts])
+        self._tau = np.zeros(self.hand.nv)
+
+    def _flagged(self, start: float, reason: str, k: int, *, bad: Any = None, wrench: Any = None,
+                 infeasible: bool = False, crush: bool = False, plan: Any = None,
+                 slip: Any = None, no_contact: Any = None) -> GraspCommand:
+        z = np.zeros(k, dtype=bool)
+        return GraspCommand(
+            joint_torques=self._tau.copy(), plan=plan, slip=z if slip is None else slip,
+            no_contact=z if no_contact is None else no_contact, bad_reading=z if bad is None else bad,
+            infeasible=infeasible, crush_limited=crush, held=True, reason=reason,
+            wrench=np.full(6, np.nan) if wrench is None else wrench, tick_time=time.perf_counter() - start)
+
+    def tick(self, q: ArrayLike, forces: ArrayLike, moments: ArrayLike,
+             wrench: ArrayLike | None = None) -> GraspCommand:
+        """One control tick; see the class docstring.  Never raises."""
+        start = time.perf_counter()
+        k = len(self.contacts)
+        try:
+            return self._tick(start, q, forces, moments, wrench)
+        except Exception as exc:  # noqa: BLE001 - the loop must not die; the flag says why
+            return self._flagged(start, f"unexpected error: {type(exc).__name__}: {exc}", k,
+                                 bad=np.ones(k, dtype=bool))
+
+    def _tick(self, start: float, q: Any, forces: Any, moments: Any, wrench: Any) -> GraspCommand:
+        k = len(self.contacts)
+        q = np.asarray(q, dtype=float).reshape(-1)
+        F = np.asarray(forces, dtype=float).reshape(k, 3)
+        M = np.asarray(moments, dtype=float).reshape(k, 3)
+        if q.shape != (self.hand.nq,) or not np.all(np.isfinite(q)):
+            return self._flagged(start, "bad joint configuration q", k, bad=np.ones(k, dtype=bool))
+        bad = np.zeros(k, dtype=bool)
+        lost = np.zeros(k, dtype=bool)
+        slip = np.zeros(k, dtype=bool)
+        total = np.zeros(6)
+        # one batch estimate per distinct tip surface (the fingers usually share one)
+        estimates: list[Any] = [None] * k
+        for tip in dict.fromkeys(self.tips):
+            rows = [i for i in range(k) if self.tips[i] == tip]
+            est = estimate_contacts(tip, F[rows], M[rows], threshold=self.threshold)
+            for j, i in enumerate(rows):
+                estimates[i] = (bool(est.valid[j]), bool(est.in_contact[j]), est.point[j], est.normal[j],
+                                float(est.normal_force[j]), est.tangential_force[j], float(est.torsion[j]))
+        # the tick's one forward-kinematics pass: the planner's torque map (solve(..., q=q)) and
+        # hand.joint_torques below read this same state, which the hand keeps for q
+        state = self.hand.state(q)
+        for i, (R, p, contact) in enumerate(
+                zip(state.fingertip_rotations, state.fingertip_positions, self.contacts, strict=True)):
+            valid, touching, point_s, normal_s, f_n, f_t, m = estimates[i]
+            if not valid:
+                bad[i] = True
+                continue
+            if not touching:
+                lost[i] = True
+                continue
+            point, normal = p + R @ point_s, R @ normal_s
+            self._positions[i], self._normals[i] = point, normal
+            force = R @ (f_n * normal_s + f_t)
+            total[:3] += force
+            total[3:] += np.cross(point - self.origin, force) + m * normal
+            t = float(np.linalg.norm(f_t))
+            if contact.is_soft:
+                margin = slip_margin_3d(f_n, t, m, contact.mu, contact.k_torsion)
+            else:
+                margin = slip_margin_2d(f_n, t, contact.mu)
+            slip[i] = bool(margin < 0.0)
+        if wrench is None:
+            if bad.any() or lost.any():
+                return self._flagged(start, "cannot estimate the external wrench without every finger's reading",
+                                     k, bad=bad, no_contact=lost, slip=slip)
+            w = -total
+        else:
+            w = np.asarray(wrench, dtype=float).reshape(6)
+        plan = self.planner.solve(w, self._positions, self._normals, q=q)
+        if not plan.is_optimal() and plan.status != "optimal_inaccurate":
+            reason = str(plan.info.get("reason", plan.status))
+            return self._flagged(start, f"no plan: {reason}", k, bad=bad, no_contact=lost, slip=slip, wrench=w,
+                                 infeasible=True, crush="crush" in reason, plan=plan)
+        tau = plan.joint_torques if plan.joint_torques is not None else self.hand.joint_torques(q, plan)
+        self._tau = np.asarray(tau, dtype=float).copy()
+        flagged = bad.any() or lost.any() or slip.any()
+        return GraspCommand(
+            joint_torques=self._tau.copy(), plan=plan, slip=slip, no_contact=lost, bad_reading=bad,
+            infeasible=False, crush_limited=False, held=False,
+            reason="ok" if not flagged else "planned; some fingers flagged", wrench=w,
+            tick_time=time.perf_counter() - start)
