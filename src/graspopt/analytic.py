@@ -58,6 +58,8 @@ __all__ = [
     "slip_error_3d",
     "slip_margin_2d",
     "slip_margin_3d",
+    "unclipped_normal_force_2d",
+    "unclipped_normal_force_3d",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -273,12 +275,16 @@ def optimal_normal_force_2d(
     load = _finite("f_t", f_t)
     nom = _finite("f_nom", f_nom)
     lo, hi = _force_limits(f_min, f_crush)
-    return _clip_law(_f_hat_2d(load, mu, nom, a, b), lo, hi)
+    return _clip_law(unclipped_normal_force_2d(load, mu, nom, a, b), lo, hi)
 
 
-def _f_hat_2d(load: ArrayLike, mu: ArrayLike, nom: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArray:
-    """Eq. 4's f_n^ (unclipped), on the safe side of the slip line; arguments already validated
-    (the per-tick path of :class:`graspopt.control.AdaptiveGrip` calls it with a Contact's values)."""
+def unclipped_normal_force_2d(load: ArrayLike, mu: ArrayLike, nom: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Eq. 4's f_n^ of a planar contact, N, before eq. 5's clip, on the safe side of the slip line.
+
+    The kernel of :func:`optimal_normal_force_2d` without its input checks: the arguments
+    (|f_t| N, mu, F_nom N, alpha, beta) must be valid already, as a control loop that checked
+    them once has them (:class:`graspopt.control.AdaptiveGrip`, with a Contact's values).
+    """
     a, b, mu = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(mu, dtype=float)
     # 1/sin phi = sqrt(1 + 1/mu^2): no overflow of mu^2 for large mu
     inv_sin = np.sqrt(1.0 + (1.0 / mu) ** 2)
@@ -313,13 +319,17 @@ def optimal_normal_force_3d(
     moment = _finite("m", m)
     nom = _finite("f_nom", f_nom)
     lo, hi = _force_limits(f_min, f_crush)
-    return _clip_law(_f_hat_3d(load, moment, mu, k, nom, a, b), lo, hi)
+    return _clip_law(unclipped_normal_force_3d(load, moment, mu, k, nom, a, b), lo, hi)
 
 
-def _f_hat_3d(load: ArrayLike, moment: ArrayLike, mu: ArrayLike, k: ArrayLike, nom: ArrayLike, a: ArrayLike,
-              b: ArrayLike) -> FloatArray:
-    """Eq. 12's f_n^ (unclipped), on the safe side of the limit surface; arguments already
-    validated (as :func:`_f_hat_2d`)."""
+def unclipped_normal_force_3d(load: ArrayLike, moment: ArrayLike, mu: ArrayLike, k: ArrayLike, nom: ArrayLike,
+                              a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """Eq. 12's f_n^ of a soft-finger contact, N, before eq. 11's clip, on the safe side of the
+    limit surface.
+
+    The kernel of :func:`optimal_normal_force_3d` without its input checks (|f_t| N, |m| N*m,
+    mu, K' m, F_nom N, alpha, beta valid already; see :func:`unclipped_normal_force_2d`).
+    """
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     mu, k = np.asarray(mu, dtype=float), np.asarray(k, dtype=float)
     n = limit_surface_norm(mu, k)

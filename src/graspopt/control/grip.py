@@ -37,12 +37,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import finite_number as _finite
 from graspopt.analytic import (
-    _f_hat_2d,
-    _f_hat_3d,
     optimal_normal_force_2d,
     optimal_normal_force_3d,
     slip_margin_2d,
     slip_margin_3d,
+    unclipped_normal_force_2d,
+    unclipped_normal_force_3d,
 )
 from graspopt.contact import Contact
 
@@ -350,9 +350,9 @@ class AdaptiveGrip:
         # without re-validating the Contact's parameters every tick, then eq. 5 / eq. 11's clip
         c = self.contact
         if c.is_soft:
-            f_hat = float(_f_hat_3d(abs(f_t), m, c.mu, self._torsion, c.f_nom, c.alpha, c.beta))
+            f_hat = float(unclipped_normal_force_3d(abs(f_t), m, c.mu, self._torsion, c.f_nom, c.alpha, c.beta))
         else:
-            f_hat = float(_f_hat_2d(abs(f_t), c.mu, c.f_nom, c.alpha, c.beta))
+            f_hat = float(unclipped_normal_force_2d(abs(f_t), c.mu, c.f_nom, c.alpha, c.beta))
         return max(c.f_min, min(c.f_crush, f_hat)), f_hat
 
     def trajectory(self, f_t: ArrayLike, m: ArrayLike = 0.0) -> NDArray[np.float64]:
