@@ -1,0 +1,287 @@
+"""Contact estimation from fingertip F/T readings, and the forward model it inverts.
+
+Everything is vectorised over a batch of readings.  :func:`estimate_contacts`
+flags bad rows and never raises on them; :func:`estimate_contact` calls it and
+raises a ValueError that explains the first bad reading.  :func:`sensor_reading`
+is the forward model: the reading a given contact produces.  Conventions:
+:mod:`graspopt.sensing` (sensor frame; the estimate reports what the finger applies
+on the object).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from graspopt._validate import finite_number, shown
+from graspopt.sensing.inversion import SensingStatus
+from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
+
+__all__ = ["ContactEstimate", "estimate_contact", "estimate_contacts", "sensor_reading"]
+
+FloatArray = NDArray[np.float64]
+
+_MESSAGES = {
+    SensingStatus.NON_FINITE: "the reading must be finite numbers",
+    SensingStatus.PURE_MOMENT: (
+        "pure moment: |force| < threshold but |moment| > moment_threshold; "
+        "no contact force on the fingertip produces it"
+    ),
+    SensingStatus.TANGENT: (
+        "force (nearly) tangent to the surface at the only contact point consistent with the "
+        "moment (friction ratio |f_t|/f_n above max_friction_ratio or infinite): the line of "
+        "action misses or grazes the fingertip"
+    ),
+    SensingStatus.OFF_SURFACE: (
+        "the only contact that pushes into the fingertip lies off the sensing surface "
+        "(cylinder side and hemispherical cap); there the force would pull the fingertip outward"
+    ),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class ContactEstimate:
+    """The contact estimated from fingertip F/T readings, in the sensor frame.
+
+    For one reading (force of shape (3,)) the vectors have shape (3,) and the
+    scalars are Python floats and bools; for a batch of B readings the vectors
+    are (B, 3) and the scalars (B,) arrays.  Forces and moments are what the
+    *finger applies on the object* (the reading is minus that wrench).
+
+    Attributes
+    ----------
+    point : (3,) or (B, 3) ndarray
+        Contact centroid on the sensing surface, m.
+    normal : (3,) or (B, 3) ndarray
+        Fingertip's outward unit normal at ``point`` (the object's inward normal,
+        the direction the finger pushes).
+    normal_force : float or (B,) ndarray
+        f_n = f . normal >= 0, N, with f = -force the finger's force on the object.
+    tangential_force : (3,) or (B, 3) ndarray
+        f - f_n normal, N: the friction force the finger applies on the object
+        (orthogonal to ``normal``).
+    torsion : float or (B,) ndarray
+        Signed torsional moment t, N*m: the finger applies t * normal on the object.
+    in_contact : bool or (B,) ndarray
+        False when |force| < threshold (and the reading is valid).
+    valid : bool or (B,) ndarray
+        False for a refused reading (see ``status``); always True from
+        :func:`estimate_contact`, which raises instead.
+    status : SensingStatus or (B,) int8 ndarray
+        Why a row is (in)valid; values of :class:`SensingStatus`.
+
+    Rows without contact (``in_contact`` False) have NaN ``point`` and ``normal``
+    and zero ``normal_force``, ``tangential_force`` and ``torsion``.  Refused rows
+    (``valid`` False) are NaN in every float field.
+    """
+
+    point: FloatArray
+    normal: FloatArray
+    normal_force: Any
+    tangential_force: FloatArray
+    torsion: Any
+    in_contact: Any
+    valid: Any
+    status: Any
+
+    @property
+    def friction_ratio(self) -> Any:
+        """|tangential_force| / normal_force, the friction a contact needs (NaN without one)."""
+        ft = np.linalg.norm(self.tangential_force, axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = np.where(self.in_contact, ft / np.asarray(self.normal_force), np.nan)
+        return float(out) if np.ndim(out) == 0 else out
+
+
+def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    try:
+        f = np.array(force, dtype=float)
+        m = np.array(moment, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(
+            f"force={force!r}, moment={moment!r}: must be arrays of numbers, shape (3,) or (B, 3)"
+        ) from exc
+    if f.shape != m.shape or f.shape[-1:] != (3,) or f.ndim not in (1, 2):
+        raise ValueError(
+            f"force of shape {f.shape}, moment of shape {m.shape}: must both be (3,) or (B, 3)"
+        )
+    return f.reshape(-1, 3), m.reshape(-1, 3)
+
+
+def estimate_contacts(
+    tip: FingertipSurface,
+    forces: ArrayLike,
+    moments: ArrayLike,
+    *,
+    threshold: float = 1e-3,
+    moment_threshold: float | None = None,
+    max_friction_ratio: float = 10.0,
+) -> ContactEstimate:
+    """Estimate the contacts of a batch of F/T readings; never raises on a bad row.
+
+    Parameters
+    ----------
+    tip : SphereTip, EllipsoidTip or CapsuleTip
+        The fingertip's sensing surface in the sensor frame.
+    forces, moments : (B, 3) or (3,) array_like
+        Readings: the force (N) the object applies on the fingertip and its
+        moment (N*m) about the sensor origin, in the sensor frame.
+    threshold : float, default 1e-3
+        |force| below this (N) is no contact; >= 0.  A zero force is never a contact.
+    moment_threshold : float, optional
+        Largest |moment| (N*m) a no-contact reading may carry (sensor offset,
+        noise); above it the reading is a refused pure moment.  Default
+        ``threshold * tip.bounding_radius``.
+    max_friction_ratio : float, default 10
+        Readings whose contact would need |f_t| / f_n above this are refused as
+        (nearly) tangent; > 0, may be inf (then only exactly tangent or
+        outward-pulling forces are refused).
+
+    Returns
+    -------
+    ContactEstimate
+        Batched (or single, for (3,) input) fields with per-row ``valid`` and
+        ``status``; refused rows are NaN.  Shape and parameter errors (a
+        programming mistake, not a reading) still raise ValueError.
+    """
+    if not isinstance(tip, SphereTip | EllipsoidTip | CapsuleTip):
+        raise ValueError(f"tip={tip!r}: must be a SphereTip, EllipsoidTip or CapsuleTip")
+    f_on_tip, m_on_tip = _readings(forces, moments)
+    threshold = finite_number("threshold", threshold)
+    if threshold < 0.0:
+        raise ValueError(f"threshold={threshold!r}: must be >= 0 (N)")
+    if moment_threshold is None:
+        moment_threshold = threshold * tip.bounding_radius
+    moment_threshold = finite_number("moment_threshold", moment_threshold)
+    if moment_threshold < 0.0:
+        raise ValueError(f"moment_threshold={moment_threshold!r}: must be >= 0 (N*m)")
+    try:
+        max_ratio = float(max_friction_ratio)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0") from exc
+    if not max_ratio > 0.0:
+        raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
+
+    finite = np.all(np.isfinite(f_on_tip), axis=1) & np.all(np.isfinite(m_on_tip), axis=1)
+    f_on_tip = np.where(finite[:, None], f_on_tip, 0.0)
+    m_on_tip = np.where(finite[:, None], m_on_tip, 0.0)
+    f_norm = np.linalg.norm(f_on_tip, axis=1)
+    no_force = (f_norm < threshold) | (f_norm == 0.0)
+    quiet = np.linalg.norm(m_on_tip, axis=1) <= moment_threshold
+    # Solve every row (no-force rows with a dummy force, masked out below).
+    f_solve = np.where(no_force[:, None], np.array([0.0, 0.0, -1.0]), f_on_tip)
+    point, normal, status = tip.solve(f_solve, m_on_tip)
+
+    f = -f_on_tip  # the finger's force on the object
+    fn = np.einsum("ij,ij->i", f, normal)
+    ft = f - fn[:, None] * normal
+    torsion = np.einsum("ij,ij->i", np.cross(point, f_on_tip) - m_on_tip, normal)
+    with np.errstate(invalid="ignore"):
+        steep = ~(fn > 0.0) | (np.linalg.norm(ft, axis=1) > max_ratio * fn)
+    status = np.where((status == SensingStatus.OK) & steep, SensingStatus.TANGENT, status)
+    silent = np.where(quiet, SensingStatus.NO_CONTACT, SensingStatus.PURE_MOMENT)
+    status = np.where(no_force, silent, status)
+    status = np.where(finite, status, SensingStatus.NON_FINITE).astype(np.int8)
+
+    valid = (status == SensingStatus.OK) | (status == SensingStatus.NO_CONTACT)
+    contact = status == SensingStatus.OK
+    idle = status == SensingStatus.NO_CONTACT
+    nan = np.nan
+    point = np.where(contact[:, None], point, nan)
+    normal = np.where(contact[:, None], normal, nan)
+    fn = np.where(contact, fn, np.where(idle, 0.0, nan))
+    ft = np.where(contact[:, None], ft, np.where(idle[:, None], 0.0, nan))
+    torsion = np.where(contact, torsion, np.where(idle, 0.0, nan))
+
+    if np.ndim(forces) == 1:
+        return ContactEstimate(
+            point=point[0], normal=normal[0], normal_force=float(fn[0]),
+            tangential_force=ft[0], torsion=float(torsion[0]), in_contact=bool(contact[0]),
+            valid=bool(valid[0]), status=SensingStatus(int(status[0])),
+        )
+    return ContactEstimate(
+        point=point, normal=normal, normal_force=fn, tangential_force=ft, torsion=torsion,
+        in_contact=contact, valid=valid, status=status,
+    )
+
+
+def sensor_reading(
+    point: ArrayLike, normal: ArrayLike, force_on_object: ArrayLike, torsion: ArrayLike = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """The F/T reading a contact produces: the forward model that :func:`estimate_contacts` inverts.
+
+    A finger applying ``force_on_object`` f (N) and the torsional moment
+    ``torsion`` t (N*m, along ``normal``) on the object at ``point`` c (m), all in
+    the sensor frame, reads the object's wrench on the fingertip, moment about
+    the sensor origin: F = -f, M = -(c x f + t n).  Vectorised: (3,) or (B, 3)
+    vectors, scalar or (B,) torsions.
+
+    Returns
+    -------
+    force, moment : ndarray
+        The reading, N and N*m.
+
+    Raises
+    ------
+    ValueError
+        Non-numeric input or shapes other than (3,) / (B, 3) (NaN propagates: a forward model).
+    """
+    try:
+        c = np.asarray(point, dtype=float)
+        n = np.asarray(normal, dtype=float)
+        f = np.asarray(force_on_object, dtype=float)
+        t = np.asarray(torsion, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"point={shown(point)}, normal={shown(normal)}, force_on_object={shown(force_on_object)}, "
+                         f"torsion={shown(torsion)}: must be arrays of numbers") from exc
+    if c.shape[-1:] != (3,) or n.shape[-1:] != (3,) or f.shape[-1:] != (3,):
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}: must be (3,) or (B, 3)")
+    try:
+        return -f, -(np.cross(c, f) + t[..., None] * n)
+    except ValueError as exc:  # shapes that do not broadcast
+        raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}, torsion {t.shape}: "
+                         "must broadcast ((3,) or (B, 3) vectors, scalar or (B,) torsions)") from exc
+
+
+def estimate_contact(
+    tip: FingertipSurface,
+    force: ArrayLike,
+    moment: ArrayLike,
+    *,
+    threshold: float = 1e-3,
+    moment_threshold: float | None = None,
+    max_friction_ratio: float = 10.0,
+) -> ContactEstimate:
+    """Estimate the contact from a fingertip F/T reading; raise on an impossible one.
+
+    Same parameters and result as :func:`estimate_contacts` (force, moment of
+    shape (3,) or (B, 3)), but a reading that cannot come from a contact on the
+    sensing surface raises.  |force| < threshold with a small moment is not an
+    error: it returns ``in_contact=False``.
+
+    Raises
+    ------
+    ValueError
+        For the first refused reading, naming it and the reason: non-finite
+        values, a pure moment (|force| < threshold, |moment| > moment_threshold),
+        a force (nearly) tangent to the surface or a line of action that misses
+        it, or a contact that would lie off the sensing surface / pull outward.
+    """
+    est = estimate_contacts(
+        tip, force, moment, threshold=threshold, moment_threshold=moment_threshold,
+        max_friction_ratio=max_friction_ratio,
+    )
+    bad = np.flatnonzero(~np.atleast_1d(est.valid))
+    if bad.size:
+        i = int(bad[0])
+        code = SensingStatus(int(np.atleast_1d(est.status)[i]))
+        f_rows, m_rows = _readings(force, moment)
+        where = "" if np.ndim(force) == 1 else f"reading {i}: "
+        raise ValueError(
+            f"{where}force={f_rows[i].tolist()!r}, moment={m_rows[i].tolist()!r}: "
+            f"{_MESSAGES[code]} ({code.name})"
+        )
+    return est
