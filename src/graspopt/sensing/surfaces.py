@@ -199,13 +199,7 @@ class EllipsoidTip:
     def solve(
         self, f: FloatArray, mom: FloatArray
     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
-        """Contact point (B, 3), outward normal (B, 3) and status (B,) of each reading on this surface.
-
-        ``f`` (B, 3) N and ``mom`` (B, 3) N*m: force and moment about the sensor origin
-        that the object applies on the fingertip, each force non-zero (what
-        :func:`~graspopt.sensing.estimate_contacts` passes); rows without a pushing
-        contact are NaN, their status says why (:class:`~graspopt.sensing.SensingStatus`).
-        """
+        """As :meth:`SphereTip.solve`: point, outward normal and status of each reading."""
         det = float(np.prod(self.semi_axes))
         point, normal, ok = solve_ellipsoid(self._lin, self._lin_inv, det, self.center, f, mom)
         status = np.where(ok, SensingStatus.OK, SensingStatus.TANGENT).astype(np.int8)
@@ -338,13 +332,7 @@ class CapsuleTip:
     def solve(
         self, f: FloatArray, mom: FloatArray
     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
-        """Contact point (B, 3), outward normal (B, 3) and status (B,) of each reading on this surface.
-
-        ``f`` (B, 3) N and ``mom`` (B, 3) N*m: force and moment about the sensor origin
-        that the object applies on the fingertip, each force non-zero (what
-        :func:`~graspopt.sensing.estimate_contacts` passes); rows without a pushing
-        contact are NaN, their status says why (:class:`~graspopt.sensing.SensingStatus`).
-        """
+        """As :meth:`SphereTip.solve`: point, outward normal and status of each reading."""
         r, a = self.radius, self.axis
         tol = _PIECE_TOL * r
         # Hemispherical cap: the sphere about tip_center, kept above its base plane.
