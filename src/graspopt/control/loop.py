@@ -115,8 +115,10 @@ class GraspController:
         k = hand.n_fingers
         if len(self.contacts) != k:
             raise ValueError(f"planner has {len(self.contacts)} contacts for a hand with {k} fingers")
-        self.tips = tuple(tips) if tips is not None else tuple(
-            SphereTip(radius=float(r)) for r in hand.fingertip_radii)
+        if tips is None:  # one surface per distinct radius: the tick estimates each surface's fingers at once
+            shared: dict[float, SphereTip] = {}
+            tips = [shared.setdefault(float(r), SphereTip(radius=float(r))) for r in hand.fingertip_radii]
+        self.tips = tuple(tips)
         if len(self.tips) != k:
             raise ValueError(f"tips: {len(self.tips)} surfaces for {k} fingers")
         self.threshold = _finite("threshold", threshold)

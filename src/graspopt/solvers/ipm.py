@@ -158,8 +158,8 @@ def _soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
 
 # -- the structured KKT system ------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, soc_index, lam) -> bool:
-    """W (nonneg: sqrt(s/z) per row; SOC: a d x d block) and lambda = W z for every cone."""
+def _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam) -> bool:
+    """W (nonneg: sqrt(s/z) per row; SOC: a d x d block, and W'W = W^2) and lambda = W z for every cone."""
     for c in range(cone_type.shape[0]):
         o, d = cone_start[c], cone_dim[c]
         if cone_type[c] == NONNEG:
@@ -172,6 +172,15 @@ def _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, soc_inde
             k = soc_index[c]
             if not soc_nt_scaling(s, z, o, d, Wsoc[k], Wisoc[k], lam):
                 return False
+            W = Wsoc[k]
+            W2 = W2soc[k]
+            for i in range(d):
+                for j in range(i + 1):
+                    acc = 0.0
+                    for p in range(d):
+                        acc += W[i, p] * W[p, j]
+                    W2[i, j] = acc
+                    W2[j, i] = acc
     return True
 
 
@@ -186,8 +195,8 @@ def _lower(K, a, b, v):
 
 @njit(cache=True, error_model="numpy")
 def _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, Wsoc, reg, Kb, Db,
-            Bb, V, S, Sd, ng, ld, psign, first):
+            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
+            Bb, V, VD, S, Sd, ng, ld, psign, first):
     """Factorise the KKT system [P A'; A -W'W] through its blocks (see the module notes).
 
     Block bk's unknowns are its columns and its cone rows (its non-negative rows are
@@ -263,18 +272,16 @@ def _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, so
             if cone_type[c] == NONNEG:
                 K[row, row] -= wdiag[r] * wdiag[r]
             else:
-                Wk = Wsoc[soc_index[c]]
+                W2 = W2soc[soc_index[c]]
                 i = r - cone_start[c]
                 for j in range(i + 1):
-                    w2 = 0.0
-                    for pp in range(Wk.shape[0]):
-                        w2 += Wk[i, pp] * Wk[pp, j]
-                    _lower(K, row, upos[n + cone_start[c] + j], -w2)
+                    _lower(K, row, upos[n + cone_start[c] + j], -W2[i, j])
             K[row, row] -= reg
         D = Db[bk]
         _ldl(K, D, N, psign[bk], ld)
-        # V = L^-1 B from each column's first non-zero row; S -= V' D^-1 V
+        # V = L^-1 B from each column's first non-zero row, VD = D^-1 V; S -= V' D^-1 V
         Vb = V[bk]
+        VDb = VD[bk]
         fb = first[bk]
         for col in range(ny):
             st = N
@@ -290,11 +297,13 @@ def _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, so
                 for k in range(st, i):
                     acc -= K[i, k] * Vb[k, col]
                 Vb[i, col] = acc
+            for i in range(N):
+                VDb[i, col] = Vb[i, col] / D[i]
         for i in range(ny):
             for j in range(i + 1):
                 acc = 0.0
                 for k in range(max(fb[i], fb[j]), N):
-                    acc += Vb[k, i] * Vb[k, j] / D[k]
+                    acc += Vb[k, i] * VDb[k, j]
                 S[i, j] -= acc
     for j in range(ny):
         ld[j] = 1.0 if j < ng else -1.0
@@ -327,7 +336,7 @@ def _ldl(K, D, N, sign, ld):
 
 @njit(cache=True, error_model="numpy")
 def _solve_once(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                elim_rows, coupling, Kb, Db, V, S, Sd, ng, u, y, rt, upos, first):
+                elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
     nb = blk_start.shape[0] - 1
     ny = S.shape[0]
@@ -363,12 +372,12 @@ def _solve_once(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_row
             for k in range(i):
                 acc -= K[i, k] * ub[k]
             ub[i] = acc
-        Vb = V[bk]
+        VDb = VD[bk]
         fb = first[bk]
         for col in range(ny):
             acc = 0.0
             for i in range(fb[col], N):
-                acc += Vb[i, col] * ub[i] / D[i]
+                acc += VDb[i, col] * ub[i]
             y[col] -= acc
     for i in range(ny):
         acc = y[i]
@@ -422,7 +431,7 @@ def _solve_once(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_row
 
 
 @njit(cache=True, error_model="numpy")
-def _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc,
+def _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc,
                   dx, dz, ox, oz):
     """[ox; oz] = [P A'; A -W'W] [dx; dz] (unregularised; W'W = 0 on the equality rows)."""
     for j in range(n):
@@ -440,14 +449,11 @@ def _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, con
             for r in range(o, o + d):
                 oz[r] -= wdiag[r] * wdiag[r] * dz[r]
         elif cone_type[c] == SOC:
-            Wk = Wsoc[soc_index[c]]
+            W2 = W2soc[soc_index[c]]
             for i in range(d):
                 acc = 0.0
                 for j in range(d):
-                    w2 = 0.0
-                    for p in range(d):
-                        w2 += Wk[i, p] * Wk[p, j]
-                    acc += w2 * dz[o + j]
+                    acc += W2[i, j] * dz[o + j]
                 oz[o + i] -= acc
 
 
@@ -649,11 +655,13 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     wdiag = np.ones(m)
     Wsoc = np.zeros((max(nsoc, 1), maxd, maxd))
     Wisoc = np.zeros((max(nsoc, 1), maxd, maxd))
+    W2soc = np.zeros((max(nsoc, 1), maxd, maxd))
     lam = np.zeros(m)
     Kb = np.zeros((max(nb, 1), maxN, maxN))
     Db = np.zeros((max(nb, 1), maxN))
     Bb = np.zeros((max(nb, 1), maxN, max(ny, 1)))
     V = np.zeros((max(nb, 1), maxN, max(ny, 1)))
+    VD = np.zeros((max(nb, 1), maxN, max(ny, 1)))
     S = np.zeros((ny, ny))
     Sd = np.zeros(max(ny, 1))
     ub = np.zeros((max(nb, 1), maxN))
@@ -691,7 +699,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     def residual_norm(rhs_x, rhs_z, out_x, out_z):
         """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|)."""
         _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag,
-                      Wsoc, out_x, out_z, ex, ez)
+                      W2soc, out_x, out_z, ex, ez)
         err = 0.0
         scale = 1e-300
         for j in range(n):
@@ -708,7 +716,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
 
     def solve(rhs_x, rhs_z, out_x, out_z):
         _solve_once(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
-                    elim_ptr, elim_rows, coupling, Kb, Db, V, S, Sd, ng, ub, y, rt, upos, first)
+                    elim_ptr, elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
         if not refine_now[0]:  # far from the solution an inexact direction costs nothing
             return
         # iterative refinement against the unregularised system, while it helps
@@ -717,7 +725,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             if err <= 1e-10 * scale:
                 break
             _solve_once(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                        elim_rows, coupling, Kb, Db, V, S, Sd, ng, ub, y, rt, upos, first)
+                        elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
             for j in range(n):
                 out_x[j] += cx[j]
             for r in range(m):
@@ -737,8 +745,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
 
     def factor():
         _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, Wsoc, reg, Kb, Db,
-                Bb, V, S, Sd, ng, ld, psign, first)
+                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
+                Bb, V, VD, S, Sd, ng, ld, psign, first)
 
     # -- initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones --------
     for c in range(nc):
@@ -746,9 +754,11 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             k = soc_index[c]
             Wsoc[k][:] = 0.0
             Wisoc[k][:] = 0.0
+            W2soc[k][:] = 0.0
             for i in range(cone_dim[c]):
                 Wsoc[k, i, i] = 1.0
                 Wisoc[k, i, i] = 1.0
+                W2soc[k, i, i] = 1.0
     wdiag[:] = 1.0
     factor()
     for j in range(n):
@@ -863,7 +873,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             break
         # scaling and factorisation; refined solves once the iterate is close (mu small)
         refine_now[0] = mu < 1e-3 * mu0 or it >= 6
-        if not _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, soc_index, lam):
+        if not _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam):
             status = NUMERR
             break
         factor()
