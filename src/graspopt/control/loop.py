@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import finite_number as _finite
 from graspopt.analytic import slip_margin_2d, slip_margin_3d
 from graspopt.contact import Contact
@@ -191,7 +192,7 @@ class GraspController:
             self._positions[i], self._normals[i] = point, normal
             force = R @ (f_n * normal_s + f_t)
             total[:3] += force
-            total[3:] += np.cross(point - self.origin, force) + m * normal
+            total[3:] += cross(point - self.origin, force) + m * normal
             t = float(np.linalg.norm(f_t))
             if contact.is_soft:
                 margin = slip_margin_3d(f_n, t, m, contact.mu, contact.k_torsion)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import finite_number, shown
 from graspopt.sensing.inversion import SensingStatus
 from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
@@ -178,7 +179,7 @@ def estimate_contacts(
     f = -f_on_tip  # the finger's force on the object
     fn = np.einsum("ij,ij->i", f, normal)
     ft = f - fn[:, None] * normal
-    torsion = np.einsum("ij,ij->i", np.cross(point, f_on_tip) - m_on_tip, normal)
+    torsion = np.einsum("ij,ij->i", cross(point, f_on_tip) - m_on_tip, normal)
     with np.errstate(invalid="ignore"):
         steep = ~(fn > 0.0) | (np.linalg.norm(ft, axis=1) > max_ratio * fn)
     status = np.where((status == SensingStatus.OK) & steep, SensingStatus.TANGENT, status)
@@ -240,7 +241,7 @@ def sensor_reading(
     if c.shape[-1:] != (3,) or n.shape[-1:] != (3,) or f.shape[-1:] != (3,):
         raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}: must be (3,) or (B, 3)")
     try:
-        return -f, -(np.cross(c, f) + t[..., None] * n)
+        return -f, -(cross(c, f) + t[..., None] * n)
     except ValueError as exc:  # shapes that do not broadcast
         raise ValueError(f"point {c.shape}, normal {n.shape}, force_on_object {f.shape}, torsion {t.shape}: "
                          "must broadcast ((3,) or (B, 3) vectors, scalar or (B,) torsions)") from exc

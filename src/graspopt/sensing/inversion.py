@@ -87,6 +87,8 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt._linalg import cross
+
 __all__ = ["SensingStatus", "solve_cylinder_side", "solve_ellipsoid", "unit_rows"]
 
 FloatArray = NDArray[np.float64]
@@ -144,7 +146,7 @@ def _unit_sphere_solve(
     ok = alpha < 0.0
     safe_alpha = np.where(ok, alpha, -1.0)
     kappa = s / safe_alpha
-    y_perp = (kappa[:, None] * m_perp + np.cross(g, m_perp)) / (kappa * kappa + big_g2)[:, None]
+    y_perp = (kappa[:, None] * m_perp + cross(g, m_perp)) / (kappa * kappa + big_g2)[:, None]
     y = unit_rows(alpha[:, None] * g_hat + y_perp)
     y[~ok] = np.nan
     return y, ok
@@ -154,7 +156,7 @@ def solve_ellipsoid(
     lin: FloatArray, lin_inv: FloatArray, det: float, p0: FloatArray, f: FloatArray, mom: FloatArray
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """Contact point and outward normal on the ellipsoid p0 + lin (unit sphere)."""
-    m_c = mom - np.cross(p0, f)
+    m_c = mom - cross(p0, f)
     g = f @ lin_inv.T
     m = (m_c @ lin) / det
     y, ok = _unit_sphere_solve(g, m)
@@ -171,17 +173,17 @@ def solve_cylinder_side(
     Returns the point, outward normal, a flag (False: the line of action misses
     the cylinder or the force is axial or tangent) and the axial coordinate z.
     """
-    m_c = mom - np.cross(p0, f)
+    m_c = mom - cross(p0, f)
     f_perp = f - np.outer(f @ a, a)
     fp = np.linalg.norm(f_perp, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         e1 = f_perp / fp[:, None]
-        e2 = np.cross(a, e1)
+        e2 = cross(a, e1)
         s = -(m_c @ a) / (r * fp)  # n . e2, fixed by the axial moment alone
         c = -np.sqrt(np.clip(1.0 - s * s, 0.0, None))  # n . e1 < 0: pushing in
         ok = (fp > 0.0) & (np.abs(s) <= 1.0) & (c < 0.0)
         normal = c[:, None] * e1 + s[:, None] * e2
-        w = m_c - r * np.cross(normal, f)  # = z (a x F) + tau n, a x F = |F_perp| e2
+        w = m_c - r * cross(normal, f)  # = z (a x F) + tau n, a x F = |F_perp| e2
         tau = np.einsum("ij,ij->i", w, e1) / c
         z = (np.einsum("ij,ij->i", w, e2) - tau * s) / fp
         point = p0 + z[:, None] * a + r * normal

@@ -13,6 +13,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import direction3, float_array, plannable, positive, readonly, shown, vector3
 from graspopt.sensing.inversion import SensingStatus, solve_cylinder_side, solve_ellipsoid, unit_rows
 
@@ -295,7 +296,7 @@ class CapsuleTip:
         e = np.zeros(3)
         e[int(np.argmin(np.abs(self.axis)))] = 1.0
         u = unit_rows(e - (e @ self.axis) * self.axis)
-        return u, np.cross(self.axis, u)
+        return u, cross(self.axis, u)
 
     def sample_surface(
         self,
