@@ -68,8 +68,12 @@ from graspopt.planner import (
 )
 from graspopt.solution import ForcePlan
 from graspopt.solvers.settings import PLAN_OPTIONS
+from graspopt.testing import opposed_geometry, random_grasp, random_wrench
 
 __all__ = ["run_benchmark", "DPPMinMax", "SIZES"]
+
+# the generators, under the names graspopt.bench_native imports them by
+_geometry = opposed_geometry
 
 FloatArray = NDArray[np.float64]
 
@@ -153,46 +157,6 @@ def _stats_us(times: Sequence[float]) -> dict[str, Any]:
     if t.size == 0:
         return {"median_us": None, "p99_us": None, "n": 0}
     return {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)), "n": int(t.size)}
-
-
-def _random_unit(rng: np.random.Generator) -> FloatArray:
-    v = rng.normal(size=3)
-    return v / np.linalg.norm(v)
-
-
-def _geometry(rng: np.random.Generator, k: int, radius: float = 0.05) -> tuple[FloatArray, FloatArray]:
-    """k contacts around a sphere, alternating sides (so they can squeeze): positions, inward normals."""
-    base = _random_unit(rng)
-    normals = np.empty((k, 3))
-    for i in range(k):
-        n = (base if i % 2 == 0 else -base) + 0.7 * _random_unit(rng)
-        normals[i] = n / np.linalg.norm(n)
-    return -radius * normals, normals
-
-
-def _random_contact(rng: np.random.Generator, position: FloatArray, normal: FloatArray, *,
-                    model: str | None = None, active: bool = True) -> Contact:
-    model = model or str(rng.choice(["soft", "point"]))
-    return Contact(
-        position=position, normal=normal, mu=float(rng.uniform(0.3, 1.0)),
-        torsion=float(rng.uniform(0.002, 0.01)) if model == "soft" else None,
-        f_nom=float(rng.uniform(0.5, 3.0)), f_crush=float(rng.uniform(10.0, 40.0)),
-        f_min=float(rng.uniform(0.0, 0.3)), alpha=float(rng.uniform(0.2, 2.0)),
-        beta=float(rng.choice([0.0, 0.003, 0.03, 0.3])), model=model, active=active,
-    )
-
-
-def random_grasp(rng: np.random.Generator, k: int, *, model: str | None = None,
-                 passive: bool = False) -> Grasp:
-    """A random grasp as in the test-suite: k contacts around a 5 cm sphere, random parameters."""
-    p, n = _geometry(rng, k)
-    contacts = [_random_contact(rng, p[i], n[i], model=model, active=not (passive and i == k - 1))
-                for i in range(k)]
-    return Grasp(contacts, origin=rng.normal(scale=0.01, size=3))
-
-
-def random_wrench(rng: np.random.Generator, force: float = 3.0, moment: float = 0.03) -> FloatArray:
-    return np.concatenate([rng.normal(scale=force, size=3), rng.normal(scale=moment, size=3)])
 
 
 def grip_transform(grasp: Grasp, positions: FloatArray, normals: FloatArray) -> FloatArray:
@@ -376,13 +340,13 @@ def _accuracy(rng: np.random.Generator, n: int, progress: bool) -> dict[str, Any
 
 def _speed_pool(rng: np.random.Generator, k: int, size: int) -> list[dict[str, Any]]:
     """Feasible (geometry, wrench) ticks for k soft contacts with the speed template."""
-    template = Grasp.from_arrays(*_geometry(rng, k), SPEED_TEMPLATE)
+    template = Grasp.from_arrays(*opposed_geometry(rng, k), SPEED_TEMPLATE)
     probe = DPPMinMax(template)
     pool: list[dict[str, Any]] = []
     tries = 0
     while len(pool) < size and tries < 50 * size:
         tries += 1
-        p, n = _geometry(rng, k)
+        p, n = opposed_geometry(rng, k)
         w = random_wrench(rng, force=1.5, moment=0.015)
         status, _ = probe.solve(w, p, n)
         if status == "optimal":
