@@ -147,6 +147,7 @@ def plan_defects(plan: ForcePlan, grasp: Grasp, wrench, tol: float = PLAN_TOL) -
 
 
 def max_eps(grasp: Grasp, plan: ForcePlan) -> float:
-    """max eps_i (eq. 3) over the active contacts of a plan (its reported figures)."""
-    active = np.array([c.active for c in grasp.contacts])
-    return float(np.max(plan.epsilon[active])) if active.any() else 0.0
+    """max eps_i (eq. 3) over the contacts the objective counts (its reported figures): the
+    active ones, and the passive ones with beta > 0 by their slip term (issue 12, item 4)."""
+    counted = np.array([c.active or c.beta > 0 for c in grasp.contacts])
+    return float(np.max(plan.epsilon[counted])) if counted.any() else 0.0

@@ -148,11 +148,14 @@ def _optima(cases, e: float) -> dict[str, float]:
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
 # Seeds: w = (1 - e) s* d of _case(seed).  Measured after merging main at 0bdf633 (the native
 # and Clarabel backends now certify limits and fall back or flag: no wrong plan from them here).
-#: None left: plan_forces and plan_batch returned "optimal" plans above F_crush or off the
-#: optimum here (seeds 7001-7045, by 1e-9..8e-8 N and up to 2e-4 in eps); both now check the
-#: plan by solution.verdict (and plan_batch polishes and certifies as single native calls do)
-#: and flag or re-plan what fails.
-KNOWN_BUGS: dict[tuple[str, float], str] = {}
+#: Fixed: plan_forces and plan_batch returned "optimal" plans above F_crush or off the optimum
+#: here (seeds 7001-7045, by 1e-9..8e-8 N and up to 2e-4 in eps); both now check the plan by
+#: solution.verdict (and plan_batch polishes and certifies as single native calls do) and flag
+#: or re-plan what fails.
+_PASSIVE_SLIP = ("plan_forces' stage two accepts a tie-break plan by planner._max_eps, which counts the "
+                 "active contacts only: a passive contact's slip term beta N / d (in the objective since "
+                 "issue 12, item 4) may exceed the level (seed 7010: 55.27953 for t* = 55.27942)")
+KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP}
 
 
 def _params():

@@ -23,8 +23,10 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     bound on the optimum), or None when infeasible.
     """
     s = np.ones(len(grasp))
-    for _ in range(2):
-        result = _independent_minmax(grasp, wrench, s)
+    # the first solve only finds the scales: at 1e-8, since unscaled inv_pos can stop Clarabel
+    # short of 1e-10 (a contact 1e-4 N from slip beside one at F_crush)
+    for tol in (1e-8, 1e-10):
+        result = _independent_minmax(grasp, wrench, s, tol)
         if result is None:
             return None
         value, at_solution, d = result
@@ -32,7 +34,7 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     return value, at_solution
 
 
-def _independent_minmax(grasp, wrench, s):
+def _independent_minmax(grasp, wrench, s, tol):
     # the reference's own "inaccurate" warnings: its value is checked against ours anyway
     k = len(grasp)
     f = cp.Variable((k, 3))
@@ -69,7 +71,7 @@ def _independent_minmax(grasp, wrench, s):
     prob = cp.Problem(cp.Minimize(t), cons)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=500)
+        prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
     if prob.status in ("infeasible", "infeasible_inaccurate"):
         return None
     assert prob.status in ("optimal", "optimal_inaccurate"), prob.status
