@@ -5,7 +5,7 @@
 Two loops share the tick budget (70% / 30%):
 
 - **planner**: ``ForcePlanner`` (default backend) on random grasps of 2-5 contacts
-  (tests/conftest.py ``random_grasp``), re-planned every tick with new positions, normals and
+  (:func:`graspopt.testing.random_grasp`), re-planned every tick with new positions, normals and
   wrench; most ticks are a small random walk around a nominal state, the others carry a fault:
   NaN / inf entries, position and wrench jumps, flipped normals, zero or subnormal normals,
   huge (1e200) non-unit normals, huge (1e300) wrenches and positions, saturated wrenches;
@@ -15,7 +15,7 @@ Two loops share the tick budget (70% / 30%):
   readings, huge values).
 
 Per tick: no exception may escape; every plan flagged ``optimal`` is checked independently
-(tests/conftest.py ``plan_defects``: equilibrium to 1e-9 relative, margins and [f_min, F_crush]
+(tests/helpers.py ``plan_defects``: equilibrium to 1e-9 relative, margins and [f_min, F_crush]
 to 1e-9 N) against the geometry and wrench that were *given* (a planner that silently kept an
 old or zeroed geometry fails), and a controller's torques must be finite and within the hand's
 limits; the tick time is recorded.  :func:`run_soak` returns the counts; tests/test_soak.py runs
@@ -36,14 +36,15 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT / "tests") not in sys.path:  # the test helpers: one random grasp, one plan check
+if str(ROOT / "tests") not in sys.path:  # the test helpers: one plan check, the controller readings
     sys.path.insert(0, str(ROOT / "tests"))
 
-from conftest import plan_defects, random_grasp, random_wrench  # noqa: E402
+from helpers import plan_defects  # noqa: E402
 from test_grasp_controller import PARAMS, readings_for  # noqa: E402
 
 import graspopt as go  # noqa: E402
 from graspopt.control import GraspController  # noqa: E402
+from graspopt.testing import random_grasp, random_wrench  # noqa: E402
 
 PLANNER_FAULTS = ("nan_wrench", "inf_position", "nan_normal", "zero_normal", "tiny_normal", "huge_normal",
                   "flipped_normal", "position_jump", "wrench_jump", "huge_wrench", "huge_position",

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_grasp, random_wrench
 
 from graspopt import Contact, Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.baseline import analytic_law_normal_forces, analytic_law_plan
+from graspopt.testing import random_grasp, random_wrench
 
 
 def pinch(model: str = "soft", *, beta: float = 0.03, alpha: float = 1.0, f_crush: float = 30.0,

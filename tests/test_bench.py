@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from graspopt import Grasp, bench
-from graspopt.bench import DPPMinMax, grip_transform, random_grasp, random_wrench, run_benchmark
+from graspopt.bench import DPPMinMax, grip_transform, run_benchmark
 from graspopt.planner import plan_forces
+from graspopt.testing import random_grasp, random_wrench
 
 METHODS = ["closed_form_scalar", "closed_form_vectorised", "solve_single_finger", "analytic_law_baseline",
            "plan_forces", "dpp_cvxpy_clarabel", "force_planner_native", "force_planner_native_stage1",

@@ -17,11 +17,11 @@ import warnings
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_grasp, random_unit
 from scipy.optimize import linprog
 
 from graspopt import Contact, Grasp, Hand, InfeasibleGraspError, Sphere, load_capacity
 from graspopt.capacity import parse_direction
+from graspopt.testing import random_grasp, random_unit
 
 # ------------------------------------------------------------------ independent references
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import TWO_SIDED_SCENE
+from helpers import TWO_SIDED_SCENE
 
 import graspopt
 from graspopt import Contact, ForcePlan, Grasp, Hand, Sphere, cli, plan_forces, verdict

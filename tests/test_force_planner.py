@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_grasp, random_wrench, tightened_torque_limits
+from helpers import tightened_torque_limits
 
 from graspopt import ForcePlan, Grasp, InfeasibleGraspError, plan_forces
 from graspopt.force_planner import ForcePlanner
+from graspopt.testing import random_grasp, random_wrench
 
 
 def _moved(rng: np.random.Generator, grasp: Grasp) -> tuple[np.ndarray, np.ndarray]:

@@ -476,7 +476,9 @@ def test_load_capacity_input(direction, base) -> None:
 
 # --------------------------------------------------------------------------- the planners' inputs
 
-from conftest import plan_defects, random_grasp, random_wrench  # noqa: E402
+from helpers import plan_defects  # noqa: E402
+
+from graspopt.testing import random_grasp, random_wrench  # noqa: E402
 
 
 def _brute_eps(contact: go.Contact, load: float, moment: float) -> float:

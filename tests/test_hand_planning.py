@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import tightened_torque_limits
+from helpers import tightened_torque_limits
 
 from graspopt import Cylinder, Hand, InfeasibleGraspError, Sphere, plan_forces
 

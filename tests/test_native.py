@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_grasp, random_wrench, tightened_torque_limits
+from helpers import tightened_torque_limits
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,6 +22,7 @@ from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import Layout
 from graspopt.solvers import ipm
 from graspopt.solvers.native import NativeBackend
+from graspopt.testing import random_grasp, random_wrench
 
 
 # -- the cone algebra -----------------------------------------------------------------------------

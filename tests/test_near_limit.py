@@ -1,14 +1,15 @@
 """Plans near the load limit (issue 12, "Tests", first bullet; item 1's checks).
 
-Random grasps (conftest.random_grasp) get a random load direction d (conftest.random_wrench);
-s* = load_capacity(grasp, d).capacity is the largest holdable multiple of d (cross-checked for a
-few grasps against test_capacity's bisection on an independent world-frame feasibility model),
-and every backend plans the wrench (1 - e) s* d for e in 1e-2, 1e-4, 1e-6.
+Random grasps (graspopt.testing.random_grasp) get a random load direction d
+(graspopt.testing.random_wrench); s* = load_capacity(grasp, d).capacity is the largest holdable
+multiple of d (cross-checked for a few grasps against test_capacity's bisection on an independent
+world-frame feasibility model), and every backend plans the wrench (1 - e) s* d
+(graspopt.testing.near_limit_wrench) for e in 1e-2, 1e-4, 1e-6.
 
 Each returned plan must be either right or flagged:
 
 - right: equilibrium residual <= 1e-9 max(1, |w|, |c|), every contact margin >= -1e-9 N and
-  f_min - 1e-9 <= f_n <= F_crush + 1e-9 (conftest.plan_defects, computed independently of the
+  f_min - 1e-9 <= f_n <= F_crush + 1e-9 (helpers.plan_defects, computed independently of the
   planners' figures), and, for the SOCP backends (plan_forces, native, clarabel, plan_batch),
   max eps within 1e-6 relative of the best SOCP optimum among them (the QP backends are not the
   exact min-max: feasibility only);
@@ -17,7 +18,8 @@ Each returned plan must be either right or flagged:
 
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
 cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
-40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans; the parametrizations
+40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans (pinned in
+tests/data/regression_grasps.json); the parametrizations
 that fail because of those bugs are strict xfails naming them (KNOWN_BUGS).
 """
 
@@ -28,10 +30,11 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from conftest import max_eps, plan_defects, random_grasp, random_wrench
+from helpers import max_eps, plan_defects, regression_case
 from test_capacity import bisection_capacity
 
 from graspopt import ForcePlan, ForcePlanner, InfeasibleGraspError, SolverError, load_capacity, plan_batch, plan_forces
+from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 
 LEVELS = (1e-2, 1e-4, 1e-6)
 SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
@@ -43,17 +46,23 @@ EPS_RTOL = 1e-6
 SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
 #: Seeds where a 40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40, before main's 1725995 and
 #: 0bdf633 fixed the native and Clarabel backends' certificates) found wrong plans, kept in
-#: the suite so those bugs stay visible (the counts of the suite are therefore not an unbiased
-#: sample: the exploration's are, see the module notes and the issue's closing note)
+#: the suite so those bugs stay visible (the grasps and directions that seed drew from the
+#: suite's former generator, pinned as data: graspopt.testing draws in another order; the counts
+#: of the suite are therefore not an unbiased sample: the exploration's are, see the module
+#: notes and the issue's closing note)
 REGRESSION_SEEDS = (7010, 7017, 7022, 7027, 7035, 7045)
 BISECTED = 2  # the first cases whose capacity is cross-checked by bisection
 COUNTS: dict[tuple[str, float], Counter[str]] = {}
 
 
 def _case(seed: int):
-    rng = np.random.default_rng(seed)
-    grasp = random_grasp(rng, int(rng.integers(2, 5)), passive=seed % 3 == 2)
-    d = random_wrench(rng)
+    if seed in REGRESSION_SEEDS:
+        grasp, vectors = regression_case(f"near_limit_{seed}")
+        d = vectors["direction"]
+    else:
+        rng = np.random.default_rng(seed)
+        grasp = random_grasp(rng, int(rng.integers(2, 5)), passive=seed % 3 == 2)
+        d = random_wrench(rng)
     return grasp, d, load_capacity(grasp, d)
 
 
@@ -64,18 +73,18 @@ def cases():
     out = []
     seed = 7000
     while len(out) < len(SEEDS):
-        try:
-            grasp, d, cap = _case(seed)
-        except InfeasibleGraspError:
-            cap = None
-        if cap is not None and cap.capacity > 1e-3:
-            out.append((seed, grasp, d, cap.capacity))
+        if seed not in REGRESSION_SEEDS:
+            try:
+                grasp, d, cap = _case(seed)
+            except InfeasibleGraspError:
+                cap = None
+            if cap is not None and cap.capacity > 1e-3:
+                out.append((seed, grasp, d, cap))
         seed += 1
         assert seed < 7200, "too few random grasps with a load capacity"
     for seed in REGRESSION_SEEDS:
-        if seed not in [c[0] for c in out]:
-            grasp, d, cap = _case(seed)
-            out.append((seed, grasp, d, cap.capacity))
+        grasp, d, cap = _case(seed)
+        out.append((seed, grasp, d, cap))
     return out
 
 
@@ -92,14 +101,14 @@ def _report():
 
 def test_capacity_against_bisection(cases) -> None:
     """The capacity the levels are built on is the independent bisection's (to 1e-6 relative)."""
-    for seed, grasp, d, s in cases[:BISECTED]:
-        if True:
-            ref = bisection_capacity(grasp, d, rtol=1e-9)
-            assert abs(s - ref) <= 1e-6 * ref, (seed, s, ref)
-            # just below it plan_forces holds the load; just above no backend may
-            assert plan_defects(plan_forces(grasp, (1 - 1e-3) * s * d), grasp, (1 - 1e-3) * s * d) == []
-            with pytest.raises(InfeasibleGraspError):
-                plan_forces(grasp, (1 + 1e-3) * s * d)
+    for seed, grasp, d, cap in cases[:BISECTED]:
+        ref = bisection_capacity(grasp, d, rtol=1e-9)
+        assert abs(cap.capacity - ref) <= 1e-6 * ref, (seed, cap.capacity, ref)
+        # just below it plan_forces holds the load; just above no backend may
+        below = near_limit_wrench(cap, 1e-3)
+        assert plan_defects(plan_forces(grasp, below), grasp, below) == []
+        with pytest.raises(InfeasibleGraspError):
+            plan_forces(grasp, near_limit_wrench(cap, -1e-3))
 
 
 REFUSALS: Counter[str] = Counter()
@@ -133,8 +142,8 @@ def _optima(cases, e: float) -> dict[str, float]:
     """Per seed: the best max eps of the SOCP backends' optimal, defect-free plans."""
     if e not in _OPTIMA:
         best: dict = {}
-        for seed, grasp, d, s in cases:
-            w = (1 - e) * s * d
+        for seed, grasp, _d, cap in cases:
+            w = near_limit_wrench(cap, e)
             values = []
             for backend in SOCP:
                 plan = _plan(backend, grasp, w)
@@ -146,16 +155,14 @@ def _optima(cases, e: float) -> dict[str, float]:
 
 
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
-# Seeds: w = (1 - e) s* d of _case(seed).  Measured after merging main at 0bdf633 (the native
-# and Clarabel backends now certify limits and fall back or flag: no wrong plan from them here).
-#: Fixed: plan_forces and plan_batch returned "optimal" plans above F_crush or off the optimum
-#: here (seeds 7001-7045, by 1e-9..8e-8 N and up to 2e-4 in eps); both now check the plan by
-#: solution.verdict (and plan_batch polishes and certifies as single native calls do) and flag
-#: or re-plan what fails.
+# Cases: w = near_limit_wrench(cap, e) of _case(seed).  The native and Clarabel backends certify
+# limits and fall back or flag, plan_forces and plan_batch check their plans by solution.verdict
+# (plan_batch polishes and certifies as single native calls do): no wrong plan but this bug's.
 _PASSIVE_SLIP = ("plan_forces' stage two accepts a tie-break plan by planner._max_eps, which counts the "
                  "active contacts only: a passive contact's slip term beta N / d (in the objective since "
-                 "issue 12, item 4) may exceed the level (seed 7010: 55.27953 for t* = 55.27942)")
-KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP}
+                 "issue 12, item 4) may exceed the level (seed 7010 at 1 - 1e-2: 55.27953 for t* = 55.27942; "
+                 "seed 7001 at 1 - 1e-4: 3103.151 for t* = 3103.129)")
+KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP, ("plan_forces", 1e-4): _PASSIVE_SLIP}
 
 
 def _params():
@@ -172,8 +179,8 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
     counts.clear()
     optima = _optima(cases, e) if backend in SOCP else {}
     wrong = []
-    for seed, grasp, d, s in cases:
-        w = (1 - e) * s * d
+    for seed, grasp, _d, cap in cases:
+        w = near_limit_wrench(cap, e)
         plan = _plan(backend, grasp, w)
         if plan is None:
             counts["refused"] += 1
@@ -189,7 +196,7 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
                 defects.append(f"max eps {mine!r} > best SOCP optimum {best!r} (1 + {EPS_RTOL:g})")
         if defects:
             counts["wrong"] += 1
-            wrong.append(f"seed {seed} ({len(grasp)} contacts, s* = {s!r}): " + "; ".join(defects))
+            wrong.append(f"seed {seed} ({len(grasp)} contacts, s* = {cap.capacity!r}): " + "; ".join(defects))
         else:
             counts["right"] += 1
     assert not wrong, f"{backend} at 1 - {e:g} of capacity:\n" + "\n".join(wrong)
@@ -199,9 +206,9 @@ def test_a_failure_at_the_load_limit_says_so(cases):
     """Within 1e-6 of capacity plan_forces either plans (checked above) or refuses; a refusal of a
     solver that gave up there names the load limit (issue 12, item 2), never a bare solver error."""
     reasons = Counter()
-    for _seed, grasp, d, capacity in cases:
+    for _seed, grasp, _d, cap in cases:
         try:
-            plan_forces(grasp, (1 - 1e-6) * capacity * d)
+            plan_forces(grasp, near_limit_wrench(cap, 1e-6))
         except InfeasibleGraspError as exc:
             reasons[exc.reason] += 1
             if exc.reason == "at_load_limit":

@@ -7,9 +7,9 @@ import warnings
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_contact, random_grasp, random_wrench
 
 from graspopt import Contact, Grasp, InfeasibleGraspError, analytic, plan_forces, solve_single_finger
+from graspopt.testing import random_contact, random_grasp, random_wrench
 
 
 def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] | None:
@@ -297,15 +297,13 @@ def test_near_slip_grasp_plan_meets_its_bound():
     """Benchmark grasp 353 (seed 0): stage one's plan had true max eps 2.9e6 for a bound of
     t* = 173 (a slip margin of ~1e-8 N magnified by beta N / d); plan_forces re-solves with
     balanced cones, and the plan then meets its bound and ForcePlanner's independent optimum."""
-    from graspopt.bench import random_grasp as bench_grasp
-    from graspopt.bench import random_wrench as bench_wrench
     from graspopt.force_planner import ForcePlanner
 
     seeds = np.random.default_rng(0).integers(0, 2**63, size=3)
     rng = np.random.default_rng(seeds[2])  # the benchmark's quality stream
     for i in range(354):
-        grasp = bench_grasp(rng, int(rng.integers(2, 9)), passive=bool(i % 4 == 0))
-        wrench = bench_wrench(rng)
+        grasp = random_grasp(rng, int(rng.integers(2, 9)), passive=bool(i % 4 == 0))
+        wrench = random_wrench(rng)
     plan = plan_forces(grasp, wrench)
     assert plan.info.get("rebalanced")
     assert plan.objective <= plan.info["stage_one"] * (1 + 1e-6) + 1e-9

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import TWO_SIDED_SCENE
+from helpers import TWO_SIDED_SCENE
 
 from graspopt.cli import main
 from graspopt.robot import Hand, salisbury_urdf_path

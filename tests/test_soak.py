@@ -48,7 +48,8 @@ def test_short_soak(soak, backend) -> None:
 # backend before main's 1725995 (the native backend checks force and torque limits before
 # certifying), reduced to a few ticks: regression tests now.
 
-# grasp seed 10005 (conftest.random_grasp(default_rng(10005), 3)); planner ticks 41715-41716 of
+# grasp seed 10005 (the suite's former random_grasp(default_rng(10005), 3), pinned in tests/data/
+# regression_grasps.json as "soak_10005"); planner ticks 41715-41716 of
 # the soak: the second tick's plan depends on the first (the tie-break weight is carried over)
 _TWO_TICKS = [
     ([-0.8906911572247888, -0.2077688885690542, -0.2465137509176521, 0.06401371086982482, 0.024398916309190815,
@@ -73,12 +74,11 @@ _TWO_TICKS = [
 def test_native_plan_within_crush_after_a_previous_tick() -> None:
     """Was 'optimal' with contact 1's f_n 1.2e-8 N above F_crush = 24.801611335 (the second of two
     ticks; a fresh planner was fine)."""
-    import numpy as np
-    from conftest import plan_defects, random_grasp
+    from helpers import plan_defects, regression_case
 
     from graspopt import ForcePlanner
 
-    planner = ForcePlanner(random_grasp(np.random.default_rng(10005), 3), backend="native")
+    planner = ForcePlanner(regression_case("soak_10005")[0], backend="native")
     for w, P, N in _TWO_TICKS:
         plan = planner.solve(w, P, N)
     assert plan.status != "optimal" or plan_defects(plan, plan.grasp, _TWO_TICKS[-1][0]) == []

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import plan_defects
+from helpers import plan_defects
 from scipy.optimize import linprog
 from test_capacity import _Violation, bisection_capacity
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_grasp, random_wrench
+from helpers import regression_case
 
 import graspopt.problem as problem
 from graspopt import Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.force_planner import ForcePlanner
 from graspopt.problem import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight, torsion_scale
+from graspopt.testing import random_grasp, random_wrench
 
 
 def _distance(grasp: Grasp, plan) -> float:
@@ -95,10 +96,8 @@ def test_tie_break_pulls_towards_nominal(monkeypatch):
 ])
 def test_plans_are_continuous_in_the_wrench(backend):
     """Small wrench steps give small plan steps (no jumps between optimal plans)."""
-    rng = np.random.default_rng(1)
-    grasp = random_grasp(rng, 4, model="soft")
-    w0 = random_wrench(rng, force=1.0)
-    dw = 0.2 * random_wrench(rng, force=1.0)
+    grasp, vectors = regression_case("tie_break_continuity_1")  # pinned: the grasp of the known Clarabel jumps
+    w0, dw = vectors["w0"], 0.2 * vectors["dw"]
     planner = ForcePlanner(grasp, backend=backend)
     plans = [planner.solve(w0 + s * dw) for s in np.linspace(0.0, 1.0, 41)]
     assert all(p.is_optimal() for p in plans)
