@@ -297,13 +297,13 @@ def test_near_slip_grasp_plan_meets_its_bound():
     """Benchmark grasp 353 (seed 0): stage one's plan had true max eps 2.9e6 for a bound of
     t* = 173 (a slip margin of ~1e-8 N magnified by beta N / d); plan_forces re-solves with
     balanced cones, and the plan then meets its bound and ForcePlanner's independent optimum."""
+    from graspopt.bench.cases import quality_case
     from graspopt.force_planner import ForcePlanner
 
     seeds = np.random.default_rng(0).integers(0, 2**63, size=3)
     rng = np.random.default_rng(seeds[2])  # the benchmark's quality stream
     for i in range(354):
-        grasp = random_grasp(rng, int(rng.integers(2, 9)), passive=bool(i % 4 == 0))
-        wrench = random_wrench(rng)
+        grasp, wrench = quality_case(rng, i)
     plan = plan_forces(grasp, wrench)
     assert plan.info.get("rebalanced")
     assert plan.objective <= plan.info["stage_one"] * (1 + 1e-6) + 1e-9

@@ -208,13 +208,13 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
     if as_json:
         import json
 
-        from graspopt.bench import _finite  # the project's one JSON-safe converter (inf, NaN -> null)
+        from graspopt.bench.report import json_safe  # the project's one JSON-safe converter (inf, NaN -> null)
 
         payload = {"scene": scene.source, "title": title, "verdict": verdict_line, "held": failure is None,
                    "warnings": scene.warnings, "wrench": scene.wrench.tolist(),
                    "sweep_wrench": None if scene.sweep_wrench is None else scene.sweep_wrench.tolist(),
                    "results": results}
-        print(json.dumps(_finite(payload), indent=2, allow_nan=False))
+        print(json.dumps(json_safe(payload), indent=2, allow_nan=False))
         return status
     print(clean(title))
     print(f"scene: {clean(scene.source)}")
@@ -290,7 +290,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     if as_json:
         import json
 
-        from graspopt.bench import _finite  # the project's one JSON-safe converter (inf, NaN -> null)
+        from graspopt.bench.report import json_safe  # the project's one JSON-safe converter (inf, NaN -> null)
 
         payload = {"scene": scene.source, "title": title, "mode": "load_factor" if direction == "" else "direction",
                    "names": list(scene.names),
@@ -298,7 +298,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
                    **result.as_dict()}
         for entry, b in zip(payload["binding"], result.binding, strict=True):
             entry["name"] = who(b)
-        print(json.dumps(_finite(payload), indent=2, allow_nan=False))
+        print(json.dumps(json_safe(payload), indent=2, allow_nan=False))
         return EXIT_OK
     print(clean(title))
     print(f"scene: {clean(scene.source)}")
@@ -372,7 +372,7 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
 def _missed(entry: dict[str, Any]) -> list[str]:
     """Which criteria of one benchmark target failed (empty: met)."""
     out = []
-    if "measured" in entry:  # a target with one number (bench_native: growth, plans/s, tick p99, first use)
+    if "measured" in entry:  # a target with one number (bench.native: growth, plans/s, tick p99, first use)
         return [] if entry.get("pass") else [f"{entry['measured']} {entry.get('unit', '')} vs "
                                              f"{entry.get('target')} {entry.get('unit', '')}".strip()]
     if str(entry.get("criterion", "")).startswith("cold"):  # judged on single interleaved calls
