@@ -7,13 +7,15 @@ Checked against independent computations: the geometry by a separating-axis line
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from helpers import plan_defects
 from scipy.optimize import linprog
 from test_capacity import _Violation, bisection_capacity
 
-from graspopt import Grasp, GraspOptError, InfeasibleGraspError, load_capacity, plan_forces
+from graspopt import Grasp, GraspOptError, InfeasibleGraspError, load_capacity, plan_forces, testing
 from graspopt.testing import (
     SPHERE_RADIUS,
     near_limit_wrench,
@@ -154,3 +156,12 @@ def test_a_gap_above_one_is_refused():
     with pytest.raises(ValueError, match="gap="):
         near_limit_wrench(cap, 1.5)
     np.testing.assert_allclose(near_limit_wrench(cap, 1.0), np.zeros(6), atol=0)
+
+
+def test_the_module_example_runs_as_written():
+    (code,) = re.findall(r"```python\n(.*?)```", testing.__doc__, flags=re.S)
+    namespace: dict = {}
+    exec(code, namespace)  # noqa: S102 - the documented example, as a user would paste it
+    cap, hard, plan = namespace["cap"], namespace["hard"], namespace["plan"]
+    assert cap.capacity > 1.0  # the random wrench itself is held
+    assert plan.is_held() and plan_defects(plan, namespace["grasp"], hard) == []

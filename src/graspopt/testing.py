@@ -2,17 +2,20 @@
 
 The generators the test-suite and ``graspopt bench`` draw their problems from, for your
 own tests too.  Every draw comes from the :class:`numpy.random.Generator` passed in, so a
-seed reproduces a case exactly::
+seed reproduces a case exactly:
 
-    import numpy as np
-    import graspopt as go
-    from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
+```python
+import numpy as np
+import graspopt as go
+from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 
-    rng = np.random.default_rng(7)
-    grasp = random_grasp(rng, 4)               # 4 contacts around a 5 cm sphere
-    w = random_wrench(rng)                     # N(0, 3 N) forces, N(0, 0.03 N*m) moments
-    cap = go.load_capacity(grasp, w)           # how far the grasp can hold w's direction
-    hard = near_limit_wrench(cap, 1e-6)        # 1 - 1e-6 of that: a plan must still exist
+rng = np.random.default_rng(7)
+grasp = random_grasp(rng, 4)         # 4 contacts around a 5 cm sphere
+w = random_wrench(rng)               # forces N(0, 3 N), moments N(0, 0.03 N*m) per axis
+cap = go.load_capacity(grasp, w)     # how far w can grow before the grasp fails
+hard = near_limit_wrench(cap, 1e-3)  # 0.1 % below that limit: only just holdable
+plan = go.plan_forces(grasp, hard)
+```
 
 The parameter ranges are those of a small robot hand holding a light object (SI units:
 m, N, N*m).  The benchmark's published numbers depend on the exact sequence of draws
