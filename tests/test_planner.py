@@ -7,9 +7,9 @@ import warnings
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_contact, random_grasp, random_wrench
 
 from graspopt import Contact, Grasp, InfeasibleGraspError, analytic, plan_forces, solve_single_finger
+from graspopt.testing import random_contact, random_grasp, random_wrench
 
 
 def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] | None:
@@ -23,8 +23,10 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     bound on the optimum), or None when infeasible.
     """
     s = np.ones(len(grasp))
-    for _ in range(2):
-        result = _independent_minmax(grasp, wrench, s)
+    # the first solve only finds the scales: at 1e-8, since unscaled inv_pos can stop Clarabel
+    # short of 1e-10 (a contact 1e-4 N from slip beside one at F_crush)
+    for tol in (1e-8, 1e-10):
+        result = _independent_minmax(grasp, wrench, s, tol)
         if result is None:
             return None
         value, at_solution, d = result
@@ -32,7 +34,7 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     return value, at_solution
 
 
-def _independent_minmax(grasp, wrench, s):
+def _independent_minmax(grasp, wrench, s, tol):
     # the reference's own "inaccurate" warnings: its value is checked against ours anyway
     k = len(grasp)
     f = cp.Variable((k, 3))
@@ -69,7 +71,7 @@ def _independent_minmax(grasp, wrench, s):
     prob = cp.Problem(cp.Minimize(t), cons)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, max_iter=500)
+        prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
     if prob.status in ("infeasible", "infeasible_inaccurate"):
         return None
     assert prob.status in ("optimal", "optimal_inaccurate"), prob.status
@@ -295,15 +297,13 @@ def test_near_slip_grasp_plan_meets_its_bound():
     """Benchmark grasp 353 (seed 0): stage one's plan had true max eps 2.9e6 for a bound of
     t* = 173 (a slip margin of ~1e-8 N magnified by beta N / d); plan_forces re-solves with
     balanced cones, and the plan then meets its bound and ForcePlanner's independent optimum."""
-    from graspopt.bench import random_grasp as bench_grasp
-    from graspopt.bench import random_wrench as bench_wrench
+    from graspopt.bench.cases import quality_case
     from graspopt.force_planner import ForcePlanner
 
     seeds = np.random.default_rng(0).integers(0, 2**63, size=3)
     rng = np.random.default_rng(seeds[2])  # the benchmark's quality stream
     for i in range(354):
-        grasp = bench_grasp(rng, int(rng.integers(2, 9)), passive=bool(i % 4 == 0))
-        wrench = bench_wrench(rng)
+        grasp, wrench = quality_case(rng, i)
     plan = plan_forces(grasp, wrench)
     assert plan.info.get("rebalanced")
     assert plan.objective <= plan.info["stage_one"] * (1 + 1e-6) + 1e-9
