@@ -135,30 +135,46 @@ def slip_slack_compiled(x: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu
 
 @njit(cache=True, error_model="numpy")
 def polish_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, offsets: np.ndarray, soft: np.ndarray,
-                    mu: np.ndarray, target: np.ndarray, slack: np.ndarray) -> None:
-    """:func:`graspopt.solvers.base.polish` (see there), compiled: equilibrium, then the slip floors."""
+                    mu: np.ndarray, target: np.ndarray, f_min: np.ndarray, f_crush: np.ndarray,
+                    slack: np.ndarray) -> None:
+    """:func:`graspopt.solvers.base.polish` (see there), compiled: equilibrium, then the slip floors
+    and the normal-force limits."""
     k = offsets.shape[0]
     weight = np.empty(x.shape[0])
     per = np.empty(k)
     slack_weights_compiled(slack, offsets, weight)
     project_equilibrium_compiled(x, Gs, w, weight)
     r = np.empty(k)
-    for _ in range(2):
+    held = np.zeros(k, dtype=np.bool_)  # contacts put back on their slip floor: held whole
+    pinned = np.zeros(k, dtype=np.bool_)  # f_n put back on f_crush or f_min: f_n held
+    for _ in range(3):
         slip_slack_compiled(x, offsets, soft, mu, r)
-        short = 0
+        moved = False
+        for i in range(k):
+            fn = offsets[i] + 2
+            if x[fn] > f_crush[i]:
+                x[fn] = f_crush[i]
+                pinned[i] = moved = True
+            elif x[fn] < f_min[i]:
+                x[fn] = f_min[i]
+                pinned[i] = moved = True
+            elif r[i] < target[i]:
+                x[fn] = min(x[fn] + (target[i] - r[i]) / mu[i], f_crush[i])
+                held[i] = moved = True
+        if not moved:
+            return
         heaviest = 0.0
         for i in range(k):
-            if r[i] < target[i]:
-                short += 1
-                x[offsets[i] + 2] += (target[i] - r[i]) / mu[i]
-            else:
-                heaviest = max(heaviest, 1.0 / (r[i] * r[i]))
-        if short == 0:
-            return
-        held = 1e8 * (heaviest if short < k else 1.0)
+            slip_slack_compiled(x, offsets, soft, mu, r)
+            if not held[i]:
+                heaviest = max(heaviest, 1.0 / (max(r[i], target[i]) ** 2))
+        heavy = 1e8 * (heaviest if heaviest > 0.0 else 1.0)
         for i in range(k):
-            per[i] = held if r[i] < target[i] else 1.0 / (r[i] * r[i])
+            per[i] = heavy if held[i] else 1.0 / (max(r[i], target[i]) ** 2)
         _spread(per, offsets, weight)
+        for i in range(k):
+            if pinned[i]:
+                weight[offsets[i] + 2] = heavy
         project_equilibrium_compiled(x, Gs, w, weight)
 
 

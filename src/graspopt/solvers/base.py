@@ -100,13 +100,16 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
     2. a contact that the tolerances left short of its floor (the cone's slack
        r_i = mu f_n - mu |m / K'| - ||f_t|| below c_i delta_floor_i, with a 1e-6 relative
        margin) gets the missing f_n, the smallest change that restores it, and equilibrium
-       is projected again with that contact held (weight 1e8 x the heaviest other); two rounds.
+       is projected again with that contact held (weight 1e8 x the heaviest other);
+    3. a normal force the projection left above F_crush or below f_min is put back on the
+       limit and held there (its f_n weighted as a held contact) in the next projection;
+    at most three rounds.
     The caller's checks (ForcePlanner: solution.verdict) judge the result.  Compiled
     (:func:`graspopt.kernels.polish_compiled`): it runs every tick.
     """
     target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)
     polish_compiled(x, np.ascontiguousarray(Gs, dtype=float), np.asarray(w, dtype=float), layout.offsets,
-                    layout.soft, layout.mu, target, np.asarray(slack, dtype=float))
+                    layout.soft, layout.mu, target, layout.f_min, layout.f_crush, np.asarray(slack, dtype=float))
 
 
 def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
