@@ -9,6 +9,7 @@ import pytest
 
 from graspopt import Grasp, bench
 from graspopt.bench import DPPMinMax, grip_transform, run_benchmark
+from graspopt.bench.timing import time_round_robin
 from graspopt.planner import plan_forces
 from graspopt.testing import random_grasp, random_wrench
 
@@ -148,9 +149,9 @@ def test_dpp_reference_matches_plan_forces_stage_one():
 def test_round_robin_blocks_record_all_but_the_first_call_of_each_turn():
     calls: dict[str, list[int]] = {"a": [], "b": []}
     methods = {"a": (calls["a"].append, 20), "b": (calls["b"].append, 5)}
-    times = bench._time_round_robin(methods, warmup=0, block=4)
+    times = time_round_robin(methods, warmup=0, block=4)
     assert len(times["a"]) == 20 and len(times["b"]) == 5
     # turns of 3 recorded calls plus one unrecorded: a takes 7 turns, b 2; each sees 0, 1, 2, ...
     assert calls["a"] == list(range(20 + 7)) and calls["b"] == list(range(5 + 2))
-    single = bench._time_round_robin({"a": (lambda r: None, 6)}, warmup=0)
+    single = time_round_robin({"a": (lambda r: None, 6)}, warmup=0)
     assert len(single["a"]) == 6

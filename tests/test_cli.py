@@ -195,6 +195,7 @@ def test_bench_out_unwritable(tmp_path):
 
 def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch, capsys):
     from graspopt import bench
+    from graspopt.bench.methods import judge_targets
 
     def stats(med, p99):
         return {"4": {"median_us": med, "p99_us": p99}}
@@ -204,7 +205,7 @@ def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch,
     speed = {"methods": {n: stats(1000.0, 1200.0) for n in names}, "qp_slip_safe": dict.fromkeys(bench.QP_KEYS,
                                                                                                   True)}
     speed["methods"]["force_planner_clarabel"] = stats(100.0, 10_000.0)  # fast median, slow tail
-    targets = bench._targets(speed)  # the real target rules, on made-up timings
+    targets = judge_targets(speed)  # the real target rules, on made-up timings
     monkeypatch.setattr(bench, "run_benchmark",
                         lambda out, **kw: {"meta": {"wall_s": 1.0}, "targets": targets})
     assert main(["bench", "--out", str(tmp_path)]) == 3

@@ -244,7 +244,8 @@ def test_cli_simulate_without_mujoco(monkeypatch, capsys):
 
 
 def test_bench_physics_section():
-    from graspopt.bench import _physics_markdown, physics_section
+    from graspopt.bench import physics_section
+    from graspopt.bench.report import physics_markdown
 
     section = physics_section(quick=True, duration=0.3)
     a = section["scenes"]["A"]["controllers"]
@@ -252,5 +253,5 @@ def test_bench_physics_section():
     assert a["graspopt"]["held"] and a["graspopt"]["max_drift_m"] < 2e-3
     assert not a["open_loop"]["held"]
     assert set(section["scenes"]["B"]["controllers"]) == set(a)
-    md = _physics_markdown(section)
+    md = physics_markdown(section)
     assert "## Physics (MuJoCo closed loop)" in md and "| graspopt | yes |" in md

@@ -31,7 +31,7 @@ from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale
 from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
 from graspopt.solvers.base import polish
-from graspopt.solvers.native import STATUS_MAP, NativeBackend
+from graspopt.solvers.native import STATUS_MAP, NativeBackend, dual_certified
 
 __all__ = ["BatchPlan", "plan_batch", "plan_grasps"]
 
@@ -238,7 +238,9 @@ def plan_batch(
     z = X[:, kp.new_of]
     x = z[:, : layout.n_vars].copy()
     codes = info[:, 0].astype(np.int64)
-    solved = codes == 0
+    # solved, or almost solved with a gap and dual residual that still prove it optimal
+    # (NativeBackend's rule): the checks below decide
+    solved = (codes == 0) | ((codes == 1) & dual_certified(info))
     # each answer polished as a single native call polishes it (solvers.base.polish:
     # equilibrium exactly, contacts back on their slip floor), then checked by the same rules
     rank = np.linalg.matrix_rank(Gs, tol=1e-9) if nb else np.zeros(0, dtype=int)

@@ -52,9 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from graspopt import testing as _testing
 from graspopt.bench.accuracy import accuracy_section
-from graspopt.bench.cases import SPEED_TEMPLATE, speed_pool
+from graspopt.bench.cases import SPEED_TEMPLATE
 from graspopt.bench.methods import (
     BASELINE_MAX_ITER,
     COLD_METHODS,
@@ -75,25 +74,13 @@ from graspopt.bench.quality import quality_section
 from graspopt.bench.reference import DPPMinMax, grip_transform
 from graspopt.bench.report import json_safe, library_versions, machine_info, markdown, physics_markdown, write_plots
 from graspopt.bench.speed import speed_section
-from graspopt.bench.timing import planner_tick, progress_bar, stats_us, time_round_robin
+from graspopt.bench.timing import progress_bar
 
 __all__ = [
     "BASELINE_MAX_ITER", "COLD_METHODS", "DPPMinMax", "MARGIN_TOL", "METHOD_LABELS", "PHYSICS_DURATION", "QP_KEYS",
     "QP_METHODS", "SIZES", "SPEED_TEMPLATE", "TARGETS", "TARGET_CLARABEL_P99_US", "TARGET_CLARABEL_SPEEDUP",
     "TARGET_CONTACTS", "TARGET_QP_SPEEDUP", "grip_transform", "physics_section", "run_benchmark",
 ]
-
-# the names graspopt.bench had before it was a package (the CLI, tests and bench.native import them)
-_finite = json_safe
-_targets = judge_targets
-_physics_markdown = physics_markdown
-_time_round_robin = time_round_robin
-_stats_us = stats_us
-_planner_tick = planner_tick
-_speed_pool = speed_pool
-_geometry = _testing.opposed_geometry
-random_grasp = _testing.random_grasp
-random_wrench = _testing.random_wrench
 
 #: Problem sizes and repetitions, full run and ``quick=True``.
 SIZES: dict[str, dict[str, Any]] = {

@@ -34,9 +34,10 @@ import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
 import graspopt as go
-from graspopt.bench import SPEED_TEMPLATE, _geometry
+from graspopt.bench.cases import SPEED_TEMPLATE
+from graspopt.testing import opposed_geometry
 rng = np.random.default_rng(0)
-grasp = go.Grasp.from_arrays(*_geometry(rng, 4), SPEED_TEMPLATE)
+grasp = go.Grasp.from_arrays(*opposed_geometry(rng, 4), SPEED_TEMPLATE)
 t1 = time.perf_counter()
 plan = go.ForcePlanner(grasp, backend="native").solve([0.0, 0.0, -1.0, 0.0, 0.0, 0.0])
 t2 = time.perf_counter()
@@ -61,18 +62,19 @@ def _first_use() -> dict[str, Any]:
 
 def _growth(rng: np.random.Generator, reps: int, progress: Any) -> dict[str, Any]:
     """Native single calls at 4 and 16 soft contacts, interleaved call by call, new geometry every call."""
-    from graspopt.bench import _planner_tick, _speed_pool, _stats_us, _time_round_robin
+    from graspopt.bench.cases import speed_pool
+    from graspopt.bench.timing import planner_tick, stats_us, time_round_robin
     from graspopt.force_planner import ForcePlanner
 
     methods = {}
     fallbacks: dict[str, int] = {}
     planners = {}
     for k in (4, 16):
-        pool = _speed_pool(rng, k, 20)
+        pool = speed_pool(rng, k, 20)
         planners[k] = ForcePlanner(pool[0]["grasp"], backend="native")
-        methods[f"native_k{k}"] = (_planner_tick(planners[k], pool), reps)
-    times = _time_round_robin(methods, 5, progress)
-    stats = {name: _stats_us(t) for name, t in times.items()}
+        methods[f"native_k{k}"] = (planner_tick(planners[k], pool), reps)
+    times = time_round_robin(methods, 5, progress)
+    stats = {name: stats_us(t) for name, t in times.items()}
     for k, planner in planners.items():
         fallbacks[str(k)] = int(planner.backend.fallbacks)
     ratio = stats["native_k16"]["median_us"] / stats["native_k4"]["median_us"]
@@ -84,11 +86,12 @@ def _growth(rng: np.random.Generator, reps: int, progress: Any) -> dict[str, Any
 def _batch(rng: np.random.Generator, size: int) -> dict[str, Any]:
     """plan_batch throughput on 4 soft contacts, and its agreement with single calls."""
     from graspopt.batch import plan_batch
-    from graspopt.bench import SPEED_TEMPLATE, _geometry, random_wrench
+    from graspopt.bench.cases import SPEED_TEMPLATE
     from graspopt.force_planner import ForcePlanner
     from graspopt.grasp import Grasp
+    from graspopt.testing import opposed_geometry, random_wrench
 
-    grasp = Grasp.from_arrays(*_geometry(rng, 4), SPEED_TEMPLATE)
+    grasp = Grasp.from_arrays(*opposed_geometry(rng, 4), SPEED_TEMPLATE)
     P = grasp.positions + rng.normal(scale=2e-3, size=(size, 4, 3))
     N = grasp.normals + rng.normal(scale=0.05, size=(size, 4, 3))
     W = np.stack([random_wrench(rng, force=1.0, moment=0.01) for _ in range(size)])

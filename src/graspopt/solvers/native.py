@@ -33,7 +33,7 @@ from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
 from graspopt.solvers.base import Backend, BackendResult, polish
 
-__all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
+__all__ = ["CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP", "dual_certified"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -47,6 +47,15 @@ STATUS_MAP: dict[str, str] = {
 #: an "almost solved" answer counts when its duality gap (relative) and dual residual are below these
 CERTIFY_GAP = 1e-7
 CERTIFY_DUAL = 1e-8
+
+
+
+def dual_certified(info: FloatArray) -> NDArray[np.bool_]:
+    """Kernel infos (N_INFO,) or (B, N_INFO) whose gap (relative) and dual residual are within
+    CERTIFY_GAP and CERTIFY_DUAL: "almost solved" answers that can be checked like solved ones."""
+    pobj, gap, res_d = info[..., 2], info[..., 4], info[..., 6]
+    return np.asarray((gap <= CERTIFY_GAP * np.maximum(1.0, np.abs(pobj))) & (res_d <= CERTIFY_DUAL))
+
 
 _CONE_CODE = {ZERO_CONE: ipm.ZERO, NONNEG_CONE: ipm.NONNEG, SOC_CONE: ipm.SOC}
 
@@ -215,9 +224,7 @@ class NativeBackend(Backend):
         equilibrium, every limit, its true max eps against t), and t is within the gap
         of the dual objective, a lower bound on the optimum.
         """
-        info = self._info
-        pobj, gap, res_d = float(info[2]), float(info[4]), float(info[6])
-        return gap <= CERTIFY_GAP * max(1.0, abs(pobj)) and res_d <= CERTIFY_DUAL
+        return bool(dual_certified(self._info))
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
