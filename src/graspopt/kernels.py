@@ -1,10 +1,13 @@
-"""Compiled per-tick geometry: contact frames and the grip transform (numba).
+"""Compiled per-tick steps around the solver (numba): the geometry before it, the polish after it.
 
-The same rules as :func:`graspopt.contact.tangent_frames` (t1 from the world axis
-least aligned with n, t2 = n x t1) and :func:`graspopt.grasp.grip_transform` (the
-column layout of G), in one compiled call: ForcePlanner's per tick geometry and
-:func:`graspopt.plan_batch`'s per grasp geometry.  A test checks both against
-the Python functions.
+- :func:`grip_transform_compiled`: contact frames and the grip transform, by the same rules
+  as :func:`graspopt.contact.tangent_frames` (t1 from the world axis least aligned with n,
+  t2 = n x t1) and :func:`graspopt.grasp.grip_transform` (the column layout of G), in one
+  call: ForcePlanner's per-tick geometry and :func:`graspopt.plan_batch`'s per grasp
+  geometry.  A test checks both against the Python functions.
+- :func:`polish_compiled` and its parts: a solver's answer put exactly onto equilibrium and
+  back inside the slip floors and normal-force limits (:func:`graspopt.solvers.base.polish`
+  documents the rule; every backend and plan_batch call it).
 """
 
 from __future__ import annotations
