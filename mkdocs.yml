@@ -12,6 +12,7 @@ nav:
   - Closed loop: closed_loop.md
   - Physics (MuJoCo): physics.md
   - Conventions: conventions.md
+  - Architecture: architecture.md
   - Theory: theory.md
   - Decisions: decisions.md
   - API reference: api.md
