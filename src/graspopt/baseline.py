@@ -68,6 +68,7 @@ from graspopt import analytic
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.planner import torsion_scale
 from graspopt.solution import ForcePlan
+from graspopt.status import CONVERGED, NOT_CONVERGED
 
 __all__ = ["analytic_law_normal_forces", "analytic_law_plan"]
 
@@ -227,6 +228,6 @@ def analytic_law_plan(
         "metric": metric,
     }
     return ForcePlan.from_contact_vector(
-        grasp, w, c, status="converged" if converged else "not_converged",
+        grasp, w, c, status=CONVERGED if converged else NOT_CONVERGED,
         solve_time=time.perf_counter() - start, objective_name="analytic_law", info=info,
     )

@@ -41,6 +41,7 @@ from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.planner import diagnose_infeasibility, slip_constraints, torsion_scale
 from graspopt.solution import ForcePlan
+from graspopt.status import ACCEPTED
 
 if TYPE_CHECKING:
     from graspopt.robot import Hand
@@ -322,7 +323,7 @@ def load_capacity(
             f"base_wrench={np.round(w0, 6).tolist()} cannot be held, so no load can be added: {error}",
             reason=error.reason, grasp=grasp, wrench=w0, details=error.details,
         ) from error
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or s.value is None or x.value is None:
+    if status not in ACCEPTED or s.value is None or x.value is None:
         # unbounded cannot happen (finite F_crush bounds every contact force); anything else
         # is the solver's failure
         raise SolverError(f"load capacity: Clarabel returned status {status!r}", status=status, problem=problem)

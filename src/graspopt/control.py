@@ -46,6 +46,7 @@ from graspopt.analytic import (
     slip_margin_3d,
 )
 from graspopt.contact import Contact
+from graspopt.status import ACCEPTED
 
 __all__ = [
     "DEFAULT_GAIN",
@@ -639,7 +640,7 @@ class GraspController:
         else:
             w = np.asarray(wrench, dtype=float).reshape(6)
         plan = self.planner.solve(w, self._positions, self._normals, q=q)
-        if not plan.is_optimal() and plan.status != "optimal_inaccurate":
+        if plan.status not in ACCEPTED:
             reason = str(plan.info.get("reason", plan.status))
             return self._flagged(start, f"no plan: {reason}", k, bad=bad, no_contact=lost, slip=slip, wrench=w,
                                  infeasible=True, crush="crush" in reason, plan=plan)

@@ -25,20 +25,18 @@ from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import OBJECTIVES, Layout
+from graspopt.problem import Layout
 from graspopt.solution import ContactArrays, ForcePlan, verdict
 from graspopt.solvers import make_backend
-from graspopt.solvers.base import ACCEPTED
 from graspopt.solvers.qp import DEFAULT_FACETS
+from graspopt.status import ACCEPTED, FLAGGED, OBJECTIVES
 
 __all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
 
 FloatArray = NDArray[np.float64]
 
-#: Statuses of a plan that is not a solution (its contact vector is the fallback).
-FLAGGED_STATUSES = ("bad_input", "infeasible", "solver_error")
-
-
+#: :data:`graspopt.status.FLAGGED` (a plan that is not a solution), under the name callers import.
+FLAGGED_STATUSES = FLAGGED
 
 
 class _TickGrasp(Grasp):
@@ -430,7 +428,7 @@ class ForcePlanner:
         plan = self.solve(wrench, positions, normals, q)
         if plan.status == "bad_input":
             raise ValueError(f"bad input: {plan.info.get('reason')}")
-        if plan.status in FLAGGED_STATUSES:
+        if plan.status in FLAGGED:
             T = None
             if self._hand is not None:
                 T = np.asarray(self._hand.torque_map(self._q, plan.grasp))  # type: ignore[attr-defined]

@@ -24,7 +24,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import cvxpy as cp
 import numpy as np
@@ -37,7 +37,6 @@ from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
     MARGIN_FLOOR,
-    OBJECTIVES,
     STAGE2_ACCEPT,
     STAGE2_ATOL,
     TIE_BREAK_WEIGHT,
@@ -52,13 +51,12 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
 from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures, verdict
 from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
+from graspopt.status import ACCEPTED, INFEASIBLE, OBJECTIVES, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, Objective
 
 if TYPE_CHECKING:
     from graspopt.robot import Hand
 
 __all__ = ["Objective", "plan_forces", "solve_single_finger", "CLARABEL_OPTIONS"]
-
-Objective = Literal["minmax", "sum", "min_normal"]
 
 #: Relative slack of the second stage's level max_i eps_i <= t* (1 + rtol) + atol;
 #: the looser one is tried when the interior-point method stalls on the thin set.
@@ -199,7 +197,7 @@ def _solve(problem: cp.Problem, options: dict[str, float] | None = None) -> str:
             warnings.simplefilter("ignore", UserWarning)
             problem.solve(solver=cp.CLARABEL, **(options or CLARABEL_OPTIONS))
     except cp.error.SolverError as exc:
-        raise SolverError(f"Clarabel failed: {exc}", status="solver_error", problem=problem) from exc
+        raise SolverError(f"Clarabel failed: {exc}", status=SOLVER_ERROR, problem=problem) from exc
     except (ValueError, ArithmeticError) as exc:  # the problem's data overflowed (inf/NaN entries)
         raise SolverError(f"the cone program could not be solved: {type(exc).__name__}: {shown(str(exc), 200)}",
                           status="bad_data", problem=problem) from exc
@@ -270,7 +268,7 @@ def _stage_two(
             status2 = _solve(second, opts)
         except SolverError:
             continue
-        if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        if status2 not in ACCEPTED:
             continue
         c = model.c_value()
         # no slip tolerance: an "almost solved" tie-break may sit a hair outside a slip
@@ -304,7 +302,7 @@ def _rebalanced_stage_one(
             status = _solve(problem, options)
         except SolverError:
             continue
-        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        if status in ACCEPTED:
             c = model.c_value()
             if _max_eps(grasp, c) < eps_first:
                 return model, float(value_of(t)), c, status  # type: ignore[arg-type]
@@ -398,7 +396,7 @@ def plan_forces(
     except SolverError as exc:
         # the solver gave up: an infeasible problem is named as such; else the failure stands
         raise _explained(exc, grasp, w, torque_map, torque_limits, names) from exc
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if status not in ACCEPTED:
         raise _diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = model.c_value()
     info: dict[str, object] = {"stage_one": float(problem.value)}
@@ -427,9 +425,9 @@ def plan_forces(
     # "optimal" only for a plan that passes the one rule (limits, equilibrium, finite eps):
     # next to the load limit the solver's tolerance can leave f_n a hair above F_crush
     checked = verdict(plan, torque_limits=torque_limits)
-    if not checked.held and plan.status == "optimal":
+    if not checked.held and plan.status == OPTIMAL:
         info["checks"] = list(checked.reasons)
-        plan = replace(plan, status="optimal_inaccurate")
+        plan = replace(plan, status=OPTIMAL_INACCURATE)
     return plan
 
 
@@ -451,7 +449,7 @@ def _explained(
 ) -> GraspOptError:
     """After a solver failure: the InfeasibleGraspError of a problem shown infeasible (a named
     limit), else the SolverError itself."""
-    found = _diagnosed(grasp, w, exc.status or "solver_error", torque_map, torque_limits, names)
+    found = _diagnosed(grasp, w, exc.status or SOLVER_ERROR, torque_map, torque_limits, names)
     if isinstance(found, InfeasibleGraspError) and found.reason != "numerical":
         return found
     at_limit = _at_load_limit(grasp, w) if torque_map is None else None
@@ -486,7 +484,7 @@ def _at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None
 def diagnose_infeasibility(
     grasp: Grasp,
     w: NDArray[np.float64],
-    status: str = "infeasible",
+    status: str = INFEASIBLE,
     torque_map: NDArray[np.float64] | None = None,
     torque_limits: NDArray[np.float64] | None = None,
     joint_names: tuple[str, ...] | None = None,
@@ -506,7 +504,7 @@ def diagnose_infeasibility(
     ratio = cp.Variable()
     scaled = [f / c.f_crush <= ratio for f, c in zip(free.f_n, grasp.contacts, strict=True)]
     probe = cp.Problem(cp.Minimize(ratio), free.constraints + scaled)
-    if _solve(probe) not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if _solve(probe) not in ACCEPTED:
         return InfeasibleGraspError(
             f"friction: no slip-safe contact forces balance the wrench {np.round(w, 6).tolist()} "
             f"at any normal force (rank {rank}); the contacts need more friction (mu), more "
@@ -597,15 +595,15 @@ def solve_single_finger(
     except SolverError:
         # e.g. f_t exactly mu F_crush with beta > 0: the slip-safe set is empty
         # up to rounding and Clarabel gives up; that is the slipping case
-        status = "solver_error"
+        status = SOLVER_ERROR
 
-    if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if status in ACCEPTED:
         value = float(value_of(f_n))
         dual = float(upper.dual_value) if upper.dual_value is not None else 0.0
         crush_limited = dual > 1e-9 * (1.0 + contact.alpha)
         slipping = False
     else:
-        value, crush_limited, slipping, status = contact.f_crush, True, True, "infeasible"
+        value, crush_limited, slipping, status = contact.f_crush, True, True, INFEASIBLE
     if contact.is_soft:
         margin = float(slip_margin_3d(value, load, moment, contact.mu, contact.k_torsion))
         eps = float(error_figure_3d(value, load, moment, mu=contact.mu, torsion=contact.k_torsion,

@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
+from graspopt.status import OBJECTIVES
 
 __all__ = [
     "MARGIN_FLOOR", "OBJECTIVES", "STAGE2_ACCEPT", "STAGE2_ATOL", "TIE_BREAK_WEIGHT", "ConicProgram", "Layout",
@@ -67,9 +68,6 @@ MARGIN_FLOOR = 1e-9
 #: (docs/decisions.md, "Tie-break weight").
 TIE_BREAK_WEIGHT = 5e-5
 
-
-#: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
-OBJECTIVES: tuple[str, ...] = ("minmax", "sum", "min_normal")
 
 #: Absolute slack of a plan's max eps over its bound t (the second stage's level, the checks).
 STAGE2_ATOL = 1e-9

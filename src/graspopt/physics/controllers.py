@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt.baseline import analytic_law_plan
 from graspopt.grasp import Grasp
+from graspopt.status import CONVERGED, OPTIMAL, OPTIMAL_INACCURATE
 
 __all__ = [
     "CONTROLLERS",
@@ -114,7 +115,7 @@ class _LawPlanner:
         plan = analytic_law_plan(grasp, wrench, max_iter=self.max_iter)
         info = dict(plan.info)
         info["law_status"] = plan.status
-        status = "optimal" if plan.status == "converged" else "optimal_inaccurate"
+        status = OPTIMAL if plan.status == CONVERGED else OPTIMAL_INACCURATE
         return dataclasses.replace(plan, status=status, info=info,
                                    joint_torques=self._hand.joint_torques(q, plan))
 

@@ -18,13 +18,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt.problem import Layout
+from graspopt.status import ACCEPTED
 
 __all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
 
 FloatArray = NDArray[np.float64]
-
-#: Statuses whose x is a usable plan (plan_forces accepts the same two).
-ACCEPTED = ("optimal", "optimal_inaccurate")
 
 
 @dataclass

@@ -41,8 +41,19 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish
+from graspopt.solvers.base import Backend, BackendResult, polish
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
+from graspopt.status import (
+    ACCEPTED,
+    INFEASIBLE,
+    INFEASIBLE_INACCURATE,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+    SOLVER_ERROR,
+    UNBOUNDED,
+    UNBOUNDED_INACCURATE,
+    USER_LIMIT,
+)
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
 
@@ -74,12 +85,12 @@ REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
 
 #: Clarabel status -> the status string cvxpy (hence plan_forces) reports for it.
 STATUS_MAP: dict[str, str] = {
-    "Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
-    "PrimalInfeasible": "infeasible", "AlmostPrimalInfeasible": "infeasible_inaccurate",
-    "DualInfeasible": "unbounded", "AlmostDualInfeasible": "unbounded_inaccurate",
-    "MaxIterations": "user_limit", "MaxTime": "user_limit",
-    "NumericalError": "solver_error", "InsufficientProgress": "solver_error",
-    "Unsolved": "solver_error", "CallbackTerminated": "solver_error",
+    "Solved": OPTIMAL, "AlmostSolved": OPTIMAL_INACCURATE,
+    "PrimalInfeasible": INFEASIBLE, "AlmostPrimalInfeasible": INFEASIBLE_INACCURATE,
+    "DualInfeasible": UNBOUNDED, "AlmostDualInfeasible": UNBOUNDED_INACCURATE,
+    "MaxIterations": USER_LIMIT, "MaxTime": USER_LIMIT,
+    "NumericalError": SOLVER_ERROR, "InsufficientProgress": SOLVER_ERROR,
+    "Unsolved": SOLVER_ERROR, "CallbackTerminated": SOLVER_ERROR,
 }
 
 
@@ -161,7 +172,7 @@ class ClarabelBackend(Backend):
         def rank(st: str, eps: float, t: float) -> tuple[bool, bool, float]:
             # a solved plan within tolerance of its bound beats any other, then the lower eps
             good = meets_bound(eps, t)
-            return (not (good and st == "optimal"), not good, eps)
+            return (not (good and st == OPTIMAL), not good, eps)
 
         best_x, best_status = x1, status
         best = rank(status, float(true_eps(x1)), float(z1[self.i_t]))
@@ -202,12 +213,12 @@ class ClarabelBackend(Backend):
                 solver.update(A=data[self._csc_order], b=b)
             sol = solver.solve()
         except Exception:  # noqa: BLE001 - a solver failure is a status, never an exception
-            return "solver_error", None
+            return SOLVER_ERROR, None
         self.last_iterations = int(sol.iterations)
-        status = STATUS_MAP.get(str(sol.status), "solver_error")
+        status = STATUS_MAP.get(str(sol.status), SOLVER_ERROR)
         z = np.asarray(sol.x, dtype=float)
         if status not in ACCEPTED or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
-            return (status if status not in ACCEPTED else "solver_error"), None
+            return (status if status not in ACCEPTED else SOLVER_ERROR), None
         return status, z
 
     def solve(
@@ -222,16 +233,16 @@ class ClarabelBackend(Backend):
             self._set_weight(0.0)
             status, z = self._run(self.solver, self.A_data, self.b)
             iterations += self.last_iterations
-            self.scale.calibrate(float(z[self.i_t]) if z is not None and status == "optimal" else None)
+            self.scale.calibrate(float(z[self.i_t]) if z is not None and status == OPTIMAL else None)
         if self.tie_break:
             self._set_weight(self.scale.weight)
         status, z = self._run(self.solver, self.A_data, self.b)
         info: dict[str, object] = {"backend": self.name, "iterations": iterations + self.last_iterations}
-        if self.tie_break and z is not None and status == "optimal" and self.scale.rescale(float(z[self.i_t])):
+        if self.tie_break and z is not None and status == OPTIMAL and self.scale.rescale(float(z[self.i_t])):
             self._set_weight(self.scale.weight)
             status, z = self._run(self.solver, self.A_data, self.b)
             info.update(rescaled=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
-            if z is not None and status == "optimal":
+            if z is not None and status == OPTIMAL:
                 self.scale.rescale(float(z[self.i_t]))
         if z is None:
             return BackendResult(None, status, info)
@@ -243,14 +254,14 @@ class ClarabelBackend(Backend):
             if self.tie_break:
                 info.update(unique=True, tie_break_weight=self._weight)
             if true_eps is not None and (L.active.any() or L.with_u(self.objective).any()) and (
-                    status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
+                    status != OPTIMAL or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
                 polish(x1, Gs, w, L, z[self.program.i_delta])
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
                 if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
-                    status = "optimal_inaccurate"
+                    status = OPTIMAL_INACCURATE
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
-                elif self.tie_break and status == "optimal":
+                elif self.tie_break and status == OPTIMAL:
                     self.scale.rescale(bound)  # the reference follows the optimum on this path too
         else:
             info["value"] = float(self.q @ z)
