@@ -47,15 +47,19 @@ from graspopt._validate import shown as _shown
 __all__ = [
     "ContactState",
     "classify_contact",
+    "error_figure",
     "error_figure_2d",
     "error_figure_3d",
+    "error_from_margin",
     "force_error",
     "limit_surface_norm",
     "optimal_normal_force_2d",
     "optimal_normal_force_3d",
+    "optimum_offset",
     "regime",
     "slip_error_2d",
     "slip_error_3d",
+    "slip_margin",
     "slip_margin_2d",
     "slip_margin_3d",
 ]
@@ -152,6 +156,34 @@ def slip_margin_3d(
     return np.asarray(d / (limit_surface_norm(mu, k) if norm is None else np.asarray(norm, dtype=float)))
 
 
+def slip_margin(
+    f_n: ArrayLike, f_t: ArrayLike, m: ArrayLike = 0.0, *, mu: ArrayLike, torsion: ArrayLike | None = None,
+    norm: ArrayLike | None = None,
+) -> FloatArray:
+    """Signed distance of a contact state from slip, N, for either contact model (> 0: slip-safe).
+
+    A soft contact (``torsion`` = K' > 0, m) is measured from the linearised limit surface
+    (eq. 9, :func:`slip_margin_3d`), a point contact (``torsion`` None, or +inf) from the
+    friction cone (eq. 2, :func:`slip_margin_2d`; ``m`` plays no part).  K' = inf is the
+    point model's place in the soft one: as K' grows, eq. 10's distance tends to eq. 2's.
+    So one array of K' (inf for the point contacts) evaluates a mixed grasp in one call.
+    ``norm``: N of eq. 10 per contact when the caller has it (:func:`limit_surface_norm`;
+    its point entries are not used).  An evaluation kernel: NaN in, NaN out, no checks.
+    """
+    if torsion is None:
+        return slip_margin_2d(f_n, f_t, mu)
+    k = _floats("torsion", torsion, "numbers")
+    point = k == np.inf
+    if not point.any():
+        return slip_margin_3d(f_n, f_t, m, mu, k, norm)
+    planar = slip_margin_2d(f_n, f_t, mu)
+    if point.all():
+        return planar
+    soft = slip_margin_3d(f_n, f_t, m, mu, np.where(point, 1.0, k),
+                          None if norm is None else np.where(point, 1.0, norm))
+    return np.asarray(np.where(point, planar, soft))
+
+
 def _inverse_margin(margin: FloatArray) -> FloatArray:
     safe = np.where(margin > 0.0, margin, 1.0)
     return np.where(margin > 0.0, 1.0 / safe, np.inf)
@@ -169,11 +201,13 @@ def slip_error_3d(
     return _inverse_margin(slip_margin_3d(f_n, f_t, m, mu, torsion))
 
 
-def _combine(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: FloatArray) -> FloatArray:
-    """alpha eps_f + beta / margin, with the admissibility rules of eq. 3.
+def error_from_margin(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: FloatArray) -> FloatArray:
+    """eps = alpha eps_f + beta / margin (eq. 3) from a state's force error and slip margin (arrays).
 
-    Strictly outside the slip-safe region eps = inf; on its boundary eps = inf
-    when beta > 0, while beta = 0 (regime a) admits the boundary itself.
+    An evaluation kernel (no checks), for callers that already have the margins
+    (:meth:`graspopt.layout.Layout.figures`).  Strictly outside the slip-safe region
+    eps = inf; on its boundary eps = inf when beta > 0, while beta = 0 (regime a)
+    admits the boundary itself.
     """
     if np.size(margin) and np.ndim(margin) and margin.min() > 0.0:  # all strictly inside (a planner's usual case)
         return alpha * e_f + beta / margin
@@ -200,7 +234,7 @@ def error_figure_2d(
     a, b = _weights(alpha, beta)
     f_n, f_t, f_nom = _finite("f_n", f_n), _finite("f_t", f_t), _finite("f_nom", f_nom)
     mu = _positive("mu", mu)
-    return _combine(a, b, force_error(f_n, f_nom), slip_margin_2d(f_n, f_t, mu))
+    return error_from_margin(a, b, force_error(f_n, f_nom), slip_margin_2d(f_n, f_t, mu))
 
 
 def error_figure_3d(
@@ -218,7 +252,43 @@ def error_figure_3d(
     a, b = _weights(alpha, beta)
     f_n, f_t, m, f_nom = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m), _finite("f_nom", f_nom)
     mu, torsion = _positive("mu", mu), _positive("torsion", torsion)
-    return _combine(a, b, force_error(f_n, f_nom), slip_margin_3d(f_n, f_t, m, mu, torsion))
+    return error_from_margin(a, b, force_error(f_n, f_nom), slip_margin_3d(f_n, f_t, m, mu, torsion))
+
+
+def error_figure(
+    f_n: ArrayLike,
+    f_t: ArrayLike,
+    m: ArrayLike = 0.0,
+    *,
+    mu: ArrayLike,
+    f_nom: ArrayLike,
+    alpha: ArrayLike,
+    beta: ArrayLike,
+    torsion: ArrayLike | None = None,
+) -> FloatArray:
+    """eps of eq. 3 for either contact model: :func:`error_figure_3d` with ``torsion`` (K', m),
+    :func:`error_figure_2d` without (a point contact; ``m`` plays no part)."""
+    if torsion is None:
+        return error_figure_2d(f_n, f_t, mu=mu, f_nom=f_nom, alpha=alpha, beta=beta)
+    return error_figure_3d(f_n, f_t, m, mu=mu, torsion=torsion, f_nom=f_nom, alpha=alpha, beta=beta)
+
+
+def optimum_offset(alpha: ArrayLike, beta: ArrayLike, mu: ArrayLike, torsion: ArrayLike | None = None) -> FloatArray:
+    """How far the single-finger optimum f_n^ lies above the least slip-safe normal force, N.
+
+    sqrt(beta/alpha) sqrt(N / (K' mu)) for a soft contact (eq. 12), sqrt(beta/alpha) /
+    sqrt(sin phi), tan phi = mu, for a point contact (eq. 4: ``torsion`` None or inf,
+    the limit of N / (K' mu) as K' grows); inf where alpha = 0.  The contact state there
+    sits mu * offset / c from its slip boundary (c = N / K' soft, sqrt(mu^2 + 1) point).
+    Written without mu^2 or K'^2, which overflow for large values.  Arguments are not
+    checked (the law functions check theirs).
+    """
+    mu = np.asarray(mu, dtype=float)
+    if torsion is None:
+        ratio = np.sqrt(1.0 + (1.0 / mu) ** 2)  # 1 / sin phi
+    else:
+        ratio = np.sqrt((1.0 / mu) ** 2 + (1.0 / np.asarray(torsion, dtype=float)) ** 2 + 1.0)  # N / (K' mu)
+    return np.asarray(np.sqrt(_beta_over_alpha(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float)) * ratio))
 
 
 #: At most this many one-ulp steps move a closed-form f_n^ onto the safe side of
@@ -279,11 +349,9 @@ def optimal_normal_force_2d(
 def _f_hat_2d(load: ArrayLike, mu: ArrayLike, nom: ArrayLike, a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Eq. 4's f_n^ (unclipped), on the safe side of the slip line; arguments already validated
     (the per-tick path of :class:`graspopt.control.AdaptiveGrip` calls it with a Contact's values)."""
-    a, b, mu = np.asarray(a, dtype=float), np.asarray(b, dtype=float), np.asarray(mu, dtype=float)
-    # 1/sin phi = sqrt(1 + 1/mu^2): no overflow of mu^2 for large mu
-    inv_sin = np.sqrt(1.0 + (1.0 / mu) ** 2)
+    b, mu = np.asarray(b, dtype=float), np.asarray(mu, dtype=float)
     with np.errstate(over="ignore"):  # |f_t|/mu beyond the float range: f_n^ = inf, clipped later
-        f_hat = np.maximum(nom, np.abs(load) / mu + np.sqrt(_beta_over_alpha(a, b) * inv_sin))
+        f_hat = np.maximum(nom, np.abs(load) / mu + optimum_offset(a, b, mu))
         return _onto_boundary(f_hat, lambda f: slip_margin_2d(f, load, mu), b)
 
 
@@ -320,15 +388,11 @@ def _f_hat_3d(load: ArrayLike, moment: ArrayLike, mu: ArrayLike, k: ArrayLike, n
               b: ArrayLike) -> FloatArray:
     """Eq. 12's f_n^ (unclipped), on the safe side of the limit surface; arguments already
     validated (as :func:`_f_hat_2d`)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    b = np.asarray(b, dtype=float)
     mu, k = np.asarray(mu, dtype=float), np.asarray(k, dtype=float)
     n = limit_surface_norm(mu, k)
     with np.errstate(over="ignore"):  # loads beyond the float range: f_n^ = inf, clipped later
-        # N / (K' mu) = sqrt(1/mu^2 + 1/K'^2 + 1): no overflow for large mu, K'
-        n_over = np.sqrt((1.0 / mu) ** 2 + (1.0 / k) ** 2 + 1.0)
-        f_hat = np.maximum(
-            nom, np.abs(load) / mu + np.abs(moment) / k + np.sqrt(_beta_over_alpha(a, b) * n_over),
-        )
+        f_hat = np.maximum(nom, np.abs(load) / mu + np.abs(moment) / k + optimum_offset(a, b, mu, k))
         return _onto_boundary(f_hat, lambda f: slip_margin_3d(f, load, moment, mu, k, n), b)
 
 
@@ -365,10 +429,7 @@ def classify_contact(
     f_n, f_t, m = _finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m)
     mu = _positive("mu", mu)
     f_min, f_crush = _force_limits(f_min, f_crush)
-    if torsion is None:
-        margin = slip_margin_2d(f_n, f_t, mu)
-    else:
-        margin = slip_margin_3d(f_n, f_t, m, mu, _positive("torsion", torsion))
+    margin = slip_margin(f_n, f_t, m, mu=mu, torsion=None if torsion is None else _positive("torsion", torsion))
     state = np.full(np.broadcast(f_n, margin).shape, int(ContactState.SAFE))
     state = np.where(f_n < f_min, int(ContactState.BELOW_NOISE), state)
     state = np.where(f_n > f_crush, int(ContactState.ABOVE_CRUSH), state)
@@ -400,13 +461,11 @@ def regime(
                          "must be single numbers")
     if float(b.reshape(())) == 0.0:
         return "a"
-    if torsion is None:
-        inv_sin = float(np.sqrt(1.0 + (1.0 / mu_arr) ** 2))  # 1/sin phi, no overflow of mu^2
-    else:
+    k = None
+    if torsion is not None:
         k = _positive("torsion", torsion)
         if k.size != 1:
             raise ValueError(f"torsion={_shown(torsion)}: must be a single number")
-        inv_sin = float(np.sqrt((1.0 / mu_arr) ** 2 + (1.0 / k) ** 2 + 1.0))  # N / (K' mu)
-    # Compare sqrt(beta/alpha * inv_sin) <= F_nom: the offset at f_t = 0.
-    offset = float(np.sqrt(_beta_over_alpha(a, b) * inv_sin))
+    # the optimum at f_t = 0 is F_nom exactly when its offset does not exceed F_nom
+    offset = float(optimum_offset(a, b, mu_arr, k).reshape(()))
     return "b" if offset <= float(nom.reshape(())) else "c"

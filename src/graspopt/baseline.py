@@ -48,7 +48,7 @@ Decisions (documented because the paper has only one finger):
   cannot ask for a safety margin; but it must still push hard enough to hold.
 - **Metric** of the "smallest correction": the torsion-scaled coordinates
   the planner uses (``m / K'`` instead of ``m`` for soft contacts, so every
-  coordinate is a force in N; :func:`graspopt.planner.torsion_scale`).  In raw
+  coordinate is a force in N; :func:`graspopt.layout.torsion_scale`).  In raw
   coordinates a torsional moment costs as little as a force of the same number
   but a moment of 1 N*m needs f_n >= 1/K' ~ 200 N, so the raw least-squares
   solution loads the torsion and the law then asks for huge normal forces.
@@ -66,7 +66,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
 from graspopt.grasp import Grasp, as_wrench
-from graspopt.planner import torsion_scale
+from graspopt.layout import Layout
 from graspopt.solution import ForcePlan
 from graspopt.status import CONVERGED, NOT_CONVERGED
 
@@ -78,25 +78,8 @@ FloatArray = NDArray[np.float64]
 ANDERSON_RESTART = 2.0
 
 
-def _contact_arrays(grasp: Grasp) -> dict[str, FloatArray]:
-    cs = grasp.contacts
-    soft = np.array([c.is_soft for c in cs], dtype=bool)
-    active = np.array([c.active for c in cs], dtype=bool)
-    return {
-        "soft": soft,
-        "active": active,
-        "mu": np.array([c.mu for c in cs]),
-        "torsion": np.array([c.torsion if c.is_soft else 1.0 for c in cs], dtype=float),
-        "f_nom": np.array([c.f_nom for c in cs]),
-        "f_crush": np.array([c.f_crush for c in cs]),
-        "f_min": np.array([c.f_min for c in cs]),
-        "alpha": np.where(active, [c.alpha for c in cs], 1.0),
-        "beta": np.where(active, [c.beta for c in cs], 0.0),
-    }
-
-
 def analytic_law_normal_forces(
-    grasp: Grasp, f_t: ArrayLike, m: ArrayLike, _arrays: dict[str, FloatArray] | None = None
+    grasp: Grasp, f_t: ArrayLike, m: ArrayLike, _layout: Layout | None = None
 ) -> FloatArray:
     """Each contact's normal force by the paper's closed form, given its load.
 
@@ -105,17 +88,18 @@ def analytic_law_normal_forces(
     contacts: eq. 4-5; passive contacts: the beta = 0 law (see the module
     docstring).  Clipped to [f_min, F_crush].
     """
-    a = _contact_arrays(grasp) if _arrays is None else _arrays
+    a = Layout.from_grasp(grasp) if _layout is None else _layout
     f_t = np.abs(np.asarray(f_t, dtype=float))
     m = np.abs(np.asarray(m, dtype=float))
-    common = {"mu": a["mu"], "f_nom": a["f_nom"], "f_crush": a["f_crush"], "alpha": a["alpha"],
-              "beta": a["beta"], "f_min": a["f_min"]}
-    soft = np.asarray(analytic.optimal_normal_force_3d(f_t, m, torsion=a["torsion"], **common))
+    # a passive contact follows the beta = 0 law (module notes)
+    common = {"mu": a.mu, "f_nom": a.f_nom, "f_crush": a.f_crush, "alpha": np.where(a.active, a.alpha, 1.0),
+              "beta": np.where(a.active, a.beta, 0.0), "f_min": a.f_min}
+    soft = np.asarray(analytic.optimal_normal_force_3d(f_t, m, torsion=a.torsion, **common))
     point = np.asarray(analytic.optimal_normal_force_2d(f_t, **common))
-    return np.where(a["soft"], soft, point)
+    return np.where(a.soft, soft, point)
 
 
-def _loads(grasp: Grasp, c: FloatArray, normal_idx: NDArray[np.intp],
+def _loads(c: FloatArray, normal_idx: NDArray[np.intp],
            moment_idx: NDArray[np.intp], soft: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray]:
     f_t = np.hypot(c[normal_idx - 2], c[normal_idx - 1])
     m = np.where(soft, c[moment_idx], 0.0)
@@ -168,13 +152,13 @@ def analytic_law_plan(
         raise ValueError(f"metric={metric!r}: must be 'scaled' or 'raw'")
     if len(grasp) == 0:
         raise ValueError("grasp has no contacts")
-    arrays = _contact_arrays(grasp)
-    soft = np.asarray(arrays["soft"], dtype=bool)
-    offsets = np.asarray(grasp.offsets, dtype=np.intp)
-    normal_idx = offsets + 2
+    layout = Layout.from_grasp(grasp)
+    soft = layout.soft
+    offsets = layout.offsets
+    normal_idx = layout.fn_index
     moment_idx = np.where(soft, offsets + 3, offsets)  # point contacts: a dummy index, masked
 
-    scale = torsion_scale(grasp) if metric == "scaled" else np.ones(grasp.n_vars)
+    scale = layout.scale if metric == "scaled" else np.ones(grasp.n_vars)
     G_s = grasp.G * scale  # G c = G_s x with c = scale * x
     G_pinv = np.linalg.pinv(G_s)
 
@@ -182,9 +166,9 @@ def analytic_law_plan(
         return c - scale * (G_pinv @ (grasp.G @ c + w))
 
     def law_step(c: FloatArray) -> FloatArray:
-        f_t, m = _loads(grasp, c, normal_idx, moment_idx, soft)
+        f_t, m = _loads(c, normal_idx, moment_idx, soft)
         law = c.copy()
-        law[normal_idx] = analytic_law_normal_forces(grasp, f_t, m, arrays)
+        law[normal_idx] = analytic_law_normal_forces(grasp, f_t, m, layout)
         return project(law)
 
     c = scale * (G_pinv @ -w)  # minimum-norm equilibrium solution in the chosen metric
@@ -217,8 +201,8 @@ def analytic_law_plan(
                 # an affine combination of points on G c = -w; re-projected against rounding
                 c = project(candidate)
                 accelerated += 1
-    f_t, m = _loads(grasp, c, normal_idx, moment_idx, soft)
-    law_residual = float(np.abs(c[normal_idx] - analytic_law_normal_forces(grasp, f_t, m, arrays)).max())
+    f_t, m = _loads(c, normal_idx, moment_idx, soft)
+    law_residual = float(np.abs(c[normal_idx] - analytic_law_normal_forces(grasp, f_t, m, layout)).max())
     info: dict[str, object] = {
         "iterations": iterations,
         "converged": converged,
@@ -229,5 +213,5 @@ def analytic_law_plan(
     }
     return ForcePlan.from_contact_vector(
         grasp, w, c, status=CONVERGED if converged else NOT_CONVERGED,
-        solve_time=time.perf_counter() - start, objective_name="analytic_law", info=info,
+        solve_time=time.perf_counter() - start, objective_name="analytic_law", info=info, layout=layout,
     )

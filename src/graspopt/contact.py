@@ -15,6 +15,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt import analytic
 from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, shown, vector3
 from graspopt._validate import plannable as _plannable
 
@@ -224,6 +225,27 @@ class Contact:
             k = self.k_torsion
             return math.sqrt(k * k + self.mu**2 + k * k * self.mu**2)
         return math.sqrt(self.mu**2 + 1.0)
+
+    def slip_margin(self, f_n: ArrayLike, f_t: ArrayLike, m: ArrayLike = 0.0) -> NDArray[np.float64]:
+        """Signed distance of the state (f_n, |f_t|, m) from this contact's slip limit, N (> 0: safe).
+
+        :func:`graspopt.analytic.slip_margin` with this contact's model and parameters
+        (eq. 10 soft, eq. 2 point; ``m`` is not used for a point contact).  Vectorised.
+        """
+        return analytic.slip_margin(f_n, f_t, m, mu=self.mu, torsion=self._law_torsion)
+
+    def error_figure(self, f_n: ArrayLike, f_t: ArrayLike, m: ArrayLike = 0.0) -> NDArray[np.float64]:
+        """eps of eq. 3 at the state (f_n, |f_t|, m) with this contact's weights and model (inf when slipping).
+
+        :func:`graspopt.analytic.error_figure`; the active flag does not enter (a single finger).
+        """
+        return analytic.error_figure(f_n, f_t, m, mu=self.mu, f_nom=self.f_nom, alpha=self.alpha, beta=self.beta,
+                                     torsion=self._law_torsion)
+
+    @property
+    def _law_torsion(self) -> float | None:
+        """K' where the model uses it (soft), None for a point contact (a given torsion is ignored there)."""
+        return self.torsion if self.is_soft else None
 
     def replace(self, **changes: Any) -> Contact:
         """A copy with some fields changed (validated again)."""

@@ -25,8 +25,8 @@ from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import Layout
-from graspopt.solution import ContactArrays, ForcePlan, verdict
+from graspopt.layout import ContactFigures, Layout
+from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
 from graspopt.solvers.qp import DEFAULT_FACETS
 from graspopt.status import ACCEPTED, FLAGGED, OBJECTIVES
@@ -202,7 +202,6 @@ class ForcePlanner:
         )
         self.backend_name = self.backend.name
         self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name in ("native", "clarabel")
-        self._arrays = ContactArrays.from_grasp(grasp)
         self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
@@ -210,13 +209,12 @@ class ForcePlanner:
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
         self._grasp_dict = {key: v for key, v in grasp.__dict__.items() if key not in ("contacts", "G")}
         self._grasp = grasp
-        self._G = grasp.G
         self._Gs = grasp.G * L.scale
         self._frames = grasp.frames
         self._normals = grasp.normals
         self._positions = grasp.positions
         self._last_c: FloatArray | None = None
-        self._figures: tuple[FloatArray, Any] | None = None
+        self._figures: tuple[FloatArray, ContactFigures] | None = None
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -249,9 +247,8 @@ class ForcePlanner:
         return arr
 
     # -- geometry ---------------------------------------------------------------------------
-    def _geometry(self, positions: FloatArray, normals: FloatArray
-                  ) -> tuple[Grasp, FloatArray, FloatArray, FloatArray]:
-        """Grasp, G, scaled G and frames for new positions/normals, without re-validation.
+    def _geometry(self, positions: FloatArray, normals: FloatArray) -> tuple[Grasp, FloatArray, FloatArray]:
+        """Grasp, scaled G and frames for new positions/normals, without re-validation.
 
         Equivalent to ``Grasp.from_arrays(positions, normals, contacts, origin)`` (a
         test checks it) at a fraction of the cost: the inputs were checked finite
@@ -265,17 +262,15 @@ class ForcePlanner:
         grasp = object.__new__(_TickGrasp)
         grasp.__dict__.update(self._grasp_dict)
         grasp.__dict__.update(G=G, _tick=(positions.copy(), n, frames.copy(), self._template_dicts))
-        return grasp, G, Gs, frames
+        return grasp, Gs, frames
 
     def _true_objective(self, x: FloatArray) -> float:
-        """max eps (eq. 3) of a scaled solution; inf when any contact, passive ones
-        included, is outside its limit surface (an "almost solved" tie-break can be)."""
+        """The true max eps of a scaled solution (Layout.max_eps), strictly: inf when any contact,
+        passive ones included, is outside its limit surface (an "almost solved" tie-break can be)."""
         c = self.layout.scale * x
-        figures = self._arrays.figures(c)
+        figures = self.layout.figures(c)
         self._figures = (c, figures)  # the plan of this x reuses them (_plan)
-        if np.any(figures[3] < 0.0):
-            return float("inf")
-        return self._arrays.objective(figures[4])
+        return self.layout.max_eps(figures, tolerance=0.0)
 
     def _plan(
         self, grasp: Grasp, frames: FloatArray, w: FloatArray, c: FloatArray, status: str,
@@ -286,7 +281,7 @@ class ForcePlanner:
         self._figures = None
         return ForcePlan.from_contact_vector(
             grasp, w, c, status=status, solve_time=time.perf_counter() - start,
-            objective_name=self.objective, joint_torques=tau, info=info, arrays=self._arrays,
+            objective_name=self.objective, joint_torques=tau, info=info, layout=self.layout,
             frames=frames, figures=figures,
         )
 
@@ -369,9 +364,9 @@ class ForcePlanner:
         if bad is not None:
             return self._fallback(grasp, frames, w, "bad_input", start, {"reason": bad})
         if P is not None or N is not None:
-            grasp, G, Gs, frames = self._geometry(self._positions if P is None else P,
-                                                  self._normals if N is None else N)
-            self._grasp, self._G, self._Gs, self._frames = grasp, G, Gs, frames
+            grasp, Gs, frames = self._geometry(self._positions if P is None else P,
+                                               self._normals if N is None else N)
+            self._grasp, self._Gs, self._frames = grasp, Gs, frames
             if P is not None:
                 self._positions = P.copy()
             if N is not None:

@@ -31,7 +31,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, finite_number, float_array, shown
-from graspopt.analytic import error_figure_2d, error_figure_3d, slip_margin_2d, slip_margin_3d
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
@@ -48,7 +47,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     tie_break_weight,
     torsion_scale,
 )
-from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures, verdict
+from graspopt.solution import ForcePlan, SingleFingerPlan, verdict
 from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
 from graspopt.status import ACCEPTED, INFEASIBLE, OBJECTIVES, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, Objective
@@ -209,9 +208,7 @@ def _nominal_distance(grasp: Grasp, x: cp.Variable) -> cp.Expression:
     return cp.sum_squares(cp.multiply(weight, x - nominal))
 
 
-def _stage_one(
-    grasp: Grasp, w: NDArray[np.float64], objective: str, model: _Model
-) -> tuple[cp.Problem, cp.Variable | None]:
+def _stage_one(objective: str, model: _Model) -> tuple[cp.Problem, cp.Variable | None]:
     t = None
     if objective == "minmax":
         t = cp.Variable(nonneg=True)
@@ -223,17 +220,6 @@ def _stage_one(
     else:
         problem = cp.Problem(cp.Minimize(cp.sum(cp.hstack(model.f_n))), model.constraints)
     return problem, t
-
-
-def _max_eps(grasp: Grasp, c: NDArray[np.float64], margin_tol: float = 1e-9) -> float:
-    """max eps (eq. 3) over the active contacts (0 when none is active); inf when any
-    contact is more than ``margin_tol`` N outside its limit surface (the default is
-    ForcePlan.is_slip_safe's tolerance)."""
-    figures = contact_figures(grasp, c)
-    if np.any(figures["margins"] < -margin_tol):
-        return float("inf")
-    active = np.array([contact.active for contact in grasp.contacts], dtype=bool)
-    return float(figures["epsilon"][active].max()) if active.any() else 0.0
 
 
 def _stage_two(
@@ -259,6 +245,7 @@ def _stage_two(
     else:
         tie_break = _nominal_distance(grasp, model.x)
     info["unique"] = False
+    layout = Layout.from_grasp(grasp)
     tries = [(rtol, opts) for rtol in STAGE2_RTOLS for opts in (PLAN_OPTIONS, CLARABEL_OPTIONS)]
     for rtol, opts in tries:
         level = t_star * (1.0 + rtol) + STAGE2_ATOL
@@ -273,7 +260,7 @@ def _stage_two(
         c = model.c_value()
         # no slip tolerance: an "almost solved" tie-break may sit a hair outside a slip
         # boundary (seen: 2.7e-7 N on a passive contact); stage one's tight solve does not
-        if not meets_bound(_max_eps(grasp, c, margin_tol=0.0), t_star):
+        if not meets_bound(layout.max_eps(layout.figures(c), tolerance=0.0), t_star):
             continue
         # the plan's status stays the optimum's (stage one): the tie-break's level was
         # checked on the true eps above; its own solver status is kept for inspection
@@ -292,11 +279,12 @@ def _rebalanced_stage_one(
     solver's 1e-10 infeasibility; seen: 2.9e6 for t* = 174).  (model, t*, plan, status)
     of the re-solve when its plan is better, else None."""
     t_star = float(info["stage_one"])  # type: ignore[arg-type]
-    eps_first = _max_eps(grasp, c_first)
+    layout = Layout.from_grasp(grasp)
+    eps_first = layout.max_eps(layout.figures(c_first))
     if meets_bound(eps_first, t_star):
         return None
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits, balance=first.balance())
-    problem, t = _stage_one(grasp, w, "minmax", model)
+    problem, t = _stage_one("minmax", model)
     for options in (PLAN_OPTIONS, CLARABEL_OPTIONS):
         try:
             status = _solve(problem, options)
@@ -304,7 +292,7 @@ def _rebalanced_stage_one(
             continue
         if status in ACCEPTED:
             c = model.c_value()
-            if _max_eps(grasp, c) < eps_first:
+            if layout.max_eps(layout.figures(c)) < eps_first:
                 return model, float(value_of(t)), c, status  # type: ignore[arg-type]
     return None
 
@@ -390,7 +378,7 @@ def plan_forces(
         raise ValueError("q: given without a hand; pass hand= too (or drop q)")
 
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits)
-    problem, t = _stage_one(grasp, w, objective, model)
+    problem, t = _stage_one(objective, model)
     try:
         status = _solve(problem, PLAN_OPTIONS)
     except SolverError as exc:
@@ -604,14 +592,8 @@ def solve_single_finger(
         slipping = False
     else:
         value, crush_limited, slipping, status = contact.f_crush, True, True, INFEASIBLE
-    if contact.is_soft:
-        margin = float(slip_margin_3d(value, load, moment, contact.mu, contact.k_torsion))
-        eps = float(error_figure_3d(value, load, moment, mu=contact.mu, torsion=contact.k_torsion,
-                                    f_nom=contact.f_nom, alpha=contact.alpha, beta=contact.beta))
-    else:
-        margin = float(slip_margin_2d(value, load, contact.mu))
-        eps = float(error_figure_2d(value, load, mu=contact.mu, f_nom=contact.f_nom,
-                                    alpha=contact.alpha, beta=contact.beta))
+    margin = float(contact.slip_margin(value, load, moment))
+    eps = float(contact.error_figure(value, load, moment))
     return SingleFingerPlan(
         normal_force=value, epsilon=eps, margin=margin, crush_limited=crush_limited,
         slipping=slipping, status=status, solve_time=time.perf_counter() - start,

@@ -33,8 +33,9 @@ Every column belongs to one contact except t (a *block* structure: each contact'
 variables meet only their own cones and the coupling rows), which the native
 solver exploits (:mod:`graspopt.solvers.ipm`).
 
-The constants of the formulation live here too: the slip-distance floor, the
-variable scale, the nominal plan of the tie-break and its weight.
+The per-contact constants of the formulation (the slip-distance floor, the
+variable scale, the nominal plan of the tie-break) live with the contact arrays
+in :mod:`graspopt.layout` (re-exported here); the tie-break's weight lives here.
 """
 
 from __future__ import annotations
@@ -45,8 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt.contact import Contact
 from graspopt.grasp import Grasp
+from graspopt.layout import MARGIN_FLOOR, Layout, distance_floor, nominal_plan, torsion_scale
 from graspopt.status import OBJECTIVES
 
 __all__ = [
@@ -57,12 +58,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-#: The friction-cone slack is kept at least this fraction of mu F_crush, so that a
-#: plan on the slip boundary (beta = 0) still reads as slip-safe after the
-#: solver's rounding.  Larger floors measurably move the optimum (the slack of a
-#: soft contact is amplified by N / K' ~ 100 in the torsion direction).
-MARGIN_FLOOR = 1e-9
 
 #: The one-solve tie-break t + w_tb R(x) uses w_tb = this times the size of eps
 #: (docs/decisions.md, "Tie-break weight").
@@ -80,40 +75,6 @@ def meets_bound(eps: float, t: float) -> bool:
     return eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
 
 
-def distance_floor(contact: Contact) -> float:
-    """Smallest slip distance delta the planner accepts for ``contact`` (units of eq. 10 / eq. 2)."""
-    slack = MARGIN_FLOOR * contact.mu * contact.f_crush
-    if contact.is_soft:
-        return slack * float(contact.torsion) / contact.slip_norm  # type: ignore[arg-type]
-    return slack / contact.slip_norm
-
-
-def torsion_scale(grasp: Grasp) -> FloatArray:
-    """Diagonal of S with c = S x: the solver works with m / K' (a force) for soft contacts.
-
-    Forces and moments / K' then have the same magnitude, which keeps the cone
-    program well conditioned (K' is a few millimetres).
-    """
-    scale = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        if contact.is_soft:
-            scale[j + 3] = contact.k_torsion
-    return scale
-
-
-def nominal_plan(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
-    """The nominal scaled contact vector (F_nom, no friction load) and per-entry weights 1/F_crush.
-
-    The tie-break minimises R(x) = sum_j (weight_j (x_j - nominal_j))^2, x = c / scale.
-    """
-    nominal = np.zeros(grasp.n_vars)
-    weight = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        nominal[j + 2] = contact.f_nom
-        weight[j : j + contact.dim] = 1.0 / contact.f_crush
-    return nominal, weight
-
-
 def eps_scale(grasp: Grasp) -> float:
     """An a-priori size of eps: max over active contacts of alpha F_ref + beta slip_norm / (mu F_ref).
 
@@ -122,22 +83,13 @@ def eps_scale(grasp: Grasp) -> float:
     soft contact it is K' times eq. 10's.  The tie-break weight starts from it and is
     re-scaled by the optimum itself where the two differ (docs/theory.md).
     """
-    cs = grasp.contacts
-    return _eps_scale(np.array([c.active for c in cs], dtype=bool), *(
-        np.array([getattr(c, name) for c in cs], dtype=float)
-        for name in ("alpha", "beta", "f_nom", "f_crush", "slip_norm", "mu")))
+    return eps_scale_of(Layout.from_grasp(grasp))
 
 
 def eps_scale_of(layout: Layout) -> float:
     """:func:`eps_scale` of a layout's contacts."""
-    L = layout
-    return _eps_scale(L.active, L.alpha, L.beta, L.f_nom, L.f_crush, L.slip_norm, L.mu)
-
-
-def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f_nom: FloatArray,
-               f_crush: FloatArray, slip_norm: FloatArray, mu: FloatArray) -> float:
-    f_ref = np.where(f_nom > 0, f_nom, f_crush)
-    sizes = (alpha * f_ref + beta * slip_norm / (mu * f_ref))[active]
+    f_ref = np.where(layout.f_nom > 0, layout.f_nom, layout.f_crush)
+    sizes = (layout.alpha * f_ref + layout.beta * layout.slip_norm / (layout.mu * f_ref))[layout.active]
     scale = float(sizes.max()) if sizes.size else 0.0
     return scale if scale > 0 else 1.0
 
@@ -145,68 +97,6 @@ def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f
 def tie_break_weight(grasp: Grasp) -> float:
     """The tie-break weight before calibration (TieBreakScale.fallback): TIE_BREAK_WEIGHT * eps_scale."""
     return TIE_BREAK_WEIGHT * eps_scale(grasp)
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Per-contact parameters of a grasp as arrays, in contact order."""
-
-    k: int
-    n_vars: int
-    offsets: IntArray
-    soft: NDArray[np.bool_]
-    active: NDArray[np.bool_]
-    mu: FloatArray
-    torsion: FloatArray  # 1.0 for point contacts (unused there)
-    slip_norm: FloatArray  # N of eq. 10 (soft) or sqrt(mu^2 + 1)
-    f_nom: FloatArray
-    f_crush: FloatArray
-    f_min: FloatArray
-    alpha: FloatArray
-    beta: FloatArray
-    floor: FloatArray  # distance_floor per contact
-    scale: FloatArray  # torsion_scale (n_vars,)
-    nominal: FloatArray  # nominal_plan (scaled x)
-    weight: FloatArray  # nominal_plan weights (n_vars,)
-
-    @classmethod
-    def from_grasp(cls, grasp: Grasp) -> Layout:
-        cs = grasp.contacts
-        nominal, weight = nominal_plan(grasp)
-
-        def arr(values: list[float]) -> FloatArray:
-            return np.array(values, dtype=float)
-
-        return cls(
-            k=len(cs), n_vars=grasp.n_vars, offsets=np.array(grasp.offsets, dtype=np.int64),
-            soft=np.array([c.is_soft for c in cs], dtype=bool),
-            active=np.array([c.active for c in cs], dtype=bool),
-            mu=arr([c.mu for c in cs]),
-            torsion=arr([float(c.torsion) if c.is_soft else 1.0 for c in cs]),  # type: ignore[arg-type]
-            slip_norm=arr([c.slip_norm for c in cs]), f_nom=arr([c.f_nom for c in cs]),
-            f_crush=arr([c.f_crush for c in cs]), f_min=arr([c.f_min for c in cs]),
-            alpha=arr([c.alpha for c in cs]), beta=arr([c.beta for c in cs]),
-            floor=arr([distance_floor(c) for c in cs]), scale=torsion_scale(grasp),
-            nominal=nominal, weight=weight,
-        )
-
-    @property
-    def fn_index(self) -> IntArray:
-        """Index of each contact's f_n in x."""
-        return self.offsets + 2
-
-    def slack_over_distance(self) -> FloatArray:
-        """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point)."""
-        return np.where(self.soft, self.slip_norm / self.torsion, self.slip_norm)
-
-    def default_balance(self) -> FloatArray:
-        """Balance b of each rotated cone (b u ~ c delta / b): sqrt(c / alpha), exact at the single-finger optimum."""
-        c = self.slack_over_distance()
-        return np.sqrt(c) * np.where(self.alpha > 0, 1.0 / np.sqrt(np.where(self.alpha > 0, self.alpha, 1.0)), 1.0)
-
-    def with_u(self, objective: str) -> NDArray[np.bool_]:
-        """Contacts that carry the barrier term u >= beta / delta: active or passive, beta > 0."""
-        return (self.beta > 0) & (objective != "min_normal")
 
 
 #: cone kinds of ConicProgram.cones

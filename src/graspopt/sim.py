@@ -46,7 +46,6 @@ from scipy import signal
 from graspopt._validate import finite_number as _real
 from graspopt._validate import nonnegative as _nonneg
 from graspopt._validate import positive as _positive
-from graspopt.analytic import slip_margin_2d, slip_margin_3d
 from graspopt.control import AdaptiveGrip, GripCommand
 
 __all__ = [
@@ -476,10 +475,7 @@ def simulate(
         xs[i], vs[i], fns[i], fas[i], sps[i] = x, v, f_n, f_a, sp
         x, v = plant.rk4_step(x, v, f_a, dt)
 
-    if contact.is_soft:
-        margin = slip_margin_3d(fns, f_t, m_t, contact.mu, float(contact.torsion or 0.0))
-    else:
-        margin = slip_margin_2d(fns, f_t, contact.mu)
+    margin = contact.slip_margin(fns, f_t, m_t)
     f_opt = grip.trajectory(f_t, m_t)
     return SimResult(
         t=t,

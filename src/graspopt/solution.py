@@ -9,120 +9,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt import analytic
 from graspopt.grasp import Grasp
+from graspopt.layout import LIMIT_TOL, ContactFigures, Layout
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
            "contact_figures", "verdict"]
 
 FloatArray = NDArray[np.float64]
 
-#: The one tolerance of "inside a limit": slip margins (N), f_min / f_crush (N) and joint
-#: torques (N*m) may pass their limit by this much and still count as inside.
-LIMIT_TOL = 1e-9
+#: :class:`graspopt.layout.Layout` under its former name here (plan_batch imports it so).
+ContactArrays = Layout
 #: Largest equilibrium residual ||G c + w||_inf of a plan that holds, relative to
 #: 1 + the largest |wrench| or |contact force| component (N, N*m).  Every planner
 #: projects its plan onto equilibrium (solvers.base.project_equilibrium), so its plans
 #: balance to ~1e-15; 1e-9 is issue 12's promise.
 EQUILIBRIUM_RTOL = 1e-9
-
-
-@dataclass(frozen=True)
-class ContactArrays:
-    """Per-contact parameters of a grasp's contacts as arrays (contact order), for vectorised figures.
-
-    Built once per contact layout (a grasp's contacts, or a ForcePlanner's fixed
-    layout); :func:`figures` then evaluates every contact in a few NumPy calls.
-    """
-
-    k: int
-    offsets: NDArray[np.int64]
-    soft: NDArray[np.bool_]
-    active: NDArray[np.bool_]
-    mu: FloatArray
-    torsion: FloatArray  # K' (soft contacts; 1.0 for point contacts, unused)
-    f_nom: FloatArray
-    alpha: FloatArray
-    beta: FloatArray
-    f_min: FloatArray
-    f_crush: FloatArray
-
-    @classmethod
-    def from_grasp(cls, grasp: Grasp) -> ContactArrays:
-        cs = grasp.contacts
-        return cls(
-            k=len(cs), offsets=np.array(grasp.offsets, dtype=np.int64),
-            soft=np.array([c.is_soft for c in cs], dtype=bool),
-            active=np.array([c.active for c in cs], dtype=bool),
-            mu=np.array([c.mu for c in cs], dtype=float),
-            torsion=np.array([c.k_torsion if c.is_soft else 1.0 for c in cs], dtype=float),
-            f_nom=np.array([c.f_nom for c in cs], dtype=float),
-            alpha=np.array([c.alpha for c in cs], dtype=float),
-            beta=np.array([c.beta for c in cs], dtype=float),
-            f_min=np.array([c.f_min for c in cs], dtype=float),
-            f_crush=np.array([c.f_crush for c in cs], dtype=float),
-        )
-
-    def __post_init__(self) -> None:
-        o, s = self.offsets, self.soft
-        object.__setattr__(self, "_ft_index", np.stack((o, o + 1), axis=1))
-        object.__setattr__(self, "_fn_index", o + 2)
-        object.__setattr__(self, "_m_index", o[s] + 3)
-        object.__setattr__(self, "_all_soft", bool(s.all()))
-        object.__setattr__(self, "_point", ~s)
-        # the contacts the objective counts: every active one (eq. 3), and every passive one with
-        # beta > 0 by its slip term beta / d alone (docs/theory.md, "Passive contacts")
-        counted = self.active | (self.beta > 0)
-        object.__setattr__(self, "_counted", counted)
-        object.__setattr__(self, "_any_active", bool(counted.any()))
-        object.__setattr__(self, "_alpha_eff", np.where(self.active, self.alpha, 0.0))
-        # the point-contact parameters, sliced once (mixed layouts only)
-        p = ~s
-        object.__setattr__(self, "_p_params", (self.mu[p], self.f_nom[p], self.alpha[p], self.beta[p]))
-        object.__setattr__(self, "_s_params", (self.mu[s], self.torsion[s], self.f_nom[s], self.alpha[s],
-                                               self.beta[s]))
-        # N of eq. 10 per soft contact (constant for the layout)
-        object.__setattr__(self, "_s_norm", analytic.limit_surface_norm(self.mu[s], self.torsion[s]))
-
-    def figures(self, c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """(f_n (..., k), f_t (..., k, 2), m (..., k), margins (..., k), eps (..., k)) of stacked local vectors c.
-
-        ``c`` is one plan's vector (n_vars,) or a batch of them (..., n_vars).  Every
-        figure comes from :mod:`graspopt.analytic` called on arrays (margins by
-        slip_margin_3d / slip_margin_2d, eps as in error_figure_3d / _2d from the same
-        margins), so the result equals the per-contact scalar calls.
-        """
-        f_t = c[..., self._ft_index]  # type: ignore[attr-defined,index]
-        f_n = c[..., self._fn_index]  # type: ignore[attr-defined,index]
-        t = np.hypot(f_t[..., 0], f_t[..., 1])
-        e_f = analytic.force_error(f_n, self.f_nom)
-        if self._all_soft:  # type: ignore[attr-defined,index]
-            m = c[..., self._m_index]  # type: ignore[attr-defined,index]
-            margins = analytic.slip_margin_3d(f_n, t, m, self.mu, self.torsion, self._s_norm)  # type: ignore[attr-defined,index]
-        else:
-            s, p = self.soft, self._point  # type: ignore[attr-defined,index]
-            m = np.zeros(f_n.shape)
-            margins = np.empty(f_n.shape)
-            if s.any():
-                m[..., s] = c[..., self._m_index]  # type: ignore[attr-defined,index]
-                mu_s, k_s = self._s_params[0], self._s_params[1]  # type: ignore[attr-defined,index]
-                margins[..., s] = analytic.slip_margin_3d(f_n[..., s], t[..., s], m[..., s], mu_s, k_s,
-                                                          self._s_norm)  # type: ignore[attr-defined,index]
-            margins[..., p] = analytic.slip_margin_2d(f_n[..., p], t[..., p], self._p_params[0])  # type: ignore[attr-defined,index]
-        # error_figure_3d / _2d without re-validating alpha, beta (checked by Contact) or
-        # recomputing the margins: the same function of the same numbers
-        eps = analytic._combine(self._alpha_eff, self.beta, e_f, margins)  # type: ignore[attr-defined]
-        return f_n, f_t, m, margins, eps
-
-    def objective(self, eps: FloatArray) -> float:
-        """max eps_i over the active contacts and the passive ones with beta > 0 (0 when none)."""
-        return float(eps[self._counted].max()) if self._any_active else 0.0  # type: ignore[attr-defined,index]
-
-    def objectives(self, eps: FloatArray) -> FloatArray:
-        """:meth:`objective` of each row of a batch eps (B, k)."""
-        if not self._any_active:  # type: ignore[attr-defined,index]
-            return np.zeros(eps.shape[0])
-        return eps[:, self._counted].max(axis=1)  # type: ignore[attr-defined,index]
 
 
 def contact_figures(grasp: Grasp, c: ArrayLike) -> dict[str, FloatArray]:
@@ -132,11 +33,9 @@ def contact_figures(grasp: Grasp, c: ArrayLike) -> dict[str, FloatArray]:
     torsional moments (k,), signed slip margins (k,; eq. 2/eq. 10 distances, >= 0
     when slip-safe) and error figures eps_i (k,; eq. 3, inf outside the slip-safe
     region).  Uses :mod:`graspopt.analytic`, the one implementation of the law,
-    vectorised over the contacts (:meth:`ContactArrays.figures`).
+    vectorised over the contacts (:meth:`graspopt.layout.Layout.figures`).
     """
-    f_n, f_t, m, margin, eps = ContactArrays.from_grasp(grasp).figures(np.asarray(c, dtype=float))
-    return {"normal_forces": f_n, "tangential_forces": f_t, "torsional_moments": m,
-            "margins": margin, "epsilon": eps}
+    return Layout.from_grasp(grasp).figures(np.asarray(c, dtype=float))._asdict()
 
 
 @dataclass(frozen=True)
@@ -207,24 +106,25 @@ class ForcePlan:
         objective_name: str = "minmax",
         joint_torques: FloatArray | None = None,
         info: dict[str, object] | None = None,
-        arrays: ContactArrays | None = None,
+        layout: Layout | None = None,
         frames: FloatArray | None = None,
-        figures: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
+        figures: ContactFigures | None = None,
     ) -> ForcePlan:
         """Build a plan (and all its per-contact figures) from a solver's vector c.
 
-        ``arrays`` (``ContactArrays.from_grasp(grasp)``), ``frames``
-        (``grasp.frames``) and ``figures`` (``arrays.figures(c)``) may be given by a
-        caller that already has them (a ForcePlanner, every tick); they are
-        computed otherwise.
+        ``layout`` (``Layout.from_grasp(grasp)``), ``frames`` (``grasp.frames``) and
+        ``figures`` (``layout.figures(c)``) may be given by a caller that already has
+        them (a ForcePlanner, every tick); they are computed otherwise.
         """
         c = np.array(c, dtype=float)
-        if arrays is None:
-            arrays = ContactArrays.from_grasp(grasp)
+        if layout is None:
+            layout = Layout.from_grasp(grasp)
         if frames is None:
             frames = grasp.frames
-        f_n, f_t, m, margins, eps = arrays.figures(c) if figures is None else figures
-        local = np.empty((arrays.k, 3))
+        if figures is None:
+            figures = layout.figures(c)
+        f_n, f_t, m, margins, eps = figures
+        local = np.empty((layout.k, 3))
         local[:, :2] = f_t
         local[:, 2] = f_n
         # = grasp.world_wrenches(c): frame_i @ (f_t1, f_t2, f_n) and m_i n_i (n_i = frame_i[:, 2])
@@ -233,7 +133,9 @@ class ForcePlan:
         return cls(
             grasp=grasp, wrench=np.asarray(wrench, dtype=float), contact_vector=c,
             forces_world=forces, moments_world=moments, normal_forces=f_n, tangential_forces=f_t,
-            torsional_moments=m, epsilon=eps, margins=margins, objective=arrays.objective(eps),
+            torsional_moments=m, epsilon=eps, margins=margins,
+            # the eps it has: whether the plan holds is the verdict's question
+            objective=layout.max_eps(figures, tolerance=math.inf),
             status=status, solve_time=solve_time, objective_name=objective_name,
             joint_torques=joint_torques, info={} if info is None else info,
         )
