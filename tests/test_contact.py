@@ -166,3 +166,21 @@ def test_wrenches_are_numbers_of_the_right_shape():
             as_wrench(bad)
     for good in (np.zeros((1, 6)), np.arange(6.0).reshape(6, 1), [0, 0, 0, 0, 0, 2**70]):
         assert as_wrench(good).shape == (6,)
+
+
+def test_local_vector_inverts_world_wrenches():
+    """Grasp.local_vector(world_wrenches(c)) = c, and the world forces rebuild G c independently."""
+    rng = np.random.default_rng(7)
+    g = Grasp([make(position=rng.normal(size=3), normal=rng.normal(size=3), model=["soft", "point"][i % 2])
+               for i in range(5)], origin=rng.normal(size=3))
+    c = rng.normal(size=g.n_vars)
+    forces, moments = g.world_wrenches(c)
+    for contact, f, mo, ci in zip(g.contacts, forces, moments, g.split(c), strict=True):
+        assert np.allclose(f, ci[0] * contact.frame[:, 0] + ci[1] * contact.frame[:, 1] + ci[2] * contact.normal)
+        assert np.allclose(mo, (ci[3] if contact.is_soft else 0.0) * contact.normal)
+    assert np.allclose(g.local_vector(forces, moments), c, atol=1e-14)
+    # a moment off the normal is not a contact moment: dropped
+    tilted = moments + np.cross(g.normals, rng.normal(size=(5, 3)))
+    assert np.allclose(g.local_vector(forces, tilted), c, atol=1e-14)
+    with pytest.raises(ValueError, match="forces"):
+        g.local_vector(forces[:2], moments)

@@ -446,7 +446,7 @@ def test_grasp_and_tip_methods(seed: int, junk, scalar) -> None:
     g = go.Grasp(_contacts(rng, 3))
     documented("Grasp.split", lambda: g.split(junk))
     documented("Grasp.world_wrenches", lambda: g.world_wrenches(junk))
-    documented("Grasp.contact_block", lambda: g.contact_block(scalar))
+    documented("Grasp.local_vector", lambda: g.local_vector(junk, junk))
     documented("Grasp.internal_forces", lambda: g.internal_forces(scalar))
     documented("Grasp.from_arrays", lambda: go.Grasp.from_arrays(junk, junk, g.contacts[0]))
     documented("Grasp.from_arrays", lambda: go.Grasp.from_arrays(g.positions, g.normals, scalar))

@@ -368,7 +368,6 @@ def salisbury_grasp_loop(
     from graspopt.solution import contact_figures
 
     G_pinv = np.linalg.pinv(grasp.G)
-    frames = grasp.frames
     tips = hand.fingertip_placements(q)
     first = planner.solve(wrench[0], q=q)
     f_cmd, m_cmd = first.forces_world.copy(), first.moments_world.copy()
@@ -381,9 +380,7 @@ def salisbury_grasp_loop(
     for step in range(n):
         w = wrench[step]
         # commanded world forces in the true contact frames, then the load share
-        c = np.concatenate([
-            np.concatenate([frames[i].T @ f_cmd[i], [m_cmd[i] @ grasp.contacts[i].normal]])
-            if grasp.contacts[i].is_soft else frames[i].T @ f_cmd[i] for i in range(k)])
+        c = grasp.local_vector(f_cmd, m_cmd)
         c = c + G_pinv @ (-w - grasp.G @ c)
         fig = contact_figures(grasp, c)
         margins[step], normal_forces[step] = fig["margins"], fig["normal_forces"]

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._validate import finite_number, finite_vector, float_array, shown, vector3
 from graspopt.contact import _Y, _Z, Contact
 
-__all__ = ["Grasp", "as_wrench", "grip_transform", "skew"]
+__all__ = ["Grasp", "as_wrench", "grip_transform", "local_to_world", "skew", "world_to_local"]
 
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:
@@ -46,6 +46,34 @@ def _grip_columns(soft: tuple[bool, ...]) -> tuple[int, NDArray[np.int64], NDArr
     force = (offsets[:, None] + np.arange(3)).reshape(-1)
     mask = np.array(soft, dtype=bool)
     return int(dims.sum()), force, offsets[mask] + 3, mask
+
+
+def local_to_world(
+    frames: NDArray[np.float64], local: NDArray[np.float64], m: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The wrench each finger applies, world frame, from its local coordinates (the map G is made of).
+
+    ``frames`` (k, 3, 3): contact frames [t1, t2, n] as columns; ``local`` (k, 3):
+    (f_t1, f_t2, f_n) per contact, N; ``m`` (k,): torsional moments, N*m (0 for point
+    contacts).  Returns forces (k, 3), f = f_t1 t1 + f_t2 t2 + f_n n, N, and moments
+    (k, 3), m n, N*m.  :func:`world_to_local` is its inverse.
+    """
+    forces = (frames @ local[:, :, None])[:, :, 0]
+    moments = m[:, None] * frames[:, :, 2]
+    return forces, moments
+
+
+def world_to_local(
+    frames: NDArray[np.float64], forces: NDArray[np.float64], moments: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(local (k, 3), m (k,)) of world forces and moments (k, 3): the inverse of :func:`local_to_world`.
+
+    local = R' f; m is the moment's component along the normal (a contact transmits
+    no other moment, so any other component is dropped).
+    """
+    local = (frames.transpose(0, 2, 1) @ forces[:, :, None])[:, :, 0]
+    m = np.einsum("ki,ki->k", moments, frames[:, :, 2])
+    return local, m
 
 
 def grip_transform(
@@ -130,33 +158,52 @@ class Grasp:
         """Inward contact normals, (k, 3), world frame."""
         return np.array([c.normal for c in self.contacts]).reshape(len(self), 3)
 
-    def contact_block(self, i: int) -> NDArray[np.float64]:
-        """G_i, the (6, dim_i) block of contact i (ValueError unless 0 <= i < len(grasp))."""
-        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < len(self):
-            raise ValueError(f"i={shown(i)}: must be a contact index in [0, {len(self)})")
-        return self.G[:, self.offsets[i] : self.offsets[i] + self.contacts[i].dim]
+    @property
+    def _soft(self) -> tuple[bool, ...]:
+        return tuple(c.is_soft for c in self.contacts)
 
     def _grip_transform(self) -> NDArray[np.float64]:
         if not self.contacts:
             return np.zeros((6, 0))
-        return grip_transform(self.positions, self.frames, tuple(c.is_soft for c in self.contacts), self.origin)
+        return grip_transform(self.positions, self.frames, self._soft, self.origin)
 
-    def split(self, c: ArrayLike) -> list[NDArray[np.float64]]:
-        """Split a stacked local vector c (n_vars numbers) into per-contact pieces."""
+    def _vector(self, c: ArrayLike) -> NDArray[np.float64]:
         c = float_array("c", c, f"{self.n_vars} numbers (the stacked local contact vector)")
         if c.shape != (self.n_vars,):
             raise ValueError(f"c of shape {c.shape}: must be ({self.n_vars},), the stacked local contact vector")
+        return c
+
+    def split(self, c: ArrayLike) -> list[NDArray[np.float64]]:
+        """Split a stacked local vector c (n_vars numbers) into per-contact pieces."""
+        c = self._vector(c)
         return [c[j : j + k.dim] for k, j in zip(self.contacts, self.offsets, strict=True)]
 
     def world_wrenches(self, c: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Forces (k, 3) and torsional moments (k, 3) the fingers apply, world frame."""
-        forces = np.zeros((len(self), 3))
-        moments = np.zeros((len(self), 3))
-        for i, (ci, k) in enumerate(zip(self.split(c), self.contacts, strict=True)):
-            forces[i] = k.frame @ ci[:3]
-            if k.is_soft:
-                moments[i] = ci[3] * k.normal
-        return forces, moments
+        """Forces (k, 3) and torsional moments (k, 3) the fingers apply, world frame (:func:`local_to_world`)."""
+        c = self._vector(c)
+        _, force_cols, moment_cols, soft = _grip_columns(self._soft)
+        m = np.zeros(len(self))
+        m[soft] = c[moment_cols]
+        return local_to_world(self.frames, c[force_cols].reshape(-1, 3), m)
+
+    def local_vector(self, forces: ArrayLike, moments: ArrayLike) -> NDArray[np.float64]:
+        """The stacked local vector c of world forces and moments (k, 3) per contact (:func:`world_to_local`).
+
+        The inverse of :meth:`world_wrenches` for moments along the normals; a point
+        contact's moment, and any component off a normal, is dropped.
+        """
+        k = len(self)
+        f = float_array("forces", forces, f"({k}, 3) numbers (N)")
+        mo = float_array("moments", moments, f"({k}, 3) numbers (N*m)")
+        for name, arr in (("forces", f), ("moments", mo)):
+            if arr.shape != (k, 3):
+                raise ValueError(f"{name} of shape {arr.shape}: must be ({k}, 3), one world vector per contact")
+        local, m = world_to_local(self.frames, f, mo)
+        _, force_cols, moment_cols, soft = _grip_columns(self._soft)
+        c = np.zeros(self.n_vars)
+        c[force_cols] = local.reshape(-1)
+        c[moment_cols] = m[soft]
+        return c
 
     def particular_solution(self, wrench: ArrayLike) -> NDArray[np.float64]:
         """Minimum-norm local contact vector c_p with G c_p = -wrench (least squares)."""

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt.grasp import Grasp
+from graspopt.grasp import Grasp, local_to_world
 from graspopt.layout import LIMIT_TOL, ContactFigures, Layout
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
@@ -127,9 +127,7 @@ class ForcePlan:
         local = np.empty((layout.k, 3))
         local[:, :2] = f_t
         local[:, 2] = f_n
-        # = grasp.world_wrenches(c): frame_i @ (f_t1, f_t2, f_n) and m_i n_i (n_i = frame_i[:, 2])
-        forces = (frames @ local[:, :, None])[:, :, 0]
-        moments = m[:, None] * frames[:, :, 2]
+        forces, moments = local_to_world(frames, local, m)
         return cls(
             grasp=grasp, wrench=np.asarray(wrench, dtype=float), contact_vector=c,
             forces_world=forces, moments_world=moments, normal_forces=f_n, tangential_forces=f_t,
