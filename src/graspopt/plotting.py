@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt.contact import tangent_basis
+
 if TYPE_CHECKING:  # pragma: no cover - typing only
     from matplotlib.axes import Axes
     from mpl_toolkits.mplot3d.axes3d import Axes3D
@@ -300,16 +302,8 @@ def _sphere_mesh(center: FloatArray, lin: FloatArray, n: int) -> Mesh:
     return pts[..., 0], pts[..., 1], pts[..., 2]
 
 
-def _perp_frame(axis: FloatArray) -> tuple[FloatArray, FloatArray]:
-    e = np.zeros(3)
-    e[int(np.argmin(np.abs(axis)))] = 1.0
-    u = e - (e @ axis) * axis
-    u /= np.linalg.norm(u)
-    return u, np.cross(axis, u)
-
-
 def _tube(base: FloatArray, axis: FloatArray, radius: float, length: float, n: int) -> Mesh:
-    u, w = _perp_frame(axis)
+    u, w, _ = tangent_basis(axis).T
     th = np.linspace(0.0, 2.0 * np.pi, 2 * n)
     z = np.linspace(0.0, length, 2)
     ring = np.cos(th)[:, None] * u + np.sin(th)[:, None] * w
@@ -318,7 +312,7 @@ def _tube(base: FloatArray, axis: FloatArray, radius: float, length: float, n: i
 
 
 def _disc(centre: FloatArray, axis: FloatArray, radius: float, n: int) -> Mesh:
-    u, w = _perp_frame(axis)
+    u, w, _ = tangent_basis(axis).T
     th = np.linspace(0.0, 2.0 * np.pi, 2 * n)
     r = np.linspace(0.0, radius, 2)
     ring = np.cos(th)[:, None] * u + np.sin(th)[:, None] * w
@@ -353,7 +347,7 @@ def surface_mesh(shape: Any, *, n: int = 16) -> list[Mesh]:
         a = np.asarray(shape.axis)
         side = _tube(np.asarray(shape.center), a, shape.radius, shape.length, n)
         # hemisphere: polar angle from the axis 0..pi/2 about tip_center
-        u, w = _perp_frame(a)
+        u, w, _ = tangent_basis(a).T
         th = np.linspace(0.0, 2.0 * np.pi, 2 * n)
         ph = np.linspace(0.0, 0.5 * np.pi, max(n // 2, 2))
         d = (np.cos(ph)[None, :, None] * a

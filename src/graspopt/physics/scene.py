@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt.contact import tangent_basis
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
 
@@ -195,10 +196,8 @@ def object_inertia(obj: Any, mass: float) -> tuple[FloatArray, FloatArray]:
     if isinstance(obj, Cylinder):
         r, h = obj.radius, obj.height
         across = mass * (3.0 * r * r + h * h) / 12.0
-        z = obj.axis
-        x = np.cross(z, np.eye(3)[int(np.argmin(np.abs(z)))])
-        x /= np.linalg.norm(x)
-        return np.array([across, across, 0.5 * mass * r * r]), np.column_stack([x, np.cross(z, x), z])
+        # principal axes: any frame with the cylinder's axis third
+        return np.array([across, across, 0.5 * mass * r * r]), tangent_basis(obj.axis)
     if isinstance(obj, Box):
         a, b, c = obj.size
         return mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b]), np.array(obj.rotation)
