@@ -137,7 +137,8 @@ class ForcePlanner:
         (:data:`graspopt.solvers.qp.DEFAULT_FACETS`).
     regularization : float, optional
         QP backend: weight of the distance-from-nominal term (default 10 with OSQP,
-        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise; see SOLVER_REGULARIZATION).
+        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise: the adapter's
+        ``default_regularization``).
     solver_options : dict, optional
         QP backend: extra keyword arguments for the qpsolvers solver.
 
@@ -201,7 +202,7 @@ class ForcePlanner:
             **({} if regularization is None else {"regularization": regularization}),
         )
         self.backend_name = self.backend.name
-        self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name in ("native", "clarabel")
+        self.tie_break = bool(self.backend.tie_break)
         self._soft = tuple(bool(b) for b in L.soft)
         self._origin = grasp.origin
         self._origin_arr = np.asarray(grasp.origin, dtype=float)

@@ -1,38 +1,138 @@
-"""ForcePlanner backends, one per module: graspopt's own IPM (native), direct Clarabel (SOCP), qpsolvers (QP)."""
+"""ForcePlanner backends: a registry of names, one module per solver.
+
+``ForcePlanner(grasp, backend=name)`` builds its backend through :func:`make_backend`,
+which looks ``name`` up here.  Built in:
+
+* ``"native"``: graspopt's own interior-point method on the cone program
+  (:mod:`graspopt.solvers.native`);
+* ``"clarabel"``: the same cone program, Clarabel called directly
+  (:mod:`graspopt.solvers.clarabel_conic`);
+* ``"qp"`` (= ``"qp:osqp"``), ``"qp:daqp"``, ``"qp:proxqp"``: the QP of
+  :mod:`graspopt.solvers.qp` on a persistent solver (``qp_osqp``, ``qp_daqp``, ``qp_proxqp``);
+* ``"qp:<solver>"``: the same QP through qpsolvers, any installed solver (``qp_qpsolvers``).
+
+A new backend is a :class:`graspopt.solvers.base.Backend` subclass and one
+:func:`register_backend` call; its factory receives the layout, the objective and
+the planner's options (``n_torque``, ``tie_break``, ``Gs``, ``facets``,
+``solver_options``, ``regularization`` when given) and takes what it uses.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
-from graspopt.problem import Layout
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult
+from graspopt.layout import Layout
+from graspopt.solvers.base import Backend, BackendResult
+from graspopt.status import ACCEPTED
 
-__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "make_backend", "BACKENDS"]
+if TYPE_CHECKING:
+    from graspopt.solvers.qp import QPBackend
 
-#: Backend names ForcePlanner accepts ("qp:<solver>" names any installed qpsolvers solver).
-BACKENDS = ("native", "clarabel", "qp", "qp:<solver>")
+__all__ = ["ACCEPTED", "BACKENDS", "Backend", "BackendFactory", "BackendResult", "Layout", "available_backends",
+           "make_backend", "register_backend"]
+
+#: ``factory(layout, objective, **options) -> Backend``
+BackendFactory = Callable[..., Backend]
+
+_REGISTRY: dict[str, BackendFactory] = {}
+#: family prefix ("qp:") -> factory called with solver=<the rest of the name>
+_FAMILIES: dict[str, BackendFactory] = {}
 
 
-def make_backend(spec: str, layout: Layout, objective: str, **kwargs: Any) -> Backend:
+def register_backend(name: str, factory: BackendFactory) -> None:
+    """Make ``ForcePlanner(backend=name)`` build ``factory(layout, objective, **options)``.
+
+    A name ending in ``":<solver>"`` (``"qp:<solver>"``) registers a family: every name
+    with that prefix and no backend of its own gets ``factory(..., solver=<the rest>)``.
+    Registering a name again replaces its factory.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name={name!r}: must be a non-empty string")
+    if not callable(factory):
+        raise ValueError(f"factory={factory!r}: must be callable (layout, objective, **options) -> Backend")
+    if name.endswith(":<solver>"):
+        _FAMILIES[name.removesuffix("<solver>")] = factory
+    else:
+        _REGISTRY[name] = factory
+
+
+def available_backends() -> tuple[str, ...]:
+    """The backend names ForcePlanner accepts, a family as ``"<prefix>:<solver>"``."""
+    return (*_REGISTRY, *(f"{prefix}<solver>" for prefix in _FAMILIES))
+
+
+def make_backend(spec: str, layout: Layout, objective: str, **options: Any) -> Backend:
     """Build the backend named ``spec``; ValueError for an unknown or unavailable one."""
-    if not isinstance(spec, str):
-        raise ValueError(f"backend={spec!r}: must be one of {BACKENDS}")
-    if spec == "native":
-        from graspopt.solvers.native import NativeBackend
+    if isinstance(spec, str):
+        if spec in _REGISTRY:
+            return _REGISTRY[spec](layout, objective, **options)
+        for prefix, factory in _FAMILIES.items():
+            if spec.startswith(prefix) and len(spec) > len(prefix):
+                return factory(layout, objective, solver=spec[len(prefix):], **options)
+    raise ValueError(f"backend={spec!r}: must be one of {available_backends()}")
 
-        return NativeBackend(layout, objective, n_torque=kwargs.get("n_torque", 0),
-                             tie_break=kwargs.get("tie_break", True), Gs=kwargs.get("Gs"))
-    if spec == "clarabel":
-        from graspopt.solvers.clarabel_conic import ClarabelBackend
 
-        return ClarabelBackend(layout, objective, n_torque=kwargs.get("n_torque", 0),
-                               tie_break=kwargs.get("tie_break", True), Gs=kwargs.get("Gs"))
-    if spec == "qp" or spec.startswith("qp:"):
-        from graspopt.solvers.qp import DEFAULT_FACETS, QPBackend
+# -- the built-in backends: each solver's module is imported when it is first used -------------
+def _native(layout: Layout, objective: str, **options: Any) -> Backend:
+    from graspopt.solvers.native import NativeBackend
 
-        solver = spec[3:] if spec.startswith("qp:") else "osqp"
-        return QPBackend(layout, objective, solver=solver, n_torque=kwargs.get("n_torque", 0),
-                         facets=kwargs.get("facets", DEFAULT_FACETS),
-                         solver_options=kwargs.get("solver_options"), Gs=kwargs.get("Gs"),
-                         **({"regularization": kwargs["regularization"]} if "regularization" in kwargs else {}))
-    raise ValueError(f"backend={spec!r}: must be one of {BACKENDS}")
+    return NativeBackend(layout, objective, n_torque=options.get("n_torque", 0),
+                         tie_break=options.get("tie_break", True), Gs=options.get("Gs"))
+
+
+def _clarabel(layout: Layout, objective: str, **options: Any) -> Backend:
+    from graspopt.solvers.clarabel_conic import ClarabelBackend
+
+    return ClarabelBackend(layout, objective, n_torque=options.get("n_torque", 0),
+                           tie_break=options.get("tie_break", True), Gs=options.get("Gs"))
+
+
+def _qp(adapter: Callable[[], type[QPBackend]], solver: str | None = None) -> BackendFactory:
+    """A factory of the QP adapter class ``adapter()`` returns (imported on first use)."""
+
+    def factory(layout: Layout, objective: str, **options: Any) -> Backend:
+        from graspopt.solvers.qp import DEFAULT_FACETS
+
+        name = options.get("solver", solver)
+        return adapter()(layout, objective, solver=str(name), n_torque=options.get("n_torque", 0),
+                         facets=options.get("facets", DEFAULT_FACETS), regularization=options.get("regularization"),
+                         solver_options=options.get("solver_options"), Gs=options.get("Gs"))
+
+    return factory
+
+
+def _osqp() -> type[QPBackend]:
+    from graspopt.solvers.qp_osqp import OSQPBackend
+
+    return OSQPBackend
+
+
+def _daqp() -> type[QPBackend]:
+    from graspopt.solvers.qp_daqp import DAQPBackend
+
+    return DAQPBackend
+
+
+def _proxqp() -> type[QPBackend]:
+    from graspopt.solvers.qp_proxqp import ProxQPBackend
+
+    return ProxQPBackend
+
+
+def _qpsolvers() -> type[QPBackend]:
+    from graspopt.solvers.qp_qpsolvers import QpsolversBackend
+
+    return QpsolversBackend
+
+
+register_backend("native", _native)
+register_backend("clarabel", _clarabel)
+register_backend("qp", _qp(_osqp, "osqp"))
+register_backend("qp:osqp", _qp(_osqp, "osqp"))
+register_backend("qp:daqp", _qp(_daqp, "daqp"))
+register_backend("qp:proxqp", _qp(_proxqp, "proxqp"))
+register_backend("qp:<solver>", _qp(_qpsolvers))
+
+#: The built-in backend names (:func:`available_backends` also lists those registered later).
+BACKENDS = available_backends()

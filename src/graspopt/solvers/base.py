@@ -1,4 +1,4 @@
-"""What every ForcePlanner backend shares: the contact layout and the backend interface.
+"""What every ForcePlanner backend shares: the backend interface and the polish of an answer.
 
 A backend is built once for a contact layout (count, models and parameters of
 the contacts, the objective) and then solves one tick at a time from the
@@ -6,7 +6,8 @@ numbers that change: the scaled grip transform ``Gs = G * scale`` (6, n), the
 external wrench and, with a hand, the scaled torque map ``Ts = T * scale``.
 It works in the planner's scaled local variables x (c = scale * x, see
 :func:`graspopt.planner.torsion_scale`) and returns x, never raising for
-numerical trouble: failures come back as a status string.
+numerical trouble: failures come back as a status string (:mod:`graspopt.status`).
+A backend is made known to ForcePlanner by :func:`graspopt.solvers.register_backend`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt.problem import Layout
+from graspopt.layout import Layout
 from graspopt.status import ACCEPTED
 
 __all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
@@ -41,6 +42,8 @@ class Backend:
     name: str = "base"
     #: ticks this backend handed to another solver because it could not certify its own answer
     fallbacks: int = 0
+    #: True when the backend's plans are unique by the one-solve tie-break (problem.TieBreakScale)
+    tie_break: bool = False
 
     def __init__(self, layout: Layout, objective: str, *, n_torque: int = 0) -> None:
         self.layout = layout

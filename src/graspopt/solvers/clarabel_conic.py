@@ -59,26 +59,18 @@ __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings
 
 FloatArray = NDArray[np.float64]
 
-#: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT
-#: solves.  Measured on random grasps (2-8 contacts): the refinement is ~40% of
-#: Clarabel's time on these tiny problems; without it the optimum agrees with
-#: plan_forces' (1e-10, refined) to ~4e-8 relative on well-posed grasps, and Clarabel
-#: reports "Solved" on every tick, where 1e-10 ends "AlmostSolved" on 10-30% of them.
-#: A min-max plan whose true max eps exceeds the solver's bound t by more than
-#: problem.STAGE2_ACCEPT (problem.meets_bound; near-slip grasps, eps ~ 20 and up) is re-solved as
-#: REFINE_TRIES says and the best plan kept.
+#: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT solves
+#: (docs/decisions.md, "Clarabel backend: 1e-9, no iterative refinement").  A min-max plan
+#: whose true max eps exceeds the solver's bound t by more than problem.STAGE2_ACCEPT
+#: (problem.meets_bound; near-slip grasps) is re-solved as REFINE_TRIES says, the best plan kept.
 SOLVE_OPTIONS: dict[str, float | bool] = {
     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "iterative_refinement_enable": False,
 }
 #: plan_forces' stage-one settings.
 REFINED_OPTIONS: dict[str, float | bool] = dict(PLAN_OPTIONS)
 #: The re-solves of a plan whose true max eps exceeds its bound, in order: (balance the
-#: 1/delta cones at the last solution?, settings).  On a near-slip test grasp (eps ~ 1e3,
-#: slip margins ~ 1e-8 N) the first solve was 40x off; the re-balanced 1e-9 solve left a
-#: contact 1e-12 N outside its surface and the default-balance, refined 1e-8 solve was
-#: within 2e-7 of plan_forces.  On another (eps ~ 1e3, a 1e-16 change of the frames decides
-#: it) the first solve was 18x off and these three re-solves inf, 290x and 1.5% off;
-#: re-balancing once more at the last of them closes the gap, so the last try is repeated.
+#: 1/delta cones at the last solution?, settings); no single setting closes every near-slip
+#: case, so they are tried in turn (docs/decisions.md, "Clarabel backend: the re-solve ladder").
 REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
     (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS), (True, REFINED_OPTIONS),
 )
