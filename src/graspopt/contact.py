@@ -63,11 +63,6 @@ def tangent_frames(normals: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
     return np.array(unit, dtype=float).reshape(-1, 3), np.array(frames, dtype=float).reshape(-1, 3, 3)
 
 
-# cyclic index permutations for vectorised cross products: (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
-_Y = np.array([1, 2, 0])
-_Z = np.array([2, 0, 1])
-
-
 def tangent_basis(normal: ArrayLike) -> NDArray[np.float64]:
     """The (3, 3) frame [t1, t2, n] of one unit normal (:func:`tangent_frames`)."""
     return tangent_frames(normal)[1][0]

@@ -177,10 +177,8 @@ class ForcePlanner:
             raise ValueError(f"objective={objective!r}: must be one of {OBJECTIVES}")
         if not isinstance(tie_break, bool | np.bool_):
             raise ValueError(f"tie_break={tie_break!r}: must be True or False")
-        self._template = grasp
         self.objective = objective
         self.layout = Layout.from_grasp(grasp)
-        L = self.layout
         self._hand = hand
         self._q: FloatArray | None = None
         self._limits: FloatArray | None = None
@@ -197,20 +195,17 @@ class ForcePlanner:
         elif q is not None:
             raise ValueError("q given without hand: joint limits need the hand model")
         self.backend = make_backend(
-            backend, L, objective, n_torque=n_torque, tie_break=bool(tie_break), facets=facets,
-            solver_options=solver_options, Gs=grasp.G * L.scale,
-            **({} if regularization is None else {"regularization": regularization}),
+            backend, self.layout, objective, n_torque=n_torque, tie_break=bool(tie_break), facets=facets,
+            solver_options=solver_options, Gs=grasp.G * self.layout.scale, regularization=regularization,
         )
         self.backend_name = self.backend.name
         self.tie_break = bool(self.backend.tie_break)
-        self._soft = tuple(bool(b) for b in L.soft)
-        self._origin = grasp.origin
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
         self._grasp_dict = {key: v for key, v in grasp.__dict__.items() if key not in ("contacts", "G")}
         self._grasp = grasp
-        self._Gs = grasp.G * L.scale
+        self._Gs = grasp.G * self.layout.scale
         self._frames = grasp.frames
         self._normals = grasp.normals
         self._positions = grasp.positions

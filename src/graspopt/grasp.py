@@ -22,9 +22,13 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import finite_number, finite_vector, float_array, shown, vector3
-from graspopt.contact import _Y, _Z, Contact
+from graspopt.contact import Contact
 
 __all__ = ["Grasp", "as_wrench", "grip_transform", "local_to_world", "skew", "world_to_local"]
+
+# cyclic index permutations for vectorised cross products: (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
+_Y = np.array([1, 2, 0])
+_Z = np.array([2, 0, 1])
 
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:

@@ -203,13 +203,12 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     P is zero: a backend that adds the tie-break writes weight * R(x) into its own copies
     of ``q`` and P (:func:`tie_break_terms`, the weight from :class:`TieBreakScale`).
     """
-    L = layout
-    n, k = L.n_vars, L.k
+    n, k = layout.n_vars, layout.k
     i_delta = n + np.arange(k)
     i_s = -np.ones(k, dtype=np.int64)
-    i_s[L.soft] = n + k + np.arange(int(L.soft.sum()))
-    nz = n + k + int(L.soft.sum())
-    with_u = L.with_u(objective)
+    i_s[layout.soft] = n + k + np.arange(int(layout.soft.sum()))
+    nz = n + k + int(layout.soft.sum())
+    with_u = layout.with_u(objective)
     i_u = -np.ones(k, dtype=np.int64)
     i_u[with_u] = nz + np.arange(int(with_u.sum()))
     nz += int(with_u.sum())
@@ -219,7 +218,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         i_t = nz
         nz += 1
     elif objective == "sum":
-        with_e = L.active & (L.alpha > 0)
+        with_e = layout.active & (layout.alpha > 0)
         i_e[with_e] = nz + np.arange(int(with_e.sum()))
         nz += int(with_e.sum())
     q = np.zeros(nz)
@@ -229,15 +228,15 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
-                q[i_e[i]] = L.alpha[i]
+                q[i_e[i]] = layout.alpha[i]
             if i_u[i] >= 0:
                 q[i_u[i]] = 1.0
     else:
-        q[L.fn_index] = 1.0
+        q[layout.fn_index] = 1.0
     column_block = -np.ones(nz, dtype=np.int64)
     for i in range(k):
-        j = int(L.offsets[i])
-        column_block[j : j + (4 if L.soft[i] else 3)] = i
+        j = int(layout.offsets[i])
+        column_block[j : j + (4 if layout.soft[i] else 3)] = i
         for extra in (i_delta[i], i_s[i], i_u[i], i_e[i]):
             if extra >= 0:
                 column_block[extra] = i
@@ -248,8 +247,8 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     for r in range(6):
         entries: list[tuple[int, float]] = []
         for i in range(k):
-            j = int(L.offsets[i])
-            for col in range(j, j + (4 if L.soft[i] else 3)):
+            j = int(layout.offsets[i])
+            for col in range(j, j + (4 if layout.soft[i] else 3)):
                 if r < 3 and col == j + 3:
                     continue
                 g_idx.append(rows.next_entry + len(entries))
@@ -259,36 +258,36 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         rows.row(entries, 0.0)
     cones: list[tuple[str, int]] = [(ZERO_CONE, 6)]
     first_nonneg = len(rows.b)
-    fn = L.fn_index
-    c_delta = L.slack_over_distance()
+    fn = layout.fn_index
+    c_delta = layout.slack_over_distance()
     for i in range(k):
-        rows.row([(int(i_delta[i]), -1.0)], -float(L.floor[i] * c_delta[i]))
-        rows.row([(int(fn[i]), -1.0)], -float(L.f_min[i]))
-        rows.row([(int(fn[i]), 1.0)], float(L.f_crush[i]))
-        if L.soft[i]:  # |m / K'| <= s_i as two linear rows
-            j, si = int(L.offsets[i]), int(i_s[i])
+        rows.row([(int(i_delta[i]), -1.0)], -float(layout.floor[i] * c_delta[i]))
+        rows.row([(int(fn[i]), -1.0)], -float(layout.f_min[i]))
+        rows.row([(int(fn[i]), 1.0)], float(layout.f_crush[i]))
+        if layout.soft[i]:  # |m / K'| <= s_i as two linear rows
+            j, si = int(layout.offsets[i]), int(i_s[i])
             rows.row([(j + 3, 1.0), (si, -1.0)], 0.0)
             rows.row([(j + 3, -1.0), (si, -1.0)], 0.0)
     if objective == "minmax":
         rows.row([(i_t, -1.0)], 0.0)
         for i in range(k):
-            if not L.active[i]:  # a passive contact: its slip term alone, u_i <= t
+            if not layout.active[i]:  # a passive contact: its slip term alone, u_i <= t
                 if i_u[i] >= 0:
                     rows.row([(int(i_u[i]), 1.0), (i_t, -1.0)], 0.0)
                 continue
-            a = float(L.alpha[i])
+            a = float(layout.alpha[i])
             u = [(int(i_u[i]), 1.0)] if i_u[i] >= 0 else []
             if a > 0:
-                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(L.f_nom[i]))
-                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(L.f_nom[i]))
+                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(layout.f_nom[i]))
             else:
                 rows.row([*u, (i_t, -1.0)], 0.0)
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
                 e = int(i_e[i])
-                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(L.f_nom[i]))
-                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(L.f_nom[i]))
+                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(layout.f_nom[i]))
     t_idx, t_r, t_c, t_sign, t_rows = [], [], [], [], []
     for sign in (1.0, -1.0):
         for r in range(n_torque):
@@ -302,10 +301,10 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
             t_rows.append(rows.row(entries, 0.0))
     cones.append((NONNEG_CONE, len(rows.b) - first_nonneg))
     for i in range(k):  # the slip cone: ||f_t|| <= mu f_n - mu s - c delta
-        j = int(L.offsets[i])
-        head = [(j + 2, -float(L.mu[i])), (int(i_delta[i]), 1.0)]
-        if L.soft[i]:
-            head.append((int(i_s[i]), float(L.mu[i])))
+        j = int(layout.offsets[i])
+        head = [(j + 2, -float(layout.mu[i])), (int(i_delta[i]), 1.0)]
+        if layout.soft[i]:
+            head.append((int(i_s[i]), float(layout.mu[i])))
         rows.row(head, 0.0)
         rows.row([(j, -1.0)], 0.0)
         rows.row([(j + 1, -1.0)], 0.0)
@@ -317,14 +316,14 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         ui, di = int(i_u[i]), int(i_delta[i])
         e0 = rows.next_entry
         rows.row([(ui, -1.0), (di, -1.0)], 0.0)
-        rows.row([], 2.0 * float(np.sqrt(L.beta[i] * c_delta[i])))  # u (c delta) >= beta c
+        rows.row([], 2.0 * float(np.sqrt(layout.beta[i] * c_delta[i])))  # u (c delta) >= beta c
         rows.row([(ui, -1.0), (di, 1.0)], 0.0)
         bal_idx.append([e0, e0 + 1, e0 + 2, e0 + 3])
         bal_contacts.append(i)
         cones.append((SOC_CONE, 3))
     ints = np.int64
     program = ConicProgram(
-        layout=L, objective=objective, n_torque=n_torque, n=nz, m=len(rows.b),
+        layout=layout, objective=objective, n_torque=n_torque, n=nz, m=len(rows.b),
         indptr=np.asarray(rows.indptr, dtype=ints), indices=np.asarray(rows.indices, dtype=ints),
         data=np.asarray(rows.data, dtype=float), b=np.asarray(rows.b, dtype=float), q=q, p_diag=p_diag,
         cones=tuple(cones), column_block=column_block, i_delta=i_delta, i_s=i_s, i_u=i_u, i_e=i_e, i_t=i_t,
@@ -333,7 +332,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         t_sign=np.asarray(t_sign, dtype=float), t_rows=np.asarray(t_rows, dtype=ints),
         bal_pos=np.asarray(bal_idx, dtype=ints).reshape(-1, 4), bal_contacts=np.asarray(bal_contacts, dtype=ints),
     )
-    program.set_balance(program.data, L.default_balance())
+    program.set_balance(program.data, layout.default_balance())
     return program
 
 

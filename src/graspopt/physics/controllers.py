@@ -272,12 +272,12 @@ class ConstantTorqueController:
 
     def __init__(self, name: str, contact_vector: Any) -> None:
         self.name = name
-        self._c_of = contact_vector
+        self._contact_vector_of = contact_vector
         self.tau = np.zeros(0)
         self.contact_vector_: FloatArray = np.zeros(0)
 
     def start(self, scene: Any) -> None:
-        self.contact_vector_ = np.asarray(self._c_of(scene), dtype=float)
+        self.contact_vector_ = np.asarray(self._contact_vector_of(scene), dtype=float)
         self.tau = scene.hand.torque_map(scene.q0, scene.grasp) @ self.contact_vector_
 
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,

@@ -217,8 +217,8 @@ class ClarabelBackend(Backend):
         self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
         torque_limits: FloatArray | None = None, *, true_eps: Any = None,
     ) -> BackendResult:
-        L = self.layout
-        n = L.n_vars
+        layout = self.layout
+        n = layout.n_vars
         self.program.fill(self.A_data, self.b, Gs, w, Ts, torque_limits)
         iterations = 0
         if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
@@ -239,16 +239,16 @@ class ClarabelBackend(Backend):
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
-        polish(x1, Gs, w, L, z[self.program.i_delta])
+        polish(x1, Gs, w, layout, z[self.program.i_delta])
         if self.objective == "minmax":
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
             if self.tie_break:
                 info.update(unique=True, tie_break_weight=self._weight)
-            if true_eps is not None and (L.active.any() or L.with_u(self.objective).any()) and (
+            if true_eps is not None and (layout.active.any() or layout.with_u(self.objective).any()) and (
                     status != OPTIMAL or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
-                polish(x1, Gs, w, L, z[self.program.i_delta])
+                polish(x1, Gs, w, layout, z[self.program.i_delta])
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
                 if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
                     status = OPTIMAL_INACCURATE
