@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._validate import shown
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
-from graspopt.planner import diagnose_infeasibility, slip_constraints, torsion_scale
+from graspopt.planner import diagnose_infeasibility, hand_torque_rows, slip_constraints, torsion_scale
 from graspopt.solution import ForcePlan
 from graspopt.status import ACCEPTED
 
@@ -274,20 +274,7 @@ def load_capacity(
     if len(grasp) == 0:
         raise InfeasibleGraspError("grasp has no contacts: it can hold no load", reason="no_contacts",
                                    grasp=grasp, wrench=w0)
-    torque_map = limits = None
-    names: tuple[str, ...] | None = None
-    if hand is not None:
-        from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
-
-        if not isinstance(hand, _Hand):
-            raise ValueError(f"hand={hand!r}: must be a graspopt.Hand")
-        if q is None:
-            raise ValueError("q=None: a load capacity with a hand needs its joint configuration q")
-        torque_map = np.asarray(hand.torque_map(q, grasp), dtype=float)
-        limits = np.asarray(hand.torque_limits, dtype=float)
-        names = tuple(hand.dof_names)
-    elif q is not None:
-        raise ValueError("q: given without a hand; pass hand= too (or drop q)")
+    torque_map, limits, names = hand_torque_rows(hand, q, grasp, "a load capacity")
 
     # the solver works with d / max|d| (a unit-sized load) and c = scale * x (m / K', a force)
     unit = d / d_norm

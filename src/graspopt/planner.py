@@ -361,21 +361,7 @@ def plan_forces(
     if len(grasp) == 0:
         raise InfeasibleGraspError("grasp has no contacts: nothing can resist the wrench",
                                    reason="no_contacts", grasp=grasp, wrench=w)
-    torque_map = torque_limits = None
-    names: tuple[str, ...] | None = None
-    if hand is not None:
-        from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
-
-        if not isinstance(hand, _Hand):
-            raise ValueError(f"hand={shown(hand)}: must be a graspopt.Hand")
-        if q is None:
-            raise ValueError("q=None: planning with a hand needs its joint configuration q")
-        torque_map = np.asarray(hand.torque_map(float_array("q", q, "joint angles (rad)"), grasp),
-                                dtype=np.float64)
-        torque_limits = np.asarray(hand.torque_limits, dtype=np.float64)
-        names = tuple(hand.dof_names)
-    elif q is not None:
-        raise ValueError("q: given without a hand; pass hand= too (or drop q)")
+    torque_map, torque_limits, names = hand_torque_rows(hand, q, grasp, "planning")
 
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits)
     problem, t = _stage_one(objective, model)
@@ -417,6 +403,28 @@ def plan_forces(
         info["checks"] = list(checked.reasons)
         plan = replace(plan, status=OPTIMAL_INACCURATE)
     return plan
+
+
+def hand_torque_rows(
+    hand: Hand | None, q: ArrayLike | None, grasp: Grasp, purpose: str,
+) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None, tuple[str, ...] | None]:
+    """(T(q), the torque limits, the joint names) of a hand for ``grasp``; (None, None, None) without one.
+
+    ValueError when ``hand`` is not a graspopt.Hand, when it comes without ``q`` or ``q``
+    without it (``purpose`` names the caller in the message: "planning", "a load capacity").
+    """
+    if hand is None:
+        if q is not None:
+            raise ValueError("q: given without a hand; pass hand= too (or drop q)")
+        return None, None, None
+    from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
+
+    if not isinstance(hand, _Hand):
+        raise ValueError(f"hand={shown(hand)}: must be a graspopt.Hand")
+    if q is None:
+        raise ValueError(f"q=None: {purpose} with a hand needs its joint configuration q")
+    torque_map = np.asarray(hand.torque_map(float_array("q", q, "joint angles (rad)"), grasp), dtype=np.float64)
+    return torque_map, np.asarray(hand.torque_limits, dtype=np.float64), tuple(hand.dof_names)
 
 
 def _diagnosed(
