@@ -66,7 +66,7 @@ from graspopt.planner import (
     solve_single_finger,
     torsion_scale,
 )
-from graspopt.solution import ForcePlan
+from graspopt.solution import LIMIT_TOL, ForcePlan
 from graspopt.solvers.settings import PLAN_OPTIONS
 
 __all__ = ["run_benchmark", "DPPMinMax", "SIZES"]
@@ -90,7 +90,7 @@ TARGET_CLARABEL_SPEEDUP = 4.0
 TARGET_CLARABEL_P99_US = 1000.0
 TARGET_QP_SPEEDUP = 10.0
 #: Slip-safety tolerance on margins (N) when counting unsafe contacts.
-MARGIN_TOL = 1e-9
+MARGIN_TOL = LIMIT_TOL
 
 #: The contact template of the speed section (soft, paper-like numbers).
 SPEED_TEMPLATE = Contact(position=[0.05, 0.0, 0.0], normal=[-1.0, 0.0, 0.0], mu=0.6, torsion=0.005,

@@ -332,7 +332,7 @@ class ForcePlanner:
         bad = None
         # one finite sum of squares proves every input finite and plannable (the usual tick);
         # else find the culprit.  Magnitudes above _validate.MAX_MAGNITUDE (1e12 N, N*m, m, rad)
-        # are refused here: they cannot be planned at a 1e-9 tolerance.  Normals only need to be
+        # are refused here: they cannot be planned at LIMIT_TOL (N).  Normals only need to be
         # finite and non-zero (a huge one is scaled down in the compiled geometry).  No NumPy
         # warning may reach the console from a control loop.
         with np.errstate(over="ignore", invalid="ignore"):
@@ -388,7 +388,7 @@ class ForcePlanner:
         tau = T @ c if T is not None else None
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
         # a plan is returned only when it passes the one rule (solution.verdict): every limit,
-        # equilibrium (1e-9 relative: backends project onto it), finite eps
+        # equilibrium (EQUILIBRIUM_RTOL relative: backends project onto it), finite eps
         checked = verdict(plan, torque_limits=self._limits)
         if not checked.held:
             info["solver_status"] = result.status
