@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from graspopt.layout import Layout
 from graspopt.status import ACCEPTED
 
-__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
+__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "polish", "project_equilibrium", "slack_weights",
+           "slip_slack"]
 
 FloatArray = NDArray[np.float64]
 

@@ -77,7 +77,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 
 from graspopt.analytic import optimum_offset
 from graspopt.layout import Layout
-from graspopt.solvers.base import Backend, BackendResult
+from graspopt.solvers.base import Backend, BackendResult, slip_slack
 from graspopt.status import INFEASIBLE, OPTIMAL, SOLVER_ERROR
 
 __all__ = ["QPBackend", "QP_FLOOR_FACTOR", "DEFAULT_FACETS", "DEFAULT_REGULARIZATION", "SHORTFALL_WEIGHT"]
@@ -265,12 +265,6 @@ class QPBackend(Backend):
         self._l, self._u = self.l0.copy(), self.u0.copy()
         self._A = A.copy()
         self._lim: FloatArray | None = None
-        # index arrays of the acceptance check
-        o = layout.offsets
-        self._ix_t1, self._ix_t2, self._ix_fn = o, o + 1, o + 2
-        self._ix_m = o[layout.soft] + 3 if layout.soft.any() else None
-        self._mu_soft = layout.mu[layout.soft]
-        self._soft_index = np.flatnonzero(layout.soft)
 
     def _set_limits(self, Ts: FloatArray | None, limits: FloatArray | None) -> None:
         """The QP's torque bounds: the limits shrunk by BOUND_MARGIN (None without a hand)."""
@@ -352,12 +346,9 @@ class QPBackend(Backend):
         x = z[: layout.n_vars]
         y, _ = _potrs(GG, (Gs @ x + w)[:, None], lower=1)  # GG: Cholesky factor of Gs Gs'
         x = x - Gs.T @ y[:, 0]
-        f_n = x[self._ix_fn]
-        radius = layout.mu * f_n
-        if self._ix_m is not None:
-            radius[self._soft_index] -= self._mu_soft * np.abs(x[self._ix_m])
-        if not (np.hypot(x[self._ix_t1], x[self._ix_t2]) < radius).all():
+        if not (slip_slack(layout, x) > 0.0).all():
             return None
+        f_n = x[layout.fn_index]
         if not ((f_n >= layout.f_min) & (f_n <= layout.f_crush)).all():
             return None
         if Ts is not None and limits is not None and (np.abs(Ts @ x) > limits).any():
