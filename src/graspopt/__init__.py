@@ -8,10 +8,13 @@ Modules, one concept each:
 
 - :mod:`graspopt.analytic`: the paper's closed-form single-finger law (eq. 1-12);
 - :mod:`graspopt.contact`, :mod:`graspopt.grasp`: contacts and the grip transform;
+- :mod:`graspopt.layout`: a grasp's contacts as arrays and the per-contact figures of a plan;
+- :mod:`graspopt.status`: the solver statuses and objective names every planner reports;
 - :mod:`graspopt.planner`: the multi-finger min-max SOCP (cvxpy + Clarabel);
 - :mod:`graspopt.problem`: the cone program, described once for every solver;
-- :mod:`graspopt.force_planner`: the same plan at control rate (graspopt's own compiled
-  interior-point solver by default, Clarabel direct, or a QP);
+- :mod:`graspopt.force_planner`: the same plan at control rate through a backend of
+  :mod:`graspopt.solvers` (a registry: Clarabel direct, graspopt's own compiled
+  interior-point solver, or a QP);
 - :mod:`graspopt.batch`: thousands of grasps at once (``plan_batch``), for grasp ranking;
 - :mod:`graspopt.robot`: hands through Pinocchio (Jacobians, joint torques, IK);
 - :mod:`graspopt.sensing`: contact estimation from fingertip F/T readings;
