@@ -113,9 +113,13 @@ class Layout:
     scale: FloatArray  # torsion_scale (n_vars,)
     nominal: FloatArray  # nominal_plan (scaled x)
     weight: FloatArray  # nominal_plan weights (n_vars,)
-    # what figures() needs, derived once (not constructor arguments)
-    _ft_index: IntArray = field(init=False, repr=False, compare=False)
-    _m_index: IntArray = field(init=False, repr=False, compare=False)
+    # derived once (not constructor arguments): where each contact's numbers sit in x (or c)
+    #: index of each contact's f_n
+    fn_index: IntArray = field(init=False, repr=False, compare=False)
+    #: (k, 2): indices of each contact's (f_t1, f_t2)
+    ft_index: IntArray = field(init=False, repr=False, compare=False)
+    #: index of each soft contact's moment (m / K' in x); a point contact's f_n, to be masked by ``soft``
+    m_index: IntArray = field(init=False, repr=False, compare=False)
     _law_torsion: FloatArray = field(init=False, repr=False, compare=False)
     _law_norm: FloatArray = field(init=False, repr=False, compare=False)
     _counted: NDArray[np.bool_] = field(init=False, repr=False, compare=False)
@@ -145,9 +149,10 @@ class Layout:
     def __post_init__(self) -> None:
         o, soft = self.offsets, self.soft
         derived = {
-            "_ft_index": np.stack((o, o + 1), axis=1),
+            "fn_index": o + 2,
+            "ft_index": np.stack((o, o + 1), axis=1),
             # m of every contact as one gather: a point contact reads its f_n, replaced by 0
-            "_m_index": np.where(soft, o + 3, o + 2),
+            "m_index": np.where(soft, o + 3, o + 2),
             # analytic.slip_margin's convention: K' = inf is a point contact
             "_law_torsion": np.where(soft, self.torsion, np.inf),
             "_law_norm": analytic.limit_surface_norm(self.mu, self.torsion),
@@ -158,11 +163,6 @@ class Layout:
         }
         for name, value in derived.items():
             object.__setattr__(self, name, value)
-
-    @property
-    def fn_index(self) -> IntArray:
-        """Index of each contact's f_n in x."""
-        return self.offsets + 2
 
     def slack_over_distance(self) -> FloatArray:
         """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point)."""
@@ -185,9 +185,9 @@ class Layout:
         :func:`graspopt.analytic.error_figure` from the same margins (a passive contact: its
         slip term alone), so the result equals the per-contact scalar calls.
         """
-        f_t = c[..., self._ft_index]
+        f_t = c[..., self.ft_index]
         f_n = c[..., self.fn_index]
-        m = np.where(self.soft, c[..., self._m_index], 0.0)
+        m = np.where(self.soft, c[..., self.m_index], 0.0)
         load = np.hypot(f_t[..., 0], f_t[..., 1])
         margins = analytic.slip_margin(f_n, load, m, mu=self.mu, torsion=self._law_torsion, norm=self._law_norm)
         # error_figure's arithmetic without re-validating alpha, beta (checked by Contact)

@@ -121,7 +121,6 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
 
 def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
     """Per contact, the slack of the program's slip cone at x: mu f_n - mu |m / K'| - ||f_t|| (N)."""
-    o = layout.offsets
-    ft = np.hypot(x[o], x[o + 1])
-    m = np.where(layout.soft, np.abs(x[np.minimum(o + 3, layout.n_vars - 1)]), 0.0)
-    return layout.mu * x[o + 2] - layout.mu * m - ft
+    t = x[layout.ft_index]
+    m = np.where(layout.soft, np.abs(x[layout.m_index]), 0.0)
+    return layout.mu * x[layout.fn_index] - layout.mu * m - np.hypot(t[:, 0], t[:, 1])
