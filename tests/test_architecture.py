@@ -15,8 +15,8 @@ SRC = Path(graspopt.__file__).parent
 
 #: the layers of docs/architecture.md, top (0) to bottom; a module is matched by its longest prefix
 LAYERS: dict[str, int] = {
-    "_validate": 0, "_linalg": 0, "exceptions": 0,
-    "contact": 1, "grasp": 1, "analytic": 1,
+    "_validate": 0, "_linalg": 0, "exceptions": 0, "status": 0,
+    "contact": 1, "grasp": 1, "analytic": 1, "layout": 1,
     "problem": 2,
     "solution": 3,
     "solvers": 4, "kernels": 4,

@@ -190,7 +190,11 @@ def test_property_native_is_a_checked_optimum_or_says_why(seed, k, scale):
     assert plan.status == "optimal", plan.info
     assert plan.equilibrium_residual() <= 1e-9 * (1.0 + np.abs(w).max() + np.abs(plan.contact_vector).max())
     assert plan.is_slip_safe() and plan.within_force_limits(1e-9)
-    assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
+    # both plans are checked feasible, so each objective bounds the optimum from above: native
+    # must be within 1e-6 of plan_forces' or better (plan_forces is itself certified only to
+    # 1e-6 of its bound; hypothesis found native 1.0e-6 below it); far below would be a wrong figure
+    assert plan.objective <= reference.objective * (1 + 1e-6) + 1e-9
+    assert plan.objective >= reference.objective * (1 - 1e-5) - 1e-9
 
 
 # -- every backend: one battery ---------------------------------------------------------------------

@@ -157,12 +157,8 @@ def _optima(cases, e: float) -> dict[str, float]:
 # Parametrizations that fail because of a bug in a backend: listed here with the bug, strict.
 # Cases: w = near_limit_wrench(cap, e) of _case(seed).  The native and Clarabel backends certify
 # limits and fall back or flag, plan_forces and plan_batch check their plans by solution.verdict
-# (plan_batch polishes and certifies as single native calls do): no wrong plan but this bug's.
-_PASSIVE_SLIP = ("plan_forces' stage two accepts a tie-break plan by planner._max_eps, which counts the "
-                 "active contacts only: a passive contact's slip term beta N / d (in the objective since "
-                 "issue 12, item 4) may exceed the level (seed 7010 at 1 - 1e-2: 55.27953 for t* = 55.27942; "
-                 "seed 7001 at 1 - 1e-4: 3103.151 for t* = 3103.129)")
-KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP, ("plan_forces", 1e-4): _PASSIVE_SLIP}
+# (plan_batch polishes and certifies as single native calls do): no wrong plan.
+KNOWN_BUGS: dict[tuple[str, float], str] = {}
 
 
 def _params():

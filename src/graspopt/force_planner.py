@@ -25,20 +25,18 @@ from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import OBJECTIVES, Layout
-from graspopt.solution import ContactArrays, ForcePlan, verdict
+from graspopt.layout import ContactFigures, Layout
+from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
-from graspopt.solvers.base import ACCEPTED
 from graspopt.solvers.qp import DEFAULT_FACETS
+from graspopt.status import ACCEPTED, FLAGGED, OBJECTIVES
 
 __all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
 
 FloatArray = NDArray[np.float64]
 
-#: Statuses of a plan that is not a solution (its contact vector is the fallback).
-FLAGGED_STATUSES = ("bad_input", "infeasible", "solver_error")
-
-
+#: :data:`graspopt.status.FLAGGED` (a plan that is not a solution), under the name callers import.
+FLAGGED_STATUSES = FLAGGED
 
 
 class _TickGrasp(Grasp):
@@ -139,7 +137,8 @@ class ForcePlanner:
         (:data:`graspopt.solvers.qp.DEFAULT_FACETS`).
     regularization : float, optional
         QP backend: weight of the distance-from-nominal term (default 10 with OSQP,
-        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise; see SOLVER_REGULARIZATION).
+        :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise: the adapter's
+        ``default_regularization``).
     solver_options : dict, optional
         QP backend: extra keyword arguments for the qpsolvers solver.
 
@@ -178,10 +177,8 @@ class ForcePlanner:
             raise ValueError(f"objective={objective!r}: must be one of {OBJECTIVES}")
         if not isinstance(tie_break, bool | np.bool_):
             raise ValueError(f"tie_break={tie_break!r}: must be True or False")
-        self._template = grasp
         self.objective = objective
         self.layout = Layout.from_grasp(grasp)
-        L = self.layout
         self._hand = hand
         self._q: FloatArray | None = None
         self._limits: FloatArray | None = None
@@ -198,27 +195,22 @@ class ForcePlanner:
         elif q is not None:
             raise ValueError("q given without hand: joint limits need the hand model")
         self.backend = make_backend(
-            backend, L, objective, n_torque=n_torque, tie_break=bool(tie_break), facets=facets,
-            solver_options=solver_options, Gs=grasp.G * L.scale,
-            **({} if regularization is None else {"regularization": regularization}),
+            backend, self.layout, objective, n_torque=n_torque, tie_break=bool(tie_break), facets=facets,
+            solver_options=solver_options, Gs=grasp.G * self.layout.scale, regularization=regularization,
         )
         self.backend_name = self.backend.name
-        self.tie_break = bool(tie_break) and objective == "minmax" and self.backend_name in ("native", "clarabel")
-        self._arrays = ContactArrays.from_grasp(grasp)
-        self._soft = tuple(bool(b) for b in L.soft)
-        self._origin = grasp.origin
+        self.tie_break = bool(self.backend.tie_break)
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
         self._grasp_dict = {key: v for key, v in grasp.__dict__.items() if key not in ("contacts", "G")}
         self._grasp = grasp
-        self._G = grasp.G
-        self._Gs = grasp.G * L.scale
+        self._Gs = grasp.G * self.layout.scale
         self._frames = grasp.frames
         self._normals = grasp.normals
         self._positions = grasp.positions
         self._last_c: FloatArray | None = None
-        self._figures: tuple[FloatArray, Any] | None = None
+        self._figures: tuple[FloatArray, ContactFigures] | None = None
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -251,9 +243,8 @@ class ForcePlanner:
         return arr
 
     # -- geometry ---------------------------------------------------------------------------
-    def _geometry(self, positions: FloatArray, normals: FloatArray
-                  ) -> tuple[Grasp, FloatArray, FloatArray, FloatArray]:
-        """Grasp, G, scaled G and frames for new positions/normals, without re-validation.
+    def _geometry(self, positions: FloatArray, normals: FloatArray) -> tuple[Grasp, FloatArray, FloatArray]:
+        """Grasp, scaled G and frames for new positions/normals, without re-validation.
 
         Equivalent to ``Grasp.from_arrays(positions, normals, contacts, origin)`` (a
         test checks it) at a fraction of the cost: the inputs were checked finite
@@ -267,17 +258,15 @@ class ForcePlanner:
         grasp = object.__new__(_TickGrasp)
         grasp.__dict__.update(self._grasp_dict)
         grasp.__dict__.update(G=G, _tick=(positions.copy(), n, frames.copy(), self._template_dicts))
-        return grasp, G, Gs, frames
+        return grasp, Gs, frames
 
     def _true_objective(self, x: FloatArray) -> float:
-        """max eps (eq. 3) of a scaled solution; inf when any contact, passive ones
-        included, is outside its limit surface (an "almost solved" tie-break can be)."""
+        """The true max eps of a scaled solution (Layout.max_eps), strictly: inf when any contact,
+        passive ones included, is outside its limit surface (an "almost solved" tie-break can be)."""
         c = self.layout.scale * x
-        figures = self._arrays.figures(c)
+        figures = self.layout.figures(c)
         self._figures = (c, figures)  # the plan of this x reuses them (_plan)
-        if np.any(figures[3] < 0.0):
-            return float("inf")
-        return self._arrays.objective(figures[4])
+        return self.layout.max_eps(figures, tolerance=0.0)
 
     def _plan(
         self, grasp: Grasp, frames: FloatArray, w: FloatArray, c: FloatArray, status: str,
@@ -288,7 +277,7 @@ class ForcePlanner:
         self._figures = None
         return ForcePlan.from_contact_vector(
             grasp, w, c, status=status, solve_time=time.perf_counter() - start,
-            objective_name=self.objective, joint_torques=tau, info=info, arrays=self._arrays,
+            objective_name=self.objective, joint_torques=tau, info=info, layout=self.layout,
             frames=frames, figures=figures,
         )
 
@@ -343,7 +332,7 @@ class ForcePlanner:
         bad = None
         # one finite sum of squares proves every input finite and plannable (the usual tick);
         # else find the culprit.  Magnitudes above _validate.MAX_MAGNITUDE (1e12 N, N*m, m, rad)
-        # are refused here: they cannot be planned at a 1e-9 tolerance.  Normals only need to be
+        # are refused here: they cannot be planned at LIMIT_TOL (N).  Normals only need to be
         # finite and non-zero (a huge one is scaled down in the compiled geometry).  No NumPy
         # warning may reach the console from a control loop.
         with np.errstate(over="ignore", invalid="ignore"):
@@ -371,9 +360,9 @@ class ForcePlanner:
         if bad is not None:
             return self._fallback(grasp, frames, w, "bad_input", start, {"reason": bad})
         if P is not None or N is not None:
-            grasp, G, Gs, frames = self._geometry(self._positions if P is None else P,
-                                                  self._normals if N is None else N)
-            self._grasp, self._G, self._Gs, self._frames = grasp, G, Gs, frames
+            grasp, Gs, frames = self._geometry(self._positions if P is None else P,
+                                               self._normals if N is None else N)
+            self._grasp, self._Gs, self._frames = grasp, Gs, frames
             if P is not None:
                 self._positions = P.copy()
             if N is not None:
@@ -399,7 +388,7 @@ class ForcePlanner:
         tau = T @ c if T is not None else None
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
         # a plan is returned only when it passes the one rule (solution.verdict): every limit,
-        # equilibrium (1e-9 relative: backends project onto it), finite eps
+        # equilibrium (EQUILIBRIUM_RTOL relative: backends project onto it), finite eps
         checked = verdict(plan, torque_limits=self._limits)
         if not checked.held:
             info["solver_status"] = result.status
@@ -430,7 +419,7 @@ class ForcePlanner:
         plan = self.solve(wrench, positions, normals, q)
         if plan.status == "bad_input":
             raise ValueError(f"bad input: {plan.info.get('reason')}")
-        if plan.status in FLAGGED_STATUSES:
+        if plan.status in FLAGGED:
             T = None
             if self._hand is not None:
                 T = np.asarray(self._hand.torque_map(self._q, plan.grasp))  # type: ignore[attr-defined]

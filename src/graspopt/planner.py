@@ -24,20 +24,18 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, finite_number, float_array, shown
-from graspopt.analytic import error_figure_2d, error_figure_3d, slip_margin_2d, slip_margin_3d
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
     MARGIN_FLOOR,
-    OBJECTIVES,
     STAGE2_ACCEPT,
     STAGE2_ATOL,
     TIE_BREAK_WEIGHT,
@@ -49,16 +47,15 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     tie_break_weight,
     torsion_scale,
 )
-from graspopt.solution import ForcePlan, SingleFingerPlan, contact_figures, verdict
+from graspopt.solution import ForcePlan, SingleFingerPlan, verdict
 from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FINGER_OPTIONS
+from graspopt.status import ACCEPTED, INFEASIBLE, OBJECTIVES, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, Objective
 
 if TYPE_CHECKING:
     from graspopt.robot import Hand
 
 __all__ = ["Objective", "plan_forces", "solve_single_finger", "CLARABEL_OPTIONS"]
-
-Objective = Literal["minmax", "sum", "min_normal"]
 
 #: Relative slack of the second stage's level max_i eps_i <= t* (1 + rtol) + atol;
 #: the looser one is tried when the interior-point method stalls on the thin set.
@@ -199,7 +196,7 @@ def _solve(problem: cp.Problem, options: dict[str, float] | None = None) -> str:
             warnings.simplefilter("ignore", UserWarning)
             problem.solve(solver=cp.CLARABEL, **(options or CLARABEL_OPTIONS))
     except cp.error.SolverError as exc:
-        raise SolverError(f"Clarabel failed: {exc}", status="solver_error", problem=problem) from exc
+        raise SolverError(f"Clarabel failed: {exc}", status=SOLVER_ERROR, problem=problem) from exc
     except (ValueError, ArithmeticError) as exc:  # the problem's data overflowed (inf/NaN entries)
         raise SolverError(f"the cone program could not be solved: {type(exc).__name__}: {shown(str(exc), 200)}",
                           status="bad_data", problem=problem) from exc
@@ -211,9 +208,7 @@ def _nominal_distance(grasp: Grasp, x: cp.Variable) -> cp.Expression:
     return cp.sum_squares(cp.multiply(weight, x - nominal))
 
 
-def _stage_one(
-    grasp: Grasp, w: NDArray[np.float64], objective: str, model: _Model
-) -> tuple[cp.Problem, cp.Variable | None]:
+def _stage_one(objective: str, model: _Model) -> tuple[cp.Problem, cp.Variable | None]:
     t = None
     if objective == "minmax":
         t = cp.Variable(nonneg=True)
@@ -225,17 +220,6 @@ def _stage_one(
     else:
         problem = cp.Problem(cp.Minimize(cp.sum(cp.hstack(model.f_n))), model.constraints)
     return problem, t
-
-
-def _max_eps(grasp: Grasp, c: NDArray[np.float64], margin_tol: float = 1e-9) -> float:
-    """max eps (eq. 3) over the active contacts (0 when none is active); inf when any
-    contact is more than ``margin_tol`` N outside its limit surface (the default is
-    ForcePlan.is_slip_safe's tolerance)."""
-    figures = contact_figures(grasp, c)
-    if np.any(figures["margins"] < -margin_tol):
-        return float("inf")
-    active = np.array([contact.active for contact in grasp.contacts], dtype=bool)
-    return float(figures["epsilon"][active].max()) if active.any() else 0.0
 
 
 def _stage_two(
@@ -261,6 +245,7 @@ def _stage_two(
     else:
         tie_break = _nominal_distance(grasp, model.x)
     info["unique"] = False
+    layout = Layout.from_grasp(grasp)
     tries = [(rtol, opts) for rtol in STAGE2_RTOLS for opts in (PLAN_OPTIONS, CLARABEL_OPTIONS)]
     for rtol, opts in tries:
         level = t_star * (1.0 + rtol) + STAGE2_ATOL
@@ -270,12 +255,12 @@ def _stage_two(
             status2 = _solve(second, opts)
         except SolverError:
             continue
-        if status2 not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        if status2 not in ACCEPTED:
             continue
         c = model.c_value()
         # no slip tolerance: an "almost solved" tie-break may sit a hair outside a slip
         # boundary (seen: 2.7e-7 N on a passive contact); stage one's tight solve does not
-        if not meets_bound(_max_eps(grasp, c, margin_tol=0.0), t_star):
+        if not meets_bound(layout.max_eps(layout.figures(c), tolerance=0.0), t_star):
             continue
         # the plan's status stays the optimum's (stage one): the tie-break's level was
         # checked on the true eps above; its own solver status is kept for inspection
@@ -294,19 +279,20 @@ def _rebalanced_stage_one(
     solver's 1e-10 infeasibility; seen: 2.9e6 for t* = 174).  (model, t*, plan, status)
     of the re-solve when its plan is better, else None."""
     t_star = float(info["stage_one"])  # type: ignore[arg-type]
-    eps_first = _max_eps(grasp, c_first)
+    layout = Layout.from_grasp(grasp)
+    eps_first = layout.max_eps(layout.figures(c_first))
     if meets_bound(eps_first, t_star):
         return None
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits, balance=first.balance())
-    problem, t = _stage_one(grasp, w, "minmax", model)
+    problem, t = _stage_one("minmax", model)
     for options in (PLAN_OPTIONS, CLARABEL_OPTIONS):
         try:
             status = _solve(problem, options)
         except SolverError:
             continue
-        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        if status in ACCEPTED:
             c = model.c_value()
-            if _max_eps(grasp, c) < eps_first:
+            if layout.max_eps(layout.figures(c)) < eps_first:
                 return model, float(value_of(t)), c, status  # type: ignore[arg-type]
     return None
 
@@ -375,30 +361,16 @@ def plan_forces(
     if len(grasp) == 0:
         raise InfeasibleGraspError("grasp has no contacts: nothing can resist the wrench",
                                    reason="no_contacts", grasp=grasp, wrench=w)
-    torque_map = torque_limits = None
-    names: tuple[str, ...] | None = None
-    if hand is not None:
-        from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
-
-        if not isinstance(hand, _Hand):
-            raise ValueError(f"hand={shown(hand)}: must be a graspopt.Hand")
-        if q is None:
-            raise ValueError("q=None: planning with a hand needs its joint configuration q")
-        torque_map = np.asarray(hand.torque_map(float_array("q", q, "joint angles (rad)"), grasp),
-                                dtype=np.float64)
-        torque_limits = np.asarray(hand.torque_limits, dtype=np.float64)
-        names = tuple(hand.dof_names)
-    elif q is not None:
-        raise ValueError("q: given without a hand; pass hand= too (or drop q)")
+    torque_map, torque_limits, names = hand_torque_rows(hand, q, grasp, "planning")
 
     model = _build(grasp, w, torque_map=torque_map, torque_limits=torque_limits)
-    problem, t = _stage_one(grasp, w, objective, model)
+    problem, t = _stage_one(objective, model)
     try:
         status = _solve(problem, PLAN_OPTIONS)
     except SolverError as exc:
         # the solver gave up: an infeasible problem is named as such; else the failure stands
         raise _explained(exc, grasp, w, torque_map, torque_limits, names) from exc
-    if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if status not in ACCEPTED:
         raise _diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = model.c_value()
     info: dict[str, object] = {"stage_one": float(problem.value)}
@@ -427,10 +399,32 @@ def plan_forces(
     # "optimal" only for a plan that passes the one rule (limits, equilibrium, finite eps):
     # next to the load limit the solver's tolerance can leave f_n a hair above F_crush
     checked = verdict(plan, torque_limits=torque_limits)
-    if not checked.held and plan.status == "optimal":
+    if not checked.held and plan.status == OPTIMAL:
         info["checks"] = list(checked.reasons)
-        plan = replace(plan, status="optimal_inaccurate")
+        plan = replace(plan, status=OPTIMAL_INACCURATE)
     return plan
+
+
+def hand_torque_rows(
+    hand: Hand | None, q: ArrayLike | None, grasp: Grasp, purpose: str,
+) -> tuple[NDArray[np.float64] | None, NDArray[np.float64] | None, tuple[str, ...] | None]:
+    """(T(q), the torque limits, the joint names) of a hand for ``grasp``; (None, None, None) without one.
+
+    ValueError when ``hand`` is not a graspopt.Hand, when it comes without ``q`` or ``q``
+    without it (``purpose`` names the caller in the message: "planning", "a load capacity").
+    """
+    if hand is None:
+        if q is not None:
+            raise ValueError("q: given without a hand; pass hand= too (or drop q)")
+        return None, None, None
+    from graspopt.robot import Hand as _Hand  # robot imports pinocchio: only when a hand is used
+
+    if not isinstance(hand, _Hand):
+        raise ValueError(f"hand={shown(hand)}: must be a graspopt.Hand")
+    if q is None:
+        raise ValueError(f"q=None: {purpose} with a hand needs its joint configuration q")
+    torque_map = np.asarray(hand.torque_map(float_array("q", q, "joint angles (rad)"), grasp), dtype=np.float64)
+    return torque_map, np.asarray(hand.torque_limits, dtype=np.float64), tuple(hand.dof_names)
 
 
 def _diagnosed(
@@ -451,7 +445,7 @@ def _explained(
 ) -> GraspOptError:
     """After a solver failure: the InfeasibleGraspError of a problem shown infeasible (a named
     limit), else the SolverError itself."""
-    found = _diagnosed(grasp, w, exc.status or "solver_error", torque_map, torque_limits, names)
+    found = _diagnosed(grasp, w, exc.status or SOLVER_ERROR, torque_map, torque_limits, names)
     if isinstance(found, InfeasibleGraspError) and found.reason != "numerical":
         return found
     at_limit = _at_load_limit(grasp, w) if torque_map is None else None
@@ -486,7 +480,7 @@ def _at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None
 def diagnose_infeasibility(
     grasp: Grasp,
     w: NDArray[np.float64],
-    status: str = "infeasible",
+    status: str = INFEASIBLE,
     torque_map: NDArray[np.float64] | None = None,
     torque_limits: NDArray[np.float64] | None = None,
     joint_names: tuple[str, ...] | None = None,
@@ -506,7 +500,7 @@ def diagnose_infeasibility(
     ratio = cp.Variable()
     scaled = [f / c.f_crush <= ratio for f, c in zip(free.f_n, grasp.contacts, strict=True)]
     probe = cp.Problem(cp.Minimize(ratio), free.constraints + scaled)
-    if _solve(probe) not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if _solve(probe) not in ACCEPTED:
         return InfeasibleGraspError(
             f"friction: no slip-safe contact forces balance the wrench {np.round(w, 6).tolist()} "
             f"at any normal force (rank {rank}); the contacts need more friction (mu), more "
@@ -597,23 +591,17 @@ def solve_single_finger(
     except SolverError:
         # e.g. f_t exactly mu F_crush with beta > 0: the slip-safe set is empty
         # up to rounding and Clarabel gives up; that is the slipping case
-        status = "solver_error"
+        status = SOLVER_ERROR
 
-    if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+    if status in ACCEPTED:
         value = float(value_of(f_n))
         dual = float(upper.dual_value) if upper.dual_value is not None else 0.0
         crush_limited = dual > 1e-9 * (1.0 + contact.alpha)
         slipping = False
     else:
-        value, crush_limited, slipping, status = contact.f_crush, True, True, "infeasible"
-    if contact.is_soft:
-        margin = float(slip_margin_3d(value, load, moment, contact.mu, contact.k_torsion))
-        eps = float(error_figure_3d(value, load, moment, mu=contact.mu, torsion=contact.k_torsion,
-                                    f_nom=contact.f_nom, alpha=contact.alpha, beta=contact.beta))
-    else:
-        margin = float(slip_margin_2d(value, load, contact.mu))
-        eps = float(error_figure_2d(value, load, mu=contact.mu, f_nom=contact.f_nom,
-                                    alpha=contact.alpha, beta=contact.beta))
+        value, crush_limited, slipping, status = contact.f_crush, True, True, INFEASIBLE
+    margin = float(contact.slip_margin(value, load, moment))
+    eps = float(contact.error_figure(value, load, moment))
     return SingleFingerPlan(
         normal_force=value, epsilon=eps, margin=margin, crush_limited=crush_limited,
         slipping=slipping, status=status, solve_time=time.perf_counter() - start,

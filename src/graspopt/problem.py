@@ -33,8 +33,9 @@ Every column belongs to one contact except t (a *block* structure: each contact'
 variables meet only their own cones and the coupling rows), which the native
 solver exploits (:mod:`graspopt.solvers.ipm`).
 
-The constants of the formulation live here too: the slip-distance floor, the
-variable scale, the nominal plan of the tie-break and its weight.
+The per-contact constants of the formulation (the slip-distance floor, the
+variable scale, the nominal plan of the tie-break) live with the contact arrays
+in :mod:`graspopt.layout` (re-exported here); the tie-break's weight lives here.
 """
 
 from __future__ import annotations
@@ -45,8 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt.contact import Contact
 from graspopt.grasp import Grasp
+from graspopt.layout import MARGIN_FLOOR, Layout, distance_floor, nominal_plan, torsion_scale
+from graspopt.status import OBJECTIVES
 
 __all__ = [
     "MARGIN_FLOOR", "OBJECTIVES", "STAGE2_ACCEPT", "STAGE2_ATOL", "TIE_BREAK_WEIGHT", "ConicProgram", "Layout",
@@ -57,19 +59,10 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-#: The friction-cone slack is kept at least this fraction of mu F_crush, so that a
-#: plan on the slip boundary (beta = 0) still reads as slip-safe after the
-#: solver's rounding.  Larger floors measurably move the optimum (the slack of a
-#: soft contact is amplified by N / K' ~ 100 in the torsion direction).
-MARGIN_FLOOR = 1e-9
-
 #: The one-solve tie-break t + w_tb R(x) uses w_tb = this times the size of eps
 #: (docs/decisions.md, "Tie-break weight").
 TIE_BREAK_WEIGHT = 5e-5
 
-
-#: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
-OBJECTIVES: tuple[str, ...] = ("minmax", "sum", "min_normal")
 
 #: Absolute slack of a plan's max eps over its bound t (the second stage's level, the checks).
 STAGE2_ATOL = 1e-9
@@ -82,40 +75,6 @@ def meets_bound(eps: float, t: float) -> bool:
     return eps <= t * (1.0 + STAGE2_ACCEPT) + 2.0 * STAGE2_ATOL
 
 
-def distance_floor(contact: Contact) -> float:
-    """Smallest slip distance delta the planner accepts for ``contact`` (units of eq. 10 / eq. 2)."""
-    slack = MARGIN_FLOOR * contact.mu * contact.f_crush
-    if contact.is_soft:
-        return slack * float(contact.torsion) / contact.slip_norm  # type: ignore[arg-type]
-    return slack / contact.slip_norm
-
-
-def torsion_scale(grasp: Grasp) -> FloatArray:
-    """Diagonal of S with c = S x: the solver works with m / K' (a force) for soft contacts.
-
-    Forces and moments / K' then have the same magnitude, which keeps the cone
-    program well conditioned (K' is a few millimetres).
-    """
-    scale = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        if contact.is_soft:
-            scale[j + 3] = contact.k_torsion
-    return scale
-
-
-def nominal_plan(grasp: Grasp) -> tuple[FloatArray, FloatArray]:
-    """The nominal scaled contact vector (F_nom, no friction load) and per-entry weights 1/F_crush.
-
-    The tie-break minimises R(x) = sum_j (weight_j (x_j - nominal_j))^2, x = c / scale.
-    """
-    nominal = np.zeros(grasp.n_vars)
-    weight = np.ones(grasp.n_vars)
-    for contact, j in zip(grasp.contacts, grasp.offsets, strict=True):
-        nominal[j + 2] = contact.f_nom
-        weight[j : j + contact.dim] = 1.0 / contact.f_crush
-    return nominal, weight
-
-
 def eps_scale(grasp: Grasp) -> float:
     """An a-priori size of eps: max over active contacts of alpha F_ref + beta slip_norm / (mu F_ref).
 
@@ -124,22 +83,13 @@ def eps_scale(grasp: Grasp) -> float:
     soft contact it is K' times eq. 10's.  The tie-break weight starts from it and is
     re-scaled by the optimum itself where the two differ (docs/theory.md).
     """
-    cs = grasp.contacts
-    return _eps_scale(np.array([c.active for c in cs], dtype=bool), *(
-        np.array([getattr(c, name) for c in cs], dtype=float)
-        for name in ("alpha", "beta", "f_nom", "f_crush", "slip_norm", "mu")))
+    return eps_scale_of(Layout.from_grasp(grasp))
 
 
 def eps_scale_of(layout: Layout) -> float:
     """:func:`eps_scale` of a layout's contacts."""
-    L = layout
-    return _eps_scale(L.active, L.alpha, L.beta, L.f_nom, L.f_crush, L.slip_norm, L.mu)
-
-
-def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f_nom: FloatArray,
-               f_crush: FloatArray, slip_norm: FloatArray, mu: FloatArray) -> float:
-    f_ref = np.where(f_nom > 0, f_nom, f_crush)
-    sizes = (alpha * f_ref + beta * slip_norm / (mu * f_ref))[active]
+    f_ref = np.where(layout.f_nom > 0, layout.f_nom, layout.f_crush)
+    sizes = (layout.alpha * f_ref + layout.beta * layout.slip_norm / (layout.mu * f_ref))[layout.active]
     scale = float(sizes.max()) if sizes.size else 0.0
     return scale if scale > 0 else 1.0
 
@@ -147,68 +97,6 @@ def _eps_scale(active: NDArray[np.bool_], alpha: FloatArray, beta: FloatArray, f
 def tie_break_weight(grasp: Grasp) -> float:
     """The tie-break weight before calibration (TieBreakScale.fallback): TIE_BREAK_WEIGHT * eps_scale."""
     return TIE_BREAK_WEIGHT * eps_scale(grasp)
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Per-contact parameters of a grasp as arrays, in contact order."""
-
-    k: int
-    n_vars: int
-    offsets: IntArray
-    soft: NDArray[np.bool_]
-    active: NDArray[np.bool_]
-    mu: FloatArray
-    torsion: FloatArray  # 1.0 for point contacts (unused there)
-    slip_norm: FloatArray  # N of eq. 10 (soft) or sqrt(mu^2 + 1)
-    f_nom: FloatArray
-    f_crush: FloatArray
-    f_min: FloatArray
-    alpha: FloatArray
-    beta: FloatArray
-    floor: FloatArray  # distance_floor per contact
-    scale: FloatArray  # torsion_scale (n_vars,)
-    nominal: FloatArray  # nominal_plan (scaled x)
-    weight: FloatArray  # nominal_plan weights (n_vars,)
-
-    @classmethod
-    def from_grasp(cls, grasp: Grasp) -> Layout:
-        cs = grasp.contacts
-        nominal, weight = nominal_plan(grasp)
-
-        def arr(values: list[float]) -> FloatArray:
-            return np.array(values, dtype=float)
-
-        return cls(
-            k=len(cs), n_vars=grasp.n_vars, offsets=np.array(grasp.offsets, dtype=np.int64),
-            soft=np.array([c.is_soft for c in cs], dtype=bool),
-            active=np.array([c.active for c in cs], dtype=bool),
-            mu=arr([c.mu for c in cs]),
-            torsion=arr([float(c.torsion) if c.is_soft else 1.0 for c in cs]),  # type: ignore[arg-type]
-            slip_norm=arr([c.slip_norm for c in cs]), f_nom=arr([c.f_nom for c in cs]),
-            f_crush=arr([c.f_crush for c in cs]), f_min=arr([c.f_min for c in cs]),
-            alpha=arr([c.alpha for c in cs]), beta=arr([c.beta for c in cs]),
-            floor=arr([distance_floor(c) for c in cs]), scale=torsion_scale(grasp),
-            nominal=nominal, weight=weight,
-        )
-
-    @property
-    def fn_index(self) -> IntArray:
-        """Index of each contact's f_n in x."""
-        return self.offsets + 2
-
-    def slack_over_distance(self) -> FloatArray:
-        """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point)."""
-        return np.where(self.soft, self.slip_norm / self.torsion, self.slip_norm)
-
-    def default_balance(self) -> FloatArray:
-        """Balance b of each rotated cone (b u ~ c delta / b): sqrt(c / alpha), exact at the single-finger optimum."""
-        c = self.slack_over_distance()
-        return np.sqrt(c) * np.where(self.alpha > 0, 1.0 / np.sqrt(np.where(self.alpha > 0, self.alpha, 1.0)), 1.0)
-
-    def with_u(self, objective: str) -> NDArray[np.bool_]:
-        """Contacts that carry the barrier term u >= beta / delta: active or passive, beta > 0."""
-        return (self.beta > 0) & (objective != "min_normal")
 
 
 #: cone kinds of ConicProgram.cones
@@ -315,13 +203,12 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     P is zero: a backend that adds the tie-break writes weight * R(x) into its own copies
     of ``q`` and P (:func:`tie_break_terms`, the weight from :class:`TieBreakScale`).
     """
-    L = layout
-    n, k = L.n_vars, L.k
+    n, k = layout.n_vars, layout.k
     i_delta = n + np.arange(k)
     i_s = -np.ones(k, dtype=np.int64)
-    i_s[L.soft] = n + k + np.arange(int(L.soft.sum()))
-    nz = n + k + int(L.soft.sum())
-    with_u = L.with_u(objective)
+    i_s[layout.soft] = n + k + np.arange(int(layout.soft.sum()))
+    nz = n + k + int(layout.soft.sum())
+    with_u = layout.with_u(objective)
     i_u = -np.ones(k, dtype=np.int64)
     i_u[with_u] = nz + np.arange(int(with_u.sum()))
     nz += int(with_u.sum())
@@ -331,7 +218,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         i_t = nz
         nz += 1
     elif objective == "sum":
-        with_e = L.active & (L.alpha > 0)
+        with_e = layout.active & (layout.alpha > 0)
         i_e[with_e] = nz + np.arange(int(with_e.sum()))
         nz += int(with_e.sum())
     q = np.zeros(nz)
@@ -341,15 +228,15 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
-                q[i_e[i]] = L.alpha[i]
+                q[i_e[i]] = layout.alpha[i]
             if i_u[i] >= 0:
                 q[i_u[i]] = 1.0
     else:
-        q[L.fn_index] = 1.0
+        q[layout.fn_index] = 1.0
     column_block = -np.ones(nz, dtype=np.int64)
     for i in range(k):
-        j = int(L.offsets[i])
-        column_block[j : j + (4 if L.soft[i] else 3)] = i
+        j = int(layout.offsets[i])
+        column_block[j : j + (4 if layout.soft[i] else 3)] = i
         for extra in (i_delta[i], i_s[i], i_u[i], i_e[i]):
             if extra >= 0:
                 column_block[extra] = i
@@ -360,8 +247,8 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
     for r in range(6):
         entries: list[tuple[int, float]] = []
         for i in range(k):
-            j = int(L.offsets[i])
-            for col in range(j, j + (4 if L.soft[i] else 3)):
+            j = int(layout.offsets[i])
+            for col in range(j, j + (4 if layout.soft[i] else 3)):
                 if r < 3 and col == j + 3:
                     continue
                 g_idx.append(rows.next_entry + len(entries))
@@ -371,36 +258,36 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         rows.row(entries, 0.0)
     cones: list[tuple[str, int]] = [(ZERO_CONE, 6)]
     first_nonneg = len(rows.b)
-    fn = L.fn_index
-    c_delta = L.slack_over_distance()
+    fn = layout.fn_index
+    c_delta = layout.slack_over_distance()
     for i in range(k):
-        rows.row([(int(i_delta[i]), -1.0)], -float(L.floor[i] * c_delta[i]))
-        rows.row([(int(fn[i]), -1.0)], -float(L.f_min[i]))
-        rows.row([(int(fn[i]), 1.0)], float(L.f_crush[i]))
-        if L.soft[i]:  # |m / K'| <= s_i as two linear rows
-            j, si = int(L.offsets[i]), int(i_s[i])
+        rows.row([(int(i_delta[i]), -1.0)], -float(layout.floor[i] * c_delta[i]))
+        rows.row([(int(fn[i]), -1.0)], -float(layout.f_min[i]))
+        rows.row([(int(fn[i]), 1.0)], float(layout.f_crush[i]))
+        if layout.soft[i]:  # |m / K'| <= s_i as two linear rows
+            j, si = int(layout.offsets[i]), int(i_s[i])
             rows.row([(j + 3, 1.0), (si, -1.0)], 0.0)
             rows.row([(j + 3, -1.0), (si, -1.0)], 0.0)
     if objective == "minmax":
         rows.row([(i_t, -1.0)], 0.0)
         for i in range(k):
-            if not L.active[i]:  # a passive contact: its slip term alone, u_i <= t
+            if not layout.active[i]:  # a passive contact: its slip term alone, u_i <= t
                 if i_u[i] >= 0:
                     rows.row([(int(i_u[i]), 1.0), (i_t, -1.0)], 0.0)
                 continue
-            a = float(L.alpha[i])
+            a = float(layout.alpha[i])
             u = [(int(i_u[i]), 1.0)] if i_u[i] >= 0 else []
             if a > 0:
-                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(L.f_nom[i]))
-                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(L.f_nom[i]))
+                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(layout.f_nom[i]))
             else:
                 rows.row([*u, (i_t, -1.0)], 0.0)
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
                 e = int(i_e[i])
-                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(L.f_nom[i]))
-                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(L.f_nom[i]))
+                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(layout.f_nom[i]))
     t_idx, t_r, t_c, t_sign, t_rows = [], [], [], [], []
     for sign in (1.0, -1.0):
         for r in range(n_torque):
@@ -414,10 +301,10 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
             t_rows.append(rows.row(entries, 0.0))
     cones.append((NONNEG_CONE, len(rows.b) - first_nonneg))
     for i in range(k):  # the slip cone: ||f_t|| <= mu f_n - mu s - c delta
-        j = int(L.offsets[i])
-        head = [(j + 2, -float(L.mu[i])), (int(i_delta[i]), 1.0)]
-        if L.soft[i]:
-            head.append((int(i_s[i]), float(L.mu[i])))
+        j = int(layout.offsets[i])
+        head = [(j + 2, -float(layout.mu[i])), (int(i_delta[i]), 1.0)]
+        if layout.soft[i]:
+            head.append((int(i_s[i]), float(layout.mu[i])))
         rows.row(head, 0.0)
         rows.row([(j, -1.0)], 0.0)
         rows.row([(j + 1, -1.0)], 0.0)
@@ -429,14 +316,14 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         ui, di = int(i_u[i]), int(i_delta[i])
         e0 = rows.next_entry
         rows.row([(ui, -1.0), (di, -1.0)], 0.0)
-        rows.row([], 2.0 * float(np.sqrt(L.beta[i] * c_delta[i])))  # u (c delta) >= beta c
+        rows.row([], 2.0 * float(np.sqrt(layout.beta[i] * c_delta[i])))  # u (c delta) >= beta c
         rows.row([(ui, -1.0), (di, 1.0)], 0.0)
         bal_idx.append([e0, e0 + 1, e0 + 2, e0 + 3])
         bal_contacts.append(i)
         cones.append((SOC_CONE, 3))
     ints = np.int64
     program = ConicProgram(
-        layout=L, objective=objective, n_torque=n_torque, n=nz, m=len(rows.b),
+        layout=layout, objective=objective, n_torque=n_torque, n=nz, m=len(rows.b),
         indptr=np.asarray(rows.indptr, dtype=ints), indices=np.asarray(rows.indices, dtype=ints),
         data=np.asarray(rows.data, dtype=float), b=np.asarray(rows.b, dtype=float), q=q, p_diag=p_diag,
         cones=tuple(cones), column_block=column_block, i_delta=i_delta, i_s=i_s, i_u=i_u, i_e=i_e, i_t=i_t,
@@ -445,7 +332,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         t_sign=np.asarray(t_sign, dtype=float), t_rows=np.asarray(t_rows, dtype=ints),
         bal_pos=np.asarray(bal_idx, dtype=ints).reshape(-1, 4), bal_contacts=np.asarray(bal_contacts, dtype=ints),
     )
-    program.set_balance(program.data, L.default_balance())
+    program.set_balance(program.data, layout.default_balance())
     return program
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from graspopt.bench.native import TARGETS
+from graspopt.solution import LIMIT_TOL
 
 __all__ = [
     "BASELINE_MAX_ITER", "COLD_METHODS", "MARGIN_TOL", "METHOD_LABELS", "QP_KEYS", "QP_METHODS",
@@ -25,7 +26,7 @@ TARGET_CLARABEL_P99_US = 1000.0
 TARGET_QP_SPEEDUP = 10.0
 
 #: Slip-safety tolerance on margins (N) when counting unsafe contacts.
-MARGIN_TOL = 1e-9
+MARGIN_TOL = LIMIT_TOL
 
 METHOD_LABELS = {
     "closed_form_scalar": "closed form, scalar call per contact",

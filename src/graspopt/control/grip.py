@@ -39,8 +39,6 @@ from graspopt._validate import finite_number as _finite
 from graspopt.analytic import (
     optimal_normal_force_2d,
     optimal_normal_force_3d,
-    slip_margin_2d,
-    slip_margin_3d,
     unclipped_normal_force_2d,
     unclipped_normal_force_3d,
 )
@@ -375,10 +373,7 @@ class AdaptiveGrip:
         return self._margin(_finite("f_n", f_n), _finite("f_t", f_t), _finite("m", m))
 
     def _margin(self, f_n: float, f_t: float, m: float) -> float:
-        c = self.contact
-        if c.is_soft:
-            return float(slip_margin_3d(f_n, f_t, m, c.mu, self._torsion))
-        return float(slip_margin_2d(f_n, f_t, c.mu))
+        return float(self.contact.slip_margin(f_n, f_t, m))
 
     def _hold(self, f_meas: float | None, *, no_contact: bool, bad: bool) -> GripCommand:
         c = self.contact

@@ -19,9 +19,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
 from graspopt._validate import finite_number as _finite
-from graspopt.analytic import slip_margin_2d, slip_margin_3d
 from graspopt.contact import Contact
 from graspopt.sensing import SphereTip, estimate_contacts
+from graspopt.status import ACCEPTED
 
 __all__ = ["GraspCommand", "GraspController"]
 
@@ -194,11 +194,7 @@ class GraspController:
             total[:3] += force
             total[3:] += cross(point - self.origin, force) + m * normal
             t = float(np.linalg.norm(f_t))
-            if contact.is_soft:
-                margin = slip_margin_3d(f_n, t, m, contact.mu, contact.k_torsion)
-            else:
-                margin = slip_margin_2d(f_n, t, contact.mu)
-            slip[i] = bool(margin < 0.0)
+            slip[i] = bool(contact.slip_margin(f_n, t, m) < 0.0)
         if wrench is None:
             if bad.any() or lost.any():
                 return self._flagged(start, "cannot estimate the external wrench without every finger's reading",
@@ -207,7 +203,7 @@ class GraspController:
         else:
             w = np.asarray(wrench, dtype=float).reshape(6)
         plan = self.planner.solve(w, self._positions, self._normals, q=q)
-        if not plan.is_optimal() and plan.status != "optimal_inaccurate":
+        if plan.status not in ACCEPTED:
             reason = str(plan.info.get("reason", plan.status))
             return self._flagged(start, f"no plan: {reason}", k, bad=bad, no_contact=lost, slip=slip, wrench=w,
                                  infeasible=True, crush="crush" in reason, plan=plan)

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt.baseline import analytic_law_plan
 from graspopt.grasp import Grasp
+from graspopt.status import CONVERGED, OPTIMAL, OPTIMAL_INACCURATE
 
 __all__ = [
     "CONTROLLERS",
@@ -114,7 +115,7 @@ class _LawPlanner:
         plan = analytic_law_plan(grasp, wrench, max_iter=self.max_iter)
         info = dict(plan.info)
         info["law_status"] = plan.status
-        status = "optimal" if plan.status == "converged" else "optimal_inaccurate"
+        status = OPTIMAL if plan.status == CONVERGED else OPTIMAL_INACCURATE
         return dataclasses.replace(plan, status=status, info=info,
                                    joint_torques=self._hand.joint_torques(q, plan))
 
@@ -271,12 +272,12 @@ class ConstantTorqueController:
 
     def __init__(self, name: str, contact_vector: Any) -> None:
         self.name = name
-        self._c_of = contact_vector
+        self._contact_vector_of = contact_vector
         self.tau = np.zeros(0)
         self.contact_vector_: FloatArray = np.zeros(0)
 
     def start(self, scene: Any) -> None:
-        self.contact_vector_ = np.asarray(self._c_of(scene), dtype=float)
+        self.contact_vector_ = np.asarray(self._contact_vector_of(scene), dtype=float)
         self.tau = scene.hand.torque_map(scene.q0, scene.grasp) @ self.contact_vector_
 
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,

@@ -41,45 +41,48 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish
+from graspopt.solvers.base import Backend, BackendResult, polish
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
+from graspopt.status import (
+    ACCEPTED,
+    INFEASIBLE,
+    INFEASIBLE_INACCURATE,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+    SOLVER_ERROR,
+    UNBOUNDED,
+    UNBOUNDED_INACCURATE,
+    USER_LIMIT,
+)
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
 
 FloatArray = NDArray[np.float64]
 
-#: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT
-#: solves.  Measured on random grasps (2-8 contacts): the refinement is ~40% of
-#: Clarabel's time on these tiny problems; without it the optimum agrees with
-#: plan_forces' (1e-10, refined) to ~4e-8 relative on well-posed grasps, and Clarabel
-#: reports "Solved" on every tick, where 1e-10 ends "AlmostSolved" on 10-30% of them.
-#: A min-max plan whose true max eps exceeds the solver's bound t by more than
-#: problem.STAGE2_ACCEPT (problem.meets_bound; near-slip grasps, eps ~ 20 and up) is re-solved as
-#: REFINE_TRIES says and the best plan kept.
+#: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT solves
+#: (docs/decisions.md, "Clarabel backend: 1e-9, no iterative refinement").  A min-max plan
+#: whose true max eps exceeds the solver's bound t by more than problem.STAGE2_ACCEPT
+#: (problem.meets_bound; near-slip grasps) is re-solved as REFINE_TRIES says, the best plan kept.
 SOLVE_OPTIONS: dict[str, float | bool] = {
     "tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "iterative_refinement_enable": False,
 }
 #: plan_forces' stage-one settings.
 REFINED_OPTIONS: dict[str, float | bool] = dict(PLAN_OPTIONS)
 #: The re-solves of a plan whose true max eps exceeds its bound, in order: (balance the
-#: 1/delta cones at the last solution?, settings).  On a near-slip test grasp (eps ~ 1e3,
-#: slip margins ~ 1e-8 N) the first solve was 40x off; the re-balanced 1e-9 solve left a
-#: contact 1e-12 N outside its surface and the default-balance, refined 1e-8 solve was
-#: within 2e-7 of plan_forces.  On another (eps ~ 1e3, a 1e-16 change of the frames decides
-#: it) the first solve was 18x off and these three re-solves inf, 290x and 1.5% off;
-#: re-balancing once more at the last of them closes the gap, so the last try is repeated.
+#: 1/delta cones at the last solution?, settings); no single setting closes every near-slip
+#: case, so they are tried in turn (docs/decisions.md, "Clarabel backend: the re-solve ladder").
 REFINE_TRIES: tuple[tuple[bool, dict[str, float | bool]], ...] = (
     (True, SOLVE_OPTIONS), (False, dict(CLARABEL_OPTIONS)), (True, REFINED_OPTIONS), (True, REFINED_OPTIONS),
 )
 
 #: Clarabel status -> the status string cvxpy (hence plan_forces) reports for it.
 STATUS_MAP: dict[str, str] = {
-    "Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
-    "PrimalInfeasible": "infeasible", "AlmostPrimalInfeasible": "infeasible_inaccurate",
-    "DualInfeasible": "unbounded", "AlmostDualInfeasible": "unbounded_inaccurate",
-    "MaxIterations": "user_limit", "MaxTime": "user_limit",
-    "NumericalError": "solver_error", "InsufficientProgress": "solver_error",
-    "Unsolved": "solver_error", "CallbackTerminated": "solver_error",
+    "Solved": OPTIMAL, "AlmostSolved": OPTIMAL_INACCURATE,
+    "PrimalInfeasible": INFEASIBLE, "AlmostPrimalInfeasible": INFEASIBLE_INACCURATE,
+    "DualInfeasible": UNBOUNDED, "AlmostDualInfeasible": UNBOUNDED_INACCURATE,
+    "MaxIterations": USER_LIMIT, "MaxTime": USER_LIMIT,
+    "NumericalError": SOLVER_ERROR, "InsufficientProgress": SOLVER_ERROR,
+    "Unsolved": SOLVER_ERROR, "CallbackTerminated": SOLVER_ERROR,
 }
 
 
@@ -161,7 +164,7 @@ class ClarabelBackend(Backend):
         def rank(st: str, eps: float, t: float) -> tuple[bool, bool, float]:
             # a solved plan within tolerance of its bound beats any other, then the lower eps
             good = meets_bound(eps, t)
-            return (not (good and st == "optimal"), not good, eps)
+            return (not (good and st == OPTIMAL), not good, eps)
 
         best_x, best_status = x1, status
         best = rank(status, float(true_eps(x1)), float(z1[self.i_t]))
@@ -202,55 +205,55 @@ class ClarabelBackend(Backend):
                 solver.update(A=data[self._csc_order], b=b)
             sol = solver.solve()
         except Exception:  # noqa: BLE001 - a solver failure is a status, never an exception
-            return "solver_error", None
+            return SOLVER_ERROR, None
         self.last_iterations = int(sol.iterations)
-        status = STATUS_MAP.get(str(sol.status), "solver_error")
+        status = STATUS_MAP.get(str(sol.status), SOLVER_ERROR)
         z = np.asarray(sol.x, dtype=float)
         if status not in ACCEPTED or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
-            return (status if status not in ACCEPTED else "solver_error"), None
+            return (status if status not in ACCEPTED else SOLVER_ERROR), None
         return status, z
 
     def solve(
         self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
         torque_limits: FloatArray | None = None, *, true_eps: Any = None,
     ) -> BackendResult:
-        L = self.layout
-        n = L.n_vars
+        layout = self.layout
+        n = layout.n_vars
         self.program.fill(self.A_data, self.b, Gs, w, Ts, torque_limits)
         iterations = 0
         if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
             self._set_weight(0.0)
             status, z = self._run(self.solver, self.A_data, self.b)
             iterations += self.last_iterations
-            self.scale.calibrate(float(z[self.i_t]) if z is not None and status == "optimal" else None)
+            self.scale.calibrate(float(z[self.i_t]) if z is not None and status == OPTIMAL else None)
         if self.tie_break:
             self._set_weight(self.scale.weight)
         status, z = self._run(self.solver, self.A_data, self.b)
         info: dict[str, object] = {"backend": self.name, "iterations": iterations + self.last_iterations}
-        if self.tie_break and z is not None and status == "optimal" and self.scale.rescale(float(z[self.i_t])):
+        if self.tie_break and z is not None and status == OPTIMAL and self.scale.rescale(float(z[self.i_t])):
             self._set_weight(self.scale.weight)
             status, z = self._run(self.solver, self.A_data, self.b)
             info.update(rescaled=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
-            if z is not None and status == "optimal":
+            if z is not None and status == OPTIMAL:
                 self.scale.rescale(float(z[self.i_t]))
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
-        polish(x1, Gs, w, L, z[self.program.i_delta])
+        polish(x1, Gs, w, layout, z[self.program.i_delta])
         if self.objective == "minmax":
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
             if self.tie_break:
                 info.update(unique=True, tie_break_weight=self._weight)
-            if true_eps is not None and (L.active.any() or L.with_u(self.objective).any()) and (
-                    status != "optimal" or not meets_bound(true_eps(x1), t_bound)):
+            if true_eps is not None and (layout.active.any() or layout.with_u(self.objective).any()) and (
+                    status != OPTIMAL or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
-                polish(x1, Gs, w, L, z[self.program.i_delta])
+                polish(x1, Gs, w, layout, z[self.program.i_delta])
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
                 if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
-                    status = "optimal_inaccurate"
+                    status = OPTIMAL_INACCURATE
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
-                elif self.tie_break and status == "optimal":
+                elif self.tie_break and status == OPTIMAL:
                     self.scale.rescale(bound)  # the reference follows the optimum on this path too
         else:
             info["value"] = float(self.q @ z)
