@@ -21,7 +21,7 @@ from graspopt.physics import (  # noqa: E402
     simulate,
     vertical_sinusoid,
 )
-from graspopt.physics.scene import object_inertia, resolve_package_uris  # noqa: E402
+from graspopt.physics.assets import object_inertia, resolve_package_uris  # noqa: E402
 from graspopt.robot import Box, Cylinder, Hand  # noqa: E402
 from graspopt.scene import demo_scene_path  # noqa: E402
 

@@ -19,7 +19,9 @@ from graspopt import analytic
 from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, shown, vector3
 from graspopt._validate import plannable as _plannable
 
-__all__ = ["MAX_MAGNITUDE", "MIN_MAGNITUDE", "Contact", "ContactModel", "tangent_basis", "tangent_frames"]
+__all__ = [
+    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "Contact", "ContactModel", "tangent_basis", "tangent_frames", "unit_frame",
+]
 
 ContactModel = Literal["soft", "point"]
 
@@ -38,29 +40,38 @@ def tangent_frames(normals: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.
     """
     unit, frames = [], []
     for x, y, z in np.asarray(normals, dtype=float).reshape(-1, 3).tolist():
-        sq = x * x + y * y + z * z
-        if not 1e-150 < sq < 1e150:
-            # the squares of a huge (1e160) or tiny normal over/underflow: rescale first, or a
-            # huge normal would become the zero vector (one comparison per contact otherwise)
-            big = max(abs(x), abs(y), abs(z))
-            x, y, z = x / big, y / big, z / big
-            sq = x * x + y * y + z * z
-        s = 1.0 / math.sqrt(sq)
-        x, y, z = x * s, y * s, z * s
-        ax, ay, az = abs(x), abs(y), abs(z)
-        # t1 = e_a - (e_a . n) n for the axis e_a least aligned with n
-        if ax <= ay and ax <= az:
-            u, v, w = 1.0 - x * x, -x * y, -x * z
-        elif ay <= az:
-            u, v, w = -y * x, 1.0 - y * y, -y * z
-        else:
-            u, v, w = -z * x, -z * y, 1.0 - z * z
-        s = 1.0 / math.sqrt(u * u + v * v + w * w)
-        u, v, w = u * s, v * s, w * s
+        x, y, z, u, v, w, p, q, r = unit_frame(x, y, z)
         unit.append((x, y, z))
-        # rows of [t1, t2 = n x t1, n]
-        frames.append(((u, y * w - z * v, x), (v, z * u - x * w, y), (w, x * v - y * u, z)))
+        frames.append(((u, p, x), (v, q, y), (w, r, z)))  # rows of [t1, t2, n]
     return np.array(unit, dtype=float).reshape(-1, 3), np.array(frames, dtype=float).reshape(-1, 3, 3)
+
+
+def unit_frame(x: float, y: float, z: float) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """The unit normal n, t1 and t2 = n x t1 of one finite, non-zero normal (x, y, z), as 9 floats.
+
+    t1 is e_a - (e_a . n) n, normalised, for the world axis e_a least aligned with n (the
+    first one on a tie).  Plain float arithmetic, so that :mod:`graspopt.kernels` compiles
+    this same function for the per-tick geometry (one definition of the frames).
+    """
+    sq = x * x + y * y + z * z
+    if not (sq > 1e-150 and sq < 1e150):
+        # the squares of a huge (1e160) or tiny normal over/underflow: rescale first, or a
+        # huge normal would become the zero vector (one comparison per contact otherwise)
+        big = max(abs(x), abs(y), abs(z))
+        x, y, z = x / big, y / big, z / big
+        sq = x * x + y * y + z * z
+    s = 1.0 / math.sqrt(sq)
+    x, y, z = x * s, y * s, z * s
+    ax, ay, az = abs(x), abs(y), abs(z)
+    if ax <= ay and ax <= az:
+        u, v, w = 1.0 - x * x, -x * y, -x * z
+    elif ay <= az:
+        u, v, w = -y * x, 1.0 - y * y, -y * z
+    else:
+        u, v, w = -z * x, -z * y, 1.0 - z * z
+    s = 1.0 / math.sqrt(u * u + v * v + w * w)
+    u, v, w = u * s, v * s, w * s
+    return x, y, z, u, v, w, y * w - z * v, z * u - x * w, x * v - y * u
 
 
 def tangent_basis(normal: ArrayLike) -> NDArray[np.float64]:

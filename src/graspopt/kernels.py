@@ -17,11 +17,16 @@ import math
 import numpy as np
 from numba import njit
 
+from graspopt.contact import unit_frame
+
 __all__ = [
     "grip_transform_compiled", "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled",
     "slip_slack_compiled",
 ]
 
+
+#: contact.unit_frame compiled: the frames of the per-tick geometry are those of Contact and Grasp
+_unit_frame = njit(cache=True, error_model="numpy")(unit_frame)
 
 @njit(cache=True, error_model="numpy")
 def grip_transform_compiled(positions: np.ndarray, normals: np.ndarray, origin: np.ndarray, soft: np.ndarray,
@@ -34,26 +39,10 @@ def grip_transform_compiled(positions: np.ndarray, normals: np.ndarray, origin: 
     """
     G[:] = 0.0
     for i in range(normals.shape[0]):
-        x, y, z = normals[i, 0], normals[i, 1], normals[i, 2]
-        sq = x * x + y * y + z * z
-        if not (sq < 1e300 and sq > 1e-300):
-            big = max(abs(x), abs(y), abs(z))
-            x, y, z = x / big, y / big, z / big
-            sq = x * x + y * y + z * z
-        s = 1.0 / math.sqrt(sq)
-        x, y, z = x * s, y * s, z * s
-        ax, ay, az = abs(x), abs(y), abs(z)
-        if ax <= ay and ax <= az:
-            u, v, w = 1.0 - x * x, -x * y, -x * z
-        elif ay <= az:
-            u, v, w = -y * x, 1.0 - y * y, -y * z
-        else:
-            u, v, w = -z * x, -z * y, 1.0 - z * z
-        s = 1.0 / math.sqrt(u * u + v * v + w * w)
-        u, v, w = u * s, v * s, w * s
+        x, y, z, u, v, w, p, q, r = _unit_frame(normals[i, 0], normals[i, 1], normals[i, 2])
         F = frames[i]
         F[0, 0], F[1, 0], F[2, 0] = u, v, w
-        F[0, 1], F[1, 1], F[2, 1] = y * w - z * v, z * u - x * w, x * v - y * u
+        F[0, 1], F[1, 1], F[2, 1] = p, q, r
         F[0, 2], F[1, 2], F[2, 2] = x, y, z
         rx = positions[i, 0] - origin[0]
         ry = positions[i, 1] - origin[1]

@@ -24,11 +24,7 @@ Units: SI (m, kg, s, N, N*m).  World frame = the hand's base (palm) frame.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
-import re
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,9 +32,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt.contact import tangent_basis
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
+from graspopt.physics.assets import (
+    hand_urdf_path,
+    import_mujoco,
+    mujoco_available,
+    object_inertia,
+    quaternion_of,
+    resolve_package_uris,
+    with_compiler_options,
+)
 
 __all__ = [
     "DEFAULT_SOLIMP",
@@ -78,140 +82,6 @@ DEFAULT_JOINT_DAMPING = 0.02
 DEFAULT_ARMATURE = 1e-5
 #: Rolling friction of the fingertip pairs (MuJoCo needs 5 numbers; condim 4 ignores these).
 _ROLLING = 1e-4
-
-
-def mujoco_available() -> bool:
-    """True when the ``mujoco`` Python package (``graspopt[sim]``) can be imported."""
-    return importlib.util.find_spec("mujoco") is not None
-
-
-def _mujoco() -> Any:
-    try:
-        import mujoco
-    except ImportError as exc:  # pragma: no cover - the [sim] extra is in [test]
-        raise ImportError("graspopt.physics needs MuJoCo: pip install 'graspopt[sim]'") from exc
-    return mujoco
-
-
-# --------------------------------------------------------------------------- URDF
-
-
-def hand_urdf_path(hand: Any) -> Path:
-    """The URDF file of a built-in hand (``Hand.salisbury()``, ``Hand.allegro()``).
-
-    Raises
-    ------
-    SceneError
-        For another hand: pass its URDF to :func:`build_scene` as ``urdf``.
-    """
-    if hand.name == "salisbury_hand":
-        from graspopt.robot import salisbury_urdf_path
-
-        return salisbury_urdf_path()
-    if hand.name == "allegro_right_hand":
-        import example_robot_data
-
-        return Path(example_robot_data.load("allegro_right_hand").urdf).resolve()
-    raise SceneError(f"hand {hand.name!r}: not a built-in hand; pass urdf=PATH to build_scene")
-
-
-def _package_dir(package: str, urdf: Path) -> Path | None:
-    # ROS resolution: a folder named after the package above the URDF, or on ROS_PACKAGE_PATH
-    for parent in urdf.resolve().parents:
-        if parent.name == package:
-            return parent
-        if (parent / package).is_dir():
-            return parent / package
-    for root in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
-        if root and (Path(root) / package).is_dir():
-            return Path(root) / package
-    return None
-
-
-def resolve_package_uris(text: str, urdf: str | Path) -> tuple[str, list[Path]]:
-    """Replace every mesh ``filename`` of a URDF by an absolute path; check the files exist.
-
-    ``package://PKG/rest`` resolves to ``DIR/rest`` with ``DIR`` a folder named ``PKG``
-    above the URDF file (or on ``ROS_PACKAGE_PATH``); a relative path resolves against
-    the URDF's folder.
-
-    Returns
-    -------
-    text : str
-        The URDF with absolute mesh paths.
-    meshes : list of Path
-        The mesh files.
-
-    Raises
-    ------
-    SceneError
-        Naming the URDF, the URI and why it does not resolve (unknown package, missing file).
-    """
-    urdf = Path(urdf)
-    meshes: list[Path] = []
-
-    def replace(match: re.Match[str]) -> str:
-        uri = match.group(2)
-        if uri.startswith("package://"):
-            package, _, rest = uri[len("package://"):].partition("/")
-            root = _package_dir(package, urdf)
-            if root is None:
-                raise SceneError(f"{urdf}: mesh {uri!r}: package {package!r} not found above the URDF "
-                                 "or on ROS_PACKAGE_PATH")
-            path = root / rest
-        elif uri.startswith("file://"):
-            path = Path(uri[len("file://"):])
-        else:
-            path = Path(uri) if Path(uri).is_absolute() else urdf.parent / uri
-        if not path.is_file():
-            raise SceneError(f"{urdf}: mesh {uri!r}: file {str(path)!r} does not exist")
-        meshes.append(path.resolve())
-        return f"{match.group(1)}{path.resolve()}{match.group(3)}"
-
-    out = re.sub(r'(<mesh\b[^>]*?\bfilename\s*=\s*")([^"]*)(")', replace, text)
-    return out, meshes
-
-
-# --------------------------------------------------------------------------- object
-
-
-def object_inertia(obj: Any, mass: float) -> tuple[FloatArray, FloatArray]:
-    """Principal moments of inertia of a solid object (kg*m^2) and its frame's rotation.
-
-    Sphere 2/5 m r^2; cylinder m r^2 / 2 about its axis and m (3 r^2 + h^2) / 12 across;
-    box m (b^2 + c^2) / 12 about each axis (a, b, c the edge lengths).
-
-    Returns
-    -------
-    inertia : (3,) ndarray
-        Diagonal inertia in the body frame.
-    rotation : (3, 3) ndarray
-        Body frame axes in the world frame (a cylinder's z is its axis, a box's axes its edges).
-    """
-    from graspopt.robot import Box, Cylinder, Sphere
-
-    if isinstance(obj, Sphere):
-        i = 0.4 * mass * obj.radius**2
-        return np.full(3, i), np.eye(3)
-    if isinstance(obj, Cylinder):
-        r, h = obj.radius, obj.height
-        across = mass * (3.0 * r * r + h * h) / 12.0
-        # principal axes: any frame with the cylinder's axis third
-        return np.array([across, across, 0.5 * mass * r * r]), tangent_basis(obj.axis)
-    if isinstance(obj, Box):
-        a, b, c = obj.size
-        return mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b]), np.array(obj.rotation)
-    raise SceneError(f"object {obj!r}: must be a graspopt Sphere, Cylinder or Box")
-
-
-def _quat(rotation: FloatArray) -> FloatArray:
-    mujoco = _mujoco()
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rotation, dtype=float).reshape(9))
-    return q
-
-
-# --------------------------------------------------------------------------- scene
 
 
 @dataclass(frozen=True)
@@ -331,13 +201,13 @@ class PhysicsScene:
 
     def reset(self) -> None:
         """Hand at ``q0``, object at its initial pose, everything at rest; forces cleared."""
-        mujoco = _mujoco()
+        mujoco = import_mujoco()
         d = self.data
         mujoco.mj_resetData(self.model, d)
         d.qpos[self.qpos_index] = self.q0
         a = self.object_qpos
         d.qpos[a:a + 3] = self.obj.center
-        d.qpos[a + 3:a + 7] = _quat(object_inertia(self.obj, self.mass)[1])
+        d.qpos[a + 3:a + 7] = quaternion_of(object_inertia(self.obj, self.mass)[1])
         mujoco.mj_forward(self.model, d)
 
     def hand_state(self) -> tuple[FloatArray, FloatArray]:
@@ -385,7 +255,7 @@ class PhysicsScene:
 
     def contacts(self) -> MujocoContact:
         """MuJoCo's own fingertip-object contacts (what the sensors should recover)."""
-        mujoco = _mujoco()
+        mujoco = import_mujoco()
         k = self.n_fingers
         d = self.data
         force = np.zeros((k, 3))
@@ -436,7 +306,7 @@ class PhysicsScene:
         Computed from ``qfrc_bias`` at zero velocity on a scratch MjData (the
         simulation state is untouched); compare :meth:`graspopt.robot.Hand.gravity_torques`.
         """
-        mujoco = _mujoco()
+        mujoco = import_mujoco()
         scratch = mujoco.MjData(self.model)
         scratch.qpos[:] = self.data.qpos
         scratch.qpos[self.qpos_index] = self.q0 if q is None else np.asarray(q, dtype=float)
@@ -445,19 +315,8 @@ class PhysicsScene:
         return scratch.qfrc_bias[self.dof_index].copy()
 
 
-def _compiler_tag(text: str) -> str:
-    root = ET.fromstring(text)
-    for old in root.findall("mujoco"):
-        root.remove(old)
-    mj = ET.Element("mujoco")
-    ET.SubElement(mj, "compiler", {"strippath": "false", "fusestatic": "false", "discardvisual": "false",
-                                   "balanceinertia": "true"})
-    root.insert(0, mj)
-    return ET.tostring(root, encoding="unicode")
-
-
 def _find_tip_geom(body: Any, radius: float) -> Any:
-    mujoco = _mujoco()
+    mujoco = import_mujoco()
     for geom in body.geoms:
         if (geom.type == mujoco.mjtGeom.mjGEOM_SPHERE and abs(geom.size[0] - radius) < 1e-9
                 and np.allclose(geom.pos, 0.0, atol=1e-9)):
@@ -516,7 +375,7 @@ def build_scene(
         A mesh that does not resolve, an object out of the fingers' reach, a fingertip
         frame that is not a URDF link, bad numbers; the message names the culprit.
     """
-    mujoco = _mujoco()
+    mujoco = import_mujoco()
     from graspopt.robot import GraspConfigurationError
 
     if not (isinstance(mass, int | float) and math.isfinite(mass) and mass > 0):
@@ -545,7 +404,7 @@ def build_scene(
 
     text, meshes = resolve_package_uris(path.read_text(), path)
     try:
-        spec = mujoco.MjSpec.from_string(_compiler_tag(text))
+        spec = mujoco.MjSpec.from_string(with_compiler_options(text))
     except ValueError as exc:
         raise SceneError(f"{path}: MuJoCo cannot load the URDF: {exc}") from exc
     spec.option.timestep = float(timestep)
@@ -566,7 +425,7 @@ def build_scene(
                              diffuse=[0.8, 0.8, 0.8])
 
     # object
-    body = spec.worldbody.add_body(name="graspopt_object", pos=obj.center, quat=_quat(rot))
+    body = spec.worldbody.add_body(name="graspopt_object", pos=obj.center, quat=quaternion_of(rot))
     body.add_freejoint(name="graspopt_object_free")
     body.mass = float(mass)
     body.inertia = inertia
