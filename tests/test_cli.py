@@ -128,6 +128,15 @@ def test_verdict_rule_on_the_slip_limit():
     assert one_point_contact(0.1, 10.0).is_held()
 
 
+def test_verdict_reads_the_same_limits_from_a_layout():
+    """verdict(plan, layout=...) (ForcePlanner's per-tick form) gives the reasons the contacts give."""
+    from graspopt.layout import Layout
+
+    for f_t, f_n in ((0.4, 1.0), (0.5, 1.0), (0.6, 1.0), (0.1, 10.5), (0.1, 0.0)):
+        plan = one_point_contact(f_t, f_n)
+        assert verdict(plan, layout=Layout.from_grasp(plan.grasp)) == verdict(plan)
+
+
 def test_verdict_checks_equilibrium_and_finiteness():
     plan = one_point_contact(0.1, 1.0)
     off = ForcePlan.from_contact_vector(plan.grasp, plan.wrench + [0, 0, 1e-3, 0, 0, 0], plan.contact_vector,

@@ -389,7 +389,7 @@ class ForcePlanner:
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
         # a plan is returned only when it passes the one rule (solution.verdict): every limit,
         # equilibrium (EQUILIBRIUM_RTOL relative: backends project onto it), finite eps
-        checked = verdict(plan, torque_limits=self._limits)
+        checked = verdict(plan, torque_limits=self._limits, layout=self.layout)
         if not checked.held:
             info["solver_status"] = result.status
             info["reason"] = "solver returned a plan that fails its checks: " + "; ".join(checked.reasons)

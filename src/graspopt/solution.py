@@ -197,7 +197,8 @@ class Verdict:
 
 
 def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
-            names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None) -> Verdict:
+            names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
+            layout: Layout | None = None) -> Verdict:
     """The one rule for "this plan holds the object" (CLI, its JSON and :meth:`ForcePlan.is_held`).
 
     A plan holds when all of these are true:
@@ -216,23 +217,35 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     passes every check holds (the checks are on the plan itself, not on the solver's
     claim), and an ``optimal`` one that fails a check does not.  ``names`` and
     ``joint_names`` label contacts and joints in the reasons (default: their indices).
+    ``layout`` (``Layout.from_grasp(plan.grasp)``), when the caller has it, saves reading
+    the contacts' parameters one by one (a ForcePlanner, every tick).
     """
     reasons: list[str] = []
     numbers = np.concatenate([plan.contact_vector, plan.normal_forces, plan.margins])
     if not np.all(np.isfinite(numbers)):
         return Verdict(False, ("the plan has non-finite forces or margins",))
-    contacts = plan.grasp.contacts
-    for i, c in enumerate(contacts):
+    if layout is None:
+        contacts = plan.grasp.contacts
+        active = np.array([c.active for c in contacts], dtype=bool)
+        f_min = np.array([c.f_min for c in contacts], dtype=float)
+        f_crush = np.array([c.f_crush for c in contacts], dtype=float)
+    else:
+        active, f_min, f_crush = layout.active, layout.f_min, layout.f_crush
+    margins, normal, epsilon = plan.margins, plan.normal_forces, plan.epsilon
+    slips = margins < -LIMIT_TOL
+    on_limit = ~slips & active & ~np.isfinite(epsilon)
+    low, high = normal < f_min - LIMIT_TOL, normal > f_crush + LIMIT_TOL
+    for i in np.flatnonzero(slips | on_limit | low | high).tolist():  # only a failing plan loops
         label = repr(names[i]) if names is not None and i < len(names) else str(i)
-        margin, f_n, eps = float(plan.margins[i]), float(plan.normal_forces[i]), float(plan.epsilon[i])
-        if margin < -LIMIT_TOL:
+        margin, f_n = float(margins[i]), float(normal[i])
+        if slips[i]:
             reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")
-        elif c.active and not math.isfinite(eps):
+        elif on_limit[i]:
             reasons.append(f"contact {label} is on its slip limit (margin {margin:.3g} N, eps = inf)")
-        if f_n < c.f_min - LIMIT_TOL:
-            reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {c.f_min:g} N")
-        if f_n > c.f_crush + LIMIT_TOL:
-            reasons.append(f"contact {label}: f_n = {f_n:.6g} N > f_crush = {c.f_crush:g} N")
+        if low[i]:
+            reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {f_min[i]:g} N")
+        if high[i]:
+            reasons.append(f"contact {label}: f_n = {f_n:.6g} N > f_crush = {f_crush[i]:g} N")
     scale = 1.0 + max(float(np.abs(plan.wrench).max(initial=0.0)),
                       float(np.abs(plan.contact_vector).max(initial=0.0)))
     residual = plan.equilibrium_residual()
