@@ -63,6 +63,9 @@ class _TickGrasp(Grasp):
             out.append(c)
         return tuple(out)
 
+    def __len__(self) -> int:
+        return len(self._tick[3])
+
     @property
     def positions(self) -> FloatArray:
         return self._tick[0].copy()
