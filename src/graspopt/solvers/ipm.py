@@ -25,7 +25,9 @@ number of contacts (docs/theory.md, "The native solver"; Boyd & Wegbreit, IEEE
 T-RO 2007, eliminate the same way for point contacts).  Each solve is refined
 against the unregularised system.
 
-Everything here is ``numba.njit(cache=True)`` on plain arrays; no Python objects.
+The cone algebra is in :mod:`graspopt.solvers.cones`, the KKT system's factorisation and
+solves in :mod:`graspopt.solvers.kkt`; this module is the iteration.  Everything is
+``numba.njit(cache=True)`` on plain arrays; no Python objects.
 """
 
 from __future__ import annotations
@@ -35,10 +37,21 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["ZERO", "NONNEG", "SOC", "SETTINGS", "STATUS", "conic_solve", "soc_nt_scaling"]
+from graspopt.solvers.cones import (
+    NONNEG,
+    SOC,
+    ZERO,
+    jordan_product,
+    lambda_solve,
+    max_step,
+    nt_scaling,
+    soc_nt_scaling,
+    soc_residual,
+    w_times,
+)
+from graspopt.solvers.kkt import factor_kkt, kkt_multiply, solve_kkt
 
-#: cone type codes
-ZERO, NONNEG, SOC = 0, 1, 2
+__all__ = ["ZERO", "NONNEG", "SOC", "SETTINGS", "STATUS", "conic_solve", "soc_nt_scaling"]
 
 #: status codes of conic_solve (info[0]) and their names
 STATUS = ("solved", "almost_solved", "primal_infeasible", "dual_infeasible", "max_iterations", "numerical_error")
@@ -58,484 +71,6 @@ def default_settings() -> np.ndarray:
     for idx, value in SETTINGS.values():
         out[idx] = value
     return out
-
-
-# -- second-order cone algebra ----------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
-def _soc_residual(x: np.ndarray, o: int, d: int) -> float:
-    """x0 - ||x1|| of the cone x[o:o+d] (>= 0 inside)."""
-    r = 0.0
-    for i in range(1, d):
-        r += x[o + i] * x[o + i]
-    return x[o] - math.sqrt(r)
-
-
-@njit(cache=True, error_model="numpy")
-def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, W: np.ndarray, Winv: np.ndarray,
-                   lam: np.ndarray) -> bool:
-    """Nesterov-Todd scaling of the cone rows o..o+d: W (symmetric, W z = W^-1 s = lambda).
-
-    W = eta (2 v v' - J), W^-1 = (2 J v v' J - J) / eta with J = diag(1, -1, ...),
-    eta = (s'Js / z'Jz)^(1/4), v = (w + e) / sqrt(2 (w0 + 1)) and w the normalised
-    scaling point (s/|s| + J z/|z|) / (2 gamma) (Vandenberghe, "The CVXOPT linear
-    and quadratic cone program solvers", sec. 4.2).  False when s or z has left
-    the cone interior (the caller stops).
-    """
-    ns = 0.0
-    nz = 0.0
-    for i in range(1, d):
-        ns += s[o + i] * s[o + i]
-        nz += z[o + i] * z[o + i]
-    ns = math.sqrt(ns)
-    nz = math.sqrt(nz)
-    ss = (s[o] - ns) * (s[o] + ns)
-    zz = (z[o] - nz) * (z[o] + nz)
-    if not (ss > 0.0 and zz > 0.0 and s[o] > 0.0 and z[o] > 0.0):
-        return False
-    sn = math.sqrt(ss)
-    zn = math.sqrt(zz)
-    dot = 0.0
-    for i in range(d):
-        dot += s[o + i] * z[o + i]
-    dot /= sn * zn
-    gamma = math.sqrt(0.5 * (1.0 + dot))
-    eta = math.sqrt(sn / zn)
-    v = lam[o : o + d]  # scratch: lambda is written last
-    w0 = (s[o] / sn + z[o] / zn) / (2.0 * gamma)
-    c = 1.0 / math.sqrt(2.0 * (w0 + 1.0))
-    v1 = 0.0
-    for i in range(1, d):
-        v[i] = c * (s[o + i] / sn - z[o + i] / zn) / (2.0 * gamma)
-        v1 += v[i] * v[i]
-    # v'Jv = 1 exactly (up to rounding), so that W and W^-1 below are inverses of each other
-    # also where s or z is close to the cone boundary and s'Js has lost digits
-    v[0] = math.sqrt(1.0 + v1)
-    for i in range(d):
-        ji = 1.0 if i == 0 else -1.0
-        for j in range(d):
-            jj = 1.0 if j == 0 else -1.0
-            J = ji if i == j else 0.0
-            W[i, j] = eta * (2.0 * v[i] * v[j] - J)
-            Winv[i, j] = (2.0 * ji * v[i] * jj * v[j] - J) / eta
-    for i in range(d):
-        acc = 0.0
-        for j in range(d):
-            acc += W[i, j] * z[o + j]
-        lam[o + i] = acc
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def _soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
-    """Largest alpha >= 0 with x + alpha dx in the cone (x interior); 1e300 when unbounded."""
-    a = dx[o] * dx[o]
-    b = x[o] * dx[o]
-    c = x[o] * x[o]
-    for i in range(1, d):
-        a -= dx[o + i] * dx[o + i]
-        b -= x[o + i] * dx[o + i]
-        c -= x[o + i] * x[o + i]
-    b *= 2.0
-    best = 1e300
-    if dx[o] < 0.0:
-        best = -x[o] / dx[o]
-    if c <= 0.0:
-        return 0.0
-    if a == 0.0:
-        if b < 0.0:
-            best = min(best, -c / b)
-        return best
-    disc = b * b - 4.0 * a * c
-    if disc < 0.0:
-        return best
-    sq = math.sqrt(disc)
-    qq = -0.5 * (b + sq) if b >= 0.0 else -0.5 * (b - sq)
-    for root in (qq / a, c / qq if qq != 0.0 else 1e300):
-        if root > 0.0 and root < best:
-            best = root
-    return best
-
-
-# -- the structured KKT system ------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
-def _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam) -> bool:
-    """W (nonneg: sqrt(s/z) per row; SOC: a d x d block, and W'W = W^2) and lambda = W z for every cone."""
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                if not (s[r] > 0.0 and z[r] > 0.0):
-                    return False
-                wdiag[r] = math.sqrt(s[r] / z[r])
-                lam[r] = math.sqrt(s[r] * z[r])
-        elif cone_type[c] == SOC:
-            k = soc_index[c]
-            if not soc_nt_scaling(s, z, o, d, Wsoc[k], Wisoc[k], lam):
-                return False
-            W = Wsoc[k]
-            W2 = W2soc[k]
-            for i in range(d):
-                for j in range(i + 1):
-                    acc = 0.0
-                    for p in range(d):
-                        acc += W[i, p] * W[p, j]
-                    W2[i, j] = acc
-                    W2[j, i] = acc
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def _lower(K, a, b, v):
-    """K[a, b] += v into the lower triangle."""
-    if a >= b:
-        K[a, b] += v
-    else:
-        K[b, a] += v
-
-
-@njit(cache=True, error_model="numpy")
-def _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
-            Bb, V, VD, S, Sd, ng, ld, psign, first):
-    """Factorise the KKT system [P A'; A -W'W] through its blocks (see the module notes).
-
-    Block bk's unknowns are its columns and its cone rows (its non-negative rows are
-    eliminated first: adding a_r a_r' / W_r^2 is harmless, eliminating a cone's rows is
-    not, as measured in docs/decisions.md); upos gives each one's place in the block's
-    elimination order.  The local system K_b = [H_b, A_b'; A_b, -W_b'W_b] is factorised
-    as L D L' with the static regularisation +/- reg (quasi-definite: every pivot has a
-    known sign, psign).  The Schur complement on y = (global columns, coupling rows),
-    S = C - sum_b B_b' K_b^-1 B_b, is factorised the same way.  With the unknowns that
-    meet the coupling rows last in each block, V_b = L_b^-1 B_b is zero above them
-    (first[bk, col] is its first non-zero row) and costs little.
-    """
-    nb = blk_start.shape[0] - 1
-    ny = S.shape[0]
-    nC = coupling.shape[0]
-    n = pdiag.shape[0]
-    S[:] = 0.0
-    for i in range(ng):
-        S[i, i] = pdiag[blk_start[nb] + i] + reg
-    for ci in range(nC):
-        r = coupling[ci]
-        c = cone_of_row[r]
-        S[ng + ci, ng + ci] = -(wdiag[r] * wdiag[r] if cone_type[c] == NONNEG else 0.0) - reg
-        for i in range(ng):
-            S[ng + ci, i] = ACg[i, ci]
-    for bk in range(nb):
-        o = blk_start[bk]
-        nx = blk_start[bk + 1] - o
-        r0 = blk_rows_ptr[bk]
-        mr = blk_rows_ptr[bk + 1] - r0
-        N = nx + mr
-        K = Kb[bk]
-        B = Bb[bk]
-        for i in range(N):
-            for j in range(N):
-                K[i, j] = 0.0
-            for j in range(ny):
-                B[i, j] = 0.0
-        for j in range(o, o + nx):
-            pj = upos[j]
-            K[pj, pj] = pdiag[j] + reg
-            for ci in range(nC):
-                B[pj, ng + ci] = ACb[bk, pj, ci]
-        for e in range(elim_ptr[bk], elim_ptr[bk + 1]):
-            r = elim_rows[e]
-            coef = 1.0 / (wdiag[r] * wdiag[r])
-            for p in range(indptr[r], indptr[r + 1]):
-                c1 = indices[p]
-                v1 = coef * data[p]
-                g1 = col_block[c1] != bk
-                for pq in range(indptr[r], indptr[r + 1]):
-                    c2 = indices[pq]
-                    v = v1 * data[pq]
-                    g2 = col_block[c2] != bk
-                    if not g1 and not g2:
-                        if upos[c2] <= upos[c1]:
-                            K[upos[c1], upos[c2]] += v
-                    elif not g1 and g2:
-                        B[upos[c1], upos[c2]] += v
-                    elif g1 and g2 and upos[c2] <= upos[c1]:
-                        S[upos[c1], upos[c2]] += v
-        for li in range(mr):
-            r = blk_rows[r0 + li]
-            row = upos[n + r]
-            for p in range(indptr[r], indptr[r + 1]):
-                col = indices[p]
-                if col_block[col] == bk:
-                    _lower(K, row, upos[col], data[p])
-                else:
-                    B[row, upos[col]] += data[p]
-            # -W^2 of the row's cone (a second-order cone's rows are all among the block's unknowns)
-            c = cone_of_row[r]
-            if cone_type[c] == NONNEG:
-                K[row, row] -= wdiag[r] * wdiag[r]
-            else:
-                W2 = W2soc[soc_index[c]]
-                i = r - cone_start[c]
-                for j in range(i + 1):
-                    _lower(K, row, upos[n + cone_start[c] + j], -W2[i, j])
-            K[row, row] -= reg
-        D = Db[bk]
-        _ldl(K, D, N, psign[bk], ld)
-        # V = L^-1 B from each column's first non-zero row, VD = D^-1 V; S -= V' D^-1 V
-        Vb = V[bk]
-        VDb = VD[bk]
-        fb = first[bk]
-        for col in range(ny):
-            st = N
-            for i in range(N):
-                if B[i, col] != 0.0:
-                    st = i
-                    break
-            fb[col] = st
-            for i in range(st):
-                Vb[i, col] = 0.0
-            for i in range(st, N):
-                acc = B[i, col]
-                for k in range(st, i):
-                    acc -= K[i, k] * Vb[k, col]
-                Vb[i, col] = acc
-            for i in range(N):
-                VDb[i, col] = Vb[i, col] / D[i]
-        for i in range(ny):
-            for j in range(i + 1):
-                acc = 0.0
-                for k in range(max(fb[i], fb[j]), N):
-                    acc += Vb[k, i] * VDb[k, j]
-                S[i, j] -= acc
-    for j in range(ny):
-        ld[j] = 1.0 if j < ng else -1.0
-    _ldl(S, Sd, ny, ld[:ny].copy(), ld)
-
-
-@njit(cache=True, error_model="numpy")
-def _ldl(K, D, N, sign, ld):
-    """L D L' of K[:N, :N] in place (lower triangle; unit diagonal implied).
-
-    Quasi-definite: pivot j has the sign sign[j]; a pivot of the wrong sign or below
-    1e-13 (rounding) is replaced by +/- 2e-7, as Clarabel's dynamic regularisation
-    does, and refinement absorbs the change.
-    """
-    for j in range(N):
-        dj = K[j, j]
-        for k in range(j):
-            ld[k] = K[j, k] * D[k]
-            dj -= K[j, k] * ld[k]
-        if not (dj * sign[j] > 1e-13):
-            dj = sign[j] * 2e-7
-        D[j] = dj
-        inv = 1.0 / dj
-        for i in range(j + 1, N):
-            acc = K[i, j]
-            for k in range(j):
-                acc -= K[i, k] * ld[k]
-            K[i, j] = acc * inv
-
-
-@njit(cache=True, error_model="numpy")
-def _solve_once(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
-    """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
-    nb = blk_start.shape[0] - 1
-    ny = S.shape[0]
-    nC = coupling.shape[0]
-    n = rx.shape[0]
-    # eliminated rows: rt = rx + A_E' W_E^-2 rz_E
-    for j in range(n):
-        rt[j] = rx[j]
-    for e in range(elim_ptr[nb]):
-        r = elim_rows[e]
-        coef = rz[r] / (wdiag[r] * wdiag[r])
-        for p in range(indptr[r], indptr[r + 1]):
-            rt[indices[p]] += data[p] * coef
-    for i in range(ng):
-        y[i] = rt[blk_start[nb] + i]
-    for ci in range(nC):
-        y[ng + ci] = rz[coupling[ci]]
-    # u_b = L_b^-1 r_b;  y -= V_b' D_b^-1 u_b
-    for bk in range(nb):
-        o = blk_start[bk]
-        nx = blk_start[bk + 1] - o
-        r0 = blk_rows_ptr[bk]
-        N = nx + blk_rows_ptr[bk + 1] - r0
-        K = Kb[bk]
-        D = Db[bk]
-        ub = u[bk]
-        for j in range(o, o + nx):
-            ub[upos[j]] = rt[j]
-        for li in range(r0, blk_rows_ptr[bk + 1]):
-            ub[upos[n + blk_rows[li]]] = rz[blk_rows[li]]
-        for i in range(N):
-            acc = ub[i]
-            for k in range(i):
-                acc -= K[i, k] * ub[k]
-            ub[i] = acc
-        VDb = VD[bk]
-        fb = first[bk]
-        for col in range(ny):
-            acc = 0.0
-            for i in range(fb[col], N):
-                acc += VDb[i, col] * ub[i]
-            y[col] -= acc
-    for i in range(ny):
-        acc = y[i]
-        for k in range(i):
-            acc -= S[i, k] * y[k]
-        y[i] = acc
-    for i in range(ny):
-        y[i] /= Sd[i]
-    for i in range(ny - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, ny):
-            acc -= S[k, i] * y[k]
-        y[i] = acc
-    for i in range(ng):
-        dx[blk_start[nb] + i] = y[i]
-    for ci in range(nC):
-        dz[coupling[ci]] = y[ng + ci]
-    # [dx_b; dz_b] = L_b^-T D_b^-1 (u_b - V_b y)
-    for bk in range(nb):
-        o = blk_start[bk]
-        nx = blk_start[bk + 1] - o
-        r0 = blk_rows_ptr[bk]
-        N = nx + blk_rows_ptr[bk + 1] - r0
-        K = Kb[bk]
-        D = Db[bk]
-        ub = u[bk]
-        Vb = V[bk]
-        fb = first[bk]
-        for col in range(ny):
-            yc = y[col]
-            for i in range(fb[col], N):
-                ub[i] -= Vb[i, col] * yc
-        for i in range(N):
-            ub[i] /= D[i]
-        for i in range(N - 1, -1, -1):
-            acc = ub[i]
-            for k in range(i + 1, N):
-                acc -= K[k, i] * ub[k]
-            ub[i] = acc
-        for j in range(o, o + nx):
-            dx[j] = ub[upos[j]]
-        for li in range(r0, blk_rows_ptr[bk + 1]):
-            dz[blk_rows[li]] = ub[upos[n + blk_rows[li]]]
-    # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E)
-    for e in range(elim_ptr[nb]):
-        r = elim_rows[e]
-        acc = -rz[r]
-        for p in range(indptr[r], indptr[r + 1]):
-            acc += data[p] * dx[indices[p]]
-        dz[r] = acc / (wdiag[r] * wdiag[r])
-
-
-@njit(cache=True, error_model="numpy")
-def _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc,
-                  dx, dz, ox, oz):
-    """[ox; oz] = [P A'; A -W'W] [dx; dz] (unregularised; W'W = 0 on the equality rows)."""
-    for j in range(n):
-        ox[j] = pdiag[j] * dx[j]
-    for r in range(m):
-        acc = 0.0
-        zr = dz[r]
-        for p in range(indptr[r], indptr[r + 1]):
-            acc += data[p] * dx[indices[p]]
-            ox[indices[p]] += data[p] * zr
-        oz[r] = acc
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                oz[r] -= wdiag[r] * wdiag[r] * dz[r]
-        elif cone_type[c] == SOC:
-            W2 = W2soc[soc_index[c]]
-            for i in range(d):
-                acc = 0.0
-                for j in range(d):
-                    acc += W2[i, j] * dz[o + j]
-                oz[o + i] -= acc
-
-
-
-@njit(cache=True, error_model="numpy")
-def _max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
-    alpha = 1e300
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                if ds[r] < 0.0:
-                    alpha = min(alpha, -s[r] / ds[r])
-                if dz[r] < 0.0:
-                    alpha = min(alpha, -z[r] / dz[r])
-        elif cone_type[c] == SOC:
-            alpha = min(alpha, _soc_step(s, ds, o, d))
-            alpha = min(alpha, _soc_step(z, dz, o, d))
-    return alpha
-
-
-@njit(cache=True, error_model="numpy")
-def _jordan(a, b, out, cone_type, cone_start, cone_dim):
-    """out = a o b (Jordan product per cone; equality rows: 0)."""
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                out[r] = a[r] * b[r]
-        elif cone_type[c] == SOC:
-            acc = 0.0
-            for i in range(d):
-                acc += a[o + i] * b[o + i]
-            out[o] = acc
-            for i in range(1, d):
-                out[o + i] = a[o] * b[o + i] + b[o] * a[o + i]
-        else:
-            for r in range(o, o + d):
-                out[r] = 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def _w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc):
-    """out = W v (or W^-1 v) per cone; equality rows: 0."""
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                out[r] = v[r] / wdiag[r] if inverse else v[r] * wdiag[r]
-        elif cone_type[c] == SOC:
-            M = Wisoc[soc_index[c]] if inverse else Wsoc[soc_index[c]]
-            for i in range(d):
-                acc = 0.0
-                for j in range(d):
-                    acc += M[i, j] * v[o + j]
-                out[o + i] = acc
-        else:
-            for r in range(o, o + d):
-                out[r] = 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def _lam_solve(lam, v, out, cone_type, cone_start, cone_dim):
-    """out = lambda \\ v: the u with lambda o u = v, per cone; equality rows: 0."""
-    for c in range(cone_type.shape[0]):
-        o, d = cone_start[c], cone_dim[c]
-        if cone_type[c] == NONNEG:
-            for r in range(o, o + d):
-                out[r] = v[r] / lam[r]
-        elif cone_type[c] == SOC:
-            rho = lam[o] * lam[o]
-            dot = 0.0
-            for i in range(1, d):
-                rho -= lam[o + i] * lam[o + i]
-                dot += lam[o + i] * v[o + i]
-            u0 = (lam[o] * v[o] - dot) / rho
-            out[o] = u0
-            for i in range(1, d):
-                out[o + i] = (v[o + i] - u0 * lam[o + i]) / lam[o]
-        else:
-            for r in range(o, o + d):
-                out[r] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -698,7 +233,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
 
     def residual_norm(rhs_x, rhs_z, out_x, out_z):
         """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|)."""
-        _kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag,
+        kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag,
                       W2soc, out_x, out_z, ex, ez)
         err = 0.0
         scale = 1e-300
@@ -715,7 +250,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     refine_now = np.zeros(1, dtype=np.bool_)
 
     def solve(rhs_x, rhs_z, out_x, out_z):
-        _solve_once(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
+        solve_kkt(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
                     elim_ptr, elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
         if not refine_now[0]:  # far from the solution an inexact direction costs nothing
             return
@@ -724,7 +259,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         for _ in range(refine):
             if err <= 1e-10 * scale:
                 break
-            _solve_once(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
+            solve_kkt(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                         elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
             for j in range(n):
                 out_x[j] += cx[j]
@@ -744,7 +279,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         kkt_err[0] = max(kkt_err[0], err / scale)
 
     def factor():
-        _factor(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
+        factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
                 blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
                 Bb, V, VD, S, Sd, ng, ld, psign, first)
 
@@ -775,7 +310,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
                 for r in range(o, o + d):
                     worst = max(worst, -v[r])
             elif cone_type[c] == SOC:
-                worst = max(worst, -_soc_residual(v, o, d))
+                worst = max(worst, -soc_residual(v, o, d))
         shift = max(0.0, 1.0 + worst)  # every cone at least 1 inside
         for c in range(nc):
             o, d = cone_start[c], cone_dim[c]
@@ -873,7 +408,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             break
         # scaling and factorisation; refined solves once the iterate is close (mu small)
         refine_now[0] = mu < 1e-3 * mu0 or it >= 6
-        if not _scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam):
+        if not nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam):
             status = NUMERR
             break
         factor()
@@ -896,15 +431,15 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         alpha = 0.0
         for phase in range(2):
             if phase == 0:
-                _jordan(lam, lam, d_s, cone_type, cone_start, cone_dim)
+                jordan_product(lam, lam, d_s, cone_type, cone_start, cone_dim)
                 d_kap = kappa * tau
                 fac = 1.0
             else:
                 # Mehrotra: (W^-T ds_a) o (W dz_a) - sigma mu e
-                _w_times(dsa, t1, True, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
-                _w_times(dza, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
-                _jordan(lam, lam, d_s, cone_type, cone_start, cone_dim)
-                _jordan(t1, t2, hz, cone_type, cone_start, cone_dim)
+                w_times(dsa, t1, True, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+                w_times(dza, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+                jordan_product(lam, lam, d_s, cone_type, cone_start, cone_dim)
+                jordan_product(t1, t2, hz, cone_type, cone_start, cone_dim)
                 for c in range(nc):
                     o, d = cone_start[c], cone_dim[c]
                     if cone_type[c] == NONNEG:
@@ -917,8 +452,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
                 d_kap = kappa * tau + dkap_a * dtau_a - sigma * mu
                 fac = 1.0 - sigma
             # rhs: [-fac rx; -fac rz + W'(lambda \ d_s)]
-            _lam_solve(lam, d_s, t1, cone_type, cone_start, cone_dim)
-            _w_times(t1, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            lambda_solve(lam, d_s, t1, cone_type, cone_start, cone_dim)
+            w_times(t1, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
             for j in range(n):
                 hx[j] = -fac * rx[j]
             for r in range(m):
@@ -935,12 +470,12 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
             for r in range(m):
                 dza[r] = z2[r] + dtau * z1[r]
             # ds = -W'(lambda \ d_s) - W'W dz
-            _w_times(dza, t1, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
-            _w_times(t1, hz, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            w_times(dza, t1, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            w_times(t1, hz, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
             for r in range(m):
                 dsa[r] = -t2[r] - hz[r]
             dkap = -(d_kap + kappa * dtau) / tau
-            alpha = _max_step(s, dsa, z, dza, cone_type, cone_start, cone_dim)
+            alpha = max_step(s, dsa, z, dza, cone_type, cone_start, cone_dim)
             if dtau < 0.0:
                 alpha = min(alpha, -tau / dtau)
             if dkap < 0.0:
