@@ -575,3 +575,23 @@ def test_sensor_reading_by_hand():
     est = estimate_contact(SphereTip(radius=r), force, moment)
     np.testing.assert_allclose(est.point, [0, 0, r], atol=1e-15)
     assert est.normal_force == pytest.approx(2.0) and est.torsion == pytest.approx(1e-3)
+
+
+def test_readings_beyond_the_plannable_range_are_refused_without_warnings():
+    """A finite but huge reading (its squares overflow) is OUT_OF_RANGE, silently (no NumPy warning
+    reaches a control loop), while the ordinary rows of the same batch are estimated as usual."""
+    import warnings
+
+    from graspopt.sensing import SphereTip, estimate_contacts
+    from graspopt.sensing.inversion import SensingStatus
+
+    tip = SphereTip(radius=0.01)
+    forces = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1e200], [0.0, 0.0, -1.0]])
+    moments = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1e13, 0.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        est = estimate_contacts(tip, forces, moments)
+    assert est.status.tolist() == [SensingStatus.OK, SensingStatus.OUT_OF_RANGE, SensingStatus.OUT_OF_RANGE]
+    assert est.valid.tolist() == [True, False, False]
+    single = estimate_contacts(tip, forces[:1], moments[:1])
+    assert np.array_equal(est.point[0], single.point[0]) and est.normal_force[0] == single.normal_force[0]

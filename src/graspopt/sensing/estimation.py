@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
-from graspopt._validate import finite_number, shown
+from graspopt._validate import MAX_MAGNITUDE, finite_number, shown
 from graspopt.sensing.inversion import SensingStatus
 from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
 
@@ -27,6 +27,7 @@ FloatArray = NDArray[np.float64]
 
 _MESSAGES = {
     SensingStatus.NON_FINITE: "the reading must be finite numbers",
+    SensingStatus.OUT_OF_RANGE: f"a force or moment component beyond {MAX_MAGNITUDE:g} (N, N*m): not a sensor reading",
     SensingStatus.PURE_MOMENT: (
         "pure moment: |force| < threshold but |moment| > moment_threshold; "
         "no contact force on the fingertip produces it"
@@ -167,8 +168,11 @@ def estimate_contacts(
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
 
     finite = np.all(np.isfinite(f_on_tip), axis=1) & np.all(np.isfinite(m_on_tip), axis=1)
-    f_on_tip = np.where(finite[:, None], f_on_tip, 0.0)
-    m_on_tip = np.where(finite[:, None], m_on_tip, 0.0)
+    with np.errstate(invalid="ignore"):
+        in_range = (np.abs(f_on_tip).max(axis=1) <= MAX_MAGNITUDE) & (np.abs(m_on_tip).max(axis=1) <= MAX_MAGNITUDE)
+    usable = finite & in_range  # the rest is solved with zeros (no warning) and refused below
+    f_on_tip = np.where(usable[:, None], f_on_tip, 0.0)
+    m_on_tip = np.where(usable[:, None], m_on_tip, 0.0)
     f_norm = np.linalg.norm(f_on_tip, axis=1)
     no_force = (f_norm < threshold) | (f_norm == 0.0)
     quiet = np.linalg.norm(m_on_tip, axis=1) <= moment_threshold
@@ -185,6 +189,7 @@ def estimate_contacts(
     status = np.where((status == SensingStatus.OK) & steep, SensingStatus.TANGENT, status)
     silent = np.where(quiet, SensingStatus.NO_CONTACT, SensingStatus.PURE_MOMENT)
     status = np.where(no_force, silent, status)
+    status = np.where(in_range | ~finite, status, SensingStatus.OUT_OF_RANGE)
     status = np.where(finite, status, SensingStatus.NON_FINITE).astype(np.int8)
 
     valid = (status == SensingStatus.OK) | (status == SensingStatus.NO_CONTACT)

@@ -114,6 +114,9 @@ class SensingStatus(IntEnum):
     OFF_SURFACE = 5
     """The only contact that pushes into the fingertip lies off the sensing surface (capsule
     base or below it); on the sensing surface the force would pull the fingertip outward."""
+    OUT_OF_RANGE = 6
+    """A force or moment component beyond MAX_MAGNITUDE (1e12 N, N*m): no sensor reads that,
+    and its squares overflow (the planner refuses such numbers too)."""
 
 
 def unit_rows(v: FloatArray) -> FloatArray:
