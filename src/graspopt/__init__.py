@@ -10,7 +10,9 @@ Modules, one concept each:
 - :mod:`graspopt.contact`, :mod:`graspopt.grasp`: contacts and the grip transform;
 - :mod:`graspopt.layout`: a grasp's contacts as arrays and the per-contact figures of a plan;
 - :mod:`graspopt.status`: the solver statuses and objective names every planner reports;
-- :mod:`graspopt.planner`: the multi-finger min-max SOCP (cvxpy + Clarabel);
+- :mod:`graspopt.planner`: the multi-finger min-max SOCP (cvxpy + Clarabel), with its cvxpy
+  model in :mod:`graspopt.socp` and its infeasibility diagnosis in :mod:`graspopt.diagnosis`;
+- :mod:`graspopt.single_finger`: the paper's one-finger problem as a cone program;
 - :mod:`graspopt.problem`: the cone program, described once for every solver;
 - :mod:`graspopt.force_planner`: the same plan at control rate through a backend of
   :mod:`graspopt.solvers` (a registry: Clarabel direct, graspopt's own compiled
@@ -56,7 +58,7 @@ _EXPORTS: dict[str, str] = {
     "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
     "plan_grasps": "graspopt.batch",
-    "solve_single_finger": "graspopt.planner",
+    "solve_single_finger": "graspopt.single_finger",
     "verdict": "graspopt.solution",
 }
 # submodules reachable as attributes (graspopt.analytic...) without importing them up front
@@ -104,8 +106,9 @@ if TYPE_CHECKING:  # the static view of the same names, for type checkers and ID
     from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError
     from graspopt.force_planner import ForcePlanner
     from graspopt.grasp import Grasp
-    from graspopt.planner import plan_forces, solve_single_finger
+    from graspopt.planner import plan_forces
     from graspopt.robot import Box, Cylinder, GraspConfigurationError, Hand, Sphere
+    from graspopt.single_finger import solve_single_finger
     from graspopt.solution import ForcePlan, SingleFingerPlan, Verdict, verdict
 
 

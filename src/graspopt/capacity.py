@@ -37,9 +37,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import shown
+from graspopt.diagnosis import diagnose_infeasibility
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
-from graspopt.planner import diagnose_infeasibility, hand_torque_rows, slip_constraints, torsion_scale
+from graspopt.planner import hand_torque_rows
+from graspopt.problem import torsion_scale
+from graspopt.socp import slip_constraints
 from graspopt.solution import ForcePlan
 from graspopt.status import ACCEPTED
 

@@ -415,9 +415,9 @@ class ForcePlanner:
             Non-finite input or a zero normal ("bad_input").
         InfeasibleGraspError
             No plan (or the solver failed): the reason from
-            :func:`graspopt.planner.diagnose_infeasibility` (cvxpy, only on this path).
+            :func:`graspopt.diagnosis.diagnose_infeasibility` (cvxpy, only on this path).
         """
-        from graspopt.planner import diagnose_infeasibility  # cvxpy: only on this path
+        from graspopt.diagnosis import diagnose_infeasibility  # cvxpy: only on this path
 
         plan = self.solve(wrench, positions, normals, q)
         if plan.status == "bad_input":

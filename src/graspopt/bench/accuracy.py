@@ -9,7 +9,7 @@ import numpy as np
 from graspopt.bench.cases import accuracy_case
 from graspopt.bench.reference import closed_form_normal_force
 from graspopt.bench.timing import progress_bar
-from graspopt.planner import solve_single_finger
+from graspopt.single_finger import solve_single_finger
 
 __all__ = ["accuracy_section"]
 

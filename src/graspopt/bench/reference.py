@@ -18,7 +18,8 @@ from graspopt import analytic
 from graspopt.contact import Contact, tangent_frames
 from graspopt.grasp import Grasp
 from graspopt.grasp import grip_transform as grasp_grip_transform
-from graspopt.planner import distance_floor, error_expression, slip_constraints, torsion_scale
+from graspopt.problem import distance_floor, torsion_scale
+from graspopt.socp import error_expression, slip_constraints
 from graspopt.solvers.settings import PLAN_OPTIONS
 
 __all__ = ["DPPMinMax", "closed_form_normal_force", "grip_transform"]

@@ -23,7 +23,8 @@ from graspopt.bench.methods import (
 )
 from graspopt.bench.reference import DPPMinMax
 from graspopt.bench.timing import planner_tick, progress_bar, stats_us, time_round_robin, turns
-from graspopt.planner import plan_forces, solve_single_finger
+from graspopt.planner import plan_forces
+from graspopt.single_finger import solve_single_finger
 
 __all__ = ["speed_methods", "speed_section"]
 

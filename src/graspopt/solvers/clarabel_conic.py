@@ -2,7 +2,7 @@
 
 Same variables, cones and constants as :mod:`graspopt.planner` (scaled local
 vector x, slip distance delta_i, u_i >= beta_i / delta_i through the balanced
-rotated cone of :func:`graspopt.planner.error_expression`, eps_i =
+rotated cone of :func:`graspopt.socp.error_expression`, eps_i =
 alpha_i |f_n - F_nom| + u_i <= t), written as Clarabel's
 
     minimise 1/2 z'Pz + q'z   s.t.  A z + s = b,  s in K,   z = [x, delta, u, (t | e)]
