@@ -14,7 +14,14 @@ Each returned plan must be either right or flagged:
   max eps within 1e-6 relative of the best SOCP optimum among them (the QP backends are not the
   exact min-max: feasibility only);
 - flagged: status other than "optimal", or plan_forces raising InfeasibleGraspError /
-  SolverError.  ForcePlanner.solve and plan_batch must not raise at all.
+  SolverError.  ForcePlanner.solve and plan_batch must not raise at all;
+- refused at the limit (counted apart, "at limit"): plan_forces raising
+  InfeasibleGraspError(reason="at_load_limit"), a ForcePlanner plan flagged with
+  info["reason"] == "at_load_limit" (issue 12, item 2), both with the capacity ratio.
+
+Issue 12, item 2: at 1 - 1e-4 every SOCP plan is right; at 1 - 1e-6 every SOCP plan that is
+not right is refused at the limit or flagged with a reason (plan_batch: its status, BatchPlan
+has no per-grasp reason).
 
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
 cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
@@ -91,10 +98,11 @@ def cases():
 @pytest.fixture(scope="module", autouse=True)
 def _report():
     yield
-    print("\nnear-limit plans (right / flagged / refused / wrong), per backend and 1 - s/s*:")
+    print("\nnear-limit plans (right / flagged / refused / refused at the load limit / wrong), "
+          "per backend and 1 - s/s*:")
     for (backend, e), c in sorted(COUNTS.items(), key=lambda kv: (BACKENDS.index(kv[0][0]), -kv[0][1])):
         print(f"  {backend:12s} e={e:.0e}: right {c['right']:2d}  flagged {c['flagged']:2d}  "
-              f"refused {c['refused']:2d}  wrong {c['wrong']:2d}  "
+              f"refused {c['refused']:2d}  at limit {c['at limit']:2d}  wrong {c['wrong']:2d}  "
               + ", ".join(f"{k[7:]} {v}" for k, v in sorted(c.items()) if k.startswith("status ")))
     print(f"  plan_forces refusals (all calls, reference optima included): {dict(REFUSALS)}")
 
@@ -116,23 +124,30 @@ REFUSALS: Counter[str] = Counter()
 
 def _plan(backend: str, grasp, w) -> ForcePlan | None:
     """The backend's plan, or None when it refused (plan_forces' documented exceptions)."""
+    return _attempt(backend, grasp, w)[0]
+
+
+def _attempt(backend: str, grasp, w) -> tuple[ForcePlan | None, str | None]:
+    """(the backend's plan, None) or (None, the refusal's reason: plan_forces' documented exceptions)."""
     if backend == "plan_forces":
         try:
-            return plan_forces(grasp, w)
+            return plan_forces(grasp, w), None
         except InfeasibleGraspError as exc:
             REFUSALS[f"InfeasibleGraspError({exc.reason})"] += 1
-            return None
+            if exc.reason == "at_load_limit":
+                assert abs(exc.details["capacity_ratio"] - 1.0) <= 1e-4
+            return None, str(exc.reason)
         except SolverError as exc:
             REFUSALS[f"SolverError({exc.status})"] += 1
-            return None
+            return None, "solver_error"
     if backend == "plan_batch":
         b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
         c = b.contact_vector[0]
         if not np.all(np.isfinite(c)):
             assert b.status[0] != "optimal", "an optimal batch plan without a contact vector"
-            return None
-        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0)
-    return ForcePlanner(grasp, backend=backend).solve(w)
+            return None, str(b.status[0])
+        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0), None
+    return ForcePlanner(grasp, backend=backend).solve(w), None
 
 
 _OPTIMA: dict[tuple[int, float], dict[str, float]] = {}
@@ -163,6 +178,18 @@ _PASSIVE_SLIP = ("plan_forces' stage two accepts a tie-break plan by planner._ma
                  "issue 12, item 4) may exceed the level (seed 7010 at 1 - 1e-2: 55.27953 for t* = 55.27942; "
                  "seed 7001 at 1 - 1e-4: 3103.151 for t* = 3103.129)")
 KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP, ("plan_forces", 1e-4): _PASSIVE_SLIP}
+# Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
+_KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose their digits as the duals grow "
+                  "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum, which "
+                  "restore_bound then cannot meet) and Clarabel's re-solves fail the same way: seeds 7000, "
+                  "7006, 7010 flagged optimal_inaccurate by every backend")
+#: backends whose plans at 1 - 1e-6 are flagged without a reason (strict)
+UNEXPLAINED: dict[str, str] = {
+    "plan_forces": "plan_forces flags optimal_inaccurate plans at 1 - 1e-6 without saying why (no info['checks'] "
+                   "or reason when stage two ends inaccurate; 2 of the 12 cases)",
+}
+NOT_YET_EXACT: dict[str, str] = {"native": _KERNEL_STALLS, "clarabel": _KERNEL_STALLS, "plan_batch": _KERNEL_STALLS,
+                                 "plan_forces": _PASSIVE_SLIP}
 
 
 def _params():
@@ -173,6 +200,20 @@ def _params():
             yield pytest.param(backend, e, marks=marks, id=f"{backend}-{e:.0e}")
 
 
+def _said_params():
+    for backend in SOCP:
+        bug = UNEXPLAINED.get(backend)
+        marks = [pytest.mark.xfail(strict=True, reason=bug)] if bug else []
+        yield pytest.param(backend, marks=marks, id=backend)
+
+
+def _exact_params():
+    for backend in SOCP:
+        bug = NOT_YET_EXACT.get(backend)
+        marks = [pytest.mark.xfail(strict=True, reason=bug)] if bug else []
+        yield pytest.param(backend, marks=marks, id=backend)
+
+
 @pytest.mark.parametrize(("backend", "e"), list(_params()))
 def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> None:
     counts = COUNTS.setdefault((backend, e), Counter())
@@ -181,12 +222,18 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
     wrong = []
     for seed, grasp, _d, cap in cases:
         w = near_limit_wrench(cap, e)
-        plan = _plan(backend, grasp, w)
+        plan, refusal = _attempt(backend, grasp, w)
         if plan is None:
-            counts["refused"] += 1
+            counts["at limit" if refusal == "at_load_limit" else "refused"] += 1
             continue
         if plan.status != "optimal":
-            counts["flagged"] += 1
+            if plan.info.get("reason") == "at_load_limit":
+                assert abs(plan.info["capacity_ratio"] - 1.0) <= 1e-4, (seed, plan.info)
+                counts["at limit"] += 1
+            else:
+                counts["flagged"] += 1
+                if backend == "plan_batch" or plan.info.get("reason") or plan.info.get("checks"):
+                    counts["flagged with reason"] += 1
             counts[f"status {plan.status}"] += 1
             continue
         defects = plan_defects(plan, grasp, w)
@@ -200,6 +247,29 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
         else:
             counts["right"] += 1
     assert not wrong, f"{backend} at 1 - {e:g} of capacity:\n" + "\n".join(wrong)
+
+
+def _counts(cases, backend: str, e: float) -> Counter[str]:
+    if (backend, e) not in COUNTS:  # run alone: count first
+        test_near_limit_plan_is_right_or_flagged(cases, backend, e)
+    return COUNTS[(backend, e)]
+
+
+@pytest.mark.parametrize("backend", list(_exact_params()))
+def test_every_plan_is_right_at_1e4(cases, backend: str) -> None:
+    """Issue 12, item 2: at 1 - 1e-4 of capacity every SOCP backend plans exactly (right, as above)."""
+    c = _counts(cases, backend, 1e-4)
+    assert c["right"] == len(cases), f"{backend} at 1 - 1e-4: {dict(c)}"
+
+
+@pytest.mark.parametrize("backend", list(_said_params()))
+def test_every_plan_at_1e6_is_right_or_says_why(cases, backend: str) -> None:
+    """Issue 12, item 2: at 1 - 1e-6 an SOCP plan is right, refused at the limit (reason
+    "at_load_limit", see the module notes) or flagged with a reason."""
+    c = _counts(cases, backend, 1e-6)
+    unexplained = c["flagged"] - c["flagged with reason"]
+    assert c["wrong"] == 0 and unexplained == 0, \
+        f"{backend} at 1 - 1e-6: {unexplained} flagged plans say not why ({dict(c)})"
 
 
 def test_a_failure_at_the_load_limit_says_so(cases):

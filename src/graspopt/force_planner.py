@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
+from graspopt.exceptions import InfeasibleGraspError
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import OBJECTIVES, Layout
@@ -300,6 +301,23 @@ class ForcePlanner:
             c, info["fallback"] = np.zeros(self.layout.n_vars), "zeros"
         return self._plan(grasp, frames, w, c, status, start, info, None)
 
+    def _at_load_limit(self, grasp: Grasp, w: FloatArray, info: dict[str, object]) -> None:
+        """A flagged SOCP plan of a wrench within planner.AT_LOAD_LIMIT_RTOL of the grasp's load capacity
+        says so: info["reason"] = "at_load_limit" and info["capacity_ratio"] (plan_forces' rule,
+        planner.at_load_limit: one load_capacity solve, on flagged ticks only; bare grasps)."""
+        if self.objective != "minmax" or self._hand is not None or self.backend_name not in ("native", "clarabel"):
+            return
+        from graspopt.planner import at_load_limit  # cvxpy: only on this path
+
+        try:
+            found = at_load_limit(grasp, w)
+        except Exception:  # noqa: BLE001 - never raise in the loop: the plan stays flagged without it
+            return
+        if isinstance(found, InfeasibleGraspError):
+            if "reason" in info:
+                info["solver_reason"] = info["reason"]
+            info.update(reason="at_load_limit", capacity_ratio=found.details["capacity_ratio"])
+
     # -- public -----------------------------------------------------------------------------
     def solve(
         self,
@@ -391,6 +409,8 @@ class ForcePlanner:
         result = self.backend.solve(Gs, w, Ts, self._limits,
                                     true_eps=self._true_objective)
         info = result.info
+        if result.status != "optimal":
+            self._at_load_limit(grasp, w, info)
         if result.status not in ACCEPTED or result.x is None:
             info["solver_status"] = result.status
             flag = "infeasible" if result.status.startswith("infeasible") else "solver_error"
@@ -403,7 +423,13 @@ class ForcePlanner:
         checked = verdict(plan, torque_limits=self._limits)
         if not checked.held:
             info["solver_status"] = result.status
-            info["reason"] = "solver returned a plan that fails its checks: " + "; ".join(checked.reasons)
+            checks = "solver returned a plan that fails its checks: " + "; ".join(checked.reasons)
+            if info.get("reason") == "at_load_limit":
+                info["solver_reason"] = checks
+            else:
+                info["reason"] = checks
+                if result.status == "optimal":
+                    self._at_load_limit(grasp, w, info)
             return self._fallback(grasp, frames, w, "solver_error", start, info)
         self._last_c = c
         return plan

@@ -56,7 +56,7 @@ from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS, SINGLE_FIN
 if TYPE_CHECKING:
     from graspopt.robot import Hand
 
-__all__ = ["Objective", "plan_forces", "solve_single_finger", "CLARABEL_OPTIONS"]
+__all__ = ["Objective", "plan_forces", "solve_single_finger", "CLARABEL_OPTIONS", "at_load_limit"]
 
 Objective = Literal["minmax", "sum", "min_normal"]
 
@@ -454,7 +454,7 @@ def _explained(
     found = _diagnosed(grasp, w, exc.status or "solver_error", torque_map, torque_limits, names)
     if isinstance(found, InfeasibleGraspError) and found.reason != "numerical":
         return found
-    at_limit = _at_load_limit(grasp, w) if torque_map is None else None
+    at_limit = at_load_limit(grasp, w) if torque_map is None else None
     return at_limit if at_limit is not None else exc
 
 
@@ -463,7 +463,7 @@ def _explained(
 AT_LOAD_LIMIT_RTOL = 1e-4
 
 
-def _at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None:
+def at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None:
     """InfeasibleGraspError(reason="at_load_limit") when w is within AT_LOAD_LIMIT_RTOL of the
     largest load along its direction (graspopt.load_capacity, one SOCP), else None."""
     from graspopt.capacity import load_capacity  # capacity imports this module

@@ -25,7 +25,8 @@ from graspopt.kernels import (
 )
 from graspopt.problem import Layout
 
-__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "slack_weights"]
+__all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "restore_bound",
+           "slack_weights"]
 
 FloatArray = NDArray[np.float64]
 
@@ -117,3 +118,107 @@ def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
     out = np.empty(layout.k)
     slip_slack_compiled(np.asarray(x, dtype=float), layout.offsets, layout.soft, layout.mu, out)
     return out
+
+
+def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float,
+                  rounds: int = 6) -> FloatArray | None:
+    """A plan near x with equilibrium exact and every eps_i <= t, by Newton steps on the active set; None if none.
+
+    Near the load limit the slip distances r_i are tiny (1e-5 ... 1e-10 N) and eps_i ~ beta c / r_i
+    changes by the relative amount of a move of r_i: an equilibrium projection of the solver's
+    1e-9 N residual can put a contact's eps well above the bound t (polish's weights cannot help
+    when every contact is close to slip).  Here the constraints that bind at x are linearised and
+    met together, the smallest step (least norm) each round:
+
+    - equilibrium, Gs x = -w;
+    - contact i with beta > 0 (counted by the objective) whose eps_i is within 1e-4 of t or above:
+      r_i(x) = beta c / (t - alpha |f_n - F_nom|) (1 + 1e-8), i.e. eps_i just below t, written on the
+      slack r_i (linear in the cone geometry, so a step from a slipping contact is defined);
+    - contact with beta = 0 on its slip floor (r_i below 1.001 x polish's target): r_i = the target;
+    - f_n within 1e-7 (relative) of F_crush or f_min, or past it: f_n = that limit.
+
+    Stops when every row is met to 1e-14 of the force scale 1 + max |w|, |x| or after ``rounds``;
+    None only when no step is defined (a bound t at or below a contact's force term, NaN).
+    The caller's checks (the limits, meets_bound) decide whether the result is accepted.
+    """
+    L = layout
+    c = L.slack_over_distance()
+    alpha = np.where(L.active, L.alpha, 0.0)
+    has_u = L.beta > 0
+    target = L.floor * c * (1.0 + 1e-6)
+    off = L.offsets
+    fn_i = L.fn_index
+    xx = np.array(x, dtype=float)
+    n = xx.shape[0]
+    if not (t > 0.0 and np.isfinite(t)) or not np.all(np.isfinite(xx)):
+        return None
+    scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(xx).max()))
+    # a row once met stays in the set (a step that ignores it would undo it: the sets oscillated)
+    bound_row = np.zeros(L.k, dtype=bool)
+    pin = np.zeros(L.k)  # the limit f_n is held at (0: free)
+    pinned = np.zeros(L.k, dtype=bool)
+    zero_m = np.zeros(L.k, dtype=bool)
+    for _ in range(rounds):
+        r = slip_slack(L, xx)
+        fn = xx[fn_i]
+        rows: list[FloatArray] = [Gs[i] for i in range(6)]
+        rhs: list[float] = list(-(Gs @ xx + w))
+        worst = float(np.abs(rhs).max()) / scale
+        for i in range(L.k):
+            j = int(off[i])
+            g = np.zeros(n)
+            ft = xx[j:j + 2]
+            nt = float(np.hypot(ft[0], ft[1]))
+            g[j + 2] = L.mu[i]
+            if nt > 0.0:
+                g[j:j + 2] = -ft / nt
+            if L.soft[i] and not zero_m[i]:
+                g[j + 3] = -L.mu[i] * np.sign(xx[j + 3])
+            if L.soft[i] and (zero_m[i] or abs(xx[j + 3]) <= 1e-8 * scale):
+                # |m| has a kink at 0, where the steps oscillated: a moment ~0 is held at 0
+                zero_m[i] = True
+                h = np.zeros(n)
+                h[j + 3] = 1.0
+                rows.append(h)
+                rhs.append(-xx[j + 3])
+                worst = max(worst, abs(xx[j + 3]) / scale)
+            if has_u[i]:
+                room = t - alpha[i] * abs(fn[i] - L.f_nom[i])
+                if not room > 0.0:
+                    return None
+                need = L.beta[i] * c[i] / room
+                if r[i] >= need * (1.0 + 1e-4) and not bound_row[i]:
+                    continue
+                bound_row[i] = True
+                # h = r - beta c / (t - alpha |f_n - F_nom|): its f_n derivative has the second term too
+                g[j + 2] -= need / room * alpha[i] * np.sign(fn[i] - L.f_nom[i])
+                goal = need * (1.0 + 1e-8)
+                rows.append(g)
+                rhs.append(goal - r[i])
+                worst = max(worst, abs(goal - r[i]) / scale)
+            elif r[i] < target[i] * 1.001 or bound_row[i]:
+                bound_row[i] = True
+                rows.append(g)
+                rhs.append(target[i] - r[i])
+                worst = max(worst, abs(target[i] - r[i]) / scale)
+        for i in range(L.k):
+            if not pinned[i]:
+                near = 1e-7 * L.f_crush[i]
+                if fn[i] >= L.f_crush[i] - near:
+                    pinned[i], pin[i] = True, L.f_crush[i]
+                elif fn[i] <= L.f_min[i] + near:
+                    pinned[i], pin[i] = True, L.f_min[i]
+            if pinned[i]:
+                g = np.zeros(n)
+                g[fn_i[i]] = 1.0
+                rows.append(g)
+                rhs.append(pin[i] - fn[i])
+                worst = max(worst, abs(pin[i] - fn[i]) / scale)
+        if worst <= 1e-14:
+            return xx
+        E = np.array(rows)
+        step, *_ = np.linalg.lstsq(E, np.array(rhs), rcond=None)
+        if not np.all(np.isfinite(step)):
+            return None
+        xx += step
+    return xx

@@ -41,7 +41,7 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish
+from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish, restore_bound
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
@@ -192,6 +192,16 @@ class ClarabelBackend(Backend):
         info.update(refined=True, iterations=iters)
         return best_x, best_status
 
+    def _restored(self, x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, bound: float,
+                  true_eps: Any) -> FloatArray | None:
+        """solvers.base.restore_bound's plan at a solved bound, when it meets it (else None)."""
+        if Ts is not None:  # restore_bound knows no torque rows
+            return None
+        restored = restore_bound(x, Gs, w, self.layout, bound)
+        if restored is None or not meets_bound(float(true_eps(restored)), bound):
+            return None
+        return restored
+
     # -- solving -----------------------------------------------------------------------------
     def _run(self, solver: clarabel.DefaultSolver, data: FloatArray, b: FloatArray
              ) -> tuple[str, FloatArray | None]:
@@ -247,6 +257,12 @@ class ClarabelBackend(Backend):
                 x1, status = self._refine(x1, z, status, true_eps, info)
                 polish(x1, Gs, w, L, z[self.program.i_delta])
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
+                # the re-solves missed it (near the load limit): the active set's Newton steps at the bound
+                restored = None if meets_bound(eps, bound) or status != "optimal" else \
+                    self._restored(x1, Gs, w, Ts, bound, true_eps)
+                if restored is not None:
+                    x1, eps = restored, float(true_eps(restored))
+                    info["restored"] = True
                 if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
                     status = "optimal_inaccurate"
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")

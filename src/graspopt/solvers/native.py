@@ -31,7 +31,7 @@ from graspopt.problem import (
 )
 from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult, polish
+from graspopt.solvers.base import Backend, BackendResult, polish, restore_bound
 
 __all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
 
@@ -192,14 +192,19 @@ class NativeBackend(Backend):
         info: dict[str, object] = {"backend": self.name}
         status, x, z = self._solve_kernel(Gs, w, info)
         if x is not None and (status == "optimal" or self._dual_certified()):
-            missed = self._limits_missed(x, Ts, torque_limits)
-            counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
-            if missed is None and (self.objective != "minmax" or true_eps is None or not counted
-                                   or meets_bound(float(true_eps(x)), float(z[self.program.i_t]))):
+            missed = self._missed(x, z, Ts, torque_limits, true_eps)
+            if missed is not None and self.objective == "minmax" and Ts is None:
+                # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
+                # which knows no torque rows)
+                restored = restore_bound(x, Gs, w, self.layout, float(z[self.program.i_t]))
+                if restored is not None and self._missed(restored, z, Ts, torque_limits, true_eps) is None:
+                    x, missed = restored, None
+                    info["restored"] = True
+            if missed is None:
                 if status != "optimal":
                     info["kernel_status"] = status
                 return BackendResult(x, "optimal", info)
-            info["native_status"] = missed or "bound_missed"
+            info["native_status"] = missed
         elif status in ("infeasible", "unbounded"):
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
@@ -218,6 +223,16 @@ class NativeBackend(Backend):
         info = self._info
         pobj, gap, res_d = float(info[2]), float(info[4]), float(info[6])
         return gap <= CERTIFY_GAP * max(1.0, abs(pobj)) and res_d <= CERTIFY_DUAL
+
+    def _missed(self, x: FloatArray, z: FloatArray, Ts: FloatArray | None, limits: FloatArray | None,
+                true_eps: Any) -> str | None:
+        """Why the (projected) plan x is not certified: a limit missed, "bound_missed"; None when it is."""
+        missed = self._limits_missed(x, Ts, limits)
+        counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
+        if missed is None and self.objective == "minmax" and true_eps is not None and counted \
+                and not meets_bound(float(true_eps(x)), float(z[self.program.i_t])):
+            return "bound_missed"
+        return missed
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
