@@ -10,17 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import tightened_torque_limits
+from helpers import max_eps, plan_defects, tightened_torque_limits
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from graspopt import Grasp, Hand, InfeasibleGraspError, Sphere, plan_batch, plan_forces, plan_grasps
+from graspopt import ForcePlan, Grasp, Hand, InfeasibleGraspError, Sphere, plan_batch, plan_forces, plan_grasps
 from graspopt.contact import tangent_frames
 from graspopt.force_planner import ForcePlanner
 from graspopt.grasp import grip_transform
 from graspopt.kernels import grip_transform_compiled
 from graspopt.problem import Layout
 from graspopt.solvers import ipm
+from graspopt.solvers.base import active_set_optimum, restore_bound
 from graspopt.solvers.native import NativeBackend
 from graspopt.testing import random_grasp, random_wrench
 
@@ -297,3 +298,60 @@ def test_native_backend_rejects_unknown_settings():
     grasp = random_grasp(np.random.default_rng(0), 2)
     with pytest.raises(ValueError, match="tol_gapp"):
         NativeBackend(Layout.from_grasp(grasp), "minmax", settings={"tol_gapp": 1e-9})
+
+
+def test_active_set_optimum_is_the_optimum_when_it_certifies():
+    """solvers.base.active_set_optimum from a perturbed optimum (forces moved 1e-7 N, t 1e-4 too high):
+    where it certifies (x*, t*), the plan passes the independent checks (helpers.plan_defects), its
+    true max eps is t* (1e-9) and t* is at most the Clarabel plan's max eps and within 1e-6 of it;
+    a wrong Newton system, multiplier sign or active set would break one of these."""
+    rng = np.random.default_rng(5)
+    certified = 0
+    for i in range(30):
+        grasp = random_grasp(rng, int(rng.integers(2, 6)), passive=i % 3 == 2)
+        w = random_wrench(rng)
+        planner = ForcePlanner(grasp, backend="clarabel")
+        plan = planner.solve(w)
+        if plan.status != "optimal":
+            continue
+        ref = max_eps(grasp, plan)
+        x0 = plan.contact_vector / planner.layout.scale + 1e-7 * rng.standard_normal(planner.layout.n_vars)
+        found = active_set_optimum(x0, ref * (1 + 1e-4), grasp.G * planner.layout.scale, w, planner.layout)
+        if found is None:
+            continue
+        x, t = found
+        mine = ForcePlan.from_contact_vector(grasp, w, planner.layout.scale * x, status="optimal", solve_time=0.0)
+        assert plan_defects(mine, grasp, w) == [], i
+        assert max_eps(grasp, mine) <= t * (1 + 1e-9), i
+        assert ref * (1 - 1e-6) <= t <= ref * (1 + 1e-9), (i, t, ref)
+        certified += 1
+    assert certified >= 5, certified  # 12 of these 30 (measured): the others are left to the solvers
+
+
+def test_restore_bound_meets_the_bound_after_a_perturbation():
+    """solvers.base.restore_bound on a near-limit plan (regression grasp 7017 at 1 - 1e-4) moved off
+    equilibrium by 1e-8 N: the restored plan balances the wrench to 1e-12 and its max eps is within
+    1e-6 of the plan's bound t (the perturbed plan's is not)."""
+    from helpers import regression_case
+
+    from graspopt import load_capacity
+    from graspopt.testing import near_limit_wrench
+
+    grasp, vectors = regression_case("near_limit_7017")
+    w = near_limit_wrench(load_capacity(grasp, vectors["direction"]), 1e-4)
+    planner = ForcePlanner(grasp, backend="native")
+    plan = planner.solve(w)
+    assert plan.status == "optimal", plan.info
+    t = float(plan.info["t"])
+    x = plan.contact_vector / planner.layout.scale
+    x += 1e-8 * np.random.default_rng(0).standard_normal(x.size)
+    Gs = grasp.G * planner.layout.scale
+    before = ForcePlan.from_contact_vector(grasp, w, planner.layout.scale * x, status="optimal", solve_time=0.0)
+    assert not max_eps(grasp, before) <= t * (1 + 1e-6)  # the perturbation matters near the limit
+    restored = restore_bound(x, Gs, w, planner.layout, t)
+    assert restored is not None
+    after = ForcePlan.from_contact_vector(grasp, w, planner.layout.scale * restored, status="optimal",
+                                          solve_time=0.0)
+    assert plan_defects(after, grasp, w) == []
+    assert after.equilibrium_residual() <= 1e-12 * (1 + np.abs(w).max())
+    assert max_eps(grasp, after) <= t * (1 + 1e-6)

@@ -176,13 +176,15 @@ def _optima(cases, e: float) -> dict[str, float]:
 _PASSIVE_SLIP = ("plan_forces' stage two accepts a tie-break plan by planner._max_eps, which counts the "
                  "active contacts only: a passive contact's slip term beta N / d (in the objective since "
                  "issue 12, item 4) may exceed the level (seed 7010 at 1 - 1e-2: 55.27953 for t* = 55.27942; "
-                 "seed 7001 at 1 - 1e-4: 3103.151 for t* = 3103.129)")
+                 "seed 7001 at 1 - 1e-4: 3103.151 for t* = 3103.129); at 1 - 1e-4 seed 7010's plan_forces plan "
+                 "is also 0.7% above the optimum the native and Clarabel backends certify (4620.43 for 4589.36)")
 KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-2): _PASSIVE_SLIP, ("plan_forces", 1e-4): _PASSIVE_SLIP}
 # Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
 _KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose their digits as the duals grow "
-                  "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum, which "
-                  "restore_bound then cannot meet) and Clarabel's re-solves fail the same way: seeds 7000, "
-                  "7006, 7010 flagged optimal_inaccurate by every backend")
+                  "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum), Clarabel's "
+                  "re-solves fail the same way, and solvers.base.active_set_optimum does not converge from "
+                  "either answer (the kernel's leaves contact 0 slipping, Clarabel's max eps is 5e3 x its "
+                  "bound): seed 7000 flagged optimal_inaccurate by every backend")
 #: backends whose plans at 1 - 1e-6 are flagged without a reason (strict)
 UNEXPLAINED: dict[str, str] = {
     "plan_forces": "plan_forces flags optimal_inaccurate plans at 1 - 1e-6 without saying why (no info['checks'] "

@@ -23,10 +23,10 @@ from graspopt.kernels import (
     slack_weights_compiled,
     slip_slack_compiled,
 )
-from graspopt.problem import Layout
+from graspopt.problem import Layout, meets_bound
 
 __all__ = ["Backend", "BackendResult", "Layout", "ACCEPTED", "polish", "project_equilibrium", "restore_bound",
-           "slack_weights"]
+           "slack_weights", "active_set_optimum", "certified_optimum"]
 
 FloatArray = NDArray[np.float64]
 
@@ -120,6 +120,10 @@ def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
     return out
 
 
+#: restore_bound's singular-value cut-offs, in order (see there)
+RESTORE_RCOND = (1e-10, 1e-14, 0.0)
+
+
 def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float,
                   rounds: int = 6) -> FloatArray | None:
     """A plan near x with equilibrium exact and every eps_i <= t, by Newton steps on the active set; None if none.
@@ -135,12 +139,51 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
       r_i(x) = beta c / (t - alpha |f_n - F_nom|) (1 + 1e-8), i.e. eps_i just below t, written on the
       slack r_i (linear in the cone geometry, so a step from a slipping contact is defined);
     - contact with beta = 0 on its slip floor (r_i below 1.001 x polish's target): r_i = the target;
-    - f_n within 1e-7 (relative) of F_crush or f_min, or past it: f_n = that limit.
+    - f_n within 1e-7 (relative) of F_crush or f_min, or past it: f_n = that limit;
+    - a soft contact's moment within 1e-8 of the force scale of 0: m = 0 (|m| has a kink there).
+    A row once in the set stays (a step that ignores it can undo it: the sets oscillated).
 
-    Stops when every row is met to 1e-14 of the force scale 1 + max |w|, |x| or after ``rounds``;
-    None only when no step is defined (a bound t at or below a contact's force term, NaN).
-    The caller's checks (the limits, meets_bound) decide whether the result is accepted.
+    Stops when every row is met to 1e-14 of the force scale 1 + max |w|, |x| or after ``rounds``.
+    The least-norm steps are solved equilibrated with singular values below 1e-10 dropped (the
+    active rows are nearly dependent: unfiltered, a 1e-10 N perturbation moved x by 1e-2 N and
+    took 20 rounds); where that plan misses the bound, again keeping them all (1e-14: slip distances of
+    ~1e-9 N need them), then unscaled (numpy's lstsq: 2 of the 12 suite cases at 1 - 1e-6 are met
+    only so); the plan closest to the bound is returned.  None only when no step is
+    defined (a bound t at or below a contact's force term, NaN).  The caller's checks (the limits,
+    meets_bound) decide whether the result is accepted.
     """
+    best, best_excess = None, np.inf
+    for rcond in RESTORE_RCOND:
+        out, _worst = _restore_once(x, Gs, w, layout, t, rounds, rcond)
+        if out is None:
+            return None
+        excess = _bound_excess(out, Gs, w, layout, t)
+        if excess < best_excess or best is None:
+            best, best_excess = out, excess
+        if excess <= 0.0:
+            break
+    return best
+
+
+def _bound_excess(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float) -> float:
+    """How far x is from restore_bound's goal: max over counted contacts of eps_i / t - 1 - 5e-7, or
+    inf when x leaves a slip cone, a normal-force limit (1e-9 N) or equilibrium (1e-10 relative)."""
+    L = layout
+    r = slip_slack(L, x)
+    fn = x[L.fn_index]
+    scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(x).max()))
+    if np.any(r < 0.0) or np.any(fn > L.f_crush + 1e-9) or np.any(fn < L.f_min - 1e-9) or \
+            float(np.abs(Gs @ x + w).max()) > 1e-10 * scale:
+        return np.inf
+    counted = L.active | (L.beta > 0)
+    eps = np.where(L.active, L.alpha, 0.0) * np.abs(fn - L.f_nom) + np.where(
+        L.beta > 0, L.beta * L.slack_over_distance() / np.where(r > 0.0, r, 1.0), 0.0)
+    return float(eps[counted].max()) / t - 1.0 - 5e-7 if counted.any() else -1.0
+
+
+def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float, rounds: int,
+                  rcond: float) -> tuple[FloatArray | None, float]:
+    """:func:`restore_bound` with one rcond: (x, the largest row residual / force scale at x)."""
     L = layout
     c = L.slack_over_distance()
     alpha = np.where(L.active, L.alpha, 0.0)
@@ -151,14 +194,14 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
     xx = np.array(x, dtype=float)
     n = xx.shape[0]
     if not (t > 0.0 and np.isfinite(t)) or not np.all(np.isfinite(xx)):
-        return None
+        return None, np.inf
     scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(xx).max()))
     # a row once met stays in the set (a step that ignores it would undo it: the sets oscillated)
     bound_row = np.zeros(L.k, dtype=bool)
     pin = np.zeros(L.k)  # the limit f_n is held at (0: free)
     pinned = np.zeros(L.k, dtype=bool)
     zero_m = np.zeros(L.k, dtype=bool)
-    for _ in range(rounds):
+    for round_ in range(rounds + 1):
         r = slip_slack(L, xx)
         fn = xx[fn_i]
         rows: list[FloatArray] = [Gs[i] for i in range(6)]
@@ -185,7 +228,7 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
             if has_u[i]:
                 room = t - alpha[i] * abs(fn[i] - L.f_nom[i])
                 if not room > 0.0:
-                    return None
+                    return None, np.inf
                 need = L.beta[i] * c[i] / room
                 if r[i] >= need * (1.0 + 1e-4) and not bound_row[i]:
                     continue
@@ -214,11 +257,257 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
                 rows.append(g)
                 rhs.append(pin[i] - fn[i])
                 worst = max(worst, abs(pin[i] - fn[i]) / scale)
-        if worst <= 1e-14:
-            return xx
+        if worst <= 1e-14 or round_ == rounds:
+            return xx, worst
         E = np.array(rows)
-        step, *_ = np.linalg.lstsq(E, np.array(rhs), rcond=None)
+        if rcond > 0.0:
+            step = _equilibrated_solve(E, np.array(rhs), rcond=rcond)
+        else:  # unscaled, numpy's default cut-off
+            step = np.linalg.lstsq(E, np.array(rhs), rcond=None)[0]
         if not np.all(np.isfinite(step)):
-            return None
+            return None, np.inf
         xx += step
-    return xx
+    return xx, np.inf  # pragma: no cover - the loop returns
+
+
+def _equilibrated_solve(J: FloatArray, rhs: FloatArray, rcond: float = 1e-14) -> FloatArray:
+    """lstsq of J d = rhs after scaling J's rows and columns to max |entry| 1 (Ruiz, 8 passes):
+    the active set's Newton systems mix entries from 1e-9 to 1e9."""
+    r = np.ones(J.shape[0])
+    c = np.ones(J.shape[1])
+    M = J.copy()
+    for _ in range(8):
+        rm = np.sqrt(np.abs(M).max(axis=1))
+        cm = np.sqrt(np.abs(M).max(axis=0))
+        rm[rm == 0.0] = 1.0
+        cm[cm == 0.0] = 1.0
+        M /= rm[:, None]
+        M /= cm[None, :]
+        r /= rm
+        c /= cm
+    step, *_ = np.linalg.lstsq(M, rhs * r, rcond=rcond)
+    return step * c
+
+
+def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
+                       rounds: int = 12) -> tuple[FloatArray, float] | None:
+    """The min-max optimum (x*, t*) near an approximate solution (x, t), certified by its KKT conditions; None if not.
+
+    For an interior-point answer that stalled near the load limit (its KKT solves lost their
+    digits; "almost solved", or solved at a bound t that its plan cannot meet): the constraints
+    that bind at (x, t) are taken as the active set and Newton's method is run on the optimality
+    conditions of min t over them, in (x, t) and their multipliers lambda:
+
+        e_t = sum_j lambda_j grad h_j(x, t),   h_j(x, t) = 0 for j in the set,
+
+    with the rows (every h concave, so the program is convex): equilibrium Gs x + w (lambda free);
+    per counted contact with beta > 0 whose eps is within 1e-3 of t, h = r(x) - beta c / (t - alpha
+    |f_n - F_nom|) (r the slip cone's slack, eps <= t); with beta = 0 and alpha > 0, h = t - alpha
+    |f_n - F_nom|; a contact on its slip floor, h = r - floor target; f_n at F_crush or f_min.  A
+    soft contact's moment ~0 is held at 0, its |m| term replaced by a free multiplier sigma
+    (a supergradient of -mu |m| at 0 is any value in [-mu, mu]).
+
+    Certified when the conditions hold to 1e-9 (relative), every inequality's lambda >= 0,
+    |sigma| <= mu times its contact's lambdas, and every constraint outside the set holds at
+    (x*, t*): the KKT conditions of a convex program, so t* is the optimum whatever the solver
+    that gave (x, t).  A multiplier of the wrong sign drops its row and the method goes on.
+    """
+    L = layout
+    n = L.n_vars
+    if not (t > 0.0 and np.isfinite(t)) or not np.all(np.isfinite(x)):
+        return None
+    c = L.slack_over_distance()
+    alpha = np.where(L.active, L.alpha, 0.0)
+    counted = L.active | (L.beta > 0)
+    B = L.beta * c
+    target = L.floor * c  # the program's floor itself (polish's is 1e-6 above: a tighter program)
+    off = L.offsets
+    fni = L.fn_index
+    y = np.append(np.array(x, dtype=float), float(t))
+    scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(x).max()))
+
+    def slack(yy: FloatArray, i: int, zero_m: bool) -> tuple[float, FloatArray, FloatArray]:
+        """r_i, its gradient and Hessian in y (the |m| term left out when zero_m)."""
+        j = int(off[i])
+        g = np.zeros(n + 1)
+        Hm = np.zeros((n + 1, n + 1))
+        ft = yy[j:j + 2]
+        nt = float(np.hypot(ft[0], ft[1]))
+        r = L.mu[i] * yy[j + 2] - nt
+        g[j + 2] = L.mu[i]
+        if nt > 0.0:
+            u = ft / nt
+            g[j:j + 2] = -u
+            Hm[j:j + 2, j:j + 2] = -(np.eye(2) - np.outer(u, u)) / nt
+        if L.soft[i] and not zero_m:
+            r -= L.mu[i] * abs(yy[j + 3])
+            g[j + 3] = -L.mu[i] * np.sign(yy[j + 3])
+        return r, g, Hm
+
+    # the active set at (x, t)
+    eps_rows, lin_rows, floor_rows, crush_rows, fmin_rows, m_rows = [], [], [], [], [], []
+    r0 = slip_slack(L, y[:n])
+    fn0 = y[fni]
+    sign = np.where(fn0 >= L.f_nom, 1.0, -1.0)
+    for i in range(L.k):
+        j = int(off[i])
+        if L.soft[i] and abs(y[j + 3]) <= 1e-8 * scale:
+            m_rows.append(i)
+        if counted[i] and B[i] > 0.0:
+            eps_i = alpha[i] * abs(fn0[i] - L.f_nom[i]) + (B[i] / r0[i] if r0[i] > 0.0 else np.inf)
+            if eps_i >= t * (1.0 - 1e-3):
+                eps_rows.append(i)
+        elif counted[i] and alpha[i] > 0.0 and alpha[i] * abs(fn0[i] - L.f_nom[i]) >= t * (1.0 - 1e-3):
+            lin_rows.append(i)
+        if B[i] == 0.0 and r0[i] <= target[i] * 10.0:
+            floor_rows.append(i)
+        if fn0[i] >= L.f_crush[i] * (1.0 - 1e-4):
+            crush_rows.append(i)
+        elif fn0[i] <= L.f_min[i] + 1e-4 * L.f_crush[i]:
+            fmin_rows.append(i)
+    for _attempt in range(6):
+        kinds = ([("eq", r) for r in range(6)] + [("eps", i) for i in eps_rows] + [("lin", i) for i in lin_rows]
+                 + [("floor", i) for i in floor_rows] + [("crush", i) for i in crush_rows]
+                 + [("fmin", i) for i in fmin_rows] + [("m0", i) for i in m_rows])
+        na = len(kinds)
+        lam = np.zeros(na)
+        zero_m = np.zeros(L.k, dtype=bool)
+        zero_m[m_rows] = True
+
+        def evaluate(yy: FloatArray, kinds: list[tuple[str, int]] = kinds, zero_m: NDArray[np.bool_] = zero_m
+                     ) -> tuple[FloatArray, FloatArray, list[FloatArray | None]]:
+            na = len(kinds)
+            h = np.zeros(na)
+            Hrows = np.zeros((na, n + 1))
+            hess: list[FloatArray | None] = []
+            for a, (kind, i) in enumerate(kinds):
+                g = np.zeros(n + 1)
+                Hm = None
+                if kind == "eq":
+                    h[a] = float(Gs[i] @ yy[:n] + w[i])
+                    g[:n] = Gs[i]
+                elif kind in ("eps", "floor"):
+                    r, g, Hm = slack(yy, i, bool(zero_m[i]))
+                    if kind == "floor":
+                        h[a] = r - target[i]
+                    else:
+                        s = 1.0 if yy[fni[i]] >= L.f_nom[i] else -1.0
+                        D = yy[n] - alpha[i] * s * (yy[fni[i]] - L.f_nom[i])
+                        if not D > 0.0:
+                            return h, Hrows, []
+                        h[a] = r - B[i] / D
+                        dD = np.zeros(n + 1)
+                        dD[n] = 1.0
+                        dD[fni[i]] = -alpha[i] * s
+                        g = g + B[i] / D**2 * dD
+                        Hm = Hm - 2.0 * B[i] / D**3 * np.outer(dD, dD)
+                elif kind == "lin":
+                    s = float(sign[i])
+                    h[a] = yy[n] - alpha[i] * s * (yy[fni[i]] - L.f_nom[i])
+                    g[n] = 1.0
+                    g[fni[i]] = -alpha[i] * s
+                elif kind == "crush":
+                    h[a] = L.f_crush[i] - yy[fni[i]]
+                    g[fni[i]] = -1.0
+                elif kind == "fmin":
+                    h[a] = yy[fni[i]] - L.f_min[i]
+                    g[fni[i]] = 1.0
+                else:  # m0
+                    h[a] = yy[int(off[i]) + 3]
+                    g[int(off[i]) + 3] = 1.0
+                Hrows[a] = g
+                hess.append(Hm)
+            return h, Hrows, hess
+
+        yy = y.copy()
+        e_t = np.zeros(n + 1)
+        e_t[n] = 1.0
+        h, Hrows, hess = evaluate(yy)
+        if len(hess) != na:
+            return None
+        lam = _equilibrated_solve(Hrows.T, e_t)  # multipliers at the start: stationarity in lambda alone
+        ok = False
+        for _ in range(rounds):
+            h, Hrows, hess = evaluate(yy)
+            if len(hess) != na:
+                return None
+            F1 = e_t - Hrows.T @ lam
+            big = 1.0 + float(np.abs(lam[:, None] * Hrows).max())
+            if float(np.abs(F1).max()) <= 1e-10 * big and float(np.abs(h).max()) <= 1e-14 * scale:
+                ok = True
+                break
+            W = np.zeros((n + 1, n + 1))
+            for a, Hm in enumerate(hess):
+                if Hm is not None:
+                    W -= lam[a] * Hm
+            J = np.block([[W, -Hrows.T], [Hrows, np.zeros((na, na))]])
+            step = _equilibrated_solve(J, -np.concatenate([F1, h]))
+            if not np.all(np.isfinite(step)):
+                return None
+            # damped: the full step can leave the domain (t below a contact's force term) or the merit
+            merit = max(float(np.abs(F1).max()) / big, float(np.abs(h).max()) / scale)
+            frac = 1.0
+            for _half in range(40):
+                y_try = yy + frac * step[: n + 1]
+                lam_try = lam + frac * step[n + 1:]
+                h2, H2, hess2 = evaluate(y_try)
+                if len(hess2) == na:
+                    F2 = e_t - H2.T @ lam_try
+                    big2 = 1.0 + float(np.abs(lam_try[:, None] * H2).max())
+                    if max(float(np.abs(F2).max()) / big2, float(np.abs(h2).max()) / scale) < merit or frac < 1e-6:
+                        break
+                frac *= 0.5
+            else:
+                return None
+            if len(hess2) != na:
+                return None
+            yy, lam = y_try, lam_try
+        if not ok:
+            return None
+        # the signs: an inequality with lambda < 0 is not active at the optimum
+        wrong = [a for a, (kind, _i) in enumerate(kinds) if kind not in ("eq", "m0") and lam[a] < -1e-9 * big]
+        if wrong:
+            a = min(wrong, key=lambda q: lam[q])
+            kind, i = kinds[a]
+            {"eps": eps_rows, "lin": lin_rows, "floor": floor_rows, "crush": crush_rows, "fmin": fmin_rows}[
+                kind].remove(i)
+            y = yy
+            continue
+        released = False
+        for a, (kind, i) in enumerate(kinds):  # |sigma_i| <= mu (lambda of i's slack rows)
+            if kind == "m0":
+                held = sum(lam[b] for b, (k2, i2) in enumerate(kinds) if i2 == i and k2 in ("eps", "floor"))
+                if abs(lam[a]) > L.mu[i] * held * (1.0 + 1e-9) + 1e-9 * big:
+                    # m = 0 is not optimal: m leaves 0 on the side the multiplier points to
+                    m_rows.remove(i)
+                    yy[int(off[i]) + 3] = -np.sign(lam[a]) * 1e-7 * scale
+                    released = True
+                    break
+        if released:
+            y = yy
+            continue
+        # the constraints outside the set hold at (x*, t*)
+        x_opt, t_opt = yy[:n], float(yy[n])
+        r = slip_slack(L, x_opt)
+        fn = x_opt[fni]
+        for i in range(L.k):
+            if r[i] < target[i] - 1e-13 * scale or fn[i] > L.f_crush[i] * (1.0 + 1e-12) or \
+                    fn[i] < L.f_min[i] - 1e-12 * L.f_crush[i]:
+                return None
+            if counted[i]:
+                eps_i = alpha[i] * abs(fn[i] - L.f_nom[i]) + (B[i] / r[i] if B[i] > 0.0 else 0.0)
+                if eps_i > t_opt * (1.0 + 1e-9):
+                    return None
+        return x_opt, t_opt
+    return None
+
+
+
+def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any
+                      ) -> tuple[FloatArray, float] | None:
+    """:func:`active_set_optimum` from (x, t), kept when the plan's true max eps (``true_eps``) meets
+    its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows)."""
+    found = active_set_optimum(x, t, Gs, w, layout)
+    if found is None or not meets_bound(float(true_eps(found[0])), found[1]):
+        return None
+    return found

@@ -41,7 +41,7 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, polish, restore_bound
+from graspopt.solvers.base import ACCEPTED, Backend, BackendResult, certified_optimum, polish, restore_bound
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
@@ -263,7 +263,14 @@ class ClarabelBackend(Backend):
                 if restored is not None:
                     x1, eps = restored, float(true_eps(restored))
                     info["restored"] = True
-                if not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
+                found = None
+                if (not meets_bound(eps, bound) or status != "optimal") and Ts is None:
+                    # Newton's method on the active set's optimality conditions, certified by them
+                    found = certified_optimum(x1, bound, Gs, w, L, true_eps)
+                if found is not None:
+                    x1, status = found[0], "optimal"
+                    info.update(t=found[1], active_set=True, unique=False)
+                elif not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
                     status = "optimal_inaccurate"
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
                 elif self.tie_break and status == "optimal":

@@ -31,7 +31,7 @@ from graspopt.problem import (
 )
 from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult, polish, restore_bound
+from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
 
 __all__ = ["NativeBackend", "KernelProblem", "STATUS_MAP"]
 
@@ -209,6 +209,13 @@ class NativeBackend(Backend):
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
             info["native_status"] = status
+        if x is not None and self.objective == "minmax" and Ts is None and true_eps is not None:
+            # the kernel stalled (near the load limit): Newton's method on the optimality conditions
+            # of the active set at its answer, certified by them (solvers.base.active_set_optimum)
+            found = certified_optimum(x, float(z[self.program.i_t]), Gs, w, self.layout, true_eps)
+            if found is not None:
+                info.update(t=found[1], active_set=True, unique=False, kernel_status=status)
+                return BackendResult(found[0], "optimal", info)
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
 
     def _dual_certified(self) -> bool:
