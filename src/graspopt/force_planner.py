@@ -304,7 +304,8 @@ class ForcePlanner:
     def _at_load_limit(self, grasp: Grasp, w: FloatArray, info: dict[str, object]) -> None:
         """A flagged SOCP plan of a wrench within planner.AT_LOAD_LIMIT_RTOL of the grasp's load capacity
         says so: info["reason"] = "at_load_limit" and info["capacity_ratio"] (plan_forces' rule,
-        planner.at_load_limit: one load_capacity solve, on flagged ticks only; bare grasps)."""
+        planner.at_load_limit: one load_capacity solve, ~10-25 ms, on flagged ticks only, never on a
+        certificate of infeasibility; bare grasps)."""
         if self.objective != "minmax" or self._hand is not None or self.backend_name not in ("native", "clarabel"):
             return
         from graspopt.planner import at_load_limit  # cvxpy: only on this path
@@ -409,7 +410,7 @@ class ForcePlanner:
         result = self.backend.solve(Gs, w, Ts, self._limits,
                                     true_eps=self._true_objective)
         info = result.info
-        if result.status != "optimal":
+        if result.status not in ("optimal", "infeasible"):  # a certificate of infeasibility needs no capacity
             self._at_load_limit(grasp, w, info)
         if result.status not in ACCEPTED or result.x is None:
             info["solver_status"] = result.status
