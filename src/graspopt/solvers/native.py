@@ -31,7 +31,8 @@ from graspopt.problem import (
 )
 from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult, polish
+from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
+from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
 
 __all__ = ["CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP", "dual_certified"]
 
@@ -40,8 +41,8 @@ IntArray = NDArray[np.int64]
 
 #: kernel status -> the status string plan_forces (cvxpy) uses for it
 STATUS_MAP: dict[str, str] = {
-    "solved": "optimal", "almost_solved": "optimal_inaccurate", "primal_infeasible": "infeasible",
-    "dual_infeasible": "unbounded", "max_iterations": "user_limit", "numerical_error": "solver_error",
+    "solved": OPTIMAL, "almost_solved": OPTIMAL_INACCURATE, "primal_infeasible": INFEASIBLE,
+    "dual_infeasible": UNBOUNDED, "max_iterations": USER_LIMIT, "numerical_error": SOLVER_ERROR,
 }
 
 #: an "almost solved" answer counts when its duality gap (relative) and dual residual are below these
@@ -200,19 +201,31 @@ class NativeBackend(Backend):
         self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
         status, x, z = self._solve_kernel(Gs, w, info)
-        if x is not None and (status == "optimal" or self._dual_certified()):
-            missed = self._limits_missed(x, Ts, torque_limits)
-            counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
-            if missed is None and (self.objective != "minmax" or true_eps is None or not counted
-                                   or meets_bound(float(true_eps(x)), float(z[self.program.i_t]))):
-                if status != "optimal":
+        if x is not None and (status == OPTIMAL or self._dual_certified()):
+            missed = self._missed(x, z, Ts, torque_limits, true_eps)
+            if missed is not None and self.objective == "minmax" and Ts is None:
+                # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
+                # which knows no torque rows)
+                restored = restore_bound(x, Gs, w, self.layout, float(z[self.program.i_t]))
+                if restored is not None and self._missed(restored, z, Ts, torque_limits, true_eps) is None:
+                    x, missed = restored, None
+                    info["restored"] = True
+            if missed is None:
+                if status != OPTIMAL:
                     info["kernel_status"] = status
-                return BackendResult(x, "optimal", info)
-            info["native_status"] = missed or "bound_missed"
-        elif status in ("infeasible", "unbounded"):
+                return BackendResult(x, OPTIMAL, info)
+            info["native_status"] = missed
+        elif status in (INFEASIBLE, UNBOUNDED):
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
             info["native_status"] = status
+        if x is not None and self.objective == "minmax" and Ts is None and true_eps is not None:
+            # the kernel stalled (near the load limit): Newton's method on the optimality conditions
+            # of the active set at its answer, certified by them (solvers.base.active_set_optimum)
+            found = certified_optimum(x, float(z[self.program.i_t]), Gs, w, self.layout, true_eps)
+            if found is not None:
+                info.update(t=found[1], active_set=True, unique=False, kernel_status=status)
+                return BackendResult(found[0], OPTIMAL, info)
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
 
     def _dual_certified(self) -> bool:
@@ -225,6 +238,16 @@ class NativeBackend(Backend):
         of the dual objective, a lower bound on the optimum.
         """
         return bool(dual_certified(self._info))
+
+    def _missed(self, x: FloatArray, z: FloatArray, Ts: FloatArray | None, limits: FloatArray | None,
+                true_eps: Any) -> str | None:
+        """Why the (projected) plan x is not certified: a limit missed, "bound_missed"; None when it is."""
+        missed = self._limits_missed(x, Ts, limits)
+        counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
+        if missed is None and self.objective == "minmax" and true_eps is not None and counted \
+                and not meets_bound(float(true_eps(x)), float(z[self.program.i_t])):
+            return "bound_missed"
+        return missed
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
@@ -242,23 +265,23 @@ class NativeBackend(Backend):
             self._set_weight(0.0)
             status, z = self.run()
             iterations += self.last_iterations
-            self.scale.calibrate(float(z[self.program.i_t]) if status == "optimal" else None)
+            self.scale.calibrate(float(z[self.program.i_t]) if status == OPTIMAL else None)
         if self.tie_break:
             self._set_weight(self.scale.weight)
         status, z = self.run()
         iterations += self.last_iterations
         if self.tie_break:
-            if status == "optimal" and self.scale.rescale(float(z[self.program.i_t])):
+            if status == OPTIMAL and self.scale.rescale(float(z[self.program.i_t])):
                 self._set_weight(self.scale.weight)
                 status, z = self.run()
                 iterations += self.last_iterations
                 info["rescaled"] = True
-                if status == "optimal":
+                if status == OPTIMAL:
                     self.scale.rescale(float(z[self.program.i_t]))
             info.update(unique=True, tie_break_weight=self._weight)
         info["iterations"] = iterations
         info["gap"] = float(self._info[4])
-        if status not in ("optimal", "optimal_inaccurate"):
+        if status not in ACCEPTED:
             return status, None, z
         x = z[: self.layout.n_vars].copy()
         if self.objective == "minmax":
