@@ -82,3 +82,18 @@ def test_polish_restores_equilibrium_floors_and_force_limits(seed: int) -> None:
     floor = layout.floor * layout.slack_over_distance()
     assert np.all(slip_slack(layout, x) >= floor * (1 - 1e-9))
     assert np.abs(x - x0).max() <= 1e-5  # a small correction, not a new plan
+
+
+def test_projection_still_balances_when_the_weights_make_it_singular() -> None:
+    """Weights 1e40 apart (a metric that pins all but five variables) make the weighted 6 x 6
+    system numerically singular; the projection then balances the wrench in the plain metric
+    instead of leaving the solver's residual (the soak found plans 4e-9 N out of equilibrium)."""
+    rng = np.random.default_rng(3)
+    Gs = rng.normal(size=(6, 12))
+    w = rng.normal(size=6)
+    x = rng.normal(size=12)
+    weight = np.full(12, 1e40)
+    weight[:5] = 1.0
+    got = x.copy()
+    project_equilibrium(got, Gs, w, weight)
+    assert np.abs(Gs @ got + w).max() <= 1e-12 * (1 + np.abs(w).max() + np.abs(got).max())

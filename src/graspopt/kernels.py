@@ -66,8 +66,18 @@ def project_equilibrium_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, w
     """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place, M = diag(weight); False (x kept) when singular.
 
     The 6 x 6 system is symmetric positive definite for a grip transform of rank 6;
-    a Cholesky pivot below 1e-14 of the largest diagonal entry means it is not.
+    a Cholesky pivot below 1e-14 of the largest diagonal entry means it is not, or that
+    the metric's weights (up to 1e12 apart next to slip) made it numerically so: then the
+    projection is made in the plain metric M = I, so that equilibrium still holds exactly
+    (the soak found plans left 4e-9 N out of equilibrium by a refused weighted projection).
     """
+    if _project(x, Gs, w, weight):
+        return True
+    return _project(x, Gs, w, np.ones_like(weight))
+
+
+@njit(cache=True, error_model="numpy")
+def _project(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, weight: np.ndarray) -> bool:
     n = x.shape[0]
     r = np.empty(6)
     for i in range(6):
