@@ -24,7 +24,7 @@ from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 
 __all__ = ["LIMIT_TOL", "MARGIN_FLOOR", "ContactFigures", "Layout", "distance_floor", "nominal_plan",
-           "torsion_scale"]
+           "outside_force_limits", "torsion_scale"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -90,6 +90,13 @@ class ContactFigures(NamedTuple):
     margins: FloatArray
     #: eps of eq. 3 (inf outside the limit surface); a passive contact's slip term alone
     epsilon: FloatArray
+
+
+def outside_force_limits(f_n: FloatArray, f_min: FloatArray, f_crush: FloatArray, tolerance: float = LIMIT_TOL
+                         ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(below f_min, above F_crush) per contact, each by more than ``tolerance`` N: the one
+    normal-force rule of the verdict and of the solvers' own checks."""
+    return f_n < f_min - tolerance, f_n > f_crush + tolerance
 
 
 @dataclass(frozen=True)
@@ -208,6 +215,11 @@ class Layout:
         if tolerance < math.inf and bool((figures.margins < -tolerance).any()):
             return math.inf
         return self.objective(figures.epsilon)
+
+    def force_limits_missed(self, f_n: FloatArray, tolerance: float = LIMIT_TOL
+                            ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """:func:`outside_force_limits` with this layout's f_min and F_crush."""
+        return outside_force_limits(f_n, self.f_min, self.f_crush, tolerance)
 
     def objective(self, eps: FloatArray) -> float:
         """:meth:`max_eps` without the limit check, from eps (k,) alone."""

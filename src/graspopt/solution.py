@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt.grasp import Grasp, local_to_world
-from graspopt.layout import LIMIT_TOL, ContactFigures, Layout
+from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
            "contact_figures", "verdict"]
@@ -234,7 +234,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     margins, normal, epsilon = plan.margins, plan.normal_forces, plan.epsilon
     slips = margins < -LIMIT_TOL
     on_limit = ~slips & active & ~np.isfinite(epsilon)
-    low, high = normal < f_min - LIMIT_TOL, normal > f_crush + LIMIT_TOL
+    low, high = outside_force_limits(normal, f_min, f_crush)
     for i in np.flatnonzero(slips | on_limit | low | high).tolist():  # only a failing plan loops
         label = repr(names[i]) if names is not None and i < len(names) else str(i)
         margin, f_n = float(margins[i]), float(normal[i])

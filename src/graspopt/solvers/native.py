@@ -251,8 +251,8 @@ class NativeBackend(Backend):
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
-        f_n = x[self.layout.fn_index]
-        if not (np.all(f_n >= self.layout.f_min - LIMIT_TOL) and np.all(f_n <= self.layout.f_crush + LIMIT_TOL)):
+        low, high = self.layout.force_limits_missed(x[self.layout.fn_index])  # the verdict's rule
+        if low.any() or high.any():
             return "force_limits_missed"
         if Ts is not None and limits is not None and not np.all(np.abs(Ts @ x) <= limits + LIMIT_TOL):
             return "torque_limits_missed"
