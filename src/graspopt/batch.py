@@ -256,8 +256,9 @@ def plan_batch(
     scale_w = 1.0 + np.maximum(np.abs(W[idx]).max(axis=1), np.abs(c).max(axis=1)) if nb else np.zeros(0)
     # solution.verdict's rule (limits, finite eps at active contacts, equilibrium), vectorised
     active_eps = np.where(layout.active, eps, 0.0)
-    within = ((margins >= -LIMIT_TOL).all(axis=1) & (f_n >= layout.f_min - LIMIT_TOL).all(axis=1)
-              & (f_n <= layout.f_crush + LIMIT_TOL).all(axis=1) & (residual <= EQUILIBRIUM_RTOL * scale_w)
+    low, high = layout.force_limits_missed(f_n)
+    within = ((margins >= -LIMIT_TOL).all(axis=1) & ~(low | high).any(axis=1)
+              & (residual <= EQUILIBRIUM_RTOL * scale_w)
               & np.isfinite(c).all(axis=1) & np.isfinite(active_eps).all(axis=1))
     if objective == "minmax" and layout.active.any():
         t = z[:, program.i_t]

@@ -24,7 +24,7 @@ from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 
 __all__ = ["LIMIT_TOL", "MARGIN_FLOOR", "ContactFigures", "Layout", "distance_floor", "nominal_plan",
-           "outside_force_limits", "torsion_scale"]
+           "outside_force_limits", "outside_torque_limits", "torsion_scale"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -90,6 +90,12 @@ class ContactFigures(NamedTuple):
     margins: FloatArray
     #: eps of eq. 3 (inf outside the limit surface); a passive contact's slip term alone
     epsilon: FloatArray
+
+
+def outside_torque_limits(tau: FloatArray, limits: FloatArray, tolerance: float = LIMIT_TOL) -> NDArray[np.bool_]:
+    """Per joint, |tau_j| above its limit by more than ``tolerance`` N*m (NaN counts as outside):
+    the joint-torque rule of the verdict and of the solvers' own checks."""
+    return ~(np.abs(tau) <= limits + tolerance)
 
 
 def outside_force_limits(f_n: FloatArray, f_min: FloatArray, f_crush: FloatArray, tolerance: float = LIMIT_TOL

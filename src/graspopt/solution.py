@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt.grasp import Grasp, local_to_world
-from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits
+from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits, outside_torque_limits
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
            "contact_figures", "verdict"]
@@ -254,7 +254,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     if torque_limits is not None and plan.joint_torques is not None:
         tau = np.abs(plan.joint_torques)
         limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape)
-        for j in np.flatnonzero(~(tau <= limits + LIMIT_TOL)).tolist():
+        for j in np.flatnonzero(outside_torque_limits(tau, limits)).tolist():
             joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
             reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limits[j]:.4g} N*m")
     return Verdict(not reasons, tuple(reasons))

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt.layout import outside_torque_limits
 from graspopt.problem import (
     NONNEG_CONE,
     SOC_CONE,
@@ -29,7 +30,6 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solution import LIMIT_TOL
 from graspopt.solvers import ipm
 from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
 from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
@@ -250,11 +250,11 @@ class NativeBackend(Backend):
         return missed
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
-        """Which limit the (projected) plan misses by more than solution.LIMIT_TOL, or None."""
+        """Which limit the (projected) plan misses by more than layout.LIMIT_TOL (the verdict's rules), or None."""
         low, high = self.layout.force_limits_missed(x[self.layout.fn_index])  # the verdict's rule
         if low.any() or high.any():
             return "force_limits_missed"
-        if Ts is not None and limits is not None and not np.all(np.abs(Ts @ x) <= limits + LIMIT_TOL):
+        if Ts is not None and limits is not None and outside_torque_limits(Ts @ x, limits).any():
             return "torque_limits_missed"
         return None
 
