@@ -371,30 +371,29 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
 
 def _missed(entry: dict[str, Any]) -> list[str]:
     """Which criteria of one benchmark target failed (empty: met)."""
-    out = []
     if "measured" in entry:  # a target with one number (bench.native: growth, plans/s, tick p99, first use)
         return [] if entry.get("pass") else [f"{entry['measured']} {entry.get('unit', '')} vs "
                                              f"{entry.get('target')} {entry.get('unit', '')}".strip()]
-    if str(entry.get("criterion", "")).startswith("cold"):  # judged on single interleaved calls
-        if entry.get("cold_speedup") is None:
-            out.append("cold speed-up not measured")
-        elif entry["cold_speedup"] < entry["speedup_target"]:
-            out.append(f"cold speed-up {entry['cold_speedup']:.2f}x < {entry['speedup_target']:g}x")
-        if entry.get("p99_target_us") is not None and not (entry.get("cold_p99_us") is not None
-                                                            and entry["cold_p99_us"] < entry["p99_target_us"]):
-            out.append(f"cold p99 {entry.get('cold_p99_us')} us >= {entry['p99_target_us']:g} us")
-        return out or ([] if entry.get("pass") else ["failed"])
-    if entry.get("speedup") is None:
-        out.append("speed-up not measured")
-    elif entry["speedup"] < entry["speedup_target"]:
-        out.append(f"speed-up {entry['speedup']:.2f}x < {entry['speedup_target']:g}x")
-    if entry.get("p99_target_us") is not None and not (entry.get("p99_us") is not None
-                                                        and entry["p99_us"] < entry["p99_target_us"]):
-        out.append(f"p99 {entry.get('p99_us')} us >= {entry['p99_target_us']:g} us")
-    if "slip_safe" in entry and not entry["slip_safe"]:
+    cold = str(entry.get("criterion", "")).startswith("cold")  # judged on single interleaved calls
+    out = _speed_missed(entry, "cold_" if cold else "")
+    if not cold and "slip_safe" in entry and not entry["slip_safe"]:
         out.append("a plan was not slip-safe")
     if not out and not entry.get("pass"):
         out.append("failed")
+    return out
+
+
+def _speed_missed(entry: dict[str, Any], prefix: str) -> list[str]:
+    """The speed-up and p99 criteria of a target, on its ``prefix`` ("" steady state, "cold_") numbers."""
+    label = prefix.replace("_", " ")
+    out = []
+    speedup, p99 = entry.get(f"{prefix}speedup"), entry.get(f"{prefix}p99_us")
+    if speedup is None:
+        out.append(f"{label}speed-up not measured")
+    elif speedup < entry["speedup_target"]:
+        out.append(f"{label}speed-up {speedup:.2f}x < {entry['speedup_target']:g}x")
+    if entry.get("p99_target_us") is not None and not (p99 is not None and p99 < entry["p99_target_us"]):
+        out.append(f"{label}p99 {p99} us >= {entry['p99_target_us']:g} us")
     return out
 
 

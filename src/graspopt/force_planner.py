@@ -106,7 +106,7 @@ class ForcePlanner:
         the number of contacts, infeasibility with a certificate); every answer is
         certified (equilibrium, limits, the bound) or re-solved by Clarabel
         (``backend.fallbacks`` counts them).  The engine of :func:`graspopt.plan_batch`.
-        Measured (``graspopt bench``): ~1.5-2x slower than "clarabel" per tick today,
+        Measured (``graspopt bench``): ~1.5x slower than "clarabel" per tick today,
         hence not the default (docs/theory.md, section 7).
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);

@@ -165,9 +165,9 @@ def polish_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, offsets: np.nd
                 held[i] = moved = True
         if not moved:
             return
+        slip_slack_compiled(x, offsets, soft, mu, r)  # after this round's moves
         heaviest = 0.0
         for i in range(k):
-            slip_slack_compiled(x, offsets, soft, mu, r)
             if not held[i]:
                 heaviest = max(heaviest, 1.0 / (max(r[i], target[i]) ** 2))
         heavy = 1e8 * (heaviest if heaviest > 0.0 else 1.0)
