@@ -53,7 +53,14 @@ CERTIFY_DUAL = 1e-8
 
 def dual_certified(info: FloatArray) -> NDArray[np.bool_]:
     """Kernel infos (N_INFO,) or (B, N_INFO) whose gap (relative) and dual residual are within
-    CERTIFY_GAP and CERTIFY_DUAL: "almost solved" answers that can be checked like solved ones."""
+    CERTIFY_GAP and CERTIFY_DUAL: "almost solved" answers that can be checked like solved ones.
+
+    Near the solution the Newton systems lose digits and the kernel can stall with the primal
+    residual a little above its tolerance while the gap and the dual residual are tiny.  The
+    plan is then checked like a solved one (polished onto equilibrium, every limit, its true
+    max eps against t), and t is within the gap of the dual objective, a lower bound on the
+    optimum.
+    """
     pobj, gap, res_d = info[..., 2], info[..., 4], info[..., 6]
     return np.asarray((gap <= CERTIFY_GAP * np.maximum(1.0, np.abs(pobj))) & (res_d <= CERTIFY_DUAL))
 
@@ -201,7 +208,7 @@ class NativeBackend(Backend):
         self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
         status, x, z = self._solve_kernel(Gs, w, info)
-        if x is not None and (status == OPTIMAL or self._dual_certified()):
+        if x is not None and (status == OPTIMAL or bool(dual_certified(self._info))):
             missed = self._missed(x, z, Ts, torque_limits, true_eps)
             if missed is not None and self.objective == "minmax" and Ts is None:
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
@@ -227,17 +234,6 @@ class NativeBackend(Backend):
                 info.update(t=found[1], active_set=True, unique=False, kernel_status=status)
                 return BackendResult(found[0], OPTIMAL, info)
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
-
-    def _dual_certified(self) -> bool:
-        """An "almost solved" kernel answer whose dual side still proves it optimal.
-
-        Near the solution the Newton systems lose digits and the kernel can stall with
-        the primal residual a little above its tolerance while the gap and the dual
-        residual are tiny.  The plan is then checked like a solved one (polished onto
-        equilibrium, every limit, its true max eps against t), and t is within the gap
-        of the dual objective, a lower bound on the optimum.
-        """
-        return bool(dual_certified(self._info))
 
     def _missed(self, x: FloatArray, z: FloatArray, Ts: FloatArray | None, limits: FloatArray | None,
                 true_eps: Any) -> str | None:
