@@ -31,7 +31,7 @@ from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale
 from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
 from graspopt.solvers.base import polish
-from graspopt.solvers.native import STATUS_MAP, NativeBackend, dual_certified
+from graspopt.solvers.native import STATUS_MAP, NativeBackend, calibration_vector, dual_certified
 
 __all__ = ["BatchPlan", "plan_batch", "plan_grasps"]
 
@@ -96,13 +96,15 @@ class BatchPlan:
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, indptr, indices, data0, b0, q0, p0,
                   cone_type, cone_start, cone_dim, blk_start, row_kind, upos, g_pos, g_row, g_col, x_new, tb_q, tb_p,
-                  i_t, t_ref0, tie_weight, rescale, tie_break, settings, X, frames, G, info):
+                  i_t, t_ref0, tie_weight, rescale, tie_break, calibration, settings, X, frames, G, info):
     """Frames, grip transform and the native solve of every grasp (prange over the batch).
 
-    The tie-break weight follows problem.TieBreakScale's rule (the reference starts at
-    eps_scale; a solve whose t is off by more than ``rescale`` is repeated at w(t)).
+    The tie-break weight follows a fresh ForcePlanner's first tick: set inside the first
+    solve (w = tie_weight t*, ipm.conic_solve's ``calibration``); a solve whose t is off that
+    reference by more than ``rescale`` is repeated at w(t) (problem.TieBreakScale).
     """
     B = positions.shape[0]
+    no_calibration = np.zeros(3)
     for g in prange(B):
         data = data0.copy()
         b = b0.copy()
@@ -116,25 +118,25 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
         x = X[g]
         s = np.zeros(b.shape[0])
         z = np.zeros(b.shape[0])
-        # problem.TieBreakScale's rule, as a fresh ForcePlanner applies it: calibrate on the pure
-        # min-max problem (weight 0), solve at w(t*), again at w(t) when t is off by > rescale
+        # problem.TieBreakScale's rule, as a fresh ForcePlanner applies it: the first solve sets the
+        # weight inside the solve (w(t*), ipm.conic_solve), again at w(t) when t is off by > rescale
         t_ref = -1.0
         its = 0.0
-        for _attempt in range(3 if tie_break else 1):
-            if tie_break:
-                weight = tie_weight * (t_ref if t_ref > 0.0 else 0.0)
+        for _attempt in range(2 if tie_break else 1):
+            if tie_break and t_ref > 0.0:
+                weight = tie_weight * t_ref
                 for e in range(x_new.shape[0]):
                     q[x_new[e]] = weight * tb_q[e]
                     p[x_new[e]] = weight * tb_p[e]
-            ipm.conic_solve(indptr, indices, data, b, q, p, cone_type, cone_start, cone_dim, blk_start, row_kind,
-                            upos, settings, x, s, z, info[g])
+            ipm.conic_solve(indptr, indices, data, b, q, p, x_new, tb_q, tb_p,
+                            calibration if tie_break and t_ref < 0.0 else no_calibration, cone_type, cone_start,
+                            cone_dim, blk_start, row_kind, upos, settings, x, s, z, info[g])
             its += info[g, 1]
             if not tie_break:
                 break
             t = x[i_t] if info[g, 0] == 0 else -1.0
-            if t_ref < 0.0:  # calibration
-                t_ref = t if t > 0.0 else t_ref0
-                continue
+            if t_ref < 0.0:
+                t_ref = info[g, 11] / tie_weight if info[g, 11] > 0.0 else t_ref0
             if info[g, 0] != 0 or not (t > 0.0) or (t_ref / rescale <= t <= t_ref * rescale):
                 break
             t_ref = t
@@ -232,7 +234,8 @@ def plan_batch(
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
         kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
         int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
-        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, backend.settings, X, frames, G, info,
+        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale), backend.settings,
+        X, frames, G, info,
     )
     Gs = G * layout.scale
     z = X[:, kp.new_of]

@@ -25,7 +25,7 @@ from graspopt.kernels import (
     slip_slack_compiled,
 )
 from graspopt.layout import Layout
-from graspopt.problem import meets_bound
+from graspopt.problem import STAGE2_ACCEPT, meets_bound
 from graspopt.status import ACCEPTED
 
 __all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "active_set_optimum", "certified_optimum", "polish",
@@ -127,7 +127,7 @@ RESTORE_RCOND = (1e-10, 1e-14, 0.0)
 
 
 def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float,
-                  rounds: int = 6) -> FloatArray | None:
+                  rounds: int = 12) -> FloatArray | None:
     """A plan near x with equilibrium exact and every eps_i <= t, by Newton steps on the active set; None if none.
 
     Near the load limit the slip distances r_i are tiny (1e-5 ... 1e-10 N) and eps_i ~ beta c / r_i
@@ -138,14 +138,18 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
 
     - equilibrium, Gs x = -w;
     - contact i with beta > 0 (counted by the objective) whose eps_i is within 1e-4 of t or above:
-      r_i(x) = beta c / (t - alpha |f_n - F_nom|) (1 + 1e-8), i.e. eps_i just below t, written on the
-      slack r_i (linear in the cone geometry, so a step from a slipping contact is defined);
+      r_i(x) = beta c / (t' - alpha |f_n - F_nom|) (1 + 1e-8), i.e. eps_i just below t' = t (1 + 2.5e-7),
+      a quarter of meets_bound's acceptance above t (a solver's t can lie that little below the
+      optimum, where eps_i <= t cannot be met), written on the slack r_i (linear in the cone
+      geometry, so a step from a slipping contact is defined);
     - contact with beta = 0 on its slip floor (r_i below 1.001 x polish's target): r_i = the target;
     - f_n within 1e-7 (relative) of F_crush or f_min, or past it: f_n = that limit;
     - a soft contact's moment within 1e-8 of the force scale of 0: m = 0 (|m| has a kink there).
     A row once in the set stays (a step that ignores it can undo it: the sets oscillated).
 
-    Stops when every row is met to 1e-14 of the force scale 1 + max |w|, |x| or after ``rounds``.
+    Stops when every row is met to 1e-14 of the force scale 1 + max |w|, |x| or after ``rounds``
+    (the steps converge only linearly where rows are nearly dependent: ~x0.2 a round measured on
+    the near-limit regression grasp 7017, which needed 12).
     The least-norm steps are solved equilibrated with singular values below 1e-10 dropped (the
     active rows are nearly dependent: unfiltered, a 1e-10 N perturbation moved x by 1e-2 N and
     took 20 rounds); where that plan misses the bound, again keeping them all (1e-14: slip distances of
@@ -198,6 +202,9 @@ def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
     if not (t > 0.0 and np.isfinite(t)) or not np.all(np.isfinite(xx)):
         return None, np.inf
     scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(xx).max()))
+    # aim a quarter of the acceptance (problem.meets_bound) above t: a solver's t is itself only as
+    # exact as its tolerances and can lie a little below the optimum, where eps_i <= t is infeasible
+    t_goal = t * (1.0 + 0.25 * STAGE2_ACCEPT)
     # a row once met stays in the set (a step that ignores it would undo it: the sets oscillated)
     bound_row = np.zeros(L.k, dtype=bool)
     pin = np.zeros(L.k)  # the limit f_n is held at (0: free)
@@ -228,7 +235,7 @@ def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
                 rhs.append(-xx[j + 3])
                 worst = max(worst, abs(xx[j + 3]) / scale)
             if has_u[i]:
-                room = t - alpha[i] * abs(fn[i] - L.f_nom[i])
+                room = t_goal - alpha[i] * abs(fn[i] - L.f_nom[i])
                 if not room > 0.0:
                     return None, np.inf
                 need = L.beta[i] * c[i] / room

@@ -63,7 +63,7 @@ SETTINGS: dict[str, tuple[int, float]] = {
     "max_iter": (4, 60.0), "static_reg": (5, 1e-8), "refine_steps": (6, 6.0),
     "reduced_tol_gap": (7, 5e-5), "reduced_tol_feas": (8, 1e-5), "step_fraction": (9, 0.99),
 }
-N_INFO = 11  # status, iterations, pobj, dobj, gap_abs, res_primal, res_dual, tau, kappa, mu, kkt error
+N_INFO = 12  # status, iterations, pobj, dobj, gap_abs, res_primal, res_dual, tau, kappa, mu, kkt error, weight
 
 
 def default_settings() -> np.ndarray:
@@ -74,8 +74,8 @@ def default_settings() -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_dim, blk_start, row_kind,
-                upos_in, settings, x, s, z, info):
+def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibration, cone_type, cone_start,
+                cone_dim, blk_start, row_kind, upos_in, settings, x, s, z, info):
     """Solve min 1/2 z'Pz + q'z s.t. A z + s = b, s in K; write x, s, z (unscaled by tau) and info.
 
     A is CSR (indptr, indices, data), m x n, its columns ordered block by block
@@ -88,8 +88,18 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     columns' block; never a second-order cone's rows).  The
     cones (type, first row, dimension) cover the rows in order.  info receives
     (status code, iterations, primal objective, dual objective, duality gap,
-    primal residual, dual residual, tau, kappa, mu); on primal infeasibility z is
-    the certificate (A'z = 0, b'z = -1, z in K*).
+    primal residual, dual residual, tau, kappa, mu, refinement error, tie-break weight);
+    on primal infeasibility z is the certificate (A'z = 0, b'z = -1, z in K*).
+
+    The tie-break calibrated inside the solve (``calibration`` = (tolerance, factor,
+    fallback); tolerance 0: off): the iteration starts on the pure min-max problem
+    (q = the bound t, no P on x) and, the first time its residuals and relative gap are
+    below the tolerance, sets the weight w = factor * t (t its primal objective, or
+    ``fallback`` where t <= 0), writes the tie-break w R(x) into q and P in place
+    (q[tb_index] = w tb_q, pdiag[tb_index] = w tb_p) and goes on from the same iterate.
+    This replaces a separate calibration solve (:class:`graspopt.problem.TieBreakScale`):
+    the weight needs t* to a few per cent, known long before the end (docs/decisions.md,
+    "Native solver: the tie-break calibrated inside the solve").
     """
     m = b.shape[0]
     n = q.shape[0]
@@ -331,6 +341,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
     status = MAXIT
     it = 0
     pobj = dobj = gap = res_p = res_d = mu = mu0 = 0.0
+    calibrating = calibration[0] > 0.0
+    info[11] = 0.0
     for it in range(max_iter + 1):
         # residuals of the embedding
         for j in range(n):
@@ -376,11 +388,21 @@ def conic_solve(indptr, indices, data, b, q, pdiag, cone_type, cone_start, cone_
         res_p = nrz / tau / max(1.0, nrm_b + (nx + ns) / tau)
         res_d = nrx / tau / max(1.0, nrm_q + (nx + nz) / tau)
         rel = gap / max(1.0, min(abs(pobj), abs(dobj)))
-        if res_p <= tol_feas and res_d <= tol_feas and (gap <= tol_gap_abs or rel <= tol_gap_rel):
+        if calibrating and kappa <= tau and res_p <= calibration[0] and res_d <= calibration[0] \
+                and rel <= calibration[0]:
+            calibrating = False
+            weight = calibration[1] * (pobj if pobj > 0.0 and math.isfinite(pobj) else calibration[2])
+            for e in range(tb_index.shape[0]):
+                q[tb_index[e]] = weight * tb_q[e]
+                pdiag[tb_index[e]] = weight * tb_p[e]
+                nrm_q = max(nrm_q, abs(q[tb_index[e]]))
+            info[11] = weight
+            continue  # this iterate's residuals again, for the problem with the tie-break
+        if not calibrating and res_p <= tol_feas and res_d <= tol_feas and (gap <= tol_gap_abs or rel <= tol_gap_rel):
             status = SOLVED
             break
         merit = max(res_p / tol_feas, res_d / tol_feas, min(gap / tol_gap_abs, rel / tol_gap_rel))
-        if merit < best[0] and kappa <= tau:
+        if merit < best[0] and kappa <= tau and not calibrating:
             best[0], best[1], best[2], best[3], best[4], best[5], best[6], best[7] = (
                 merit, tau, kappa, pobj, dobj, gap, res_p, res_d)
             bx[:] = x

@@ -22,6 +22,7 @@ from graspopt.layout import outside_torque_limits
 from graspopt.problem import (
     NONNEG_CONE,
     SOC_CONE,
+    TIE_BREAK_WEIGHT,
     ZERO_CONE,
     ConicProgram,
     Layout,
@@ -34,7 +35,8 @@ from graspopt.solvers import ipm
 from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
 from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
 
-__all__ = ["CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP", "dual_certified"]
+__all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP",
+           "calibration_vector", "dual_certified"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -66,6 +68,17 @@ def dual_certified(info: FloatArray) -> NDArray[np.bool_]:
 
 
 _CONE_CODE = {ZERO_CONE: ipm.ZERO, NONNEG_CONE: ipm.NONNEG, SOC_CONE: ipm.SOC}
+
+#: The first tick's tie-break weight is set inside its solve once the residuals and the relative
+#: gap of the pure min-max problem are below this (docs/decisions.md, "Native solver: the
+#: tie-break calibrated inside the solve").
+CALIBRATION_TOL = 3e-2
+
+
+def calibration_vector(scale: TieBreakScale) -> FloatArray:
+    """The kernel's in-solve calibration: (tolerance, weight per unit t, reference where t <= 0)."""
+    return np.array([CALIBRATION_TOL, TIE_BREAK_WEIGHT, scale.fallback])
+
 
 
 @dataclass
@@ -171,6 +184,8 @@ class NativeBackend(Backend):
         self._s = np.zeros(self.program.m)
         self._z = np.zeros(self.program.m)
         self._info = np.zeros(ipm.N_INFO)
+        self._tb_q, self._tb_p = tie_break_terms(layout, 1.0)  # the tie-break per unit weight
+        self._no_calibration = np.zeros(3)
         self.scale = TieBreakScale(layout)
         self._weight = 0.0
         self._clarabel: Any = None
@@ -184,12 +199,17 @@ class NativeBackend(Backend):
         self._q[self.kp.x_new] = qx
         self._p[self.kp.x_new] = px
 
-    def run(self) -> tuple[str, FloatArray]:
-        """One kernel call on the current data; (status, z in program order)."""
+    def run(self, calibration: FloatArray | None = None) -> tuple[str, FloatArray]:
+        """One kernel call on the current data; (status, z in program order).
+
+        ``calibration``: the kernel's in-solve tie-break calibration
+        (:func:`calibration_vector`; None: the weight already written).
+        """
         kp = self.kp
-        ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.cone_type,
-                        kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.upos, self.settings, self._x,
-                        self._s, self._z, self._info)
+        ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.x_new,
+                        self._tb_q, self._tb_p, self._no_calibration if calibration is None else calibration,
+                        kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.upos, self.settings,
+                        self._x, self._s, self._z, self._info)
         self.last_iterations = int(self._info[1])
         status = STATUS_MAP[ipm.STATUS[int(self._info[0])]]
         return status, self._x[kp.new_of]
@@ -257,14 +277,18 @@ class NativeBackend(Backend):
     def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object]
                       ) -> tuple[str, FloatArray | None, FloatArray]:
         iterations = 0
-        if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
+        if self.tie_break and not self.scale.calibrated:
+            # first tick: the kernel solves the pure min-max problem until t* is known to
+            # CALIBRATION_TOL, then goes on with the tie-break at w(t*)
             self._set_weight(0.0)
+            status, z = self.run(calibration_vector(self.scale))
+            weight = float(self._info[11])
+            self.scale.calibrate(weight / TIE_BREAK_WEIGHT if weight > 0.0 else None)
+            self._weight = weight
+        else:
+            if self.tie_break:
+                self._set_weight(self.scale.weight)
             status, z = self.run()
-            iterations += self.last_iterations
-            self.scale.calibrate(float(z[self.program.i_t]) if status == OPTIMAL else None)
-        if self.tie_break:
-            self._set_weight(self.scale.weight)
-        status, z = self.run()
         iterations += self.last_iterations
         if self.tie_break:
             if status == OPTIMAL and self.scale.rescale(float(z[self.program.i_t])):
