@@ -173,10 +173,10 @@ def _optima(cases, e: float) -> dict[str, float]:
 # Cases: w = near_limit_wrench(cap, e) of _case(seed).  The native and Clarabel backends certify
 # limits and fall back or flag, plan_forces and plan_batch check their plans by solution.verdict
 # (plan_batch polishes and certifies as single native calls do): no wrong plan but these.
-_ABOVE_CERTIFIED = ("at 1 - 1e-4 seed 7010's plan_forces plan is 0.7% above the optimum the native and "
-                    "Clarabel backends certify (4620.43 for 4589.36): its stage two accepts a plan by its own "
-                    "bound, which the near-limit stall leaves too high")
-KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-4): _ABOVE_CERTIFIED}
+# (plan_forces certifies its min-max plan against stage one's bound or the active set's KKT
+# conditions, planner._certified: seed 7010's plan 4.4e-6 above the optimum at 1 - 1e-4 was the last
+# entry here)
+KNOWN_BUGS: dict[tuple[str, float], str] = {}
 # Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
 _KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose their digits as the duals grow "
                   "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum), Clarabel's "
@@ -184,12 +184,8 @@ _KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose the
                   "either answer (the kernel's leaves contact 0 slipping, Clarabel's max eps is 5e3 x its "
                   "bound): seed 7000 flagged optimal_inaccurate by every backend")
 #: backends whose plans at 1 - 1e-6 are flagged without a reason (strict)
-UNEXPLAINED: dict[str, str] = {
-    "plan_forces": "plan_forces flags optimal_inaccurate plans at 1 - 1e-6 without saying why (no info['checks'] "
-                   "or reason when stage two ends inaccurate; 2 of the 12 cases)",
-}
-NOT_YET_EXACT: dict[str, str] = {"native": _KERNEL_STALLS, "clarabel": _KERNEL_STALLS, "plan_batch": _KERNEL_STALLS,
-                                 "plan_forces": _ABOVE_CERTIFIED}
+UNEXPLAINED: dict[str, str] = {}
+NOT_YET_EXACT: dict[str, str] = {"native": _KERNEL_STALLS, "clarabel": _KERNEL_STALLS, "plan_batch": _KERNEL_STALLS}
 
 
 def _params():

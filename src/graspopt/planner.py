@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, float_array, shown
-from graspopt.diagnosis import diagnosed, explained_failure
+from graspopt.diagnosis import at_load_limit, diagnosed, explained_failure
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
@@ -48,7 +48,13 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
 )
 from graspopt.socp import Model, build_model, solve_problem, value_of
 from graspopt.solution import ForcePlan, verdict
-from graspopt.solvers.base import project_equilibrium, slack_weights, slip_slack
+from graspopt.solvers.base import (
+    active_set_optimum,
+    project_equilibrium,
+    restore_bound,
+    slack_weights,
+    slip_slack,
+)
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 from graspopt.status import ACCEPTED, OBJECTIVES, OPTIMAL, OPTIMAL_INACCURATE, Objective
 
@@ -231,7 +237,7 @@ def plan_forces(
         raise explained_failure(exc, grasp, w, torque_map, torque_limits, names) from exc
     if status not in ACCEPTED:
         raise diagnosed(grasp, w, status, torque_map, torque_limits, names)
-    c_value = model.c_value()
+    c_value = c_first = model.c_value()
     info: dict[str, object] = {"stage_one": float(problem.value)}
     if objective == "minmax":
         c_value, status = _stage_two(grasp, w, model, float(value_of(t)), c_value, status, info,  # type: ignore[arg-type]
@@ -240,6 +246,7 @@ def plan_forces(
             again = _rebalanced_stage_one(grasp, w, model, c_value, info, torque_map, torque_limits)
             if again is not None:  # a better optimum: its own tie-break
                 model, t2, c_value, status = again
+                c_first = c_value
                 info.update(stage_one=t2, rebalanced=True)
                 c_value, status = _stage_two(grasp, w, model, t2, c_value, status, info, torque_map,
                                              torque_limits, minimize_torques)
@@ -248,7 +255,12 @@ def plan_forces(
     # goes to the contacts far from slip, as in every ForcePlanner backend)
     layout = Layout.from_grasp(grasp)
     x = c_value / layout.scale
-    project_equilibrium(x, grasp.G * layout.scale, w, slack_weights(layout, slip_slack(layout, x)))
+    Gs = grasp.G * layout.scale
+    project_equilibrium(x, Gs, w, slack_weights(layout, slip_slack(layout, x)))
+    if objective == "minmax":
+        x_first = c_first / layout.scale
+        project_equilibrium(x_first, Gs, w, slack_weights(layout, slip_slack(layout, x_first)))
+        x, status = _certified(x, x_first, Gs, w, layout, status, info, torque_map is None)
     c_value = layout.scale * x
     tau = torque_map @ c_value if torque_map is not None else None
     plan = ForcePlan.from_contact_vector(
@@ -260,8 +272,90 @@ def plan_forces(
     checked = verdict(plan, torque_limits=torque_limits)
     if not checked.held and plan.status == OPTIMAL:
         info["checks"] = list(checked.reasons)
+        info.setdefault("reason", "checks_failed")
         plan = replace(plan, status=OPTIMAL_INACCURATE)
+    if plan.status != OPTIMAL:
+        _explain_flag(grasp, w, info, torque_map is None)
     return plan
+
+
+def _certified(
+    x: NDArray[np.float64], x_first: NDArray[np.float64], Gs: NDArray[np.float64], w: NDArray[np.float64],
+    layout: Layout, status: str, info: dict[str, object], bare: bool,
+) -> tuple[NDArray[np.float64], str]:
+    """The min-max plan x (scaled, balanced) certified optimal, or flagged; (plan, status).
+
+    Stage one's t* is Clarabel's primal objective at a gap of 1e-10 from its dual objective,
+    a lower bound on the optimum, when it reports "optimal": a plan whose true max eps (eq. 3
+    evaluated) is within problem.STAGE2_ACCEPT of t* is then within that of the optimum (the
+    native backend's rule, solvers.native.dual_certified).  Near the load limit this fails
+    three ways: the tie-break and the equilibrium projection push the plan above t* (seen:
+    4.4e-6 relative at 1 - 1e-4 of capacity), a stalled stage one leaves t* below any plan's
+    eps, or stage one ends "optimal_inaccurate" (t* proves nothing).  Then, on bare grasps (no
+    torque rows, which the Newton steps below do not know):
+
+    1. after an "optimal" stage one, the active set's Newton steps onto t*
+       (solvers.base.restore_bound), the plan that stays closest to the tie-break's;
+    2. Newton's method on the active set's optimality conditions from x, then from stage one's
+       plan ``x_first`` (the two can sit on different faces of the optimal set):
+       solvers.base.active_set_optimum, whose KKT certificate gives the optimum t_opt whatever
+       the solver; x is kept when it meets t_opt, else the active set's own plan.
+
+    A plan certified so is "optimal" (``info["certified"]`` says by what).  One still above its
+    bound keeps its eps but is flagged ``optimal_inaccurate`` with ``info["reason"] =
+    "bound_missed"`` and ``info["bound_gap"]`` (eps / t* - 1).
+    """
+    t_star = float(info["stage_one"])  # type: ignore[arg-type]
+
+    def true_eps(xx: NDArray[np.float64]) -> float:
+        return layout.max_eps(layout.figures(layout.scale * xx), tolerance=0.0)
+
+    def within_limits(xx: NDArray[np.float64]) -> bool:
+        low, high = layout.force_limits_missed(xx[layout.fn_index])
+        return not (low.any() or high.any())
+
+    if not (layout.active.any() or layout.with_u("minmax").any()):
+        return x, status
+    eps = true_eps(x)
+    if status == OPTIMAL and meets_bound(eps, t_star):
+        return x, status
+    if bare:
+        if status == OPTIMAL:
+            # aimed half-way into the accepted slack: t* can sit a hair below the optimum (its
+            # 1e-10 gap), where the Newton steps have no solution and oscillate
+            restored = restore_bound(x, Gs, w, layout, t_star * (1.0 + 0.5 * STAGE2_ACCEPT))
+            if restored is not None and meets_bound(true_eps(restored), t_star) and within_limits(restored):
+                info["certified"] = "restore_bound"
+                return restored, status
+        for start in (x, x_first):
+            found = active_set_optimum(start, t_star, Gs, w, layout)
+            if found is None:
+                continue
+            x_opt, t_opt = found
+            for plan, unique in ((x, bool(info.get("unique"))), (x_opt, False)):
+                if meets_bound(true_eps(plan), t_opt) and within_limits(plan):
+                    info.update(certified="active_set", stage_one=t_opt, stage_one_bound=t_star, unique=unique,
+                                stage_one_status=status)
+                    return plan, OPTIMAL
+    if not meets_bound(eps, t_star):
+        info.update(reason="bound_missed", bound_gap=eps / t_star - 1.0 if t_star > 0 else float("inf"))
+        return x, OPTIMAL_INACCURATE if status == OPTIMAL else status
+    return x, status
+
+
+def _explain_flag(grasp: Grasp, w: NDArray[np.float64], info: dict[str, object], bare: bool) -> None:
+    """A flagged plan says why (info["reason"]): "at_load_limit" with ``capacity_ratio`` when w is
+    within diagnosis.AT_LOAD_LIMIT_RTOL of the load capacity along its direction (bare grasps:
+    ForcePlanner's rule, diagnosis.at_load_limit; the reason found before is kept as
+    ``solver_reason``), else the one found ("bound_missed", "checks_failed"), else
+    "solver_inaccurate" (Clarabel's own "optimal_inaccurate" on a plan that passes every check)."""
+    found = at_load_limit(grasp, w) if bare else None
+    if found is not None:
+        if "reason" in info:
+            info["solver_reason"] = info["reason"]
+        info.update(reason="at_load_limit", capacity_ratio=found.details["capacity_ratio"])
+    else:
+        info.setdefault("reason", "solver_inaccurate")
 
 
 def hand_torque_rows(
