@@ -17,7 +17,8 @@ from graspopt.socp import build_model, solve_problem, value_of
 from graspopt.solvers.settings import PLAN_OPTIONS
 from graspopt.status import ACCEPTED, INFEASIBLE, SOLVER_ERROR
 
-__all__ = ["AT_LOAD_LIMIT_RTOL", "at_load_limit", "diagnose_infeasibility", "diagnosed", "explained_failure"]
+__all__ = ["AT_LOAD_LIMIT_RTOL", "at_load_limit", "diagnose_infeasibility", "diagnosed", "explained_failure",
+           "note_load_limit"]
 
 
 def diagnosed(
@@ -50,7 +51,7 @@ def explained_failure(
 AT_LOAD_LIMIT_RTOL = 1e-4
 
 
-def at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None:
+def at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> InfeasibleGraspError | None:
     """InfeasibleGraspError(reason="at_load_limit") when w is within AT_LOAD_LIMIT_RTOL of the
     largest load along its direction (graspopt.load_capacity, one SOCP), else None."""
     from graspopt.capacity import load_capacity  # capacity imports this module
@@ -68,6 +69,20 @@ def at_load_limit(grasp: Grasp, w: NDArray[np.float64]) -> GraspOptError | None:
         "so no plan keeps any contact away from slip (eps -> inf); reduce the load or change the grasp",
         reason="at_load_limit", grasp=grasp, wrench=w, details={"capacity_ratio": ratio},
     )
+
+
+def note_load_limit(grasp: Grasp, w: NDArray[np.float64], info: dict[str, object]) -> bool:
+    """Mark a flagged plan's ``info`` when w is at the load limit (:func:`at_load_limit`): True and
+    ``info["reason"] = "at_load_limit"``, ``info["capacity_ratio"]`` (a reason found before is kept
+    as ``info["solver_reason"]``); False and ``info`` untouched otherwise.  Bare grasps (no torque
+    rows): the capacity is the friction and F_crush one."""
+    found = at_load_limit(grasp, w)
+    if found is None:
+        return False
+    if "reason" in info:
+        info["solver_reason"] = info["reason"]
+    info.update(reason="at_load_limit", capacity_ratio=found.details["capacity_ratio"])
+    return True
 
 
 def diagnose_infeasibility(

@@ -23,7 +23,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
-from graspopt.exceptions import InfeasibleGraspError
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
 from graspopt.layout import ContactFigures, Layout
@@ -296,20 +295,16 @@ class ForcePlanner:
     def _at_load_limit(self, grasp: Grasp, w: FloatArray, info: dict[str, object]) -> None:
         """A flagged SOCP plan of a wrench within diagnosis.AT_LOAD_LIMIT_RTOL of the grasp's load capacity
         says so: info["reason"] = "at_load_limit" and info["capacity_ratio"] (plan_forces' rule,
-        diagnosis.at_load_limit: one load_capacity solve, ~10-25 ms, on flagged ticks only, never on a
+        diagnosis.note_load_limit: one load_capacity solve, ~10-25 ms, on flagged ticks only, never on a
         certificate of infeasibility; bare grasps)."""
         if self.objective != "minmax" or self._hand is not None or self.backend_name not in ("native", "clarabel"):
             return
-        from graspopt.diagnosis import at_load_limit  # cvxpy: only on this path
+        from graspopt.diagnosis import note_load_limit  # cvxpy: only on this path
 
         try:
-            found = at_load_limit(grasp, w)
+            note_load_limit(grasp, w, info)
         except Exception:  # noqa: BLE001 - never raise in the loop: the plan stays flagged without it
             return
-        if isinstance(found, InfeasibleGraspError):
-            if "reason" in info:
-                info["solver_reason"] = info["reason"]
-            info.update(reason="at_load_limit", capacity_ratio=found.details["capacity_ratio"])
 
     # -- public -----------------------------------------------------------------------------
     def solve(

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, float_array, shown
-from graspopt.diagnosis import at_load_limit, diagnosed, explained_failure
+from graspopt.diagnosis import diagnosed, explained_failure, note_load_limit
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
@@ -195,6 +195,14 @@ def plan_forces(
     Returns
     -------
     ForcePlan
+        ``status`` is ``"optimal"`` only for a plan that passes solution.verdict and, for
+        ``"minmax"``, whose true max eps is certified within problem.STAGE2_ACCEPT (1e-6
+        relative) of the optimum: by stage one's bound t* (``info["stage_one"]``) or by the
+        active set's KKT conditions (``info["certified"]``).  Any other plan is flagged
+        ``"optimal_inaccurate"`` and ``info["reason"]`` says why: ``"at_load_limit"`` (with
+        ``info["capacity_ratio"]``; bare grasps), ``"bound_missed"`` (with ``info["bound_gap"]``,
+        eps / t* - 1), ``"checks_failed"`` (with ``info["checks"]``, the verdict's reasons) or
+        ``"solver_inaccurate"`` (Clarabel's own flag on a plan that passes every check).
 
     Raises
     ------
@@ -346,15 +354,10 @@ def _certified(
 def _explain_flag(grasp: Grasp, w: NDArray[np.float64], info: dict[str, object], bare: bool) -> None:
     """A flagged plan says why (info["reason"]): "at_load_limit" with ``capacity_ratio`` when w is
     within diagnosis.AT_LOAD_LIMIT_RTOL of the load capacity along its direction (bare grasps:
-    ForcePlanner's rule, diagnosis.at_load_limit; the reason found before is kept as
+    ForcePlanner's rule, diagnosis.note_load_limit; the reason found before is kept as
     ``solver_reason``), else the one found ("bound_missed", "checks_failed"), else
     "solver_inaccurate" (Clarabel's own "optimal_inaccurate" on a plan that passes every check)."""
-    found = at_load_limit(grasp, w) if bare else None
-    if found is not None:
-        if "reason" in info:
-            info["solver_reason"] = info["reason"]
-        info.update(reason="at_load_limit", capacity_ratio=found.details["capacity_ratio"])
-    else:
+    if not (bare and note_load_limit(grasp, w, info)):
         info.setdefault("reason", "solver_inaccurate")
 
 
