@@ -178,14 +178,12 @@ def _optima(cases, e: float) -> dict[str, float]:
 # entry here)
 KNOWN_BUGS: dict[tuple[str, float], str] = {}
 # Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
-_KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose their digits as the duals grow "
-                  "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum), Clarabel's "
-                  "re-solves fail the same way, and solvers.base.active_set_optimum does not converge from "
-                  "either answer (the kernel's leaves contact 0 slipping, Clarabel's max eps is 5e3 x its "
-                  "bound): seed 7000 flagged optimal_inaccurate by every backend")
+# (met: seed 7000, where the kernel and Clarabel stalled at a bound 8.5% below the optimum, is
+# certified by solvers.base.active_set_optimum holding its torsion-only contact's f_t at 0, from the
+# Clarabel re-solves that reach the optimum's bound: ClarabelBackend._active_set)
 #: backends whose plans at 1 - 1e-6 are flagged without a reason (strict)
 UNEXPLAINED: dict[str, str] = {}
-NOT_YET_EXACT: dict[str, str] = {"native": _KERNEL_STALLS, "clarabel": _KERNEL_STALLS, "plan_batch": _KERNEL_STALLS}
+NOT_YET_EXACT: dict[str, str] = {}
 
 
 def _params():

@@ -336,7 +336,8 @@ def _certified(
                 info["certified"] = "restore_bound"
                 return restored, status
         for start in (x, x_first):
-            found = active_set_optimum(start, t_star, Gs, w, layout)
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging start: None, never a warning
+                found = active_set_optimum(start, t_star, Gs, w, layout)
             if found is None:
                 continue
             x_opt, t_opt = found

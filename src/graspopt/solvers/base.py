@@ -307,10 +307,13 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     |f_n - F_nom|) (r the slip cone's slack, eps <= t); with beta = 0 and alpha > 0, h = t - alpha
     |f_n - F_nom|; a contact on its slip floor, h = r - floor target; f_n at F_crush or f_min.  A
     soft contact's moment ~0 is held at 0, its |m| term replaced by a free multiplier sigma
-    (a supergradient of -mu |m| at 0 is any value in [-mu, mu]).
+    (a supergradient of -mu |m| at 0 is any value in [-mu, mu]); a tangential force ~0 likewise
+    (f_t = 0 held, a free 2-vector sigma: a supergradient of -||f_t|| at 0 is any vector of norm
+    <= 1; seen: a soft contact at F_crush held by torsion alone, where the norm's curvature 1 / ||f_t||
+    ~ 1e11 stalled Newton's method).
 
     Certified when the conditions hold to 1e-9 (relative), every inequality's lambda >= 0,
-    |sigma| <= mu times its contact's lambdas, and every constraint outside the set holds at
+    |sigma| <= mu times its contact's lambdas (||sigma|| <= them for f_t), and every constraint outside the set holds at
     (x*, t*): the KKT conditions of a convex program, so t* is the optimum whatever the solver
     that gave (x, t).  A multiplier of the wrong sign drops its row and the method goes on.
     """
@@ -328,13 +331,13 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     y = np.append(np.array(x, dtype=float), float(t))
     scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(x).max()))
 
-    def slack(yy: FloatArray, i: int, zero_m: bool) -> tuple[float, FloatArray, FloatArray]:
-        """r_i, its gradient and Hessian in y (the |m| term left out when zero_m)."""
+    def slack(yy: FloatArray, i: int, zero_m: bool, zero_ft: bool = False) -> tuple[float, FloatArray, FloatArray]:
+        """r_i, its gradient and Hessian in y (the |m| term left out when zero_m, ||f_t|| when zero_ft)."""
         j = int(off[i])
         g = np.zeros(n + 1)
         Hm = np.zeros((n + 1, n + 1))
         ft = yy[j:j + 2]
-        nt = float(np.hypot(ft[0], ft[1]))
+        nt = 0.0 if zero_ft else float(np.hypot(ft[0], ft[1]))
         r = L.mu[i] * yy[j + 2] - nt
         g[j + 2] = L.mu[i]
         if nt > 0.0:
@@ -347,7 +350,7 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
         return r, g, Hm
 
     # the active set at (x, t)
-    eps_rows, lin_rows, floor_rows, crush_rows, fmin_rows, m_rows = [], [], [], [], [], []
+    eps_rows, lin_rows, floor_rows, crush_rows, fmin_rows, m_rows, ft_rows = [], [], [], [], [], [], []
     r0 = slip_slack(L, y[:n])
     fn0 = y[fni]
     sign = np.where(fn0 >= L.f_nom, 1.0, -1.0)
@@ -355,6 +358,8 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
         j = int(off[i])
         if L.soft[i] and abs(y[j + 3]) <= 1e-8 * scale:
             m_rows.append(i)
+        if float(np.hypot(y[j], y[j + 1])) <= 1e-8 * scale:
+            ft_rows.append(i)  # ||f_t|| has a kink at 0 (seen: a soft contact held by torsion alone)
         if counted[i] and B[i] > 0.0:
             eps_i = alpha[i] * abs(fn0[i] - L.f_nom[i]) + (B[i] / r0[i] if r0[i] > 0.0 else np.inf)
             if eps_i >= t * (1.0 - 1e-3):
@@ -370,14 +375,17 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     for _attempt in range(6):
         kinds = ([("eq", r) for r in range(6)] + [("eps", i) for i in eps_rows] + [("lin", i) for i in lin_rows]
                  + [("floor", i) for i in floor_rows] + [("crush", i) for i in crush_rows]
-                 + [("fmin", i) for i in fmin_rows] + [("m0", i) for i in m_rows])
+                 + [("fmin", i) for i in fmin_rows] + [("m0", i) for i in m_rows]
+                 + [(kind, i) for i in ft_rows for kind in ("ft1", "ft2")])
         na = len(kinds)
         lam = np.zeros(na)
         zero_m = np.zeros(L.k, dtype=bool)
         zero_m[m_rows] = True
+        zero_ft = np.zeros(L.k, dtype=bool)
+        zero_ft[ft_rows] = True
 
-        def evaluate(yy: FloatArray, kinds: list[tuple[str, int]] = kinds, zero_m: NDArray[np.bool_] = zero_m
-                     ) -> tuple[FloatArray, FloatArray, list[FloatArray | None]]:
+        def evaluate(yy: FloatArray, kinds: list[tuple[str, int]] = kinds, zero_m: NDArray[np.bool_] = zero_m,
+                     zero_ft: NDArray[np.bool_] = zero_ft) -> tuple[FloatArray, FloatArray, list[FloatArray | None]]:
             na = len(kinds)
             h = np.zeros(na)
             Hrows = np.zeros((na, n + 1))
@@ -389,7 +397,7 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
                     h[a] = float(Gs[i] @ yy[:n] + w[i])
                     g[:n] = Gs[i]
                 elif kind in ("eps", "floor"):
-                    r, g, Hm = slack(yy, i, bool(zero_m[i]))
+                    r, g, Hm = slack(yy, i, bool(zero_m[i]), bool(zero_ft[i]))
                     if kind == "floor":
                         h[a] = r - target[i]
                     else:
@@ -414,9 +422,13 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
                 elif kind == "fmin":
                     h[a] = yy[fni[i]] - L.f_min[i]
                     g[fni[i]] = 1.0
-                else:  # m0
+                elif kind == "m0":
                     h[a] = yy[int(off[i]) + 3]
                     g[int(off[i]) + 3] = 1.0
+                else:  # ft1, ft2: f_t held at 0
+                    col = int(off[i]) + (0 if kind == "ft1" else 1)
+                    h[a] = yy[col]
+                    g[col] = 1.0
                 Hrows[a] = g
                 hess.append(Hm)
             return h, Hrows, hess
@@ -467,7 +479,8 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
         if not ok:
             return None
         # the signs: an inequality with lambda < 0 is not active at the optimum
-        wrong = [a for a, (kind, _i) in enumerate(kinds) if kind not in ("eq", "m0") and lam[a] < -1e-9 * big]
+        wrong = [a for a, (kind, _i) in enumerate(kinds)
+                 if kind not in ("eq", "m0", "ft1", "ft2") and lam[a] < -1e-9 * big]
         if wrong:
             a = min(wrong, key=lambda q: lam[q])
             kind, i = kinds[a]
@@ -485,6 +498,16 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
                     yy[int(off[i]) + 3] = -np.sign(lam[a]) * 1e-7 * scale
                     released = True
                     break
+        for i in list(ft_rows) if not released else []:  # ||sigma_i|| <= lambda of i's slack rows
+            a1 = kinds.index(("ft1", i))
+            sigma = lam[[a1, a1 + 1]]
+            held = sum(lam[b] for b, (k2, i2) in enumerate(kinds) if i2 == i and k2 in ("eps", "floor"))
+            if float(np.hypot(*sigma)) > held * (1.0 + 1e-9) + 1e-9 * big:
+                # f_t = 0 is not optimal: f_t leaves 0 along -sigma
+                ft_rows.remove(i)
+                yy[int(off[i]):int(off[i]) + 2] = -sigma / float(np.hypot(*sigma)) * 1e-7 * scale
+                released = True
+                break
         if released:
             y = yy
             continue
@@ -509,7 +532,8 @@ def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, la
                       ) -> tuple[FloatArray, float] | None:
     """:func:`active_set_optimum` from (x, t), kept when the plan's true max eps (``true_eps``) meets
     its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows)."""
-    found = active_set_optimum(x, t, Gs, w, layout)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging start overflows: None, never a warning
+        found = active_set_optimum(x, t, Gs, w, layout)
     if found is None or not meets_bound(float(true_eps(found[0])), found[1]):
         return None
     return found

@@ -41,7 +41,14 @@ from graspopt.problem import (
     meets_bound,
     tie_break_terms,
 )
-from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
+from graspopt.solvers.base import (
+    Backend,
+    BackendResult,
+    certified_optimum,
+    polish,
+    project_equilibrium,
+    restore_bound,
+)
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 from graspopt.status import (
     ACCEPTED,
@@ -140,6 +147,7 @@ class ClarabelBackend(Backend):
         self.solver = clarabel.DefaultSolver(self.P, self.q, self._matrix(self.A_data), self.b, self.cones,
                                              clarabel_settings(SOLVE_OPTIONS))
         self._refined: dict[int, clarabel.DefaultSolver] = {}
+        self._answers: list[FloatArray] = []  # this tick's solves (z), for the active set's starts
         self.last_iterations = 0
 
     def _set_weight(self, weight: float) -> None:
@@ -170,6 +178,7 @@ class ClarabelBackend(Backend):
         best = rank(status, float(true_eps(x1)), float(z1[self.i_t]))
         iters = self.last_iterations
         z_last = z1
+        self._answers = [z1]
         for which, (rebalance, _) in enumerate(REFINE_TRIES):
             if which not in self._refined:
                 self._refined[which] = clarabel.DefaultSolver(
@@ -185,6 +194,7 @@ class ClarabelBackend(Backend):
             if z is None:
                 continue
             z_last = z
+            self._answers.append(z)
             xr = z[: self.layout.n_vars].copy()
             r = rank(status_r, float(true_eps(xr)), float(z[self.i_t]))
             if r < best:
@@ -204,6 +214,24 @@ class ClarabelBackend(Backend):
         if restored is None or not meets_bound(float(true_eps(restored)), bound):
             return None
         return restored
+
+    def _active_set(self, x: FloatArray, bound: float, Gs: FloatArray, w: FloatArray, true_eps: Any
+                    ) -> tuple[FloatArray, float] | None:
+        """solvers.base.certified_optimum from the chosen plan x, then from every other answer of this
+        tick's solves, as the solver gave it and projected onto equilibrium: the plan ranked best
+        (lowest true eps) is not always on the optimum's active set (seen at 1 - 1e-4 of capacity:
+        the best plan's bound 8.5% below the optimum, the re-solves that found the optimum's bound
+        leaving a beta = 0 contact 4e-8 N outside its cone; polished, they no longer converged)."""
+        found = certified_optimum(x, bound, Gs, w, self.layout, true_eps)
+        for z in self._answers if found is None else ():
+            for project in (False, True):
+                xz = z[: self.layout.n_vars].copy()
+                if project:
+                    project_equilibrium(xz, Gs, w)
+                found = certified_optimum(xz, float(z[self.i_t]), Gs, w, self.layout, true_eps)
+                if found is not None:
+                    return found
+        return found
 
     # -- solving -----------------------------------------------------------------------------
     def _run(self, solver: clarabel.DefaultSolver, data: FloatArray, b: FloatArray
@@ -269,7 +297,7 @@ class ClarabelBackend(Backend):
                 found = None
                 if (not meets_bound(eps, bound) or status != OPTIMAL) and Ts is None:
                     # Newton's method on the active set's optimality conditions, certified by them
-                    found = certified_optimum(x1, bound, Gs, w, layout, true_eps)
+                    found = self._active_set(x1, bound, Gs, w, true_eps)
                 if found is not None:
                     x1, status = found[0], OPTIMAL
                     info.update(t=found[1], active_set=True, unique=False)
