@@ -14,7 +14,17 @@ from helpers import max_eps, plan_defects, tightened_torque_limits
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from graspopt import ForcePlan, Grasp, Hand, InfeasibleGraspError, Sphere, plan_batch, plan_forces, plan_grasps
+from graspopt import (
+    ForcePlan,
+    Grasp,
+    Hand,
+    InfeasibleGraspError,
+    Sphere,
+    load_capacity,
+    plan_batch,
+    plan_forces,
+    plan_grasps,
+)
 from graspopt.contact import tangent_frames
 from graspopt.force_planner import ForcePlanner
 from graspopt.grasp import grip_transform
@@ -23,7 +33,7 @@ from graspopt.problem import Layout
 from graspopt.solvers import ipm
 from graspopt.solvers.base import active_set_optimum, restore_bound
 from graspopt.solvers.native import NativeBackend
-from graspopt.testing import random_grasp, random_wrench
+from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 
 
 # -- the cone algebra -----------------------------------------------------------------------------
@@ -249,6 +259,8 @@ def test_plan_batch_equals_single_calls(model):
     W[3] *= 400.0  # one infeasible load
     batch = plan_batch(P, N, W, grasp)
     assert len(batch) == 40 and batch.status[3] == "infeasible" and batch.objective[3] == np.inf
+    assert batch.reason[3] == "infeasible"
+    assert all((r == "") == (st == "optimal") for r, st in zip(batch.reason, batch.status, strict=True))
     for i in range(40):
         single = ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i])  # fresh: the same tie-break weight
         assert batch.status[i] == single.status
@@ -276,10 +288,26 @@ def test_plan_batch_flags_bad_rows_and_plans_the_rest():
     N[4] = N[4, 0]
     batch = plan_batch(P, N, W, grasp)
     assert list(batch.status[[1, 2]]) == ["bad_input", "bad_input"]
+    assert list(batch.reason[[1, 2]]) == ["bad_input", "bad_input"] and batch.reason[4] != ""
     assert batch.status[4] != "optimal" and not np.isfinite(batch.objective[4])
     for i in (0, 3, 5):  # the good rows: as single calls
         assert batch.status[i] == ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i]).status
     assert batch.is_optimal().any()
+
+
+def test_plan_batch_says_why_at_the_load_limit():
+    """BatchPlan.reason: a grasp loaded to 1 - 1e-6 of its capacity (graspopt.load_capacity) that gets
+    no optimal plan says "at_load_limit", and the capacity along its wrench (load_capacity again,
+    not the batch's figure) is within 1e-4 of it; the same grasp at 1 - 1e-2 plans optimally with
+    reason "".  (Seed 7000 of the near-limit suite: its native kernel gives up at 1 - 1e-6.)"""
+    rng = np.random.default_rng(7000)
+    grasp = random_grasp(rng, int(rng.integers(2, 5)), passive=False)
+    cap = load_capacity(grasp, random_wrench(rng))
+    W = np.stack([near_limit_wrench(cap, e) for e in (1e-2, 1e-6)])
+    batch = plan_batch(np.stack([grasp.positions] * 2), np.stack([grasp.normals] * 2), W, grasp)
+    assert batch.status[0] == "optimal" and batch.reason[0] == ""
+    assert batch.status[1] != "optimal" and batch.reason[1] == "at_load_limit", (batch.status, batch.reason)
+    assert abs(load_capacity(grasp, W[1]).capacity - 1.0) <= 1e-4
 
 
 def test_plan_grasps_takes_a_list_and_refuses_mixed_layouts():

@@ -20,8 +20,7 @@ Each returned plan must be either right or flagged:
   info["reason"] == "at_load_limit" (issue 12, item 2), both with the capacity ratio.
 
 Issue 12, item 2: at 1 - 1e-4 every SOCP plan is right; at 1 - 1e-6 every SOCP plan that is
-not right is refused at the limit or flagged with a reason (plan_batch: its status, BatchPlan
-has no per-grasp reason).
+not right is refused at the limit or flagged with a reason (plan_batch: BatchPlan.reason).
 
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
 cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
@@ -142,11 +141,16 @@ def _attempt(backend: str, grasp, w) -> tuple[ForcePlan | None, str | None]:
             return None, "solver_error"
     if backend == "plan_batch":
         b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
-        c = b.contact_vector[0]
+        c, reason = b.contact_vector[0], str(b.reason[0])
+        assert (reason == "") == (b.status[0] == "optimal"), (b.status[0], reason)
+        info: dict[str, object] = {"reason": reason} if reason else {}
+        if reason == "at_load_limit":  # BatchPlan has no ratio: the capacity along w, independently
+            info["capacity_ratio"] = float(load_capacity(grasp, w).capacity)
+            assert abs(info["capacity_ratio"] - 1.0) <= 1e-4, info
         if not np.all(np.isfinite(c)):
             assert b.status[0] != "optimal", "an optimal batch plan without a contact vector"
-            return None, str(b.status[0])
-        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0), None
+            return None, reason
+        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0, info=info), None
     return ForcePlanner(grasp, backend=backend).solve(w), None
 
 
@@ -226,7 +230,7 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
                 counts["at limit"] += 1
             else:
                 counts["flagged"] += 1
-                if backend == "plan_batch" or plan.info.get("reason") or plan.info.get("checks"):
+                if plan.info.get("reason") or plan.info.get("checks"):
                     counts["flagged with reason"] += 1
             counts[f"status {plan.status}"] += 1
             continue

@@ -32,8 +32,9 @@ from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
 from graspopt.solvers.base import polish
 from graspopt.solvers.native import STATUS_MAP, NativeBackend, dual_certified
+from graspopt.status import BAD_INPUT, INFEASIBLE
 
-__all__ = ["BatchPlan", "plan_batch", "plan_grasps"]
+__all__ = ["REASONS", "BatchPlan", "flag_reason", "plan_batch", "plan_grasps"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +51,15 @@ class BatchPlan:
     status : (B,) ndarray of str
         ``"optimal"`` (checked: equilibrium, limits, the bound), ``"infeasible"``, or the
         solver's flag for a plan that is not a solution (``"solver_error"``...).
+    reason : (B,) ndarray of str
+        Why a grasp has no optimal plan (:data:`REASONS`); ``""`` when it has one.
+        ``"at_load_limit"``: the wrench is within diagnosis.AT_LOAD_LIMIT_RTOL (1e-4) of the
+        grasp's load capacity along its direction, where the slip distances vanish (ForcePlanner's
+        rule, diagnosis.note_load_limit); ``"bound_missed"``: the best plan found exceeds the
+        solver's bound on max eps by more than problem.STAGE2_ACCEPT; ``"checks_failed"``: it misses
+        a limit or equilibrium (solution.verdict); ``"infeasible"``: the solver's certificate that
+        no plan exists; ``"bad_input"``: non-finite numbers or a zero normal; otherwise the
+        solver's status (``"solver_error"``, ``"optimal_inaccurate"``...).
     contact_vector : (B, n_vars) ndarray
         Local contact coordinates (f_t1, f_t2, f_n[, m]) per contact; NaN without a plan.
     forces_world, moments_world : (B, k, 3) ndarray
@@ -68,6 +78,7 @@ class BatchPlan:
 
     objective: FloatArray
     status: NDArray[np.str_]
+    reason: NDArray[np.str_]
     contact_vector: FloatArray
     forces_world: FloatArray
     moments_world: FloatArray
@@ -271,7 +282,9 @@ def plan_batch(
     # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
     out = _empty(B, layout, k)
     out["status"][:] = "bad_input"
+    out["reason"][:] = "bad_input"
     out["status"][idx] = status_good
+    out["reason"][idx] = np.where(status_good == "optimal", "", status_good)
     out["iterations"][idx] = info[:, 1].astype(np.int64)
     forces = np.einsum("bkij,bkj->bki", frames, np.concatenate([f_t, f_n[:, :, None]], axis=2)) if nb else \
         np.zeros((0, k, 3))
@@ -290,10 +303,28 @@ def plan_batch(
     return BatchPlan(replanned=len(replan), **out)  # type: ignore[arg-type]
 
 
+#: BatchPlan.reason's codes (besides "" and the solver statuses of graspopt.status)
+REASONS: tuple[str, ...] = ("at_load_limit", "bound_missed", "checks_failed", "infeasible", "bad_input")
+
+
+def flag_reason(status: str, info: dict[str, object]) -> str:
+    """BatchPlan.reason's code for a flagged ForcePlanner plan (its ``status`` and ``info``)."""
+    reason = str(info.get("reason", ""))
+    if reason in REASONS:
+        return reason
+    if reason.startswith("solver returned a plan that fails its checks"):
+        return "checks_failed"
+    if "bound_gap" in info or info.get("native_status") == "bound_missed":
+        return "bound_missed"
+    if status in (BAD_INPUT, INFEASIBLE):
+        return status
+    return str(info.get("solver_status", status))
+
+
 def _empty(B: int, layout: Layout, k: int) -> dict[str, np.ndarray]:
     nan = np.nan
     return {
-        "objective": np.full(B, np.inf), "status": np.empty(B, dtype=object),
+        "objective": np.full(B, np.inf), "status": np.empty(B, dtype=object), "reason": np.full(B, "", dtype=object),
         "contact_vector": np.full((B, layout.n_vars), nan), "forces_world": np.full((B, k, 3), nan),
         "moments_world": np.full((B, k, 3), nan), "normal_forces": np.full((B, k), nan),
         "tangential_forces": np.full((B, k, 2), nan), "torsional_moments": np.full((B, k), nan),
@@ -311,8 +342,10 @@ def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objec
         plan = ForcePlanner(grasp, objective, "native", tie_break=tie_break).solve(W[i], P[i], N[i])
         if plan.status != "optimal":
             out["status"][i] = plan.status
+            out["reason"][i] = flag_reason(plan.status, plan.info)
             continue
         out["status"][i] = "optimal"
+        out["reason"][i] = ""
         for name in ("contact_vector", "forces_world", "moments_world", "normal_forces", "tangential_forces",
                      "torsional_moments", "epsilon", "margins"):
             out[name][i] = getattr(plan, name)
