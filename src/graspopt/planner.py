@@ -318,9 +318,14 @@ def _certified(
     def true_eps(xx: NDArray[np.float64]) -> float:
         return layout.max_eps(layout.figures(layout.scale * xx), tolerance=0.0)
 
+    floor = layout.floor * layout.slack_over_distance()
+
     def within_limits(xx: NDArray[np.float64]) -> bool:
+        """F_crush, f_min and the program's slip floors (a plan below a floor can beat the program's
+        optimum: seen 3.3e-6 relative at 1 - 1e-4 of capacity, so it is not the optimum certified)."""
         low, high = layout.force_limits_missed(xx[layout.fn_index])
-        return not (low.any() or high.any())
+        scale = 1.0 + max(float(np.abs(w).max()), float(np.abs(xx).max()))
+        return not (low.any() or high.any()) and bool(np.all(slip_slack(layout, xx) >= floor - 1e-13 * scale))
 
     if not (layout.active.any() or layout.with_u("minmax").any()):
         return x, status
