@@ -20,8 +20,7 @@ Each returned plan must be either right or flagged:
   info["reason"] == "at_load_limit" (issue 12, item 2), both with the capacity ratio.
 
 Issue 12, item 2: at 1 - 1e-4 every SOCP plan is right; at 1 - 1e-6 every SOCP plan that is
-not right is refused at the limit or flagged with a reason (plan_batch: its status, BatchPlan
-has no per-grasp reason).
+not right is refused at the limit or flagged with a reason (plan_batch: BatchPlan.reason).
 
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
 cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
@@ -142,11 +141,16 @@ def _attempt(backend: str, grasp, w) -> tuple[ForcePlan | None, str | None]:
             return None, "solver_error"
     if backend == "plan_batch":
         b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
-        c = b.contact_vector[0]
+        c, reason = b.contact_vector[0], str(b.reason[0])
+        assert (reason == "") == (b.status[0] == "optimal"), (b.status[0], reason)
+        info: dict[str, object] = {"reason": reason} if reason else {}
+        if reason == "at_load_limit":  # BatchPlan has no ratio: the capacity along w, independently
+            info["capacity_ratio"] = float(load_capacity(grasp, w).capacity)
+            assert abs(info["capacity_ratio"] - 1.0) <= 1e-4, info
         if not np.all(np.isfinite(c)):
             assert b.status[0] != "optimal", "an optimal batch plan without a contact vector"
-            return None, str(b.status[0])
-        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0), None
+            return None, reason
+        return ForcePlan.from_contact_vector(grasp, w, c, status=str(b.status[0]), solve_time=0.0, info=info), None
     return ForcePlanner(grasp, backend=backend).solve(w), None
 
 
@@ -173,23 +177,17 @@ def _optima(cases, e: float) -> dict[str, float]:
 # Cases: w = near_limit_wrench(cap, e) of _case(seed).  The native and Clarabel backends certify
 # limits and fall back or flag, plan_forces and plan_batch check their plans by solution.verdict
 # (plan_batch polishes and certifies as single native calls do): no wrong plan but these.
-_ABOVE_CERTIFIED = ("at 1 - 1e-4 seed 7010's plan_forces plan is 0.7% above the optimum the native and "
-                    "Clarabel backends certify (4620.43 for 4589.36): its stage two accepts a plan by its own "
-                    "bound, which the near-limit stall leaves too high")
-KNOWN_BUGS: dict[tuple[str, float], str] = {("plan_forces", 1e-4): _ABOVE_CERTIFIED}
+# (plan_forces certifies its min-max plan against stage one's bound or the active set's KKT
+# conditions, planner._certified: seed 7010's plan 4.4e-6 above the optimum at 1 - 1e-4 was the last
+# entry here)
+KNOWN_BUGS: dict[tuple[str, float], str] = {}
 # Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
-_KERNEL_STALLS = ("at 1 - 1e-4 the native kernel stalls (its KKT solves lose their digits as the duals grow "
-                  "like t / delta: 'almost solved', or 'solved' at a bound t below the optimum), Clarabel's "
-                  "re-solves fail the same way, and solvers.base.active_set_optimum does not converge from "
-                  "either answer (the kernel's leaves contact 0 slipping, Clarabel's max eps is 5e3 x its "
-                  "bound): seed 7000 flagged optimal_inaccurate by every backend")
+# (met: seed 7000, where the kernel and Clarabel stalled at a bound 8.5% below the optimum, is
+# certified by solvers.base.active_set_optimum holding its torsion-only contact's f_t at 0, from the
+# Clarabel re-solves that reach the optimum's bound: ClarabelBackend._active_set)
 #: backends whose plans at 1 - 1e-6 are flagged without a reason (strict)
-UNEXPLAINED: dict[str, str] = {
-    "plan_forces": "plan_forces flags optimal_inaccurate plans at 1 - 1e-6 without saying why (no info['checks'] "
-                   "or reason when stage two ends inaccurate; 2 of the 12 cases)",
-}
-NOT_YET_EXACT: dict[str, str] = {"native": _KERNEL_STALLS, "clarabel": _KERNEL_STALLS, "plan_batch": _KERNEL_STALLS,
-                                 "plan_forces": _ABOVE_CERTIFIED}
+UNEXPLAINED: dict[str, str] = {}
+NOT_YET_EXACT: dict[str, str] = {}
 
 
 def _params():
@@ -232,7 +230,7 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
                 counts["at limit"] += 1
             else:
                 counts["flagged"] += 1
-                if backend == "plan_batch" or plan.info.get("reason") or plan.info.get("checks"):
+                if plan.info.get("reason") or plan.info.get("checks"):
                     counts["flagged with reason"] += 1
             counts[f"status {plan.status}"] += 1
             continue
