@@ -10,10 +10,12 @@ on the object).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
@@ -113,6 +115,80 @@ def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArr
     return f.reshape(-1, 3), m.reshape(-1, 3)
 
 
+# status codes as plain integers for the compiled code
+_OK, _NO_CONTACT, _NON_FINITE, _PURE_MOMENT, _TANGENT, _OUT_OF_RANGE = (int(SensingStatus[name]) for name in (
+    "OK", "NO_CONTACT", "NON_FINITE", "PURE_MOMENT", "TANGENT", "OUT_OF_RANGE"))
+
+
+@njit(cache=True, error_model="numpy")
+def _screen_readings(f_on_tip, m_on_tip, threshold, f_solve, no_force):
+    """Per reading: usable (finite, within MAX_MAGNITUDE), no force (|F| below threshold or 0),
+    and the force to solve with (a dummy (0, 0, -1) for rows without a usable force)."""
+    B = f_on_tip.shape[0]
+    usable = np.empty(B, dtype=np.bool_)
+    for r in range(B):
+        ok = True
+        for i in range(3):
+            if not (abs(f_on_tip[r, i]) <= MAX_MAGNITUDE and abs(m_on_tip[r, i]) <= MAX_MAGNITUDE):
+                ok = False  # NaN, inf or out of range: refused below, never squared here
+        usable[r] = ok
+        f2 = f_on_tip[r, 0] ** 2 + f_on_tip[r, 1] ** 2 + f_on_tip[r, 2] ** 2 if ok else 0.0
+        f_norm = math.sqrt(f2)
+        no_force[r] = (f_norm < threshold) or (f_norm == 0.0)
+        for i in range(3):
+            f_solve[r, i] = f_on_tip[r, i] if not no_force[r] else (-1.0 if i == 2 else 0.0)
+    return usable
+
+
+@njit(cache=True, error_model="numpy")
+def _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
+                     fn, ft, torsion):
+    """Each reading's contact figures and status, from its surface solve (point, normal, status).
+
+    The finger's force on the object is f = -F; f_n = f . n, f_t = f - f_n n and the torsion
+    (c x F - M) . n.  A contact needs f_n > 0 and |f_t| <= max_ratio f_n (else TANGENT);
+    a reading without a force is NO_CONTACT when its moment is quiet, else PURE_MOMENT;
+    refused and idle rows get NaN / zero figures.
+    """
+    nan = np.nan
+    for r in range(f_on_tip.shape[0]):
+        finite = True
+        for i in range(3):
+            if not (math.isfinite(f_on_tip[r, i]) and math.isfinite(m_on_tip[r, i])):
+                finite = False
+        st = np.int64(status[r])
+        if not finite:
+            st = _NON_FINITE
+        elif not usable[r]:
+            st = _OUT_OF_RANGE
+        elif no_force[r]:
+            quiet = math.sqrt(m_on_tip[r, 0] ** 2 + m_on_tip[r, 1] ** 2 + m_on_tip[r, 2] ** 2) <= moment_threshold
+            st = _NO_CONTACT if quiet else _PURE_MOMENT
+        if st == _OK:
+            f0, f1, f2 = -f_on_tip[r, 0], -f_on_tip[r, 1], -f_on_tip[r, 2]
+            n0, n1, n2 = normal[r, 0], normal[r, 1], normal[r, 2]
+            f_n = f0 * n0 + f1 * n1 + f2 * n2
+            t0, t1, t2 = f0 - f_n * n0, f1 - f_n * n1, f2 - f_n * n2
+            p0, p1, p2 = point[r, 0], point[r, 1], point[r, 2]
+            c0 = p1 * f_on_tip[r, 2] - p2 * f_on_tip[r, 1] - m_on_tip[r, 0]
+            c1 = p2 * f_on_tip[r, 0] - p0 * f_on_tip[r, 2] - m_on_tip[r, 1]
+            c2 = p0 * f_on_tip[r, 1] - p1 * f_on_tip[r, 0] - m_on_tip[r, 2]
+            if not (f_n > 0.0) or math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) > max_ratio * f_n:
+                st = _TANGENT
+            else:
+                fn[r] = f_n
+                ft[r, 0], ft[r, 1], ft[r, 2] = t0, t1, t2
+                torsion[r] = c0 * n0 + c1 * n1 + c2 * n2
+        status[r] = st
+        if st != _OK:
+            idle = 0.0 if st == _NO_CONTACT else nan
+            fn[r] = idle
+            ft[r, :] = idle
+            torsion[r] = idle
+            point[r, :] = nan
+            normal[r, :] = nan
+
+
 def estimate_contacts(
     tip: FingertipSurface,
     forces: ArrayLike,
@@ -167,40 +243,19 @@ def estimate_contacts(
     if not max_ratio > 0.0:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
 
-    finite = np.all(np.isfinite(f_on_tip), axis=1) & np.all(np.isfinite(m_on_tip), axis=1)
-    with np.errstate(invalid="ignore"):
-        in_range = (np.abs(f_on_tip).max(axis=1) <= MAX_MAGNITUDE) & (np.abs(m_on_tip).max(axis=1) <= MAX_MAGNITUDE)
-    usable = finite & in_range  # the rest is solved with zeros (no warning) and refused below
-    f_on_tip = np.where(usable[:, None], f_on_tip, 0.0)
-    m_on_tip = np.where(usable[:, None], m_on_tip, 0.0)
-    f_norm = np.linalg.norm(f_on_tip, axis=1)
-    no_force = (f_norm < threshold) | (f_norm == 0.0)
-    quiet = np.linalg.norm(m_on_tip, axis=1) <= moment_threshold
-    # Solve every row (no-force rows with a dummy force, masked out below).
-    f_solve = np.where(no_force[:, None], np.array([0.0, 0.0, -1.0]), f_on_tip)
-    point, normal, status = tip.solve(f_solve, m_on_tip)
-
-    f = -f_on_tip  # the finger's force on the object
-    fn = np.einsum("ij,ij->i", f, normal)
-    ft = f - fn[:, None] * normal
-    torsion = np.einsum("ij,ij->i", cross(point, f_on_tip) - m_on_tip, normal)
-    with np.errstate(invalid="ignore"):
-        steep = ~(fn > 0.0) | (np.linalg.norm(ft, axis=1) > max_ratio * fn)
-    status = np.where((status == SensingStatus.OK) & steep, SensingStatus.TANGENT, status)
-    silent = np.where(quiet, SensingStatus.NO_CONTACT, SensingStatus.PURE_MOMENT)
-    status = np.where(no_force, silent, status)
-    status = np.where(in_range | ~finite, status, SensingStatus.OUT_OF_RANGE)
-    status = np.where(finite, status, SensingStatus.NON_FINITE).astype(np.int8)
-
+    B = f_on_tip.shape[0]
+    f_solve = np.empty((B, 3))
+    no_force = np.empty(B, dtype=np.bool_)
+    usable = _screen_readings(f_on_tip, m_on_tip, threshold, f_solve, no_force)
+    # every row is solved (rows without a usable force with a dummy one, masked out below)
+    point, normal, status = tip.solve(f_solve, np.where(usable[:, None], m_on_tip, 0.0))
+    point, normal = np.ascontiguousarray(point), np.ascontiguousarray(normal)
+    fn, ft, torsion = np.empty(B), np.empty((B, 3)), np.empty(B)
+    status = np.ascontiguousarray(status, dtype=np.int8)
+    _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
+                     fn, ft, torsion)
     valid = (status == SensingStatus.OK) | (status == SensingStatus.NO_CONTACT)
     contact = status == SensingStatus.OK
-    idle = status == SensingStatus.NO_CONTACT
-    nan = np.nan
-    point = np.where(contact[:, None], point, nan)
-    normal = np.where(contact[:, None], normal, nan)
-    fn = np.where(contact, fn, np.where(idle, 0.0, nan))
-    ft = np.where(contact[:, None], ft, np.where(idle[:, None], 0.0, nan))
-    torsion = np.where(contact, torsion, np.where(idle, 0.0, nan))
 
     if np.ndim(forces) == 1:
         return ContactEstimate(

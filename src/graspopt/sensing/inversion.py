@@ -82,9 +82,11 @@ whether a contact that pushes into the fingertip exists (:class:`SensingStatus`)
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from graspopt._linalg import cross
@@ -126,45 +128,79 @@ def unit_rows(v: FloatArray) -> FloatArray:
         return v / norm
 
 
-def _unit_sphere_solve(
-    g: FloatArray, m: FloatArray
-) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Solve m = y x g + kappa y, |y| = 1, g . y < 0 (eq. 2-4 of the module docstring).
+@njit(cache=True, error_model="numpy")
+def _unit_sphere_root(g: FloatArray, m: FloatArray, y: FloatArray) -> bool:
+    """Solve m = y x g + kappa y, |y| = 1, g . y < 0 for one reading (eq. 2-4 of the module docstring).
 
-    Rows of g must be non-zero.  Returns y (B, 3) and a flag that is False where
-    the root is tangent (alpha = 0 to rounding), where y is NaN.
+    g must be non-zero.  Writes y (3,) and returns False where the root is tangent
+    (alpha = 0 to rounding); y is then NaN.
     """
-    big_g2 = np.einsum("ij,ij->i", g, g)
-    big_g = np.sqrt(big_g2)
-    g_hat = g / big_g[:, None]
-    s = np.einsum("ij,ij->i", m, g_hat)
-    m_perp = m - s[:, None] * g_hat
-    p = np.einsum("ij,ij->i", m_perp, m_perp)
+    big_g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2]
+    big_g = math.sqrt(big_g2)
+    gh0, gh1, gh2 = g[0] / big_g, g[1] / big_g, g[2] / big_g
+    s = m[0] * gh0 + m[1] * gh1 + m[2] * gh2
+    mp0, mp1, mp2 = m[0] - s * gh0, m[1] - s * gh1, m[2] - s * gh2
+    p = mp0 * mp0 + mp1 * mp1 + mp2 * mp2
     b = s * s + p - big_g2
-    disc = np.hypot(b, 2.0 * big_g * s)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v = np.where(b > 0.0, 2.0 * s * s / (b + disc), (disc - b) / (2.0 * big_g2))
-    v = np.clip(np.nan_to_num(v, nan=0.0), 0.0, 1.0)
-    alpha = -np.sqrt(v)
-    ok = alpha < 0.0
-    safe_alpha = np.where(ok, alpha, -1.0)
-    kappa = s / safe_alpha
-    y_perp = (kappa[:, None] * m_perp + cross(g, m_perp)) / (kappa * kappa + big_g2)[:, None]
-    y = unit_rows(alpha[:, None] * g_hat + y_perp)
-    y[~ok] = np.nan
-    return y, ok
+    disc = math.hypot(b, 2.0 * big_g * s)
+    # the root of eq. (4) in [0, 1], in the form without cancellation for the sign of b
+    v = 2.0 * s * s / (b + disc) if b > 0.0 else (disc - b) / (2.0 * big_g2)
+    if not v > 0.0:  # NaN or a tangent root
+        y[:] = np.nan
+        return False
+    v = min(v, 1.0)
+    alpha = -math.sqrt(v)
+    kappa = s / alpha
+    den = kappa * kappa + big_g2
+    # y_perp = (kappa m_perp + g x m_perp) / (kappa^2 + G^2), eq. (3)
+    y0 = alpha * gh0 + (kappa * mp0 + g[1] * mp2 - g[2] * mp1) / den
+    y1 = alpha * gh1 + (kappa * mp1 + g[2] * mp0 - g[0] * mp2) / den
+    y2 = alpha * gh2 + (kappa * mp2 + g[0] * mp1 - g[1] * mp0) / den
+    norm = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    y[0], y[1], y[2] = y0 / norm, y1 / norm, y2 / norm
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_ellipsoid_rows(lin, lin_inv, det, p0, f, mom, point, normal, ok):
+    """solve_ellipsoid's rows (compiled: it runs every control tick)."""
+    g = np.empty(3)
+    m = np.empty(3)
+    y = np.empty(3)
+    for r in range(f.shape[0]):
+        # moment about the centre, M' = M - p0 x F, then g = L^-1 F and m = L^T M' / det(L)
+        mc0 = mom[r, 0] - (p0[1] * f[r, 2] - p0[2] * f[r, 1])
+        mc1 = mom[r, 1] - (p0[2] * f[r, 0] - p0[0] * f[r, 2])
+        mc2 = mom[r, 2] - (p0[0] * f[r, 1] - p0[1] * f[r, 0])
+        for i in range(3):
+            g[i] = lin_inv[i, 0] * f[r, 0] + lin_inv[i, 1] * f[r, 1] + lin_inv[i, 2] * f[r, 2]
+            m[i] = (mc0 * lin[0, i] + mc1 * lin[1, i] + mc2 * lin[2, i]) / det
+        ok[r] = _unit_sphere_root(g, m, y)
+        # c = p0 + L y, n = L^-T y / |L^-T y|
+        nn = 0.0
+        for i in range(3):
+            point[r, i] = p0[i] + lin[i, 0] * y[0] + lin[i, 1] * y[1] + lin[i, 2] * y[2]
+            normal[r, i] = y[0] * lin_inv[0, i] + y[1] * lin_inv[1, i] + y[2] * lin_inv[2, i]
+            nn += normal[r, i] * normal[r, i]
+        nn = math.sqrt(nn)
+        for i in range(3):
+            normal[r, i] /= nn
 
 
 def solve_ellipsoid(
     lin: FloatArray, lin_inv: FloatArray, det: float, p0: FloatArray, f: FloatArray, mom: FloatArray
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Contact point and outward normal on the ellipsoid p0 + lin (unit sphere)."""
-    m_c = mom - cross(p0, f)
-    g = f @ lin_inv.T
-    m = (m_c @ lin) / det
-    y, ok = _unit_sphere_solve(g, m)
-    point = p0 + y @ lin.T
-    normal = unit_rows(y @ lin_inv)
+    """Contact point and outward normal on the ellipsoid p0 + lin (unit sphere), per row of f, mom (B, 3).
+
+    The third output is False where the root is tangent (point and normal NaN).
+    """
+    f = np.ascontiguousarray(f, dtype=float)
+    point = np.empty_like(f)
+    normal = np.empty_like(f)
+    ok = np.empty(f.shape[0], dtype=np.bool_)
+    _solve_ellipsoid_rows(np.ascontiguousarray(lin, dtype=float), np.ascontiguousarray(lin_inv, dtype=float),
+                          float(det), np.ascontiguousarray(p0, dtype=float), f,
+                          np.ascontiguousarray(mom, dtype=float), point, normal, ok)
     return point, normal, ok
 
 
