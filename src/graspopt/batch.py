@@ -106,8 +106,8 @@ class BatchPlan:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, indptr, indices, data0, b0, q0, p0,
-                  cone_type, cone_start, cone_dim, blk_start, row_kind, upos, g_pos, g_row, g_col, x_new, tb_q, tb_p,
-                  i_t, t_ref0, tie_weight, rescale, tie_break, calibration, settings, X, frames, G, info):
+                  cone_type, cone_start, cone_dim, blk_start, row_kind, twin, upos, g_pos, g_row, g_col, x_new, tb_q,
+                  tb_p, i_t, t_ref0, tie_weight, rescale, tie_break, calibration, settings, X, frames, G, info):
     """Frames, grip transform and the native solve of every grasp (prange over the batch).
 
     The tie-break weight follows a fresh ForcePlanner's first tick: set inside the first
@@ -141,7 +141,7 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
                     p[x_new[e]] = weight * tb_p[e]
             ipm.conic_solve(indptr, indices, data, b, q, p, x_new, tb_q, tb_p,
                             calibration if tie_break and t_ref < 0.0 else no_calibration, cone_type, cone_start,
-                            cone_dim, blk_start, row_kind, upos, settings, x, s, z, info[g])
+                            cone_dim, blk_start, row_kind, twin, upos, settings, x, s, z, info[g])
             its += info[g, 1]
             if not tie_break:
                 break
@@ -243,7 +243,7 @@ def plan_batch(
     _batch_kernel(
         P[idx], N[idx], W[idx], origin_arr[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
-        kp.row_kind, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
+        kp.row_kind, kp.twin, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
         int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
         TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale), backend.settings,
         X, frames, G, info,

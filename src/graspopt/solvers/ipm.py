@@ -75,13 +75,16 @@ def default_settings() -> np.ndarray:
 
 @njit(cache=True, error_model="numpy")
 def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibration, cone_type, cone_start,
-                cone_dim, blk_start, row_kind, upos_in, settings, x, s, z, info):
+                cone_dim, blk_start, row_kind, twin, upos_in, settings, x, s, z, info):
     """Solve min 1/2 z'Pz + q'z s.t. A z + s = b, s in K; write x, s, z (unscaled by tau) and info.
 
     A is CSR (indptr, indices, data), m x n, its columns ordered block by block
     (block bk owns columns blk_start[bk]:blk_start[bk+1]; columns from blk_start[-1]
     on are global); row_kind[r] is the block of a local row, -1 for a row of the
-    global columns only, -2 for a coupling row (every equality row is one).
+    global columns only, -2 for a coupling row (every equality row is one), -3 for the
+    *twin* of a non-negative coupling row r (twin[r] >= 0): the row -a'z <= b' beside
+    a'z <= b (a joint's two torque limits), which enters the Schur complement with r as
+    one unknown (:func:`graspopt.solvers.kkt.factor_kkt`).
     upos (n + m) is each block unknown's place in its block's elimination order: its
     columns (upos[j]) and the local rows it keeps (upos[n + r]); a local row with
     upos[n + r] < 0 is eliminated first (a non-negative row: a_r a_r' / W_r^2 into the
@@ -140,7 +143,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     # and each block's local rows, in row order
     nC = 0
     for r in range(m):
-        if row_kind[r] < 0:
+        if row_kind[r] == -1 or row_kind[r] == -2:
             nC += 1
     coupling = np.empty(nC, dtype=np.int64)
     # a block's unknowns (columns and kept rows, upos >= 0) and its eliminated rows (upos < 0)
@@ -162,6 +165,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     fill_e = elim_ptr[:nb].copy()
     k = 0
     for r in range(m):
+        if row_kind[r] == -3:  # a twin: eliminated with its coupling row
+            continue
         if row_kind[r] < 0:
             coupling[k] = r
             k += 1
@@ -261,7 +266,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
 
     def solve(rhs_x, rhs_z, out_x, out_z):
         solve_kkt(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
-                    elim_ptr, elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
+                    elim_ptr, elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
         if not refine_now[0]:  # far from the solution an inexact direction costs nothing
             return
         # iterative refinement against the unregularised system, while it helps
@@ -270,7 +275,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
             if err <= 1e-10 * scale:
                 break
             solve_kkt(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                        elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
+                        elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
             for j in range(n):
                 out_x[j] += cx[j]
             for r in range(m):
@@ -290,8 +295,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
 
     def factor():
         factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
-                Bb, V, VD, S, Sd, ng, ld, psign, first)
+                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg,
+                Kb, Db, Bb, V, VD, S, Sd, ng, ld, psign, first)
 
     # -- initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones --------
     for c in range(nc):

@@ -16,7 +16,7 @@ from numba import njit
 
 from graspopt.solvers.cones import NONNEG, SOC
 
-__all__ = ["factor_kkt", "kkt_multiply", "solve_kkt"]
+__all__ = ["factor_kkt", "kkt_multiply", "solve_kkt", "twin_rhs"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -30,8 +30,8 @@ def _lower(K, a, b, v):
 
 @njit(cache=True, error_model="numpy")
 def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, ACb, ACg, wdiag, W2soc, reg, Kb, Db,
-            Bb, V, VD, S, Sd, ng, ld, psign, first):
+            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb,
+            Db, Bb, V, VD, S, Sd, ng, ld, psign, first):
     """Factorise the KKT system [P A'; A -W'W] through its blocks (see the module notes).
 
     Block bk's unknowns are its columns and its cone rows (its non-negative rows are
@@ -43,6 +43,11 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     S = C - sum_b B_b' K_b^-1 B_b, is factorised the same way.  With the unknowns that
     meet the coupling rows last in each block, V_b = L_b^-1 B_b is zero above them
     (first[bk, col] is its first non-zero row) and costs little.
+
+    A coupling row r with a twin t = twin[r] (a'z <= b_r and -a'z <= b_t, a joint's two
+    torque limits) is one unknown y = dz_r - dz_t: a'dx - y / d = rho with
+    d = 1/W_r^2 + 1/W_t^2 (:func:`twin_rhs`), so a hand adds nv, not 2 nv, to the Schur
+    complement (7 + nv: the design note's count).
     """
     nb = blk_start.shape[0] - 1
     ny = S.shape[0]
@@ -54,7 +59,10 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     for ci in range(nC):
         r = coupling[ci]
         c = cone_of_row[r]
-        S[ng + ci, ng + ci] = -(wdiag[r] * wdiag[r] if cone_type[c] == NONNEG else 0.0) - reg
+        if twin[r] >= 0:
+            S[ng + ci, ng + ci] = -1.0 / (1.0 / (wdiag[r] * wdiag[r]) + 1.0 / (wdiag[twin[r]] * wdiag[twin[r]])) - reg
+        else:
+            S[ng + ci, ng + ci] = -(wdiag[r] * wdiag[r] if cone_type[c] == NONNEG else 0.0) - reg
         for i in range(ng):
             S[ng + ci, i] = ACg[i, ci]
     for bk in range(nb):
@@ -170,8 +178,15 @@ def _ldl(K, D, N, sign, ld):
 
 
 @njit(cache=True, error_model="numpy")
+def twin_rhs(rz_r, rz_t, w_r, w_t):
+    """rho of a twin pair's row a'dx - y / d = rho: (rz_r / W_r^2 - rz_t / W_t^2) / d."""
+    a, b = 1.0 / (w_r * w_r), 1.0 / (w_t * w_t)
+    return (rz_r * a - rz_t * b) / (a + b)
+
+
+@njit(cache=True, error_model="numpy")
 def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                elim_rows, coupling, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
+                elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
     nb = blk_start.shape[0] - 1
     ny = S.shape[0]
@@ -188,7 +203,8 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
     for i in range(ng):
         y[i] = rt[blk_start[nb] + i]
     for ci in range(nC):
-        y[ng + ci] = rz[coupling[ci]]
+        r = coupling[ci]
+        y[ng + ci] = rz[r] if twin[r] < 0 else twin_rhs(rz[r], rz[twin[r]], wdiag[r], wdiag[twin[r]])
     # u_b = L_b^-1 r_b;  y -= V_b' D_b^-1 u_b
     for bk in range(nb):
         o = blk_start[bk]
@@ -229,7 +245,8 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
     for i in range(ng):
         dx[blk_start[nb] + i] = y[i]
     for ci in range(nC):
-        dz[coupling[ci]] = y[ng + ci]
+        if twin[coupling[ci]] < 0:
+            dz[coupling[ci]] = y[ng + ci]
     # [dx_b; dz_b] = L_b^-T D_b^-1 (u_b - V_b y)
     for bk in range(nb):
         o = blk_start[bk]
@@ -256,13 +273,22 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
             dx[j] = ub[upos[j]]
         for li in range(r0, blk_rows_ptr[bk + 1]):
             dz[blk_rows[li]] = ub[upos[n + blk_rows[li]]]
-    # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E)
+    # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E); both rows of a twin pair the same way
     for e in range(elim_ptr[nb]):
         r = elim_rows[e]
         acc = -rz[r]
         for p in range(indptr[r], indptr[r + 1]):
             acc += data[p] * dx[indices[p]]
         dz[r] = acc / (wdiag[r] * wdiag[r])
+    for ci in range(nC):
+        r0 = coupling[ci]
+        if twin[r0] < 0:
+            continue
+        for r in (r0, twin[r0]):
+            acc = -rz[r]
+            for p in range(indptr[r], indptr[r + 1]):
+                acc += data[p] * dx[indices[p]]
+            dz[r] = acc / (wdiag[r] * wdiag[r])
 
 
 @njit(cache=True, error_model="numpy")

@@ -94,6 +94,7 @@ class KernelProblem:
     cone_dim: IntArray
     blk_start: IntArray
     row_kind: IntArray
+    twin: IntArray  # twin[r]: the -a'z <= b row beside coupling row r (a joint's other torque limit), else -1
     upos: IntArray
     q: FloatArray  # kernel order
     p_diag: FloatArray  # kernel order
@@ -126,12 +127,21 @@ class KernelProblem:
                 if len(owners) != 1:  # pragma: no cover - a formulation error
                     raise RuntimeError("a second-order cone spans several contacts")
                 row_kind[o:o + d] = owners.pop()
+        # a joint's two torque-limit rows (+T then -T, problem.build_program) enter the kernel's
+        # Schur complement as one unknown (kkt.factor_kkt): the second is the first's twin
+        twin = -np.ones(m, dtype=np.int64)
+        nv = program.n_torque
+        for j in range(nv):
+            plus, minus = int(program.t_rows[j]), int(program.t_rows[nv + j])
+            if row_kind[plus] == -2 and row_kind[minus] == -2:  # (a joint of one finger: local rows)
+                twin[plus] = minus
+                row_kind[minus] = -3
         upos = _elimination_order(program, cols, blk_start, row_kind, cone_of)
         x_new = new_of[: program.layout.n_vars]
         return cls(
             program=program, cols=cols, new_of=new_of, indices=new_of[program.indices], cone_type=np.array(
                 [_CONE_CODE[c] for c, _ in program.cones], dtype=np.int64), cone_start=starts, cone_dim=dims,
-            blk_start=blk_start, row_kind=row_kind, upos=upos, q=program.q[cols].copy(),
+            blk_start=blk_start, row_kind=row_kind, twin=twin, upos=upos, q=program.q[cols].copy(),
             p_diag=program.p_diag[cols].copy(), x_new=x_new,
         )
 
@@ -208,7 +218,8 @@ class NativeBackend(Backend):
         kp = self.kp
         ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.x_new,
                         self._tb_q, self._tb_p, self._no_calibration if calibration is None else calibration,
-                        kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.upos, self.settings,
+                        kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.twin, kp.upos,
+                        self.settings,
                         self._x, self._s, self._z, self._info)
         self.last_iterations = int(self._info[1])
         status = STATUS_MAP[ipm.STATUS[int(self._info[0])]]
