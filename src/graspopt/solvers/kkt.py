@@ -126,6 +126,8 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         Vb = V[bk]
         VDb = VD[bk]
         fb = first[bk]
+        for i in range(N):
+            ld[i] = 1.0 / D[i]  # (a multiplication is cheaper than a division in the loop below)
         for col in range(ny):
             st = N
             for i in range(N):
@@ -141,7 +143,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                     acc -= K[i, k] * Vb[k, col]
                 Vb[i, col] = acc
             for i in range(N):
-                VDb[i, col] = Vb[i, col] / D[i]
+                VDb[i, col] = Vb[i, col] * ld[i]
         for i in range(ny):
             for j in range(i + 1):
                 acc = 0.0
