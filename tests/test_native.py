@@ -50,8 +50,9 @@ def test_nesterov_todd_scaling_maps_s_and_z_to_one_point(depth):
     rng = np.random.default_rng(0)
     for _ in range(50):
         s, z = _interior_soc(rng, depth), _interior_soc(rng, depth)
-        W, Winv, lam = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3)
-        assert ipm.soc_nt_scaling(s, z, 0, 3, W, Winv, lam)
+        Ws, Wis, lam = np.zeros((1, 3, 3)), np.zeros((1, 3, 3)), np.zeros(3)
+        assert ipm.soc_nt_scaling(s, z, 0, 3, Ws, Wis, 0, lam)
+        W, Winv = Ws[0], Wis[0]
         assert np.allclose(W, W.T, rtol=0, atol=1e-12 * np.abs(W).max())
         assert np.allclose(W @ Winv, np.eye(3), atol=1e-9)
         assert np.allclose(W @ z, lam, rtol=1e-9, atol=1e-12 * np.abs(lam).max())

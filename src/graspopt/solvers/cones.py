@@ -32,15 +32,17 @@ def soc_residual(x: np.ndarray, o: int, d: int) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, W: np.ndarray, Winv: np.ndarray,
+def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, Wsoc: np.ndarray, Wisoc: np.ndarray, k: int,
                    lam: np.ndarray) -> bool:
-    """Nesterov-Todd scaling of the cone rows o..o+d: W (symmetric, W z = W^-1 s = lambda).
+    """Nesterov-Todd scaling of the cone rows o..o+d: W = Wsoc[k] (symmetric, W z = W^-1 s = lambda), Wisoc[k] = W^-1.
 
     W = eta (2 v v' - J), W^-1 = (2 J v v' J - J) / eta with J = diag(1, -1, ...),
     eta = (s'Js / z'Jz)^(1/4), v = (w + e) / sqrt(2 (w0 + 1)) and w the normalised
     scaling point (s/|s| + J z/|z|) / (2 gamma) (Vandenberghe, "The CVXOPT linear
     and quadratic cone program solvers", sec. 4.2).  False when s or z has left
-    the cone interior (the caller stops).
+    the cone interior (the caller stops).  The scalings are indexed in place, not
+    sliced: a view costs an atomic reference count in compiled code, and this runs
+    for every cone of every iteration.
     """
     ns = 0.0
     nz = 0.0
@@ -61,27 +63,27 @@ def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, W: np.ndarray, 
     dot /= sn * zn
     gamma = math.sqrt(0.5 * (1.0 + dot))
     eta = math.sqrt(sn / zn)
-    v = lam[o : o + d]  # scratch: lambda is written last
+    # v in lam[o:o+d] as scratch (lambda is written last)
     w0 = (s[o] / sn + z[o] / zn) / (2.0 * gamma)
     c = 1.0 / math.sqrt(2.0 * (w0 + 1.0))
     v1 = 0.0
     for i in range(1, d):
-        v[i] = c * (s[o + i] / sn - z[o + i] / zn) / (2.0 * gamma)
-        v1 += v[i] * v[i]
+        lam[o + i] = c * (s[o + i] / sn - z[o + i] / zn) / (2.0 * gamma)
+        v1 += lam[o + i] * lam[o + i]
     # v'Jv = 1 exactly (up to rounding), so that W and W^-1 below are inverses of each other
     # also where s or z is close to the cone boundary and s'Js has lost digits
-    v[0] = math.sqrt(1.0 + v1)
+    lam[o] = math.sqrt(1.0 + v1)
     for i in range(d):
         ji = 1.0 if i == 0 else -1.0
         for j in range(d):
             jj = 1.0 if j == 0 else -1.0
             J = ji if i == j else 0.0
-            W[i, j] = eta * (2.0 * v[i] * v[j] - J)
-            Winv[i, j] = (2.0 * ji * v[i] * jj * v[j] - J) / eta
+            Wsoc[k, i, j] = eta * (2.0 * lam[o + i] * lam[o + j] - J)
+            Wisoc[k, i, j] = (2.0 * ji * lam[o + i] * jj * lam[o + j] - J) / eta
     for i in range(d):
         acc = 0.0
         for j in range(d):
-            acc += W[i, j] * z[o + j]
+            acc += Wsoc[k, i, j] * z[o + j]
         lam[o + i] = acc
     return True
 
@@ -130,17 +132,15 @@ def nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc,
                 lam[r] = math.sqrt(s[r] * z[r])
         elif cone_type[c] == SOC:
             k = soc_index[c]
-            if not soc_nt_scaling(s, z, o, d, Wsoc[k], Wisoc[k], lam):
+            if not soc_nt_scaling(s, z, o, d, Wsoc, Wisoc, k, lam):
                 return False
-            W = Wsoc[k]
-            W2 = W2soc[k]
             for i in range(d):
                 for j in range(i + 1):
                     acc = 0.0
                     for p in range(d):
-                        acc += W[i, p] * W[p, j]
-                    W2[i, j] = acc
-                    W2[j, i] = acc
+                        acc += Wsoc[k, i, p] * Wsoc[k, p, j]
+                    W2soc[k, i, j] = acc
+                    W2soc[k, j, i] = acc
     return True
 
 
@@ -190,11 +190,11 @@ def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, 
             for r in range(o, o + d):
                 out[r] = v[r] / wdiag[r] if inverse else v[r] * wdiag[r]
         elif cone_type[c] == SOC:
-            M = Wisoc[soc_index[c]] if inverse else Wsoc[soc_index[c]]
+            k = soc_index[c]
             for i in range(d):
                 acc = 0.0
                 for j in range(d):
-                    acc += M[i, j] * v[o + j]
+                    acc += (Wisoc[k, i, j] if inverse else Wsoc[k, i, j]) * v[o + j]
                 out[o + i] = acc
         else:
             for r in range(o, o + d):
