@@ -3,7 +3,8 @@
 Nesterov-Todd scaling (W z = W^-1 s = lambda), the Jordan product and its inverse,
 the largest step that stays in a cone, per cone of a product cone given by
 (type, first row, dimension) arrays.  Used by :mod:`graspopt.solvers.ipm`;
-every function is ``numba.njit(cache=True)`` on plain arrays.
+every function is ``numba.njit(cache=True, _nrt=False)`` on plain arrays (no allocation, so no
+reference counts: :mod:`graspopt.solvers.kkt`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ __all__ = [
 ZERO, NONNEG, SOC = 0, 1, 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def soc_residual(x: np.ndarray, o: int, d: int) -> float:
     """x0 - ||x1|| of the cone x[o:o+d] (>= 0 inside)."""
     r = 0.0
@@ -31,7 +32,7 @@ def soc_residual(x: np.ndarray, o: int, d: int) -> float:
     return x[o] - math.sqrt(r)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, Wsoc: np.ndarray, Wisoc: np.ndarray, k: int,
                    lam: np.ndarray) -> bool:
     """Nesterov-Todd scaling of the cone rows o..o+d: W = Wsoc[k] (symmetric, W z = W^-1 s = lambda), Wisoc[k] = W^-1.
@@ -88,7 +89,7 @@ def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, Wsoc: np.ndarra
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
     """Largest alpha >= 0 with x + alpha dx in the cone (x interior); 1e300 when unbounded."""
     a = dx[o] * dx[o]
@@ -119,7 +120,7 @@ def soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
     return best
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam) -> bool:
     """W (nonneg: sqrt(s/z) per row; SOC: a d x d block, and W'W = W^2) and lambda = W z for every cone."""
     for c in range(cone_type.shape[0]):
@@ -144,7 +145,7 @@ def nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc,
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
     alpha = 1e300
     for c in range(cone_type.shape[0]):
@@ -161,7 +162,7 @@ def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
     return alpha
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def jordan_product(a, b, out, cone_type, cone_start, cone_dim):
     """out = a o b (Jordan product per cone; equality rows: 0)."""
     for c in range(cone_type.shape[0]):
@@ -181,7 +182,7 @@ def jordan_product(a, b, out, cone_type, cone_start, cone_dim):
                 out[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc):
     """out = W v (or W^-1 v) per cone; equality rows: 0."""
     for c in range(cone_type.shape[0]):
@@ -201,7 +202,7 @@ def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, 
                 out[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def lambda_solve(lam, v, out, cone_type, cone_start, cone_dim):
     """out = lambda \\ v: the u with lambda o u = v, per cone; equality rows: 0."""
     for c in range(cone_type.shape[0]):

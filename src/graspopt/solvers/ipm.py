@@ -182,7 +182,10 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     ny = ng + nC
     for j in range(blk_start[nb], n):
         upos[j] = j - blk_start[nb]
-    psign = np.zeros((max(nb, 1), maxN))
+    # each block's pivot signs (+ columns, - rows: quasi-definite), and in row nb the Schur complement's
+    psign = np.zeros((nb + 1, max(maxN, ny, 1)))
+    for i in range(ny):
+        psign[nb, i] = 1.0 if i < ng else -1.0
     for bk in range(nb):
         for j in range(blk_start[bk], blk_start[bk + 1]):
             psign[bk, upos[j]] = 1.0

@@ -7,7 +7,11 @@ block's unknowns (its columns and the second-order cone rows it keeps; its
 non-negative rows are eliminated first) are factorised on their own as a
 quasi-definite L D L', leaving a dense Schur complement over (global columns,
 coupling rows) (:mod:`graspopt.solvers.ipm` notes; docs/theory.md, "The native
-solver").  Every function is ``numba.njit(cache=True)`` on plain arrays.
+solver").  Every function is ``numba.njit(cache=True, _nrt=False)`` on plain arrays:
+without numba's reference-counting runtime, which these functions do not need (they
+allocate nothing), the compiled code skips the atomic reference counts it otherwise
+puts on every array argument and view (measured: 21% of the 4-contact solve;
+docs/decisions.md, "Native solver: the linear algebra without reference counts").
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from graspopt.solvers.cones import NONNEG, SOC
 __all__ = ["factor_kkt", "kkt_multiply", "solve_kkt", "twin_rhs"]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lower(K, a, b, v):
     """K[a, b] += v into the lower triangle."""
     if a >= b:
@@ -28,7 +32,7 @@ def _lower(K, a, b, v):
         K[b, a] += v
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
             blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb,
             Db, Bb, V, VD, S, Sd, ng, ld, psign, first):
@@ -150,12 +154,10 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                 for k in range(max(fb[i], fb[j]), N):
                     acc += Vb[k, i] * VDb[k, j]
                 S[i, j] -= acc
-    for j in range(ny):
-        ld[j] = 1.0 if j < ng else -1.0
-    _ldl(S, Sd, ny, ld[:ny].copy(), ld)
+    _ldl(S, Sd, ny, psign[nb], ld)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _ldl(K, D, N, sign, ld):
     """L D L' of K[:N, :N] in place (lower triangle; unit diagonal implied).
 
@@ -179,14 +181,14 @@ def _ldl(K, D, N, sign, ld):
             K[i, j] = acc * inv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def twin_rhs(rz_r, rz_t, w_r, w_t):
     """rho of a twin pair's row a'dx - y / d = rho: (rz_r / W_r^2 - rz_t / W_t^2) / d."""
     a, b = 1.0 / (w_r * w_r), 1.0 / (w_t * w_t)
     return (rz_r * a - rz_t * b) / (a + b)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                 elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
@@ -293,7 +295,7 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
             dz[r] = acc / (wdiag[r] * wdiag[r])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc,
                   dx, dz, ox, oz):
     """[ox; oz] = [P A'; A -W'W] [dx; dz] (unregularised; W'W = 0 on the equality rows)."""
