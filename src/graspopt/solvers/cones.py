@@ -15,15 +15,21 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "NONNEG", "SOC", "ZERO", "jordan_product", "lambda_solve", "max_step", "nt_scaling", "soc_nt_scaling",
-    "soc_residual", "soc_step", "w_times",
+    "NONNEG", "SOC", "ZERO", "jordan_product", "kernel", "lambda_solve", "max_step", "nt_scaling",
+    "soc_nt_scaling", "soc_residual", "soc_step", "w_times",
 ]
+
+#: The decorator of the kernel's functions that allocate nothing: compiled (cached) without
+#: numba's reference-counting runtime (``_nrt=False``, numba's option for it), so no atomic
+#: reference count per array argument or view (docs/decisions.md, "Native solver: the linear
+#: algebra without reference counts").  An allocation in such a function fails to compile.
+kernel = njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
 
 #: cone type codes
 ZERO, NONNEG, SOC = 0, 1, 2
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def soc_residual(x: np.ndarray, o: int, d: int) -> float:
     """x0 - ||x1|| of the cone x[o:o+d] (>= 0 inside)."""
     r = 0.0
@@ -32,7 +38,7 @@ def soc_residual(x: np.ndarray, o: int, d: int) -> float:
     return x[o] - math.sqrt(r)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, Wsoc: np.ndarray, Wisoc: np.ndarray, k: int,
                    lam: np.ndarray) -> bool:
     """Nesterov-Todd scaling of the cone rows o..o+d: W = Wsoc[k] (symmetric, W z = W^-1 s = lambda), Wisoc[k] = W^-1.
@@ -89,7 +95,7 @@ def soc_nt_scaling(s: np.ndarray, z: np.ndarray, o: int, d: int, Wsoc: np.ndarra
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
     """Largest alpha >= 0 with x + alpha dx in the cone (x interior); 1e300 when unbounded."""
     a = dx[o] * dx[o]
@@ -120,7 +126,7 @@ def soc_step(x: np.ndarray, dx: np.ndarray, o: int, d: int) -> float:
     return best
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam) -> bool:
     """W (nonneg: sqrt(s/z) per row; SOC: a d x d block, and W'W = W^2) and lambda = W z for every cone."""
     for c in range(cone_type.shape[0]):
@@ -145,7 +151,7 @@ def nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc,
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
     alpha = 1e300
     for c in range(cone_type.shape[0]):
@@ -162,7 +168,7 @@ def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
     return alpha
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def jordan_product(a, b, out, cone_type, cone_start, cone_dim):
     """out = a o b (Jordan product per cone; equality rows: 0)."""
     for c in range(cone_type.shape[0]):
@@ -182,7 +188,7 @@ def jordan_product(a, b, out, cone_type, cone_start, cone_dim):
                 out[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc):
     """out = W v (or W^-1 v) per cone; equality rows: 0."""
     for c in range(cone_type.shape[0]):
@@ -202,7 +208,7 @@ def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, 
                 out[r] = 0.0
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def lambda_solve(lam, v, out, cone_type, cone_start, cone_dim):
     """out = lambda \\ v: the u with lambda o u = v, per cone; equality rows: 0."""
     for c in range(cone_type.shape[0]):

@@ -16,14 +16,12 @@ docs/decisions.md, "Native solver: the linear algebra without reference counts")
 
 from __future__ import annotations
 
-from numba import njit
-
-from graspopt.solvers.cones import NONNEG, SOC
+from graspopt.solvers.cones import NONNEG, SOC, kernel
 
 __all__ = ["factor_kkt", "kkt_multiply", "solve_kkt", "twin_rhs"]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def _lower(K, a, b, v):
     """K[a, b] += v into the lower triangle."""
     if a >= b:
@@ -32,7 +30,7 @@ def _lower(K, a, b, v):
         K[b, a] += v
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
             blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb,
             Db, Bb, V, VD, S, Sd, ng, ld, psign, first):
@@ -157,7 +155,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     _ldl(S, Sd, ny, psign[nb], ld)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def _ldl(K, D, N, sign, ld):
     """L D L' of K[:N, :N] in place (lower triangle; unit diagonal implied).
 
@@ -181,14 +179,14 @@ def _ldl(K, D, N, sign, ld):
             K[i, j] = acc * inv
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def twin_rhs(rz_r, rz_t, w_r, w_t):
     """rho of a twin pair's row a'dx - y / d = rho: (rz_r / W_r^2 - rz_t / W_t^2) / d."""
     a, b = 1.0 / (w_r * w_r), 1.0 / (w_t * w_t)
     return (rz_r * a - rz_t * b) / (a + b)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                 elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
@@ -295,7 +293,7 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
             dz[r] = acc / (wdiag[r] * wdiag[r])
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@kernel
 def kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc,
                   dx, dz, ox, oz):
     """[ox; oz] = [P A'; A -W'W] [dx; dz] (unregularised; W'W = 0 on the equality rows)."""
