@@ -20,10 +20,10 @@ A Newton step solves the reduced KKT system [H A_C'; A_C -D_C] (H = P + the
 local rows' A' W^-2 A).  H is block diagonal apart from the global columns, so
 each block is factorised on its own (a Cholesky of ~7x7) and eliminated, leaving
 a dense Schur complement over (global columns, coupling rows): 7 x 7 for a bare
-grasp, 7 + 2 nv with a hand.  The cost of an iteration grows linearly with the
-number of contacts (docs/theory.md, "The native solver"; Boyd & Wegbreit, IEEE
-T-RO 2007, eliminate the same way for point contacts).  Each solve is refined
-against the unregularised system.
+grasp, 7 + nv with a hand (a joint's two torque-limit rows are one unknown).  The
+cost of an iteration grows linearly with the number of contacts (docs/theory.md,
+"The native solver"; Boyd & Wegbreit, IEEE T-RO 2007, eliminate the same way for
+point contacts).  Each solve is refined against the unregularised system.
 
 The cone algebra is in :mod:`graspopt.solvers.cones`, the KKT system's factorisation and
 solves in :mod:`graspopt.solvers.kkt`; this module is the iteration.  Everything is
