@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt import analytic
+from graspopt._validate import readonly
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 
@@ -136,6 +137,7 @@ class Layout:
     _law_torsion: FloatArray = field(init=False, repr=False, compare=False)
     _law_norm: FloatArray = field(init=False, repr=False, compare=False)
     _counted: NDArray[np.bool_] = field(init=False, repr=False, compare=False)
+    _slack_over_distance: FloatArray = field(init=False, repr=False, compare=False)
     _eps_alpha: FloatArray = field(init=False, repr=False, compare=False)
 
     @classmethod
@@ -173,13 +175,15 @@ class Layout:
             # beta > 0 by its slip term beta / d alone (docs/theory.md, "Passive contacts")
             "_counted": self.active | (self.beta > 0),
             "_eps_alpha": np.where(self.active, self.alpha, 0.0),
+            "_slack_over_distance": readonly(np.where(soft, self.slip_norm / self.torsion, self.slip_norm)),
         }
         for name, value in derived.items():
             object.__setattr__(self, name, value)
 
     def slack_over_distance(self) -> FloatArray:
-        """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point)."""
-        return np.where(self.soft, self.slip_norm / self.torsion, self.slip_norm)
+        """Coefficient of delta in the scaled slip cones: N / K' (soft) or sqrt(mu^2+1) (point); read-only
+        (computed once: every tick's polish reads it)."""
+        return self._slack_over_distance
 
     def default_balance(self) -> FloatArray:
         """Balance b of each rotated cone (b u ~ c delta / b): sqrt(c / alpha), exact at the single-finger optimum."""

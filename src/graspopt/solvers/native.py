@@ -204,10 +204,10 @@ class NativeBackend(Backend):
         self.last_iterations = 0
 
     def _set_weight(self, weight: float) -> None:
+        # weight times the unit terms: problem.tie_break_terms' arithmetic, without rebuilding them every tick
         self._weight = weight
-        qx, px = tie_break_terms(self.layout, weight)
-        self._q[self.kp.x_new] = qx
-        self._p[self.kp.x_new] = px
+        self._q[self.kp.x_new] = weight * self._tb_q
+        self._p[self.kp.x_new] = weight * self._tb_p
 
     def run(self, calibration: FloatArray | None = None) -> tuple[str, FloatArray]:
         """One kernel call on the current data; (status, z in program order).
