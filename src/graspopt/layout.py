@@ -205,11 +205,16 @@ class Layout:
         f_t = c[..., self.ft_index]
         f_n = c[..., self.fn_index]
         m = np.where(self.soft, c[..., self.m_index], 0.0)
-        load = np.hypot(f_t[..., 0], f_t[..., 1])
-        margins = analytic.slip_margin(f_n, load, m, mu=self.mu, torsion=self._law_torsion, norm=self._law_norm)
+        margins = self.slip_margins(f_n, np.hypot(f_t[..., 0], f_t[..., 1]), m)
         # error_figure's arithmetic without re-validating alpha, beta (checked by Contact)
         eps = analytic.error_from_margin(self._eps_alpha, self.beta, analytic.force_error(f_n, self.f_nom), margins)
         return ContactFigures(f_n, f_t, m, margins, eps)
+
+    def slip_margins(self, f_n: FloatArray, load: FloatArray, m: FloatArray) -> FloatArray:
+        """Every contact's slip margin, N (> 0: slip-safe), at normal forces ``f_n``, tangential loads
+        ``load`` = |f_t| and moments ``m`` (arrays (k,) or (..., k)): :meth:`Contact.slip_margin` of all
+        contacts in one call (:func:`graspopt.analytic.slip_margin`, eq. 10 soft, eq. 2 point)."""
+        return analytic.slip_margin(f_n, load, m, mu=self.mu, torsion=self._law_torsion, norm=self._law_norm)
 
     def max_eps(self, figures: ContactFigures, tolerance: float = LIMIT_TOL) -> float:
         """A plan's true max eps (eq. 3 evaluated): the largest eps over the contacts the objective counts.

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._linalg import cross
 from graspopt._validate import finite_number as _finite
 from graspopt.contact import Contact
+from graspopt.layout import Layout
 from graspopt.sensing import SphereTip, estimate_contacts
 from graspopt.status import ACCEPTED
 
@@ -126,6 +127,8 @@ class GraspController:
         if self.threshold <= 0:
             raise ValueError(f"threshold={threshold!r}: must be > 0 (N)")
         self.origin = np.array(planner.grasp.origin)
+        self._layout = Layout.from_grasp(planner.grasp)  # the fingers' slip margins, all at once
+        self._tip_rows = [(tip, [i for i in range(k) if self.tips[i] == tip]) for tip in dict.fromkeys(self.tips)]
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
         self._tau = np.zeros(hand.nv)
@@ -164,37 +167,34 @@ class GraspController:
         M = np.asarray(moments, dtype=float).reshape(k, 3)
         if q.shape != (self.hand.nq,) or not np.all(np.isfinite(q)):
             return self._flagged(start, "bad joint configuration q", k, bad=np.ones(k, dtype=bool))
-        bad = np.zeros(k, dtype=bool)
-        lost = np.zeros(k, dtype=bool)
-        slip = np.zeros(k, dtype=bool)
-        total = np.zeros(6)
-        # one batch estimate per distinct tip surface (the fingers usually share one)
-        estimates: list[Any] = [None] * k
-        for tip in dict.fromkeys(self.tips):
-            rows = [i for i in range(k) if self.tips[i] == tip]
+        # one batch estimate per distinct tip surface (the fingers usually share one), gathered per finger
+        valid, touching = np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
+        point_s, normal_s, f_t = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3))
+        f_n, m = np.zeros(k), np.zeros(k)
+        for tip, rows in self._tip_rows:
             est = estimate_contacts(tip, F[rows], M[rows], threshold=self.threshold)
-            for j, i in enumerate(rows):
-                estimates[i] = (bool(est.valid[j]), bool(est.in_contact[j]), est.point[j], est.normal[j],
-                                float(est.normal_force[j]), est.tangential_force[j], float(est.torsion[j]))
+            valid[rows], touching[rows] = est.valid, est.in_contact
+            point_s[rows], normal_s[rows], f_t[rows] = est.point, est.normal, est.tangential_force
+            f_n[rows], m[rows] = est.normal_force, est.torsion
+        bad = ~valid
+        lost = valid & ~touching
+        use = valid & touching
+        # the rows without a contact (NaN or zero figures) take no part below
+        point_s[~use], normal_s[~use], f_t[~use] = 0.0, 0.0, 0.0
+        f_n[~use], m[~use] = 0.0, 0.0
         # the tick's one forward-kinematics pass: the planner's torque map (solve(..., q=q)) and
         # hand.joint_torques below read this same state, which the hand keeps for q
         state = self.hand.state(q)
-        for i, (R, p, contact) in enumerate(
-                zip(state.fingertip_rotations, state.fingertip_positions, self.contacts, strict=True)):
-            valid, touching, point_s, normal_s, f_n, f_t, m = estimates[i]
-            if not valid:
-                bad[i] = True
-                continue
-            if not touching:
-                lost[i] = True
-                continue
-            point, normal = p + R @ point_s, R @ normal_s
-            self._positions[i], self._normals[i] = point, normal
-            force = R @ (f_n * normal_s + f_t)
-            total[:3] += force
-            total[3:] += cross(point - self.origin, force) + m * normal
-            t = float(np.linalg.norm(f_t))
-            slip[i] = bool(contact.slip_margin(f_n, t, m) < 0.0)
+        R = state.fingertip_rotations
+        point = state.fingertip_positions + np.einsum("kij,kj->ki", R, point_s)
+        normal = np.einsum("kij,kj->ki", R, normal_s)
+        force = np.einsum("kij,kj->ki", R, f_n[:, None] * normal_s + f_t)
+        self._positions[use], self._normals[use] = point[use], normal[use]
+        total = np.zeros(6)
+        total[:3] = force[use].sum(axis=0)
+        total[3:] = (cross(point - self.origin, force) + m[:, None] * normal)[use].sum(axis=0)
+        margins = self._layout.slip_margins(f_n, np.linalg.norm(f_t, axis=1), m)
+        slip = use & (margins < 0.0)
         if wrench is None:
             if bad.any() or lost.any():
                 return self._flagged(start, "cannot estimate the external wrench without every finger's reading",
