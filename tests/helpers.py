@@ -103,19 +103,40 @@ def plan_defects(plan: ForcePlan, grasp: Grasp, wrench, tol: float = PLAN_TOL) -
     scale = max(1.0, float(np.abs(w).max()), float(np.abs(c).max()))
     if np.abs(total).max() > tol * scale:
         out.append(f"equilibrium residual {np.abs(total).max():.3g} > {tol:g} * {scale:.3g}")
-    for i, (contact, j) in enumerate(zip(grasp.contacts, grasp.offsets, strict=True)):
-        f_t, f_n = float(np.hypot(c[j], c[j + 1])), float(c[j + 2])
-        mu = contact.mu
-        if contact.is_soft:
-            k = contact.torsion
-            d = (k * mu * f_n - mu * abs(c[j + 3]) - k * f_t) / float(np.sqrt(k * k + mu * mu + (k * mu) ** 2))
-        else:
-            d = (mu * f_n - f_t) / float(np.hypot(mu, 1.0))
+    for i, (contact, j, d) in enumerate(zip(grasp.contacts, grasp.offsets, slip_distances(grasp, c), strict=True)):
+        f_n = float(c[j + 2])
         if d < -tol:
             out.append(f"contact {i} slips: margin {d:.3g} N")
         if not contact.f_min - tol <= f_n <= contact.f_crush + tol:
             out.append(f"contact {i}: f_n = {f_n!r} outside [{contact.f_min}, {contact.f_crush}]")
     return out
+
+
+def slip_distances(grasp: Grasp, c) -> np.ndarray:
+    """Per contact, the distance from slip of the local contact vector ``c`` (eq. 10 soft, eq. 2
+    point; N), written out in the contacts' local coordinates (the planners' delta)."""
+    c = np.asarray(c, dtype=float)
+    out = np.empty(len(grasp))
+    for i, (contact, j) in enumerate(zip(grasp.contacts, grasp.offsets, strict=True)):
+        f_t, f_n = float(np.hypot(c[j], c[j + 1])), float(c[j + 2])
+        mu = contact.mu
+        if contact.is_soft:
+            k = contact.torsion
+            out[i] = (k * mu * f_n - mu * abs(c[j + 3]) - k * f_t) / float(np.sqrt(k * k + mu * mu + (k * mu) ** 2))
+        else:
+            out[i] = (mu * f_n - f_t) / float(np.hypot(mu, 1.0))
+    return out
+
+
+def below_floor(grasp: Grasp, plan: ForcePlan, rtol: float) -> list[int]:
+    """The contacts whose slip distance is below (1 - rtol) of the program's floor
+    (graspopt.layout.distance_floor: the program requires delta >= it, a plan below it is
+    slip-safe but outside the program, and can beat the program's optimum)."""
+    from graspopt.layout import distance_floor
+
+    d = slip_distances(grasp, plan.contact_vector)
+    return [i for i, (contact, di) in enumerate(zip(grasp.contacts, d, strict=True))
+            if di < (1.0 - rtol) * distance_floor(contact)]
 
 
 def max_eps(grasp: Grasp, plan: ForcePlan) -> float:

@@ -11,8 +11,18 @@ Each returned plan must be either right or flagged:
 - right: equilibrium residual <= 1e-9 max(1, |w|, |c|), every contact margin >= -1e-9 N and
   f_min - 1e-9 <= f_n <= F_crush + 1e-9 (helpers.plan_defects, computed independently of the
   planners' figures), and, for the SOCP backends (plan_forces, native, clarabel, plan_batch),
-  max eps within 1e-6 relative of the best SOCP optimum among them (the QP backends are not the
-  exact min-max: feasibility only);
+  max eps within 1e-6 relative of the program's optimum (the QP backends are not the exact
+  min-max: feasibility only);
+- the program's optimum of a case is the best max eps among the SOCP backends' optimal,
+  defect-free plans that keep the program's slip floors (every slip distance delta_i >=
+  (1 - FLOOR_RTOL) layout.distance_floor, helpers.below_floor; docs/theory.md, "The slip
+  floors"); only when no plan keeps them, the best of all.  A plan below a floor is slip-safe
+  but outside the program, and near the load limit the floors move the optimum by more than
+  the 1e-6 checked: at 1 - 1e-4, 6.4e-6 (seed 7016), 7.9e-6 (7019), 2.3e-5 (7029), measured with
+  the independent world-frame program of test_planner with and without them; such a plan
+  (plan_forces' at seed 7016, 2.5e-6 below the optimum; at seed 7038 and 1 - 1e-6, 1.3e-6 below)
+  made the other backends, at the program's optimum (plan_forces' own stage-one bound), look
+  wrong.  A plan better than the optimum counts as right;
 - flagged: status other than "optimal", or plan_forces raising InfeasibleGraspError /
   SolverError.  ForcePlanner.solve and plan_batch must not raise at all;
 - refused at the limit (counted apart, "at limit"): plan_forces raising
@@ -36,7 +46,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from helpers import max_eps, plan_defects, regression_case
+from helpers import below_floor, max_eps, plan_defects, regression_case
 from test_capacity import bisection_capacity
 
 from graspopt import ForcePlan, ForcePlanner, InfeasibleGraspError, SolverError, load_capacity, plan_batch, plan_forces
@@ -45,8 +55,12 @@ from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 LEVELS = (1e-2, 1e-4, 1e-6)
 SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
 BACKENDS = SOCP + ("qp", "qp:daqp")
-#: max eps of an SOCP plan within this of the best SOCP optimum found (issue 12, item 1)
+#: max eps of an SOCP plan within this of the program's optimum (issue 12, item 1; _optima)
 EPS_RTOL = 1e-6
+#: a plan counts as keeping the program's slip floors within this fraction of them (the
+#: solvers' feasibility tolerance is the floors' size: the backends' plans sit up to 0.2% below
+#: them at 1 - 1e-4, plan_forces' up to 17%; 1% below a floor moves max eps ~2e-7 there)
+FLOOR_RTOL = 1e-2
 # grasps per level (each with 2-4 contacts; a few ms to ~0.3 s per plan);
 # GRASPOPT_NEAR_LIMIT_GRASPS=40 explores more (the strict xfails below are for the default 6)
 SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
@@ -158,17 +172,18 @@ _OPTIMA: dict[tuple[int, float], dict[str, float]] = {}
 
 
 def _optima(cases, e: float) -> dict[str, float]:
-    """Per seed: the best max eps of the SOCP backends' optimal, defect-free plans."""
+    """Per seed: the program's optimum, the best max eps of the SOCP backends' optimal, defect-free
+    plans that keep the slip floors (of all of them when none does; see the module notes)."""
     if e not in _OPTIMA:
         best: dict = {}
         for seed, grasp, _d, cap in cases:
             w = near_limit_wrench(cap, e)
-            values = []
+            inside, outside = [], []
             for backend in SOCP:
                 plan = _plan(backend, grasp, w)
                 if plan is not None and plan.status == "optimal" and not plan_defects(plan, grasp, w):
-                    values.append(max_eps(grasp, plan))
-            best[seed] = min(values, default=np.nan)
+                    (outside if below_floor(grasp, plan, FLOOR_RTOL) else inside).append(max_eps(grasp, plan))
+            best[seed] = min(inside or outside, default=np.nan)
         _OPTIMA[e] = best
     return _OPTIMA[e]
 
@@ -238,7 +253,7 @@ def test_near_limit_plan_is_right_or_flagged(cases, backend: str, e: float) -> N
         if backend in SOCP and not defects:
             best, mine = optima[seed], max_eps(grasp, plan)
             if not mine <= best * (1 + EPS_RTOL):
-                defects.append(f"max eps {mine!r} > best SOCP optimum {best!r} (1 + {EPS_RTOL:g})")
+                defects.append(f"max eps {mine!r} > the program's optimum {best!r} (1 + {EPS_RTOL:g})")
         if defects:
             counts["wrong"] += 1
             wrong.append(f"seed {seed} ({len(grasp)} contacts, s* = {cap.capacity!r}): " + "; ".join(defects))
