@@ -105,8 +105,8 @@ class ForcePlanner:
         the number of contacts, infeasibility with a certificate); every answer is
         certified (equilibrium, limits, the bound) or re-solved by Clarabel
         (``backend.fallbacks`` counts them).  The engine of :func:`graspopt.plan_batch`.
-        Measured (``graspopt bench``): ~1.5x slower than "clarabel" per tick today,
-        hence not the default (docs/theory.md, section 7).
+        Measured (``graspopt bench``): ~1.3x slower than "clarabel" per tick today
+        (1.28x steady state, 1.41x cold), hence not the default (docs/theory.md, section 7).
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);
         ``"qp:daqp"``: one persistent DAQP model (dual active-set, the exact QP
