@@ -9,7 +9,7 @@ from helpers import regression_case
 import graspopt.problem as problem
 from graspopt import Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.force_planner import ForcePlanner
-from graspopt.problem import TIE_BREAK_WEIGHT, eps_scale, nominal_plan, tie_break_weight, torsion_scale
+from graspopt.problem import TIE_BREAK_WEIGHT, TieBreakScale, eps_scale, nominal_plan, tie_break_weight, torsion_scale
 from graspopt.testing import random_grasp, random_wrench
 
 
@@ -126,3 +126,31 @@ def test_tie_break_keeps_the_optimum_where_eps_is_far_below_its_a_priori_scale(b
         assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
         checked += 1
     assert checked >= 3
+
+
+def test_native_first_tick_sets_the_weight_inside_its_solve():
+    """A fresh native planner's one solve sets w = TIE_BREAK_WEIGHT t from its t where the pure
+    min-max problem's gap fell below CALIBRATION_TOL: an upper estimate of the optimum t* (t* from
+    plan_forces, an independent cvxpy model; 1.00-1.44 t* on 282 grasps, up to 1.51 here, inside
+    the 2.5x TieBreakScale accepts on later ticks), and the plan ends at the optimum."""
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(20):
+        grasp = random_grasp(rng, int(rng.integers(2, 6)))
+        w = random_wrench(rng)
+        try:
+            reference = plan_forces(grasp, w)
+        except InfeasibleGraspError:
+            continue
+        if reference.status != "optimal" or reference.objective <= 0.0:
+            continue
+        planner = ForcePlanner(grasp, backend="native")
+        plan = planner.solve(w)
+        assert plan.is_optimal() and plan.info["unique"]
+        weight = plan.info["tie_break_weight"]
+        assert 1.0 - 1e-6 <= weight / (TIE_BREAK_WEIGHT * reference.objective) <= TieBreakScale.RESCALE
+        assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
+        # one solve: no separate calibration solve's iterations (a fresh grasp took ~32 with one)
+        assert plan.info["iterations"] <= 40
+        checked += 1
+    assert checked >= 8

@@ -101,7 +101,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     ``fallback`` where t <= 0), writes the tie-break w R(x) into q and P in place
     (q[tb_index] = w tb_q, pdiag[tb_index] = w tb_p) and goes on from the same iterate.
     This replaces a separate calibration solve (:class:`graspopt.problem.TieBreakScale`):
-    the weight needs t* to a few per cent, known long before the end (docs/decisions.md,
+    the weight only needs t*'s size (its t there was 1.00-1.5 t*, median 1.004, on ~300
+    random grasps; later ticks accept 2.5x, TieBreakScale.RESCALE) (docs/decisions.md,
     "Native solver: the tie-break calibrated inside the solve").
     """
     m = b.shape[0]

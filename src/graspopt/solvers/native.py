@@ -80,7 +80,6 @@ def calibration_vector(scale: TieBreakScale) -> FloatArray:
     return np.array([CALIBRATION_TOL, TIE_BREAK_WEIGHT, scale.fallback])
 
 
-
 @dataclass
 class KernelProblem:
     """A ConicProgram's arrays in the kernel's layout (see :func:`graspopt.solvers.ipm.conic_solve`)."""
@@ -133,7 +132,8 @@ class KernelProblem:
         nv = program.n_torque
         for j in range(nv):
             plus, minus = int(program.t_rows[j]), int(program.t_rows[nv + j])
-            if row_kind[plus] == -2 and row_kind[minus] == -2:  # (a joint of one finger: local rows)
+            # (rows that touch one contact only are local: eliminated in their block, no twin needed)
+            if row_kind[plus] == -2 and row_kind[minus] == -2:
                 twin[plus] = minus
                 row_kind[minus] = -3
         upos = _elimination_order(program, cols, blk_start, row_kind, cone_of)
@@ -219,8 +219,7 @@ class NativeBackend(Backend):
         ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.x_new,
                         self._tb_q, self._tb_p, self._no_calibration if calibration is None else calibration,
                         kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.twin, kp.upos,
-                        self.settings,
-                        self._x, self._s, self._z, self._info)
+                        self.settings, self._x, self._s, self._z, self._info)
         self.last_iterations = int(self._info[1])
         status = STATUS_MAP[ipm.STATUS[int(self._info[0])]]
         return status, self._x[kp.new_of]
@@ -289,8 +288,8 @@ class NativeBackend(Backend):
                       ) -> tuple[str, FloatArray | None, FloatArray]:
         iterations = 0
         if self.tie_break and not self.scale.calibrated:
-            # first tick: the kernel solves the pure min-max problem until t* is known to
-            # CALIBRATION_TOL, then goes on with the tie-break at w(t*)
+            # first tick: the kernel solves the pure min-max problem until its residuals and gap are
+            # below CALIBRATION_TOL, then goes on with the tie-break at w(t) of its t there (~t*)
             self._set_weight(0.0)
             status, z = self.run(calibration_vector(self.scale))
             weight = float(self._info[11])
