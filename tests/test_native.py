@@ -388,3 +388,21 @@ def test_restore_bound_meets_the_bound_after_a_perturbation():
     assert plan_defects(after, grasp, w) == []
     assert after.equilibrium_residual() <= 1e-12 * (1 + np.abs(w).max())
     assert max_eps(grasp, after) <= t * (1 + 1e-6)
+
+
+def test_native_kernel_certifies_its_own_answers_on_well_posed_grasps():
+    """Without this, a broken kernel would go unseen: every answer it cannot certify goes to
+    Clarabel (backend.fallbacks), so its plans would still be right.  On 60 random grasps
+    (2-8 contacts, point, soft, passive, fresh planners: the in-solve calibration) every optimal
+    plan is the kernel's own (the fallback count stays 0; 600 grasps of the benchmark's kind
+    measured 0 too), after a positive number of iterations."""
+    own = 0
+    for grasp, w in _draws(11, 60):
+        planner = ForcePlanner(grasp, backend="native")
+        plan = planner.solve(w)
+        if not plan.is_optimal():
+            continue
+        assert planner.backend.fallbacks == 0, plan.info
+        assert "fallback_solver" not in plan.info and plan.info["iterations"] > 0, plan.info
+        own += 1
+    assert own >= 30, own
