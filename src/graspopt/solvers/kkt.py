@@ -187,6 +187,15 @@ def twin_rhs(rz_r, rz_t, w_r, w_t):
 
 
 @kernel
+def _eliminated_dz(r, rz, dx, dz, indptr, indices, data, wdiag):
+    """dz_r = W_r^-2 (a_r'dx - rz_r) of an eliminated row (or of a twin pair's rows), from dx."""
+    acc = -rz[r]
+    for p in range(indptr[r], indptr[r + 1]):
+        acc += data[p] * dx[indices[p]]
+    dz[r] = acc / (wdiag[r] * wdiag[r])
+
+
+@kernel
 def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                 elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
@@ -214,7 +223,6 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
         r0 = blk_rows_ptr[bk]
         N = nx + blk_rows_ptr[bk + 1] - r0
         K = Kb[bk]
-        D = Db[bk]
         ub = u[bk]
         for j in range(o, o + nx):
             ub[upos[j]] = rt[j]
@@ -277,20 +285,12 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
             dz[blk_rows[li]] = ub[upos[n + blk_rows[li]]]
     # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E); both rows of a twin pair the same way
     for e in range(elim_ptr[nb]):
-        r = elim_rows[e]
-        acc = -rz[r]
-        for p in range(indptr[r], indptr[r + 1]):
-            acc += data[p] * dx[indices[p]]
-        dz[r] = acc / (wdiag[r] * wdiag[r])
+        _eliminated_dz(elim_rows[e], rz, dx, dz, indptr, indices, data, wdiag)
     for ci in range(nC):
         r0 = coupling[ci]
-        if twin[r0] < 0:
-            continue
-        for r in (r0, twin[r0]):
-            acc = -rz[r]
-            for p in range(indptr[r], indptr[r + 1]):
-                acc += data[p] * dx[indices[p]]
-            dz[r] = acc / (wdiag[r] * wdiag[r])
+        if twin[r0] >= 0:
+            _eliminated_dz(r0, rz, dx, dz, indptr, indices, data, wdiag)
+            _eliminated_dz(twin[r0], rz, dx, dz, indptr, indices, data, wdiag)
 
 
 @kernel
