@@ -150,7 +150,8 @@ def test_native_first_tick_sets_the_weight_inside_its_solve():
         weight = plan.info["tie_break_weight"]
         assert 1.0 - 1e-6 <= weight / (TIE_BREAK_WEIGHT * reference.objective) <= TieBreakScale.RESCALE
         assert plan.objective == pytest.approx(reference.objective, rel=1e-6, abs=1e-9)
-        # one solve: no separate calibration solve's iterations (a fresh grasp took ~32 with one)
-        assert plan.info["iterations"] <= 40
+        # one kernel solve (a separate calibration solve would add its iterations to the plan's)
+        if not plan.info.get("rescaled"):
+            assert plan.info["iterations"] == planner.backend.last_iterations
         checked += 1
     assert checked >= 8
