@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._linalg import cross
 from graspopt._validate import finite_number as _finite
 from graspopt.contact import Contact
+from graspopt.layout import Layout
 from graspopt.sensing import SphereTip, estimate_contacts
 from graspopt.status import ACCEPTED
 
@@ -126,7 +127,7 @@ class GraspController:
         if self.threshold <= 0:
             raise ValueError(f"threshold={threshold!r}: must be > 0 (N)")
         self.origin = np.array(planner.grasp.origin)
-        self._layout = planner.layout  # the fingers' slip margins, all at once (contact i is finger i)
+        self._layout = Layout.from_grasp(planner.grasp)  # the fingers' slip margins, all at once
         self._tip_rows = [(tip, [i for i in range(k) if self.tips[i] == tip]) for tip in dict.fromkeys(self.tips)]
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
