@@ -127,7 +127,8 @@ class GraspController:
         if self.threshold <= 0:
             raise ValueError(f"threshold={threshold!r}: must be > 0 (N)")
         self.origin = np.array(planner.grasp.origin)
-        self._layout = Layout.from_grasp(planner.grasp)  # the fingers' slip margins, all at once
+        # the fingers' slip margins, all at once (from the grasp: a planner need only have grasp and solve)
+        self._layout = Layout.from_grasp(planner.grasp)
         self._tip_rows = [(tip, [i for i in range(k) if self.tips[i] == tip]) for tip in dict.fromkeys(self.tips)]
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
