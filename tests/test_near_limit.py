@@ -16,7 +16,9 @@ Each returned plan must be either right or flagged:
 - the program's optimum of a case is the best max eps among the SOCP backends' optimal,
   defect-free plans that keep the program's slip floors (every slip distance delta_i >=
   (1 - FLOOR_RTOL) layout.distance_floor, helpers.below_floor; docs/theory.md, "The slip
-  floors"); only when no plan keeps them, the best of all.  A plan below a floor is slip-safe
+  floors"), and among those first the plans exact to rounding (plan_defects at EXACT_TOL,
+  1e-12: a plan that uses the checks' 1e-9 can beat the exact optimum near the limit); only when
+  no plan keeps the floors, the best of all.  A plan below a floor is slip-safe
   but outside the program, and near the load limit the floors move the optimum by more than
   the 1e-6 checked: at 1 - 1e-4, 6.4e-6 (seed 7016), 7.9e-6 (7019), 2.3e-5 (7029), measured with
   the independent world-frame program of test_planner with and without them; such a plan
@@ -61,6 +63,10 @@ EPS_RTOL = 1e-6
 #: solvers' feasibility tolerance is the floors' size: the backends' plans sit up to 0.2% below
 #: them at 1 - 1e-4, plan_forces' up to 17%; 1% below a floor moves max eps ~2e-7 there)
 FLOOR_RTOL = 1e-2
+#: the program's optimum is first that of plans exact to rounding (plan_defects at this tolerance):
+#: at 1 - 1e-6 a plan that uses the checks' 1e-9 beats it (seed 7002: an equilibrium residual of
+#: 8e-10 N, against equilibrium multipliers ~1e11 per N, buys 0.6% of max eps)
+EXACT_TOL = 1e-12
 # grasps per level (each with 2-4 contacts; a few ms to ~0.3 s per plan);
 # GRASPOPT_NEAR_LIMIT_GRASPS=40 explores more (the strict xfails below are for the default 6)
 SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
@@ -178,12 +184,15 @@ def _optima(cases, e: float) -> dict[str, float]:
         best: dict = {}
         for seed, grasp, _d, cap in cases:
             w = near_limit_wrench(cap, e)
-            inside, outside = [], []
+            exact, inside, outside = [], [], []
             for backend in SOCP:
                 plan = _plan(backend, grasp, w)
                 if plan is not None and plan.status == "optimal" and not plan_defects(plan, grasp, w):
-                    (outside if below_floor(grasp, plan, FLOOR_RTOL) else inside).append(max_eps(grasp, plan))
-            best[seed] = min(inside or outside, default=np.nan)
+                    if below_floor(grasp, plan, FLOOR_RTOL):
+                        outside.append(max_eps(grasp, plan))
+                    else:
+                        (inside if plan_defects(plan, grasp, w, EXACT_TOL) else exact).append(max_eps(grasp, plan))
+            best[seed] = min(exact or inside or outside, default=np.nan)
         _OPTIMA[e] = best
     return _OPTIMA[e]
 
@@ -299,3 +308,40 @@ def test_a_failure_at_the_load_limit_says_so(cases):
         except SolverError:
             reasons["solver_error"] += 1
     assert reasons["solver_error"] == 0, reasons
+
+
+def test_a_two_finger_vertex_at_1e4_is_the_exact_optimum() -> None:
+    """Seed 7025 (a point contact and a passive soft one, 1 - 1e-4 of capacity): equilibrium leaves one
+    internal force, and along it the optimum is where the point contact reaches F_crush (the passive
+    contact's slip term falls towards it).  Found independently here (the null space of G, f_n = F_crush
+    solved for, eps = beta / slip distance from helpers), every SOCP backend plans it to 1e-9.  Before,
+    every backend flagged it: the interior-point bounds were 13% below it and the active set's Newton
+    steps stalled at this vertex (solvers.base.active_set_optimum now solves H dy = -h there)."""
+    import scipy.linalg
+
+    from helpers import slip_distances
+
+    grasp, _d, cap = _case(7025)
+    w = near_limit_wrench(cap, 1e-4)
+    point, passive = grasp.contacts
+    assert point.model == "point" and not passive.active and len(grasp) == 2
+    G = grasp.G
+    basis = scipy.linalg.null_space(G)
+    assert basis.shape[1] == 1
+    particular = np.linalg.lstsq(G, -w, rcond=None)[0]
+    fn = grasp.offsets[0] + 2
+    lam = (point.f_crush - particular[fn]) / basis[fn, 0]
+    def passive_eps(shift: float) -> float:
+        c = particular + (lam + shift) * basis[:, 0]
+        return passive.beta / float(slip_distances(grasp, c)[1])
+    optimum = passive_eps(0.0)
+    # the vertex is the optimum: inside F_crush the passive contact's term is larger (the other
+    # direction is infeasible), and the point contact's own eps is far below it
+    assert passive_eps(-1e-6 * np.sign(basis[fn, 0])) > optimum
+    c_opt = particular + lam * basis[:, 0]
+    assert point.alpha * abs(c_opt[fn] - point.f_nom) + point.beta / slip_distances(grasp, c_opt)[0] < optimum
+    for backend in SOCP:
+        plan = _plan(backend, grasp, w)
+        assert plan is not None and plan.status == "optimal", (backend, plan and plan.info)
+        assert plan_defects(plan, grasp, w) == [], backend
+        assert abs(max_eps(grasp, plan) - optimum) <= 1e-9 * optimum, (backend, max_eps(grasp, plan), optimum)

@@ -241,8 +241,16 @@ def plan_forces(
     try:
         status = solve_problem(problem, PLAN_OPTIONS)
     except SolverError as exc:
-        # the solver gave up: an infeasible problem is named as such; else the failure stands
-        raise explained_failure(exc, grasp, w, torque_map, torque_limits, names) from exc
+        # the solver gave up: on a bare min-max grasp the program solved directly may still plan it
+        # (seen at 1 - 1e-4 of capacity); else an infeasible problem is named as such, or the failure stands
+        rescued = _direct_plan(Layout.from_grasp(grasp), grasp.G * torsion_scale(grasp), w) \
+            if objective == "minmax" and torque_map is None else None
+        if rescued is None:
+            raise explained_failure(exc, grasp, w, torque_map, torque_limits, names) from exc
+        x, rescue_info = rescued
+        info = {"stage_one_status": "solver_error", "certified": "direct", **rescue_info}
+        return _checked_plan(grasp, w, Layout.from_grasp(grasp).scale * x, OPTIMAL, info, objective, None,
+                             None, start)
     if status not in ACCEPTED:
         raise diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = c_first = model.c_value()
@@ -269,7 +277,15 @@ def plan_forces(
         x_first = c_first / layout.scale
         project_equilibrium(x_first, Gs, w, slack_weights(layout, slip_slack(layout, x_first)))
         x, status = _certified(x, x_first, Gs, w, layout, status, info, torque_map is None)
-    c_value = layout.scale * x
+    return _checked_plan(grasp, w, layout.scale * x, status, info, objective, torque_map, torque_limits, start)
+
+
+def _checked_plan(
+    grasp: Grasp, w: NDArray[np.float64], c_value: NDArray[np.float64], status: str, info: dict[str, object],
+    objective: str, torque_map: NDArray[np.float64] | None, torque_limits: NDArray[np.float64] | None,
+    start: float,
+) -> ForcePlan:
+    """plan_forces' plan of the contact vector c, "optimal" only when it passes solution.verdict."""
     tau = torque_map @ c_value if torque_map is not None else None
     plan = ForcePlan.from_contact_vector(
         grasp, w, c_value, status=status, solve_time=time.perf_counter() - start,
@@ -351,10 +367,41 @@ def _certified(
                     info.update(certified="active_set", stage_one=t_opt, stage_one_bound=t_star, unique=unique,
                                 stage_one_status=status)
                     return plan, OPTIMAL
+    # the direct backend's plans keep its own checks and the verdict (_checked_plan); they may sit a few
+    # percent of a slip floor below it, as every ForcePlanner backend's may (docs/theory.md, "The slip floors")
+    rescued = _direct_plan(layout, Gs, w) if bare else None
+    if rescued is not None:
+        x_direct, direct_info = rescued
+        info.update(direct_info, certified="direct", stage_one_bound=t_star, stage_one_status=status)
+        return x_direct, OPTIMAL
     if not meets_bound(eps, t_star):
         info.update(reason="bound_missed", bound_gap=eps / t_star - 1.0 if t_star > 0 else float("inf"))
         return x, OPTIMAL_INACCURATE if status == OPTIMAL else status
     return x, status
+
+
+def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], dict[str, object]] | None:
+    """The min-max plan of a bare grasp from the direct-Clarabel backend (the same program, its
+    re-solves and the active set's KKT certificate: solvers.clarabel_conic), when it certifies one;
+    (scaled x, {"stage_one": its t, "unique": ...}) or None.
+
+    plan_forces' last resort near the load limit, where the cvxpy model's solves stall (seen at
+    1 - 1e-4 of capacity: stage one 8% below the optimum, its plan 1e3 times above it, or Clarabel
+    failing outright), before it flags or refuses."""
+    from graspopt.solvers.clarabel_conic import ClarabelBackend  # the backend, only on this path
+
+    def true_eps(xx: NDArray[np.float64]) -> float:
+        return layout.max_eps(layout.figures(layout.scale * xx), tolerance=0.0)
+
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            result = ClarabelBackend(layout, "minmax", Gs=Gs).solve(Gs, w, true_eps=true_eps)
+    except Exception:  # noqa: BLE001 - a last resort: its failure leaves plan_forces' own verdict
+        return None
+    if result.status != OPTIMAL or result.x is None:
+        return None
+    return result.x, {"stage_one": float(result.info["t"]), "unique": bool(result.info.get("unique"))}  # type: ignore[arg-type]
 
 
 def _explain_flag(grasp: Grasp, w: NDArray[np.float64], info: dict[str, object], bare: bool) -> None:

@@ -457,12 +457,21 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
             if float(np.abs(F1).max()) <= 1e-10 * big and float(np.abs(h).max()) <= 1e-14 * scale:
                 ok = True
                 break
-            W = np.zeros((n + 1, n + 1))
-            for a, Hm in enumerate(hess):
-                if Hm is not None:
-                    W -= lam[a] * Hm
-            J = np.block([[W, -Hrows.T], [Hrows, np.zeros((na, na))]])
-            step = _equilibrated_solve(J, -np.concatenate([F1, h]))
+            if na == n + 1:
+                # a vertex: the active set alone fixes (x, t), so Newton's step is H dy = -h and the
+                # multipliers follow from H' lambda = e_t (seen: near the load limit the full system's
+                # lambda W ~ 1e8 next to H ~ 1 stalled it 13% below a passive contact's optimum)
+                dy = _equilibrated_solve(Hrows, -h)
+                _h, H_next, hess_next = evaluate(yy + dy)
+                lam_next = _equilibrated_solve((H_next if len(hess_next) == na else Hrows).T, e_t)
+                step = np.concatenate([dy, lam_next - lam])
+            else:
+                W = np.zeros((n + 1, n + 1))
+                for a, Hm in enumerate(hess):
+                    if Hm is not None:
+                        W -= lam[a] * Hm
+                J = np.block([[W, -Hrows.T], [Hrows, np.zeros((na, na))]])
+                step = _equilibrated_solve(J, -np.concatenate([F1, h]))
             if not np.all(np.isfinite(step)):
                 return None
             # damped: the full step can leave the domain (t below a contact's force term) or the merit

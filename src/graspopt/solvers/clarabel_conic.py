@@ -274,6 +274,14 @@ class ClarabelBackend(Backend):
             info.update(rescaled=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
             if z is not None and status == OPTIMAL:
                 self.scale.rescale(float(z[self.i_t]))
+        unique = self.tie_break
+        if z is None and self.tie_break and status not in (INFEASIBLE, UNBOUNDED):
+            # the tie-break's problem failed (seen near the load limit, where its weight makes the thin level
+            # set harder to reach): the pure min-max problem, with the checks below; the plan is not unique
+            self._set_weight(0.0)
+            status, z = self._run(self.solver, self.A_data, self.b)
+            info.update(tie_break_failed=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
+            unique = False
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
@@ -282,7 +290,7 @@ class ClarabelBackend(Backend):
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
             if self.tie_break:
-                info.update(unique=True, tie_break_weight=self._weight)
+                info.update(unique=unique, tie_break_weight=self._weight)
             if true_eps is not None and (layout.active.any() or layout.with_u(self.objective).any()) and (
                     status != OPTIMAL or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
@@ -304,7 +312,7 @@ class ClarabelBackend(Backend):
                 elif not meets_bound(eps, bound):  # the best re-solve still misses: say so, with the gap
                     status = OPTIMAL_INACCURATE
                     info["bound_gap"] = eps / bound - 1.0 if bound > 0 else float("inf")
-                elif self.tie_break and status == OPTIMAL:
+                elif unique and status == OPTIMAL:
                     self.scale.rescale(bound)  # the reference follows the optimum on this path too
         else:
             info["value"] = float(self.q @ z)

@@ -309,6 +309,13 @@ class NativeBackend(Backend):
                 if status == OPTIMAL:
                     self.scale.rescale(float(z[self.program.i_t]))
             info.update(unique=True, tie_break_weight=self._weight)
+            if status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
+                # the tie-break's problem failed (seen near the load limit, where its weight makes the thin
+                # level set harder to reach): the pure min-max problem, certified as usual; not unique
+                self._set_weight(0.0)
+                status, z = self.run()
+                iterations += self.last_iterations
+                info.update(unique=False, tie_break_failed=True)
         info["iterations"] = iterations
         info["gap"] = float(self._info[4])
         if status not in ACCEPTED:
