@@ -299,6 +299,14 @@ def test_kernels_refuse_non_numbers(f_n, f_t, mu) -> None:
     out = documented("slip_margin_2d", lambda: A.slip_margin_2d(f_n, f_t, mu))
     if out is not None:
         assert isinstance(out, np.ndarray | np.floating)
+        # where every input is finite, the distance in x87 extended precision (range 1e4932: no overflow of
+        # mu f_n) wherever it is a float
+        fn, ft, m = np.broadcast_arrays(*(np.asarray(v, dtype=float).astype(np.longdouble) for v in (f_n, f_t, mu)))
+        with np.errstate(over="ignore", invalid="ignore"):
+            ref = (m * fn - abs(ft)) / np.sqrt(m * m + 1)
+        check = np.isfinite(fn) & np.isfinite(ft) & np.isfinite(m) & (abs(ref) < np.finfo(float).max)
+        got = np.broadcast_to(np.asarray(out, dtype=float), ref.shape)
+        assert np.allclose(got[check], ref[check].astype(float), rtol=1e-12, atol=1e-300), (f_n, f_t, mu, out)
 
 
 # --------------------------------------------------------------------------- control
@@ -452,7 +460,9 @@ def test_grasp_and_tip_methods(seed: int, junk, scalar) -> None:
     documented("Grasp.from_arrays", lambda: go.Grasp.from_arrays(g.positions, g.normals, scalar))
     documented("Contact.replace", lambda: g.contacts[0].replace(mu=scalar))
     tip = S.SphereTip(0.01)
-    documented("SphereTip.normal", lambda: tip.normal(junk))
+    normal = documented("SphereTip.normal", lambda: tip.normal(junk))
+    if normal is not None and np.isfinite(normal).all():  # a direction, whatever the magnitude of the point
+        assert np.allclose(np.linalg.norm(np.reshape(normal, (-1, 3)), axis=1), 1.0, rtol=1e-12)
     documented("SphereTip.implicit", lambda: tip.implicit(junk))
     documented("SphereTip.sample_surface", lambda: tip.sample_surface(scalar))
     documented("CapsuleTip.sample_surface", lambda: S.CapsuleTip(0.01, 0.02).sample_surface(scalar, rng=scalar))

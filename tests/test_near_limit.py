@@ -318,7 +318,6 @@ def test_a_two_finger_vertex_at_1e4_is_the_exact_optimum() -> None:
     every backend flagged it: the interior-point bounds were 13% below it and the active set's Newton
     steps stalled at this vertex (solvers.base.active_set_optimum now solves H dy = -h there)."""
     import scipy.linalg
-
     from helpers import slip_distances
 
     grasp, _d, cap = _case(7025)

@@ -137,8 +137,14 @@ def slip_margin_2d(f_n: ArrayLike, f_t: ArrayLike, mu: ArrayLike) -> FloatArray:
     Positive inside the friction cone, negative when slipping.
     """
     mu = _floats("mu", mu, "numbers")
-    f_t = _floats("f_t", f_t, "numbers")
-    return (mu * _floats("f_n", f_n, "numbers") - np.abs(f_t)) / np.hypot(mu, 1.0)
+    f_t, f_n = _floats("f_t", f_t, "numbers"), _floats("f_n", f_n, "numbers")
+    h = np.hypot(mu, 1.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = (mu * f_n - np.abs(f_t)) / h
+        if np.isfinite(out).all():  # the usual case, to the bit as the closed forms evaluate it
+            return out
+        # mu f_n overflowed (both ~1e154 or more) though the distance itself is a float: divided first
+        return np.where(np.isfinite(out), out, (mu / h) * f_n - np.abs(f_t) / h)
 
 
 def slip_margin_3d(
@@ -154,8 +160,15 @@ def slip_margin_3d(
     mu = _floats("mu", mu, "numbers")
     k = _floats("torsion", torsion, "numbers")
     f_t, m = _floats("f_t", f_t, "numbers"), _floats("m", m, "numbers")
-    d = k * mu * _floats("f_n", f_n, "numbers") - mu * np.abs(m) - k * np.abs(f_t)
-    return np.asarray(d / (limit_surface_norm(mu, k) if norm is None else np.asarray(norm, dtype=float)))
+    f_n = _floats("f_n", f_n, "numbers")
+    N = limit_surface_norm(mu, k) if norm is None else np.asarray(norm, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = np.asarray((k * mu * f_n - mu * np.abs(m) - k * np.abs(f_t)) / N)
+        if np.isfinite(out).all():  # the usual case, to the bit as the closed forms evaluate it
+            return out
+        # a product overflowed (inputs ~1e154 or more) though the distance itself is a float: divided first
+        return np.asarray(np.where(np.isfinite(out), out,
+                                   (k * mu / N) * f_n - (mu / N) * np.abs(m) - (k / N) * np.abs(f_t)))
 
 
 def slip_margin(

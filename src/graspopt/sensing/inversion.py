@@ -123,9 +123,15 @@ class SensingStatus(IntEnum):
 
 def unit_rows(v: FloatArray) -> FloatArray:
     """Each row (last axis) of ``v`` divided by its norm; NaN for a zero row."""
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return v / norm
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        norm = np.linalg.norm(v, axis=-1, keepdims=True)
+        if np.isfinite(norm).all():
+            return v / norm
+        # the squares overflowed in finite rows (entries ~1e154 or more): those rows scaled first
+        big = np.abs(v).max(axis=-1, keepdims=True)
+        scaled = np.where(np.isfinite(big), big, 1.0)
+        u = v / scaled
+        return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
 @njit(cache=True, error_model="numpy")

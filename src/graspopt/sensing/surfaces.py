@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
-from graspopt._validate import direction3, float_array, plannable, positive, readonly, shown, vector3
+from graspopt._validate import MAX_MAGNITUDE, direction3, float_array, plannable, positive, readonly, shown, vector3
 from graspopt.sensing.inversion import SensingStatus, solve_cylinder_side, solve_ellipsoid, unit_rows
 
 __all__ = ["CapsulePiece", "CapsuleTip", "EllipsoidTip", "FingertipSurface", "SphereTip"]
@@ -31,6 +31,11 @@ def _rows(name: str, value: ArrayLike) -> FloatArray:
     arr = float_array(name, value, "points of shape (3,) or (N, 3)")
     if arr.shape[-1:] != (3,) or arr.ndim > 2:
         raise ValueError(f"{name} of shape {arr.shape}: must have shape (3,) or (N, 3)")
+    with np.errstate(invalid="ignore"):
+        huge = np.abs(arr) > MAX_MAGNITUDE  # NaN passes (NaN in, NaN out); inf is refused with these
+    if huge.any():
+        raise ValueError(f"{name}: a coordinate {arr[huge].flat[0]!r} beyond {MAX_MAGNITUDE:g} m; such points "
+                         "cannot be computed reliably in double precision (their squares overflow)")
     return arr.reshape(-1, 3)
 
 
