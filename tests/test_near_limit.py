@@ -37,8 +37,9 @@ not right is refused at the limit or flagged with a reason (plan_batch: BatchPla
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
 cases are the first 6 random grasps with a capacity plus REGRESSION_SEEDS, grasps where a
 40-grasp exploration (GRASPOPT_NEAR_LIMIT_GRASPS=40) found wrong plans (pinned in
-tests/data/regression_grasps.json); the parametrizations
-that fail because of those bugs are strict xfails naming them (KNOWN_BUGS).
+tests/data/regression_grasps.json), and EXPLORED_SEEDS, grasps of the current generator that the
+exploration found flagged; the parametrizations that fail because of a bug are strict xfails
+naming it (KNOWN_BUGS; none now).
 """
 
 from __future__ import annotations
@@ -77,6 +78,10 @@ SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
 #: of the suite are therefore not an unbiased sample: the exploration's are, see the module
 #: notes and the issue's closing note)
 REGRESSION_SEEDS = (7010, 7017, 7022, 7027, 7035, 7045)
+#: Seeds of the current generator that the 40-grasp exploration found flagged at 1 - 1e-4 (every
+#: backend at 7025, the ForcePlanner backends at 7048, plan_forces at 7026 and 7042: docs/decisions.md,
+#: "Near the load limit: the vertex step, the pure problem, plan_forces' direct rescue"), in the suite
+EXPLORED_SEEDS = (7025, 7026, 7042, 7048)
 BISECTED = 2  # the first cases whose capacity is cross-checked by bisection
 COUNTS: dict[tuple[str, float], Counter[str]] = {}
 
@@ -108,7 +113,7 @@ def cases():
                 out.append((seed, grasp, d, cap))
         seed += 1
         assert seed < 7200, "too few random grasps with a load capacity"
-    for seed in REGRESSION_SEEDS:
+    for seed in REGRESSION_SEEDS + tuple(s for s in EXPLORED_SEEDS if s not in {case[0] for case in out}):
         grasp, d, cap = _case(seed)
         out.append((seed, grasp, d, cap))
     return out
