@@ -118,6 +118,31 @@ def test_figures_equal_the_scalar_law_per_contact(rng):
     assert np.array_equal(batch.margins[0], fig.margins) and batch.epsilon.shape == (2, len(grasp))
 
 
+def test_one_plans_figures_are_the_batch_figures_to_the_bit(rng):
+    """One contact vector's figures (compiled: kernels.contact_figures_compiled, every tick) equal the
+    numpy figures of the same vector as a batch of one, to the bit, on random grasps of every contact
+    mix and force scale, with contacts on their slip line (beta = 0 and > 0) and NaN forces."""
+    compared = 0
+    for i in range(60):
+        grasp = random_grasp(rng, int(rng.integers(1, 8)), passive=i % 3 == 0)
+        layout = Layout.from_grasp(grasp)
+        for scale in (1e-6, 1.0, 30.0, 1e6):
+            c = scale * rng.normal(size=layout.n_vars)
+            c[layout.fn_index] = np.abs(c[layout.fn_index]) * 3.0
+            if i % 5 == 0:  # contact 0 on its slip line: f_t = mu f_n, no moment
+                j = grasp.offsets[0]
+                c[j], c[j + 1], c[j + 2] = grasp.contacts[0].mu * 2.0, 0.0, 2.0
+                if grasp.contacts[0].is_soft:
+                    c[j + 3] = 0.0
+            if i % 7 == 0:
+                c[layout.fn_index[-1]] = np.nan
+            one, batch = layout.figures(c), layout.figures(c[None])
+            for a, b in zip(one, batch, strict=True):
+                assert np.array_equal(a, b[0], equal_nan=True), (i, scale, a, b)
+                compared += 1
+    assert compared == 60 * 4 * 5
+
+
 def _point(active: bool, beta: float) -> Contact:
     return Contact(position=[0, 0, 0], normal=[0, 0, 1], mu=0.5, f_nom=1.0, f_crush=10.0, alpha=1.0, beta=beta,
                    model="point", active=active)

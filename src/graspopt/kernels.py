@@ -8,6 +8,10 @@
 - :func:`polish_compiled` and its parts: a solver's answer put exactly onto equilibrium and
   back inside the slip floors and normal-force limits (:func:`graspopt.solvers.base.polish`
   documents the rule; every backend and plan_batch call it).
+- :func:`contact_figures_compiled`: one plan's per-contact figures (slip margins, eps), the
+  arithmetic of :mod:`graspopt.analytic` to the bit (:meth:`graspopt.layout.Layout.figures`).
+- :func:`torque_map_compiled`: a hand's torque map T from its fingertip Jacobians
+  (:meth:`graspopt.robot.HandState.torque_map`).
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ from numba import njit
 from graspopt.contact import unit_frame
 
 __all__ = [
-    "grip_transform_compiled", "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled",
-    "slip_slack_compiled",
+    "contact_figures_compiled", "grip_transform_compiled", "polish_compiled", "project_equilibrium_compiled",
+    "slack_weights_compiled", "slip_slack_compiled", "torque_map_compiled",
 ]
 
 
@@ -204,3 +208,72 @@ def _spread(per: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
         end = offsets[i + 1] if i + 1 < k else out.shape[0]
         for j in range(offsets[i], end):
             out[j] = per[i]
+
+
+@njit(cache=True, error_model="numpy")
+def contact_figures_compiled(c: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu: np.ndarray,
+                             torsion: np.ndarray, norm: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+                             f_nom: np.ndarray, f_n: np.ndarray, f_t: np.ndarray, m: np.ndarray,
+                             margins: np.ndarray, eps: np.ndarray) -> None:
+    """:meth:`graspopt.layout.Layout.figures` of one contact vector c, written into the output arrays.
+
+    The same arithmetic in the same order as :func:`graspopt.analytic.slip_margin` (eq. 2 for a
+    point contact, eq. 10 for a soft one with K' = ``torsion`` and N = ``norm``) and
+    :func:`graspopt.analytic.error_from_margin` (eq. 3; ``alpha`` 0 for a passive contact), so the
+    figures equal the numpy ones to the bit (a test checks it).
+    """
+    for i in range(offsets.shape[0]):
+        j = offsets[i]
+        f_t[i, 0] = c[j]
+        f_t[i, 1] = c[j + 1]
+        fn = c[j + 2]
+        f_n[i] = fn
+        load = np.hypot(c[j], c[j + 1])
+        if soft[i]:
+            mi = c[j + 3]
+            k = torsion[i]
+            d = (k * mu[i] * fn - mu[i] * abs(mi) - k * load) / norm[i]
+            if not math.isfinite(d):  # a product overflowed (slip_margin_3d's rule)
+                d = (k * mu[i] / norm[i]) * fn - (mu[i] / norm[i]) * abs(mi) - (k / norm[i]) * load
+        else:
+            mi = 0.0
+            h = np.hypot(mu[i], 1.0)
+            d = (mu[i] * fn - load) / h
+            if not math.isfinite(d):  # mu f_n overflowed (slip_margin_2d's rule)
+                d = (mu[i] / h) * fn - load / h
+        m[i] = mi
+        margins[i] = d
+        if d > 0.0:
+            slip = beta[i] / d
+        elif d < 0.0 or beta[i] > 0.0:
+            slip = math.inf
+        else:
+            slip = 0.0
+        eps[i] = alpha[i] * abs(fn - f_nom[i]) + slip
+
+
+@njit(cache=True, error_model="numpy")
+def torque_map_compiled(J: np.ndarray, origins: np.ndarray, positions: np.ndarray, frames: np.ndarray,
+                        offsets: np.ndarray, soft: np.ndarray, T: np.ndarray) -> None:
+    """Write T (nv, n_vars), tau = T c, from the fingertip frames' Jacobians J (k, 6, nv, LOCAL_WORLD_ALIGNED at
+    the frame origins ``origins``): :meth:`graspopt.robot.HandState.torque_map`'s rule, one finger per contact.
+
+    The linear rows moved to the contact point p: v_p = v_o + w x (p - o); column j + a of contact i
+    (f_t1, f_t2, f_n) is J_p' frames[i][:, a], column j + 3 of a soft contact J_w' n_i.
+    """
+    T[:] = 0.0
+    nv = J.shape[2]
+    for i in range(offsets.shape[0]):
+        j = offsets[i]
+        r0 = positions[i, 0] - origins[i, 0]
+        r1 = positions[i, 1] - origins[i, 1]
+        r2 = positions[i, 2] - origins[i, 2]
+        for col in range(nv):
+            w0, w1, w2 = J[i, 3, col], J[i, 4, col], J[i, 5, col]
+            v0 = J[i, 0, col] - (r1 * w2 - r2 * w1)
+            v1 = J[i, 1, col] - (r2 * w0 - r0 * w2)
+            v2 = J[i, 2, col] - (r0 * w1 - r1 * w0)
+            for a in range(3):
+                T[col, j + a] = v0 * frames[i, 0, a] + v1 * frames[i, 1, a] + v2 * frames[i, 2, a]
+            if soft[i]:
+                T[col, j + 3] = w0 * frames[i, 0, 2] + w1 * frames[i, 1, 2] + w2 * frames[i, 2, 2]

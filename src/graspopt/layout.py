@@ -202,6 +202,14 @@ class Layout:
         :func:`graspopt.analytic.error_figure` from the same margins (a passive contact: its
         slip term alone), so the result equals the per-contact scalar calls.
         """
+        if c.ndim == 1 and c.dtype == np.float64:  # one plan (every tick): one compiled call, the same figures
+            from graspopt.kernels import contact_figures_compiled  # numba: not at import (graspopt imports light)
+
+            k = self.k
+            f_n, f_t, m, margins, eps = np.empty(k), np.empty((k, 2)), np.empty(k), np.empty(k), np.empty(k)
+            contact_figures_compiled(c, self.offsets, self.soft, self.mu, self.torsion, self._law_norm,
+                                     self._eps_alpha, self.beta, self.f_nom, f_n, f_t, m, margins, eps)
+            return ContactFigures(f_n, f_t, m, margins, eps)
         f_t = c[..., self.ft_index]
         f_n = c[..., self.fn_index]
         m = np.where(self.soft, c[..., self.m_index], 0.0)

@@ -159,10 +159,11 @@ class HandState:
         See :meth:`graspopt.robot.Hand.torque_map`.
         """
         check_grasp(grasp, self.n_fingers)
-        J = self.contact_jacobians(grasp.positions)
-        T = np.zeros((self.nv, grasp.n_vars))
-        for i, (c, j) in enumerate(zip(grasp.contacts, grasp.offsets, strict=True)):
-            T[:, j : j + 3] = J[i, :3].T @ c.frame
-            if c.is_soft:
-                T[:, j + 3] = J[i, 3:].T @ c.normal
+        from graspopt.kernels import torque_map_compiled  # numba: not at import
+
+        offsets = np.asarray(grasp.offsets, dtype=np.int64)
+        soft = np.diff(np.append(offsets, grasp.n_vars)) == 4  # arrays only: a planner's tick grasp builds no Contact
+        T = np.empty((self.nv, grasp.n_vars))
+        torque_map_compiled(self.fingertip_jacobians, self.fingertip_positions, grasp.positions, grasp.frames,
+                            offsets, soft, T)
         return T
