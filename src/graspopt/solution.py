@@ -222,7 +222,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     """
     reasons: list[str] = []
     numbers = np.concatenate([plan.contact_vector, plan.normal_forces, plan.margins])
-    if not np.all(np.isfinite(numbers)):
+    if not np.isfinite(numbers).all():
         return Verdict(False, ("the plan has non-finite forces or margins",))
     if layout is None:
         contacts = plan.grasp.contacts
@@ -235,7 +235,8 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     slips = margins < -LIMIT_TOL
     on_limit = ~slips & active & ~np.isfinite(epsilon)
     low, high = outside_force_limits(normal, f_min, f_crush)
-    for i in np.flatnonzero(slips | on_limit | low | high).tolist():  # only a failing plan loops
+    failing = slips | on_limit | low | high
+    for i in np.flatnonzero(failing).tolist() if failing.any() else ():  # only a failing plan loops
         label = repr(names[i]) if names is not None and i < len(names) else str(i)
         margin, f_n = float(margins[i]), float(normal[i])
         if slips[i]:
