@@ -406,3 +406,65 @@ def test_native_kernel_certifies_its_own_answers_on_well_posed_grasps():
         assert "fallback_solver" not in plan.info and plan.info["iterations"] > 0, plan.info
         own += 1
     assert own >= 30, own
+
+
+def _slow_ticks(grasp, ticks: int, seed: int):
+    """A control loop's ticks: the weight swinging +-20% (5 Hz at 1 kHz), force noise 5 mN, the contact
+    points jittering 10 um."""
+    rng = np.random.default_rng(seed)
+    weight = np.array([0.0, 0.0, -0.981, 0.0, 0.0, 0.0])
+    for t in range(ticks):
+        w = weight * (1.0 + 0.2 * np.sin(2 * np.pi * t / 200.0))
+        w[:3] += rng.normal(scale=0.005, size=3)
+        yield w, grasp.positions + rng.normal(scale=1e-5, size=(len(grasp), 3)), grasp.normals
+
+
+@pytest.mark.parametrize("with_hand", [False, True], ids=["bare", "hand"])
+def test_native_warm_start_plans_what_the_cold_start_plans(with_hand: bool) -> None:
+    """A warm-started native planner (the default) and a cold one on the same 150 slowly varying ticks of the
+    Salisbury hand's grasp: every plan of both optimal and defect-free, max eps within 2e-6 (each is
+    certified within 1e-6 of the optimum), and the warm one needs far fewer iterations (measured: ~5
+    against ~15 a tick); a warm start that were ignored, or started from a wrong point, fails one of these."""
+    from graspopt.robot import Hand, Sphere
+
+    salisbury = Hand.salisbury()
+    ball = Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
+    q = salisbury.grasp_configuration(ball)
+    grasp = salisbury.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    kw = {"hand": salisbury, "q": q} if with_hand else {}
+    warm, cold = (ForcePlanner(grasp, backend="native", **kw) for _ in range(2))
+    cold.backend.warm_start = False
+    assert warm.backend.warm_start
+    iterations = {"warm": 0, "cold": 0}
+    for w, P, N in _slow_ticks(grasp, 150, seed=3):
+        plans = {}
+        for name, planner in (("warm", warm), ("cold", cold)):
+            plan = planner.solve(w, P, N, q=q) if with_hand else planner.solve(w, P, N)
+            assert plan.status == "optimal", (name, plan.info)
+            assert plan_defects(plan, plan.grasp, w) == [], name
+            assert "fallback_solver" not in plan.info, (name, plan.info)
+            iterations[name] += int(plan.info["iterations"])
+            plans[name] = plan
+        a, b = (max_eps(plans[n].grasp, plans[n]) for n in ("warm", "cold"))
+        assert abs(a - b) <= 2e-6 * b, (a, b)
+    assert iterations["warm"] <= 0.6 * iterations["cold"], iterations
+
+
+def test_native_warm_start_that_fails_is_solved_cold() -> None:
+    """A warm start from a corrupt last answer (NaN, as if memory were overwritten) or after an infeasible
+    tick ends certified all the same: the kernel's failure sends the tick to the cold start (info
+    "warm_start_failed"), never to a wrong plan."""
+    rng = np.random.default_rng(4)
+    grasp = random_grasp(rng, 4)
+    planner = ForcePlanner(grasp, backend="native")
+    w = random_wrench(rng)
+    first = planner.solve(w)
+    assert first.status == "optimal"
+    planner.backend._x[:] = np.nan
+    again = planner.solve(w)
+    assert again.status == "optimal" and again.info.get("warm_start_failed"), again.info
+    assert abs(max_eps(grasp, again) - max_eps(grasp, first)) <= 2e-6 * max_eps(grasp, first)
+    heavy = planner.solve(1e4 * w)  # far beyond what the grasp holds: a certificate, no plan
+    assert heavy.status == "infeasible", heavy.info
+    after = planner.solve(w)
+    assert after.status == "optimal" and plan_defects(after, grasp, w) == [], after.info

@@ -104,7 +104,9 @@ class ForcePlanner:
         factorised per contact block and a small Schur complement, cost linear in
         the number of contacts, infeasibility with a certificate); every answer is
         certified (equilibrium, limits, the bound) or re-solved by Clarabel
-        (``backend.fallbacks`` counts them).  The engine of :func:`graspopt.plan_batch`.
+        (``backend.fallbacks`` counts them).  Each tick's kernel starts from the last
+        certified answer (``backend.warm_start``, on by default: ~5 iterations instead of
+        ~15 on a control loop's ticks).  The engine of :func:`graspopt.plan_batch`.
         Measured (``graspopt bench``): ~1.3x slower than "clarabel" per tick today
         (1.28x steady state, 1.41x cold), hence not the default (docs/theory.md, section 7).
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up

@@ -78,7 +78,8 @@ def _native(layout: Layout, objective: str, **options: Any) -> Backend:
     from graspopt.solvers.native import NativeBackend
 
     return NativeBackend(layout, objective, n_torque=options.get("n_torque", 0),
-                         tie_break=options.get("tie_break", True), Gs=options.get("Gs"))
+                         tie_break=options.get("tie_break", True), Gs=options.get("Gs"),
+                         warm_start=options.get("warm_start", True))
 
 
 def _clarabel(layout: Layout, objective: str, **options: Any) -> Backend:

@@ -62,6 +62,8 @@ SETTINGS: dict[str, tuple[int, float]] = {
     "tol_gap_abs": (0, 1e-8), "tol_gap_rel": (1, 1e-8), "tol_feas": (2, 1e-9), "tol_infeas": (3, 1e-8),
     "max_iter": (4, 60.0), "static_reg": (5, 1e-8), "refine_steps": (6, 6.0),
     "reduced_tol_gap": (7, 5e-5), "reduced_tol_feas": (8, 1e-5), "step_fraction": (9, 0.99),
+    # > 0: start from the x, s, z passed in (the last solve's), s and z moved this far into their cones
+    "warm_start": (10, 0.0),
 }
 N_INFO = 12  # status, iterations, pobj, dobj, gap_abs, res_primal, res_dual, tau, kappa, mu, kkt error, weight
 
@@ -302,7 +304,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
                 blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg,
                 Kb, Db, Bb, V, VD, S, Sd, ng, ld, psign, first)
 
-    # -- initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones --------
+    # -- initial point -----------------------------------------------------------------------
     for c in range(nc):
         if cone_type[c] == SOC:
             k = soc_index[c]
@@ -314,30 +316,52 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
                 Wisoc[k, i, i] = 1.0
                 W2soc[k, i, i] = 1.0
     wdiag[:] = 1.0
-    factor()
-    for j in range(n):
-        rx[j] = -q[j]
-    solve(rx, b, x, z)
-    for r in range(m):
-        s[r] = 0.0 if cone_type[cone_of_row[r]] == ZERO else -z[r]
-    for vec_is_s in (True, False):
-        v = s if vec_is_s else z
-        worst = -1e300
+    warm = settings[10]
+    if warm > 0.0:
+        # a warm start (a control loop's next tick): the x, s, z passed in, s and z moved `warm` into
+        # the interior of their cones (docs/decisions.md, "Native solver: warm start from the last tick")
         for c in range(nc):
             o, d = cone_start[c], cone_dim[c]
-            if cone_type[c] == NONNEG:
+            if cone_type[c] == ZERO:
                 for r in range(o, o + d):
-                    worst = max(worst, -v[r])
-            elif cone_type[c] == SOC:
-                worst = max(worst, -soc_residual(v, o, d))
-        shift = max(0.0, 1.0 + worst)  # every cone at least 1 inside
-        for c in range(nc):
-            o, d = cone_start[c], cone_dim[c]
-            if cone_type[c] == NONNEG:
+                    s[r] = 0.0
+            elif cone_type[c] == NONNEG:
                 for r in range(o, o + d):
-                    v[r] += shift
-            elif cone_type[c] == SOC:
-                v[o] += shift
+                    s[r] = max(s[r], 0.0) + warm
+                    z[r] = max(z[r], 0.0) + warm
+            else:
+                for r in range(2):
+                    v = s if r == 0 else z
+                    norm = 0.0
+                    for e in range(o + 1, o + d):
+                        norm += v[e] * v[e]
+                    v[o] = max(v[o], math.sqrt(norm)) + warm
+    else:
+        # -- the cold initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones
+        factor()
+        for j in range(n):
+            rx[j] = -q[j]
+        solve(rx, b, x, z)
+        for r in range(m):
+            s[r] = 0.0 if cone_type[cone_of_row[r]] == ZERO else -z[r]
+        for vec_is_s in (True, False):
+            v = s if vec_is_s else z
+            worst = -1e300
+            for c in range(nc):
+                o, d = cone_start[c], cone_dim[c]
+                if cone_type[c] == NONNEG:
+                    for r in range(o, o + d):
+                        worst = max(worst, -v[r])
+                elif cone_type[c] == SOC:
+                    worst = max(worst, -soc_residual(v, o, d))
+            shift = max(0.0, 1.0 + worst)  # every cone at least 1 inside
+            for c in range(nc):
+                o, d = cone_start[c], cone_dim[c]
+                if cone_type[c] == NONNEG:
+                    for r in range(o, o + d):
+                        v[r] += shift
+                elif cone_type[c] == SOC:
+                    v[o] += shift
     tau = 1.0
     kappa = 1.0
 

@@ -8,6 +8,13 @@ kernel once, maps the answer back and projects it onto equilibrium.
 Tie-break (objective "minmax", on by default): the kernel minimises
 t + w R(x), R the distance from the nominal plan (:func:`graspopt.problem.tie_break_terms`),
 with w from :class:`graspopt.problem.TieBreakScale` (scaled by the optimum itself).
+
+Warm start (on by default): after a tick whose kernel answer was certified, the next
+tick's kernel starts from that answer, its s and z moved WARM_START_SHIFT into their
+cones (:data:`graspopt.solvers.ipm.SETTINGS` "warm_start"); a warm solve that does not end
+certified is solved again from the cold start before anything else is tried.  On a
+control loop's slowly varying ticks it takes ~5 iterations instead of ~15 (docs/decisions.md,
+"Native solver: warm start from the last tick").
 """
 
 from __future__ import annotations
@@ -40,6 +47,11 @@ __all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "K
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+
+#: how far a warm start moves the last answer's s and z into their cones (the program's units:
+#: newtons, its columns being scaled to them); measured: 5 iterations instead of 15 on the
+#: Salisbury hand's ticks, 5 instead of 12 with forces 100x smaller, 10 instead of 14 100x larger
+WARM_START_SHIFT = 1e-2
 
 #: kernel status -> the status string plan_forces (cvxpy) uses for it
 STATUS_MAP: dict[str, str] = {
@@ -175,14 +187,20 @@ class NativeBackend(Backend):
 
     def __init__(
         self, layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = True,
-        Gs: FloatArray | None = None, settings: dict[str, float] | None = None,
+        Gs: FloatArray | None = None, settings: dict[str, float] | None = None, warm_start: bool = True,
     ) -> None:
         super().__init__(layout, objective, n_torque=n_torque)
         self.tie_break = bool(tie_break) and objective == "minmax"
+        #: start each tick's kernel from the last certified answer (see the module notes)
+        self.warm_start = bool(warm_start)
+        self._warm_ready = False
         self.program = build_program(layout, objective, n_torque=n_torque)
         self.kp = KernelProblem.from_program(self.program)
         self.settings = ipm.default_settings()
         for key, value in (settings or {}).items():
+            if key == "warm_start":
+                raise ValueError("settings['warm_start']: written by the backend every tick; "
+                                 "pass warm_start=True or False instead")
             if key not in ipm.SETTINGS:
                 raise ValueError(f"settings[{key!r}]: unknown; known: {sorted(ipm.SETTINGS)}")
             self.settings[ipm.SETTINGS[key][0]] = float(value)
@@ -237,9 +255,18 @@ class NativeBackend(Backend):
         """
         self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
-        status, x, z = self._solve_kernel(Gs, w, info)
-        if x is not None and (status == OPTIMAL or bool(dual_certified(self._info))):
-            missed = self._missed(x, z, Ts, torque_limits, true_eps)
+        warm = self.warm_start and self._warm_ready
+        self._warm_ready = False
+        status, x, z = self._solve_kernel(Gs, w, info, warm)
+        accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
+        missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
+        if warm and missed is not None and status not in (INFEASIBLE, UNBOUNDED):
+            # the warm start did not end certified: this tick from the cold start, as without it
+            info["warm_start_failed"] = True
+            status, x, z = self._solve_kernel(Gs, w, info, False)
+            accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
+            missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
+        if accepted and x is not None:
             if missed is not None and self.objective == "minmax" and Ts is None:
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
                 # which knows no torque rows)
@@ -250,6 +277,7 @@ class NativeBackend(Backend):
             if missed is None:
                 if status != OPTIMAL:
                     info["kernel_status"] = status
+                self._warm_ready = status == OPTIMAL  # the kernel's own answer: the next tick may start there
                 return BackendResult(x, OPTIMAL, info)
             info["native_status"] = missed
         elif status in (INFEASIBLE, UNBOUNDED):
@@ -284,9 +312,10 @@ class NativeBackend(Backend):
             return "torque_limits_missed"
         return None
 
-    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object]
+    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool = False
                       ) -> tuple[str, FloatArray | None, FloatArray]:
-        iterations = 0
+        iterations = int(info.get("iterations", 0))  # type: ignore[call-overload]
+        self.settings[ipm.SETTINGS["warm_start"][0]] = WARM_START_SHIFT if warm else 0.0
         if self.tie_break and not self.scale.calibrated:
             # first tick: the kernel solves the pure min-max problem until its residuals and gap are
             # below CALIBRATION_TOL, then goes on with the tie-break at w(t) of its t there (~t*)
@@ -299,6 +328,11 @@ class NativeBackend(Backend):
             if self.tie_break:
                 self._set_weight(self.scale.weight)
             status, z = self.run()
+            if warm and status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
+                iterations += self.last_iterations  # the warm start failed: the same problem from the cold start
+                info["warm_start_failed"] = True
+                self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0
+                status, z = self.run()
         iterations += self.last_iterations
         if self.tie_break:
             if status == OPTIMAL and self.scale.rescale(float(z[self.program.i_t])):
@@ -313,6 +347,7 @@ class NativeBackend(Backend):
                 # the tie-break's problem failed (seen near the load limit, where its weight makes the thin
                 # level set harder to reach): the pure min-max problem, certified as usual; not unique
                 self._set_weight(0.0)
+                self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0  # not from the failed iterate
                 status, z = self.run()
                 iterations += self.last_iterations
                 info.update(unique=False, tie_break_failed=True)
