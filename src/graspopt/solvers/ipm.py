@@ -42,6 +42,7 @@ from graspopt.solvers.cones import (
     SOC,
     ZERO,
     jordan_product,
+    kernel,
     lambda_solve,
     max_step,
     nt_scaling,
@@ -109,9 +110,7 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     n = q.shape[0]
     nb = blk_start.shape[0] - 1
     ng = n - blk_start[nb]
-    tol_gap_abs, tol_gap_rel, tol_feas, tol_infeas = settings[0], settings[1], settings[2], settings[3]
-    max_iter, reg, refine = int(settings[4]), settings[5], int(settings[6])
-    red_gap, red_feas, frac = settings[7], settings[8], settings[9]
+    reg = settings[5]
     nc = cone_type.shape[0]
 
     # structure: cone of each row, SOC numbering, column -> (block, local index), coupling rows
@@ -205,12 +204,11 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
             else:
                 ACg[col_local[j], ci] += data[p]
 
-    # work arrays
-    wdiag = np.ones(m)
-    Wsoc = np.zeros((max(nsoc, 1), maxd, maxd))
-    Wisoc = np.zeros((max(nsoc, 1), maxd, maxd))
-    W2soc = np.zeros((max(nsoc, 1), maxd, maxd))
-    lam = np.zeros(m)
+    # work arrays: the iteration (_iterate) runs without numba's reference counts and so cannot
+    # allocate; everything it writes is allocated here, once a solve
+    wn = np.zeros((_N_VEC_N, n))  # n-vectors, rows named in _iterate
+    wm = np.zeros((_N_VEC_M, m))  # m-vectors, rows named in _iterate
+    Wsoc = np.zeros((3, max(nsoc, 1), maxd, maxd))  # W, W^-1, W'W of each second-order cone
     Kb = np.zeros((max(nb, 1), maxN, maxN))
     Db = np.zeros((max(nb, 1), maxN))
     Bb = np.zeros((max(nb, 1), maxN, max(ny, 1)))
@@ -222,102 +220,122 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     y = np.zeros(max(ny, 1))
     rt = np.zeros(n)
     ld = np.zeros(max(maxN, ny, 1))
-    ex = np.zeros(n)
-    ez = np.zeros(m)
-    cx = np.zeros(n)
-    cz = np.zeros(m)
-    # Newton pieces
-    x1 = np.zeros(n)
-    z1 = np.zeros(m)
-    x2 = np.zeros(n)
-    z2 = np.zeros(m)
-    dxa = np.zeros(n)
-    dza = np.zeros(m)
-    dsa = np.zeros(m)
-    rx = np.zeros(n)
-    rz = np.zeros(m)
-    d_s = np.zeros(m)
-    t1 = np.zeros(m)
-    t2 = np.zeros(m)
-    hx = np.zeros(n)
-    hz = np.zeros(m)
+    # merit, tau, kappa, pobj, dobj, gap, res_p, res_d of the best iterate; the largest refinement error
+    best = np.zeros(9)
+    wdiag = wm[_WDIAG]
+    W2soc = Wsoc[2]
+    structure = (cone_type, cone_start, cone_dim, cone_of_row, soc_index, degree)
+    fargs = (indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos, blk_start,
+           blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb, Db, Bb, V,
+           VD, S, Sd, ng, ld, psign, first)
+    sargs = (indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, Kb,
+           Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
+    margs = (n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc)
+    _iterate(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibration, settings, x, s, z, info,
+             structure, fargs, sargs, margs, wn, wm, Wsoc, best)
 
-    kkt_err = np.zeros(1)
-    # the best iterate so far (by its distance from the tolerances): near the solution the
-    # Newton systems lose digits and a run can end (stalled or worse) after passing it
-    bx = np.zeros(n)
-    bs = np.zeros(m)
-    bzv = np.zeros(m)
-    best = np.array([1e300, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # merit, tau, kappa, pobj, dobj, gap, res_p, res_d
 
-    def residual_norm(rhs_x, rhs_z, out_x, out_z):
-        """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|)."""
-        kkt_multiply(n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag,
-                      W2soc, out_x, out_z, ex, ez)
-        err = 0.0
-        scale = 1e-300
+#: rows of conic_solve's work arrays wn (n-vectors) and wm (m-vectors)
+_N_VEC_N = 8
+_N_VEC_M = 15
+_WDIAG = 14  # the non-negative cones' NT scalings
+
+
+@kernel
+def _residual_norm(rhs_x, rhs_z, out_x, out_z, ex, ez, margs):
+    """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|); margs: kkt_multiply's first arguments."""
+    kkt_multiply(*margs, out_x, out_z, ex, ez)
+    n, m = ex.shape[0], ez.shape[0]
+    err = 0.0
+    scale = 1e-300
+    for j in range(n):
+        ex[j] = rhs_x[j] - ex[j]
+        err = max(err, abs(ex[j]))
+        scale = max(scale, abs(rhs_x[j]))
+    for r in range(m):
+        ez[r] = rhs_z[r] - ez[r]
+        err = max(err, abs(ez[r]))
+        scale = max(scale, abs(rhs_z[r]))
+    return err, scale
+
+
+@kernel
+def _solve(rhs_x, rhs_z, out_x, out_z, refine, ex, ez, cx, cz, best, sargs, margs):
+    """[out_x; out_z] = K^-1 [rhs_x; rhs_z] (solve_kkt with the arguments sargs), refined up to
+    ``refine`` times against the unregularised K (kkt_multiply with margs); best[8] keeps the
+    largest relative residual left."""
+    solve_kkt(rhs_x, rhs_z, out_x, out_z, *sargs)
+    if refine <= 0:  # far from the solution an inexact direction costs nothing
+        return
+    n, m = out_x.shape[0], out_z.shape[0]
+    # iterative refinement against the unregularised system, while it helps
+    err, scale = _residual_norm(rhs_x, rhs_z, out_x, out_z, ex, ez, margs)
+    for _ in range(refine):
+        if err <= 1e-10 * scale:
+            break
+        solve_kkt(ex, ez, cx, cz, *sargs)
         for j in range(n):
-            ex[j] = rhs_x[j] - ex[j]
-            err = max(err, abs(ex[j]))
-            scale = max(scale, abs(rhs_x[j]))
+            out_x[j] += cx[j]
         for r in range(m):
-            ez[r] = rhs_z[r] - ez[r]
-            err = max(err, abs(ez[r]))
-            scale = max(scale, abs(rhs_z[r]))
-        return err, scale
-
-    refine_now = np.zeros(1, dtype=np.bool_)
-
-    def solve(rhs_x, rhs_z, out_x, out_z):
-        solve_kkt(rhs_x, rhs_z, out_x, out_z, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows,
-                    elim_ptr, elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
-        if not refine_now[0]:  # far from the solution an inexact direction costs nothing
-            return
-        # iterative refinement against the unregularised system, while it helps
-        err, scale = residual_norm(rhs_x, rhs_z, out_x, out_z)
-        for _ in range(refine):
-            if err <= 1e-10 * scale:
-                break
-            solve_kkt(ex, ez, cx, cz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
-                        elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
-            for j in range(n):
-                out_x[j] += cx[j]
-            for r in range(m):
-                out_z[r] += cz[r]
-            new_err, scale = residual_norm(rhs_x, rhs_z, out_x, out_z)
-            if new_err > 0.5 * err:
-                if new_err > err:  # undo a step that made it worse
-                    for j in range(n):
-                        out_x[j] -= cx[j]
-                    for r in range(m):
-                        out_z[r] -= cz[r]
-                    new_err = err
-                err = new_err
-                break
+            out_z[r] += cz[r]
+        new_err, scale = _residual_norm(rhs_x, rhs_z, out_x, out_z, ex, ez, margs)
+        if new_err > 0.5 * err:
+            if new_err > err:  # undo a step that made it worse
+                for j in range(n):
+                    out_x[j] -= cx[j]
+                for r in range(m):
+                    out_z[r] -= cz[r]
+                new_err = err
             err = new_err
-        kkt_err[0] = max(kkt_err[0], err / scale)
+            break
+        err = new_err
+    best[8] = max(best[8], err / scale)
 
-    def factor():
-        factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-                blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg,
-                Kb, Db, Bb, V, VD, S, Sd, ng, ld, psign, first)
+
+@kernel
+def _iterate(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibration, settings, x, s, z, info,
+             structure, fargs, sargs, margs, wn, wm, Wsoc, best):
+    """The iteration of :func:`conic_solve` (its arguments, then the structure and work arrays it
+    prepared), compiled without numba's reference counts (:data:`graspopt.solvers.cones.kernel`).
+
+    perf put ~40% of the solve on NRT_incref / NRT_decref while the iteration was part of
+    conic_solve: every call of a kernel function and every view counts references there.
+    structure = (cone_type, cone_start, cone_dim, cone_of_row, soc_index, degree); fargs, sargs
+    and margs are the matrix arguments of factor_kkt, solve_kkt and kkt_multiply; wn, wm hold
+    the n- and m-vectors (rows as named below), Wsoc the NT scalings W, W^-1 and W'W of the
+    second-order cones; best receives the best iterate's figures (conic_solve's notes).
+    """
+    cone_type, cone_start, cone_dim, cone_of_row, soc_index, degree = structure
+    m = b.shape[0]
+    n = q.shape[0]
+    nc = cone_type.shape[0]
+    tol_gap_abs, tol_gap_rel, tol_feas, tol_infeas = settings[0], settings[1], settings[2], settings[3]
+    max_iter, refine = int(settings[4]), int(settings[6])
+    red_gap, red_feas, frac = settings[7], settings[8], settings[9]
+    ex, cx, x1, x2, dxa, rx, hx, bx = wn[0], wn[1], wn[2], wn[3], wn[4], wn[5], wn[6], wn[7]
+    ez, cz, z1, z2, dza, dsa, rz, d_s = wm[0], wm[1], wm[2], wm[3], wm[4], wm[5], wm[6], wm[7]
+    t1, t2, hz, bs, bzv, lam = wm[8], wm[9], wm[10], wm[11], wm[12], wm[13]
+    wdiag = wm[_WDIAG]
+    Wn, Wi, W2 = Wsoc[0], Wsoc[1], Wsoc[2]
+    best[0] = 1e300  # the best iterate so far (by its distance from the tolerances): near the solution
+    best[8] = 0.0  # the Newton systems lose digits and a run can end (stalled or worse) after passing it
 
     # -- initial point: [P A'; A -I] [x; z] = [-q; b], s = -z, both shifted into the cones --------
     for c in range(nc):
         if cone_type[c] == SOC:
             k = soc_index[c]
-            Wsoc[k][:] = 0.0
-            Wisoc[k][:] = 0.0
-            W2soc[k][:] = 0.0
+            Wn[k][:] = 0.0
+            Wi[k][:] = 0.0
+            W2[k][:] = 0.0
             for i in range(cone_dim[c]):
-                Wsoc[k, i, i] = 1.0
-                Wisoc[k, i, i] = 1.0
-                W2soc[k, i, i] = 1.0
+                Wn[k, i, i] = 1.0
+                Wi[k, i, i] = 1.0
+                W2[k, i, i] = 1.0
     wdiag[:] = 1.0
-    factor()
+    factor_kkt(*fargs)
     for j in range(n):
         rx[j] = -q[j]
-    solve(rx, b, x, z)
+    _solve(rx, b, x, z, 0, ex, ez, cx, cz, best, sargs, margs)
     for r in range(m):
         s[r] = 0.0 if cone_type[cone_of_row[r]] == ZERO else -z[r]
     for vec_is_s in (True, False):
@@ -414,9 +432,11 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
         if merit < best[0] and kappa <= tau and not calibrating:
             best[0], best[1], best[2], best[3], best[4], best[5], best[6], best[7] = (
                 merit, tau, kappa, pobj, dobj, gap, res_p, res_d)
-            bx[:] = x
-            bs[:] = s
-            bzv[:] = z
+            for j in range(n):  # (element loops: a slice copy needs numba's runtime)
+                bx[j] = x[j]
+            for r in range(m):
+                bs[r] = s[r]
+                bzv[r] = z[r]
         # infeasibility certificates (Clarabel's tests, on the unnormalised iterate, once kappa > tau)
         if kappa > tau:
             if bz < -tol_infeas:
@@ -438,15 +458,15 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
         if it == max_iter:
             break
         # scaling and factorisation; refined solves once the iterate is close (mu small)
-        refine_now[0] = mu < 1e-3 * mu0 or it >= 6
-        if not nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wsoc, Wisoc, W2soc, soc_index, lam):
+        refine_now = refine if (mu < 1e-3 * mu0 or it >= 6) else 0
+        if not nt_scaling(s, z, cone_type, cone_start, cone_dim, wdiag, Wn, Wi, W2, soc_index, lam):
             status = NUMERR
             break
-        factor()
+        factor_kkt(*fargs)
         # the constant direction: K [x1; z1] = [-q; b]
         for j in range(n):
             hx[j] = -q[j]
-        solve(hx, b, x1, z1)
+        _solve(hx, b, x1, z1, refine_now, ex, ez, cx, cz, best, sargs, margs)
         xi_P_x1 = 0.0
         xi_P_xi = 0.0
         for j in range(n):
@@ -467,8 +487,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
                 fac = 1.0
             else:
                 # Mehrotra: (W^-T ds_a) o (W dz_a) - sigma mu e
-                w_times(dsa, t1, True, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
-                w_times(dza, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+                w_times(dsa, t1, True, cone_type, cone_start, cone_dim, soc_index, wdiag, Wn, Wi)
+                w_times(dza, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wn, Wi)
                 jordan_product(lam, lam, d_s, cone_type, cone_start, cone_dim)
                 jordan_product(t1, t2, hz, cone_type, cone_start, cone_dim)
                 for c in range(nc):
@@ -484,12 +504,12 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
                 fac = 1.0 - sigma
             # rhs: [-fac rx; -fac rz + W'(lambda \ d_s)]
             lambda_solve(lam, d_s, t1, cone_type, cone_start, cone_dim)
-            w_times(t1, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            w_times(t1, t2, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wn, Wi)
             for j in range(n):
                 hx[j] = -fac * rx[j]
             for r in range(m):
                 hz[r] = -fac * rz[r] + t2[r]
-            solve(hx, hz, x2, z2)
+            _solve(hx, hz, x2, z2, refine_now, ex, ez, cx, cz, best, sargs, margs)
             num = d_kap / tau - fac * r_tau
             for j in range(n):
                 num -= (2.0 * pdiag[j] * x[j] / tau + q[j]) * x2[j]
@@ -501,8 +521,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
             for r in range(m):
                 dza[r] = z2[r] + dtau * z1[r]
             # ds = -W'(lambda \ d_s) - W'W dz
-            w_times(dza, t1, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
-            w_times(t1, hz, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wsoc, Wisoc)
+            w_times(dza, t1, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wn, Wi)
+            w_times(t1, hz, False, cone_type, cone_start, cone_dim, soc_index, wdiag, Wn, Wi)
             for r in range(m):
                 dsa[r] = -t2[r] - hz[r]
             dkap = -(d_kap + kappa * dtau) / tau
@@ -529,9 +549,11 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
         tau += alpha * dtau
         kappa += alpha * dkap
     if (status == MAXIT or status == NUMERR) and best[0] < 1e300:
-        x[:] = bx
-        s[:] = bs
-        z[:] = bzv
+        for j in range(n):
+            x[j] = bx[j]
+        for r in range(m):
+            s[r] = bs[r]
+            z[r] = bzv[r]
         tau, kappa, pobj, dobj, gap, res_p, res_d = best[1], best[2], best[3], best[4], best[5], best[6], best[7]
     if status == MAXIT or status == NUMERR:
         rel = gap / max(1.0, min(abs(pobj), abs(dobj)))
@@ -563,4 +585,4 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     info[7] = tau
     info[8] = kappa
     info[9] = mu
-    info[10] = kkt_err[0]
+    info[10] = best[8]
