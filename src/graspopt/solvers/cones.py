@@ -158,10 +158,12 @@ def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
         o, d = cone_start[c], cone_dim[c]
         if cone_type[c] == NONNEG:
             for r in range(o, o + d):
-                if ds[r] < 0.0:
-                    alpha = min(alpha, -s[r] / ds[r])
+                if ds[r] < 0.0:  # (a comparison, not min(): numba compiles min() to a call here)
+                    a = -s[r] / ds[r]
+                    alpha = a if a < alpha else alpha
                 if dz[r] < 0.0:
-                    alpha = min(alpha, -z[r] / dz[r])
+                    a = -z[r] / dz[r]
+                    alpha = a if a < alpha else alpha
         elif cone_type[c] == SOC:
             alpha = min(alpha, soc_step(s, ds, o, d))
             alpha = min(alpha, soc_step(z, dz, o, d))

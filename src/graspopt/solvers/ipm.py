@@ -211,9 +211,10 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     Wsoc = np.zeros((3, max(nsoc, 1), maxd, maxd))  # W, W^-1, W'W of each second-order cone
     Kb = np.zeros((max(nb, 1), maxN, maxN))
     Db = np.zeros((max(nb, 1), maxN))
-    Bb = np.zeros((max(nb, 1), maxN, max(ny, 1)))
-    V = np.zeros((max(nb, 1), maxN, max(ny, 1)))
-    VD = np.zeros((max(nb, 1), maxN, max(ny, 1)))
+    # B_b, V_b and D_b^-1 V_b column by column (row j: Schur unknown j), so the loops run along rows
+    Bb = np.zeros((max(nb, 1), max(ny, 1), maxN))
+    V = np.zeros((max(nb, 1), max(ny, 1), maxN))
+    VD = np.zeros((max(nb, 1), max(ny, 1), maxN))
     S = np.zeros((ny, ny))
     Sd = np.zeros(max(ny, 1))
     ub = np.zeros((max(nb, 1), maxN))
@@ -246,16 +247,19 @@ def _residual_norm(rhs_x, rhs_z, out_x, out_z, ex, ez, margs):
     """ex, ez = rhs - K [out_x; out_z]; returns (max |residual|, max |rhs|); margs: kkt_multiply's first arguments."""
     kkt_multiply(*margs, out_x, out_z, ex, ez)
     n, m = ex.shape[0], ez.shape[0]
+    # (conditional expressions, not max(): numba compiles max() to a call in these loops)
     err = 0.0
     scale = 1e-300
     for j in range(n):
         ex[j] = rhs_x[j] - ex[j]
-        err = max(err, abs(ex[j]))
-        scale = max(scale, abs(rhs_x[j]))
+        e, v = abs(ex[j]), abs(rhs_x[j])
+        err = e if e > err else err
+        scale = v if v > scale else scale
     for r in range(m):
         ez[r] = rhs_z[r] - ez[r]
-        err = max(err, abs(ez[r]))
-        scale = max(scale, abs(rhs_z[r]))
+        e, v = abs(ez[r]), abs(rhs_z[r])
+        err = e if e > err else err
+        scale = v if v > scale else scale
     return err, scale
 
 
@@ -396,19 +400,19 @@ def _iterate(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibrati
             mu0 = mu
         # convergence, in the unscaled variables x/tau, z/tau, s/tau
         nx = 0.0
-        for j in range(n):
-            nx = max(nx, abs(x[j]))
+        nrx = 0.0
+        for j in range(n):  # (max norms without max(): _residual_norm)
+            v, w = abs(x[j]), abs(rx[j])
+            nx = v if v > nx else nx
+            nrx = w if w > nrx else nrx
         ns = 0.0
         nz = 0.0
-        for r in range(m):
-            ns = max(ns, abs(s[r]))
-            nz = max(nz, abs(z[r]))
-        nrx = 0.0
-        for j in range(n):
-            nrx = max(nrx, abs(rx[j]))
         nrz = 0.0
         for r in range(m):
-            nrz = max(nrz, abs(rz[r]))
+            v, w, u = abs(s[r]), abs(z[r]), abs(rz[r])
+            ns = v if v > ns else ns
+            nz = w if w > nz else nz
+            nrz = u if u > nrz else nrz
         pobj = (0.5 * xPx / tau + qx) / tau
         dobj = (-0.5 * xPx / tau - bz) / tau
         gap = abs(pobj - dobj)

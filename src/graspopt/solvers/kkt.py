@@ -78,13 +78,14 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         for i in range(N):
             for j in range(N):
                 K[i, j] = 0.0
-            for j in range(ny):
-                B[i, j] = 0.0
+        for j in range(ny):
+            for i in range(N):
+                B[j, i] = 0.0
         for j in range(o, o + nx):
             pj = upos[j]
             K[pj, pj] = pdiag[j] + reg
             for ci in range(nC):
-                B[pj, ng + ci] = ACb[bk, pj, ci]
+                B[ng + ci, pj] = ACb[bk, pj, ci]
         for e in range(elim_ptr[bk], elim_ptr[bk + 1]):
             r = elim_rows[e]
             coef = 1.0 / (wdiag[r] * wdiag[r])
@@ -100,7 +101,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                         if upos[c2] <= upos[c1]:
                             K[upos[c1], upos[c2]] += v
                     elif not g1 and g2:
-                        B[upos[c1], upos[c2]] += v
+                        B[upos[c2], upos[c1]] += v
                     elif g1 and g2 and upos[c2] <= upos[c1]:
                         S[upos[c1], upos[c2]] += v
         for li in range(mr):
@@ -111,7 +112,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                 if col_block[col] == bk:
                     _lower(K, row, upos[col], data[p])
                 else:
-                    B[row, upos[col]] += data[p]
+                    B[upos[col], row] += data[p]
             # -W^2 of the row's cone (a second-order cone's rows are all among the block's unknowns)
             c = cone_of_row[r]
             if cone_type[c] == NONNEG:
@@ -133,24 +134,24 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         for col in range(ny):
             st = N
             for i in range(N):
-                if B[i, col] != 0.0:
+                if B[col, i] != 0.0:
                     st = i
                     break
             fb[col] = st
             for i in range(st):
-                Vb[i, col] = 0.0
+                Vb[col, i] = 0.0
             for i in range(st, N):
-                acc = B[i, col]
+                acc = B[col, i]
                 for k in range(st, i):
-                    acc -= K[i, k] * Vb[k, col]
-                Vb[i, col] = acc
+                    acc -= K[i, k] * Vb[col, k]
+                Vb[col, i] = acc
             for i in range(N):
-                VDb[i, col] = Vb[i, col] * ld[i]
+                VDb[col, i] = Vb[col, i] * ld[i]
         for i in range(ny):
             for j in range(i + 1):
                 acc = 0.0
                 for k in range(max(fb[i], fb[j]), N):
-                    acc += Vb[k, i] * VDb[k, j]
+                    acc += Vb[i, k] * VDb[j, k]
                 S[i, j] -= acc
     _ldl(S, Sd, ny, psign[nb], ld)
 
@@ -238,7 +239,7 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
         for col in range(ny):
             acc = 0.0
             for i in range(fb[col], N):
-                acc += VDb[i, col] * ub[i]
+                acc += VDb[col, i] * ub[i]
             y[col] -= acc
     for i in range(ny):
         acc = y[i]
@@ -271,14 +272,13 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
         for col in range(ny):
             yc = y[col]
             for i in range(fb[col], N):
-                ub[i] -= Vb[i, col] * yc
+                ub[i] -= Vb[col, i] * yc
         for i in range(N):
             ub[i] /= D[i]
-        for i in range(N - 1, -1, -1):
-            acc = ub[i]
-            for k in range(i + 1, N):
-                acc -= K[k, i] * ub[k]
-            ub[i] = acc
+        for k in range(N - 1, 0, -1):  # L' u = v by rows of L: independent updates, not a chain of sums
+            uk = ub[k]
+            for i in range(k):
+                ub[i] -= K[k, i] * uk
         for j in range(o, o + nx):
             dx[j] = ub[upos[j]]
         for li in range(r0, blk_rows_ptr[bk + 1]):
