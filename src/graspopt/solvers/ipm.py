@@ -27,7 +27,10 @@ point contacts).  Each solve is refined against the unregularised system.
 
 The cone algebra is in :mod:`graspopt.solvers.cones`, the KKT system's factorisation and
 solves in :mod:`graspopt.solvers.kkt`; this module is the iteration.  Everything is
-``numba.njit(cache=True)`` on plain arrays; no Python objects.
+``numba.njit(cache=True)`` on plain arrays; no Python objects.  :func:`conic_solve` derives
+the block structure and allocates every work array; the iteration itself (``_iterate`` and
+its refined solves) is compiled without numba's reference counts, like the KKT and cone
+functions (:data:`graspopt.solvers.cones.kernel`), and so allocates nothing.
 """
 
 from __future__ import annotations
