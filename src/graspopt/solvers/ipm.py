@@ -227,13 +227,12 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
     # merit, tau, kappa, pobj, dobj, gap, res_p, res_d of the best iterate; the largest refinement error
     best = np.zeros(9)
     wdiag = wm[_WDIAG]
-    iw2 = wm[_WDIAG + 1]
     W2soc = Wsoc[2]
     structure = (cone_type, cone_start, cone_dim, cone_of_row, soc_index, degree)
     fargs = (indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos, blk_start,
-           blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, iw2, W2soc, reg, Kb, Db, Bb, V,
+           blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb, Db, Bb, V,
            VD, S, Sd, ng, ld, psign, first)
-    sargs = (indptr, indices, data, iw2, blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, Kb,
+    sargs = (indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, Kb,
            Db, V, VD, S, Sd, ng, ub, y, rt, upos, first)
     margs = (n, m, indptr, indices, data, pdiag, cone_type, cone_start, cone_dim, soc_index, wdiag, W2soc)
     _iterate(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibration, settings, x, s, z, info,
@@ -242,8 +241,8 @@ def conic_solve(indptr, indices, data, b, q, pdiag, tb_index, tb_q, tb_p, calibr
 
 #: rows of conic_solve's work arrays wn (n-vectors) and wm (m-vectors)
 _N_VEC_N = 8
-_N_VEC_M = 16
-_WDIAG = 14  # the non-negative cones' NT scalings W (and W^-2 in the next row)
+_N_VEC_M = 15
+_WDIAG = 14  # the non-negative cones' NT scalings
 
 
 @kernel

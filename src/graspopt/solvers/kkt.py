@@ -32,7 +32,7 @@ def _lower(K, a, b, v):
 
 @kernel
 def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row, soc_index, col_block, upos,
-            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, iw2, W2soc, reg, Kb,
+            blk_start, blk_rows_ptr, blk_rows, elim_ptr, elim_rows, coupling, twin, ACb, ACg, wdiag, W2soc, reg, Kb,
             Db, Bb, V, VD, S, Sd, ng, ld, psign, first):
     """Factorise the KKT system [P A'; A -W'W] through its blocks (see the module notes).
 
@@ -55,8 +55,6 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     ny = S.shape[0]
     nC = coupling.shape[0]
     n = pdiag.shape[0]
-    for r in range(wdiag.shape[0]):  # W^-2 of the non-negative rows, for the solves (a division each)
-        iw2[r] = 1.0 / (wdiag[r] * wdiag[r])
     S[:] = 0.0
     for i in range(ng):
         S[i, i] = pdiag[blk_start[nb] + i] + reg
@@ -64,7 +62,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         r = coupling[ci]
         c = cone_of_row[r]
         if twin[r] >= 0:
-            S[ng + ci, ng + ci] = -1.0 / (iw2[r] + iw2[twin[r]]) - reg
+            S[ng + ci, ng + ci] = -1.0 / (1.0 / (wdiag[r] * wdiag[r]) + 1.0 / (wdiag[twin[r]] * wdiag[twin[r]])) - reg
         else:
             S[ng + ci, ng + ci] = -(wdiag[r] * wdiag[r] if cone_type[c] == NONNEG else 0.0) - reg
         for i in range(ng):
@@ -90,7 +88,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                 B[ng + ci, pj] = ACb[bk, pj, ci]
         for e in range(elim_ptr[bk], elim_ptr[bk + 1]):
             r = elim_rows[e]
-            coef = iw2[r]
+            coef = 1.0 / (wdiag[r] * wdiag[r])
             for p in range(indptr[r], indptr[r + 1]):
                 c1 = indices[p]
                 v1 = coef * data[p]
@@ -183,22 +181,23 @@ def _ldl(K, D, N, sign, ld):
 
 
 @kernel
-def twin_rhs(rz_r, rz_t, a, b):
-    """rho of a twin pair's row a'dx - y / d = rho: (rz_r / W_r^2 - rz_t / W_t^2) / d (a, b = W_r^-2, W_t^-2)."""
+def twin_rhs(rz_r, rz_t, w_r, w_t):
+    """rho of a twin pair's row a'dx - y / d = rho: (rz_r / W_r^2 - rz_t / W_t^2) / d."""
+    a, b = 1.0 / (w_r * w_r), 1.0 / (w_t * w_t)
     return (rz_r * a - rz_t * b) / (a + b)
 
 
 @kernel
-def _eliminated_dz(r, rz, dx, dz, indptr, indices, data, iw2):
+def _eliminated_dz(r, rz, dx, dz, indptr, indices, data, wdiag):
     """dz_r = W_r^-2 (a_r'dx - rz_r) of an eliminated row (or of a twin pair's rows), from dx."""
     acc = -rz[r]
     for p in range(indptr[r], indptr[r + 1]):
         acc += data[p] * dx[indices[p]]
-    dz[r] = acc * iw2[r]
+    dz[r] = acc / (wdiag[r] * wdiag[r])
 
 
 @kernel
-def solve_kkt(rx, rz, dx, dz, indptr, indices, data, iw2, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
+def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_ptr, blk_rows, elim_ptr,
                 elim_rows, coupling, twin, Kb, Db, V, VD, S, Sd, ng, u, y, rt, upos, first):
     """dx, dz with [P A'; A -W'W] [dx; dz] = [rx; rz] (regularised), from _factor's factors."""
     nb = blk_start.shape[0] - 1
@@ -210,14 +209,14 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, iw2, blk_start, blk_rows_pt
         rt[j] = rx[j]
     for e in range(elim_ptr[nb]):
         r = elim_rows[e]
-        coef = rz[r] * iw2[r]
+        coef = rz[r] / (wdiag[r] * wdiag[r])
         for p in range(indptr[r], indptr[r + 1]):
             rt[indices[p]] += data[p] * coef
     for i in range(ng):
         y[i] = rt[blk_start[nb] + i]
     for ci in range(nC):
         r = coupling[ci]
-        y[ng + ci] = rz[r] if twin[r] < 0 else twin_rhs(rz[r], rz[twin[r]], iw2[r], iw2[twin[r]])
+        y[ng + ci] = rz[r] if twin[r] < 0 else twin_rhs(rz[r], rz[twin[r]], wdiag[r], wdiag[twin[r]])
     # u_b = L_b^-1 r_b;  y -= V_b' D_b^-1 u_b
     for bk in range(nb):
         o = blk_start[bk]
@@ -286,12 +285,12 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, iw2, blk_start, blk_rows_pt
             dz[blk_rows[li]] = ub[upos[n + blk_rows[li]]]
     # eliminated rows: dz_E = W_E^-2 (A_E dx - rz_E); both rows of a twin pair the same way
     for e in range(elim_ptr[nb]):
-        _eliminated_dz(elim_rows[e], rz, dx, dz, indptr, indices, data, iw2)
+        _eliminated_dz(elim_rows[e], rz, dx, dz, indptr, indices, data, wdiag)
     for ci in range(nC):
         r0 = coupling[ci]
         if twin[r0] >= 0:
-            _eliminated_dz(r0, rz, dx, dz, indptr, indices, data, iw2)
-            _eliminated_dz(twin[r0], rz, dx, dz, indptr, indices, data, iw2)
+            _eliminated_dz(r0, rz, dx, dz, indptr, indices, data, wdiag)
+            _eliminated_dz(twin[r0], rz, dx, dz, indptr, indices, data, wdiag)
 
 
 @kernel
