@@ -200,10 +200,11 @@ def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, 
                 out[r] = v[r] / wdiag[r] if inverse else v[r] * wdiag[r]
         elif cone_type[c] == SOC:
             k = soc_index[c]
+            W = Wisoc[k] if inverse else Wsoc[k]  # (chosen once, not in the inner loop)
             for i in range(d):
                 acc = 0.0
                 for j in range(d):
-                    acc += (Wisoc[k, i, j] if inverse else Wsoc[k, i, j]) * v[o + j]
+                    acc += W[i, j] * v[o + j]
                 out[o + i] = acc
         else:
             for r in range(o, o + d):

@@ -275,10 +275,11 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
                 ub[i] -= Vb[col, i] * yc
         for i in range(N):
             ub[i] /= D[i]
-        for k in range(N - 1, 0, -1):  # L' u = v by rows of L: independent updates, not a chain of sums
-            uk = ub[k]
-            for i in range(k):
-                ub[i] -= K[k, i] * uk
+        for i in range(N - 1, -1, -1):
+            acc = ub[i]
+            for k in range(i + 1, N):
+                acc -= K[k, i] * ub[k]
+            ub[i] = acc
         for j in range(o, o + nx):
             dx[j] = ub[upos[j]]
         for li in range(r0, blk_rows_ptr[bk + 1]):
