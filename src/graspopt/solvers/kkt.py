@@ -46,6 +46,11 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     meet the coupling rows last in each block, V_b = L_b^-1 B_b is zero above them
     (first[bk, col] is its first non-zero row) and costs little.
 
+    Layout: Kb[bk] holds K_b and then L_b (lower triangle, row-major), Db[bk] its pivots;
+    Bb[bk], V[bk] and VD[bk] (= D_b^-1 V_b) are stored by Schur unknown: row col is column
+    col of B_b, V_b, D_b^-1 V_b (ny x N), so every loop over a block's unknowns runs along
+    a row, not down a column with a stride of ny.
+
     A coupling row r with a twin t = twin[r] (a'z <= b_r and -a'z <= b_t, a joint's two
     torque limits) is one unknown y = dz_r - dz_t: a'dx - y / d = rho with
     d = 1/W_r^2 + 1/W_t^2 (:func:`twin_rhs`), so a hand adds nv, not 2 nv, to the Schur
