@@ -158,10 +158,12 @@ def max_step(s, ds, z, dz, cone_type, cone_start, cone_dim) -> float:
         o, d = cone_start[c], cone_dim[c]
         if cone_type[c] == NONNEG:
             for r in range(o, o + d):
-                if ds[r] < 0.0:
-                    alpha = min(alpha, -s[r] / ds[r])
+                if ds[r] < 0.0:  # (a comparison, not min(): numba compiles min() to a call here)
+                    a = -s[r] / ds[r]
+                    alpha = a if a < alpha else alpha
                 if dz[r] < 0.0:
-                    alpha = min(alpha, -z[r] / dz[r])
+                    a = -z[r] / dz[r]
+                    alpha = a if a < alpha else alpha
         elif cone_type[c] == SOC:
             alpha = min(alpha, soc_step(s, ds, o, d))
             alpha = min(alpha, soc_step(z, dz, o, d))
@@ -198,10 +200,11 @@ def w_times(v, out, inverse, cone_type, cone_start, cone_dim, soc_index, wdiag, 
                 out[r] = v[r] / wdiag[r] if inverse else v[r] * wdiag[r]
         elif cone_type[c] == SOC:
             k = soc_index[c]
+            W = Wisoc[k] if inverse else Wsoc[k]  # (chosen once, not in the inner loop)
             for i in range(d):
                 acc = 0.0
                 for j in range(d):
-                    acc += (Wisoc[k, i, j] if inverse else Wsoc[k, i, j]) * v[o + j]
+                    acc += W[i, j] * v[o + j]
                 out[o + i] = acc
         else:
             for r in range(o, o + d):

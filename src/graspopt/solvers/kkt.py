@@ -46,6 +46,11 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
     meet the coupling rows last in each block, V_b = L_b^-1 B_b is zero above them
     (first[bk, col] is its first non-zero row) and costs little.
 
+    Layout: Kb[bk] holds K_b and then L_b (lower triangle, row-major), Db[bk] its pivots;
+    Bb[bk], V[bk] and VD[bk] (= D_b^-1 V_b) are stored by Schur unknown: row col is column
+    col of B_b, V_b, D_b^-1 V_b (ny x N), so every loop over a block's unknowns runs along
+    a row, not down a column with a stride of ny.
+
     A coupling row r with a twin t = twin[r] (a'z <= b_r and -a'z <= b_t, a joint's two
     torque limits) is one unknown y = dz_r - dz_t: a'dx - y / d = rho with
     d = 1/W_r^2 + 1/W_t^2 (:func:`twin_rhs`), so a hand adds nv, not 2 nv, to the Schur
@@ -78,13 +83,14 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         for i in range(N):
             for j in range(N):
                 K[i, j] = 0.0
-            for j in range(ny):
-                B[i, j] = 0.0
+        for j in range(ny):
+            for i in range(N):
+                B[j, i] = 0.0
         for j in range(o, o + nx):
             pj = upos[j]
             K[pj, pj] = pdiag[j] + reg
             for ci in range(nC):
-                B[pj, ng + ci] = ACb[bk, pj, ci]
+                B[ng + ci, pj] = ACb[bk, pj, ci]
         for e in range(elim_ptr[bk], elim_ptr[bk + 1]):
             r = elim_rows[e]
             coef = 1.0 / (wdiag[r] * wdiag[r])
@@ -100,7 +106,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                         if upos[c2] <= upos[c1]:
                             K[upos[c1], upos[c2]] += v
                     elif not g1 and g2:
-                        B[upos[c1], upos[c2]] += v
+                        B[upos[c2], upos[c1]] += v
                     elif g1 and g2 and upos[c2] <= upos[c1]:
                         S[upos[c1], upos[c2]] += v
         for li in range(mr):
@@ -111,7 +117,7 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
                 if col_block[col] == bk:
                     _lower(K, row, upos[col], data[p])
                 else:
-                    B[row, upos[col]] += data[p]
+                    B[upos[col], row] += data[p]
             # -W^2 of the row's cone (a second-order cone's rows are all among the block's unknowns)
             c = cone_of_row[r]
             if cone_type[c] == NONNEG:
@@ -133,24 +139,24 @@ def factor_kkt(indptr, indices, data, pdiag, cone_type, cone_start, cone_of_row,
         for col in range(ny):
             st = N
             for i in range(N):
-                if B[i, col] != 0.0:
+                if B[col, i] != 0.0:
                     st = i
                     break
             fb[col] = st
             for i in range(st):
-                Vb[i, col] = 0.0
+                Vb[col, i] = 0.0
             for i in range(st, N):
-                acc = B[i, col]
+                acc = B[col, i]
                 for k in range(st, i):
-                    acc -= K[i, k] * Vb[k, col]
-                Vb[i, col] = acc
+                    acc -= K[i, k] * Vb[col, k]
+                Vb[col, i] = acc
             for i in range(N):
-                VDb[i, col] = Vb[i, col] * ld[i]
+                VDb[col, i] = Vb[col, i] * ld[i]
         for i in range(ny):
             for j in range(i + 1):
                 acc = 0.0
                 for k in range(max(fb[i], fb[j]), N):
-                    acc += Vb[k, i] * VDb[k, j]
+                    acc += Vb[i, k] * VDb[j, k]
                 S[i, j] -= acc
     _ldl(S, Sd, ny, psign[nb], ld)
 
@@ -238,7 +244,7 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
         for col in range(ny):
             acc = 0.0
             for i in range(fb[col], N):
-                acc += VDb[i, col] * ub[i]
+                acc += VDb[col, i] * ub[i]
             y[col] -= acc
     for i in range(ny):
         acc = y[i]
@@ -271,7 +277,7 @@ def solve_kkt(rx, rz, dx, dz, indptr, indices, data, wdiag, blk_start, blk_rows_
         for col in range(ny):
             yc = y[col]
             for i in range(fb[col], N):
-                ub[i] -= Vb[i, col] * yc
+                ub[i] -= Vb[col, i] * yc
         for i in range(N):
             ub[i] /= D[i]
         for i in range(N - 1, -1, -1):
