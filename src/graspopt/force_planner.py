@@ -215,7 +215,7 @@ class ForcePlanner:
         self._normals = grasp.normals
         self._positions = grasp.positions
         self._last_c: FloatArray | None = None
-        self._figures: tuple[FloatArray, ContactFigures] | None = None
+        self._figures: tuple[FloatArray, FloatArray, ContactFigures] | None = None
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -270,7 +270,7 @@ class ForcePlanner:
         passive ones included, is outside its limit surface (an "almost solved" tie-break can be)."""
         c = self.layout.scale * x
         figures = self.layout.figures(c)
-        self._figures = (c, figures)  # the plan of this x reuses them (_plan)
+        self._figures = (x.copy(), c, figures)  # the plan of this x reuses them (solve, _plan)
         return self.layout.max_eps(figures, tolerance=0.0)
 
     def _plan(
@@ -278,7 +278,7 @@ class ForcePlanner:
         start: float, info: dict[str, object], tau: FloatArray | None,
     ) -> ForcePlan:
         cached = self._figures
-        figures = cached[1] if cached is not None and np.array_equal(cached[0], c) else None
+        figures = cached[2] if cached is not None and cached[1] is c else None
         self._figures = None
         return ForcePlan.from_contact_vector(
             grasp, w, c, status=status, solve_time=time.perf_counter() - start,
@@ -405,7 +405,9 @@ class ForcePlanner:
             info["solver_status"] = result.status
             flag = "infeasible" if result.status.startswith("infeasible") else "solver_error"
             return self._fallback(grasp, frames, w, flag, start, info)
-        c = self.layout.scale * result.x
+        cached = self._figures
+        # the figures of the answer itself were computed by its check (_true_objective): kept, with its c
+        c = cached[1] if cached is not None and np.array_equal(cached[0], result.x) else self.layout.scale * result.x
         tau = T @ c if T is not None else None
         plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
         # a plan is returned only when it passes the one rule (solution.verdict): every limit,

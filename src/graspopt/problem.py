@@ -41,7 +41,7 @@ in :mod:`graspopt.layout` (re-exported here); the tie-break's weight lives here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -138,6 +138,7 @@ class ConicProgram:
     t_rows: IntArray  # rows of b holding the torque limits (2 nv)
     bal_pos: IntArray  # rotated cones: data positions (u row0, delta row0, u row2, delta row2)
     bal_contacts: IntArray
+    _limits_cache: list[FloatArray] = field(default_factory=list, repr=False, compare=False)
 
     def fill(self, data: FloatArray, b: FloatArray, Gs: FloatArray, w: FloatArray,
              Ts: FloatArray | None = None, limits: FloatArray | None = None) -> None:
@@ -148,9 +149,20 @@ class ConicProgram:
         data[self.g_pos] = Gs[self.g_src]
         b[:6] = -w
         if Ts is not None and limits is not None and len(self.t_pos):
-            finite = np.isfinite(limits)
-            data[self.t_pos] = self.t_sign * Ts[self.t_src] * finite[self.t_src[0]]
-            b[self.t_rows] = np.tile(np.where(finite, limits, 1.0), 2)
+            signs, rows = self._limit_terms(limits)
+            data[self.t_pos] = signs * Ts[self.t_src]
+            b[self.t_rows] = rows
+
+    def _limit_terms(self, limits: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(the torque entries' signs, 0 for a joint without a limit; b's torque rows) of ``limits``,
+        kept for the next tick while the limits stay the same (a hand's usually do)."""
+        cached = self._limits_cache
+        if cached and np.array_equal(cached[0], limits):
+            return cached[1], cached[2]
+        finite = np.isfinite(limits)
+        terms = (self.t_sign * finite[self.t_src[0]], np.tile(np.where(finite, limits, 1.0), 2))
+        cached[:] = [np.array(limits, dtype=float), *terms]
+        return terms
 
     def set_balance(self, data: FloatArray, balance: FloatArray) -> None:
         """Balance the rotated cones: b u and delta / b (per contact b, :meth:`Layout.default_balance`)."""

@@ -254,8 +254,9 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
         reasons.append(f"out of equilibrium by {residual:.3g} (N or N*m)")
     if torque_limits is not None and plan.joint_torques is not None:
         tau = np.abs(plan.joint_torques)
-        limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape)
-        for j in np.flatnonzero(outside_torque_limits(tau, limits)).tolist():
+        over = outside_torque_limits(tau, np.asarray(torque_limits, dtype=float))
+        limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape) if over.any() else tau
+        for j in np.flatnonzero(over).tolist() if over.any() else ():
             joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
             reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limits[j]:.4g} N*m")
     return Verdict(not reasons, tuple(reasons))

@@ -269,7 +269,7 @@ class Hand:
             arr = np.array(q, dtype=float).reshape(-1)
         except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{name}={q!r}: must be {self.nq} finite numbers") from exc
-        if arr.shape != (self.nq,) or not np.all(np.isfinite(arr)):
+        if arr.shape != (self.nq,) or not np.isfinite(arr).all():
             raise ValueError(f"{name}: must be {self.nq} finite numbers, got shape {arr.shape}")
         return arr
 
