@@ -248,9 +248,9 @@ def plan_forces(
         if rescued is None:
             raise explained_failure(exc, grasp, w, torque_map, torque_limits, names) from exc
         x, rescue_info = rescued
-        info = {"stage_one_status": "solver_error", "certified": "direct", **rescue_info}
-        return _checked_plan(grasp, w, Layout.from_grasp(grasp).scale * x, OPTIMAL, info, objective, None,
-                             None, start)
+        return _checked_plan(grasp, w, Layout.from_grasp(grasp).scale * x, OPTIMAL,
+                             {"stage_one_status": "solver_error", "certified": "direct", **rescue_info},
+                             objective, None, None, start)
     if status not in ACCEPTED:
         raise diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = c_first = model.c_value()
