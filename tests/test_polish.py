@@ -97,3 +97,44 @@ def test_projection_still_balances_when_the_weights_make_it_singular() -> None:
     got = x.copy()
     project_equilibrium(got, Gs, w, weight)
     assert np.abs(Gs @ got + w).max() <= 1e-12 * (1 + np.abs(w).max() + np.abs(got).max())
+
+
+def test_hold_torque_limits_puts_a_joint_over_its_limit_back_in_equilibrium() -> None:
+    """solvers.base.hold_torque_limits on the Salisbury hand's plan with a joint at its (tightened) limit,
+    moved 1e-7 N*m over it along the grasp's internal forces (equilibrium kept): afterwards every joint is
+    inside its limit, the wrench is balanced to 1e-12 and the plan moved by less than 1e-5 N; a plan
+    inside every limit is left exactly as it was."""
+    from helpers import tightened_torque_limits
+
+    from graspopt import ForcePlanner
+    from graspopt.robot import Hand, Sphere
+    from graspopt.solvers.base import hold_torque_limits
+
+    hand = Hand.salisbury()
+    ball = Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
+    q = hand.grasp_configuration(ball)
+    grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    w = np.array([0.0, 0.0, -0.981, 0.0, 0.0, 0.0])
+    _free, j, limits = tightened_torque_limits(hand, q, grasp, w)
+    planner = ForcePlanner(grasp, backend="native", hand=hand.with_torque_limits(limits), q=q)
+    plan = planner.solve(w, q=q)
+    assert plan.status == "optimal", plan.info
+    layout = planner.layout
+    Gs = grasp.G * layout.scale
+    Ts = hand.torque_map(q, grasp) * layout.scale
+    x = plan.contact_vector / layout.scale
+    assert abs(abs(Ts[j] @ x) - limits[j]) <= 1e-6 * limits[j]  # the tightened joint binds
+    inside = x.copy()
+    hold_torque_limits(inside, Gs, w, Ts, limits, layout, slip_slack(layout, x))
+    assert np.array_equal(inside, x)  # the planner's plan is inside every limit (its verdict held)
+    # over the limit along an internal force (the null space of Gs): equilibrium kept, joint j over
+    null = np.linalg.svd(Gs)[2][6:].T
+    d = null @ (null.T @ Ts[j])
+    over = x + np.sign(Ts[j] @ x) * 1e-7 / (Ts[j] @ d) * d
+    assert abs(Ts[j] @ over) > limits[j] + 5e-8
+    assert np.abs(Gs @ over + w).max() <= 1e-12
+    held = over.copy()
+    hold_torque_limits(held, Gs, w, Ts, limits, layout, slip_slack(layout, over))
+    assert np.all(np.abs(Ts @ held) <= limits + 1e-9), (Ts @ held, limits)
+    assert np.abs(Gs @ held + w).max() <= 1e-12
+    assert np.abs(held - over).max() <= 1e-5

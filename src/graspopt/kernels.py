@@ -69,7 +69,9 @@ def grip_transform_compiled(positions: np.ndarray, normals: np.ndarray, origin: 
 def project_equilibrium_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, weight: np.ndarray) -> bool:
     """x -= M^-1 Gs' (Gs M^-1 Gs')^-1 (Gs x + w) in place, M = diag(weight); False (x kept) when singular.
 
-    The 6 x 6 system is symmetric positive definite for a grip transform of rank 6;
+    Gs has 6 rows (equilibrium) or more (equilibrium and rows held at a value, e.g. joint torques
+    at their limit: solvers.base.hold_torque_limits).  The system is symmetric positive definite
+    for rows of full rank (a grip transform of rank 6);
     a Cholesky pivot below 1e-14 of the largest diagonal entry means it is not, or that
     the metric's weights (up to 1e12 apart next to slip) made it numerically so: then the
     projection is made in the plain metric M = I, so that equilibrium still holds exactly
@@ -83,23 +85,24 @@ def project_equilibrium_compiled(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, w
 @njit(cache=True, error_model="numpy")
 def _project(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, weight: np.ndarray) -> bool:
     n = x.shape[0]
-    r = np.empty(6)
-    for i in range(6):
+    nr = Gs.shape[0]
+    r = np.empty(nr)
+    for i in range(nr):
         acc = w[i]
         for j in range(n):
             acc += Gs[i, j] * x[j]
         r[i] = acc
-    A = np.zeros((6, 6))
-    for i in range(6):
+    A = np.zeros((nr, nr))
+    for i in range(nr):
         for k in range(i + 1):
             acc = 0.0
             for j in range(n):
                 acc += Gs[i, j] * Gs[k, j] / weight[j]
             A[i, k] = acc
     top = 0.0
-    for i in range(6):
+    for i in range(nr):
         top = max(top, A[i, i])
-    for j in range(6):  # Cholesky, lower triangle in place
+    for j in range(nr):  # Cholesky, lower triangle in place
         d = A[j, j]
         for k in range(j):
             d -= A[j, k] * A[j, k]
@@ -107,24 +110,24 @@ def _project(x: np.ndarray, Gs: np.ndarray, w: np.ndarray, weight: np.ndarray) -
             return False
         d = math.sqrt(d)
         A[j, j] = d
-        for i in range(j + 1, 6):
+        for i in range(j + 1, nr):
             acc = A[i, j]
             for k in range(j):
                 acc -= A[i, k] * A[j, k]
             A[i, j] = acc / d
-    for i in range(6):  # A y = r
+    for i in range(nr):  # A y = r
         acc = r[i]
         for k in range(i):
             acc -= A[i, k] * r[k]
         r[i] = acc / A[i, i]
-    for i in range(5, -1, -1):
+    for i in range(nr - 1, -1, -1):
         acc = r[i]
-        for k in range(i + 1, 6):
+        for k in range(i + 1, nr):
             acc -= A[k, i] * r[k]
         r[i] = acc / A[i, i]
     for j in range(n):
         acc = 0.0
-        for i in range(6):
+        for i in range(nr):
             acc += Gs[i, j] * r[i]
         x[j] -= acc / weight[j]
     return True

@@ -24,12 +24,12 @@ from graspopt.kernels import (
     slack_weights_compiled,
     slip_slack_compiled,
 )
-from graspopt.layout import Layout
+from graspopt.layout import Layout, outside_torque_limits
 from graspopt.problem import STAGE2_ACCEPT, meets_bound
 from graspopt.status import ACCEPTED
 
-__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "active_set_optimum", "certified_optimum", "polish",
-           "project_equilibrium", "restore_bound", "slack_weights", "slip_slack"]
+__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "active_set_optimum", "certified_optimum",
+           "hold_torque_limits", "polish", "project_equilibrium", "restore_bound", "slack_weights", "slip_slack"]
 
 FloatArray = NDArray[np.float64]
 
@@ -113,6 +113,24 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
     target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)
     polish_compiled(x, np.ascontiguousarray(Gs, dtype=float), np.asarray(w, dtype=float), layout.offsets,
                     layout.soft, layout.mu, target, layout.f_min, layout.f_crush, np.asarray(slack, dtype=float))
+
+
+def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatArray, limits: FloatArray,
+                       layout: Layout, slack: FloatArray) -> None:
+    """A polished answer whose joint torques the solver's tolerance left above a limit (by more than
+    layout.LIMIT_TOL), in place: projected onto equilibrium with those joints held at their limit
+    (1e-12 inside it), in :func:`slack_weights`' metric; unchanged where no joint is over.
+
+    The polish (:func:`polish`) knows no torque rows; the soak saw 4 of 30,000 controller ticks flagged
+    "|tau| = 0.7 N*m > limit 0.7 N*m" for it.  The caller's checks judge the result.
+    """
+    tau = Ts @ x
+    over = np.flatnonzero(outside_torque_limits(tau, limits))
+    if over.size == 0 or not np.isfinite(tau).all():
+        return
+    rows = np.vstack([Gs, Ts[over]])
+    held = np.concatenate([w, -np.sign(tau[over]) * limits[over] * (1.0 - 1e-12)])
+    project_equilibrium(x, rows, held, slack_weights(layout, slack))
 
 
 def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:

@@ -39,7 +39,14 @@ from graspopt.problem import (
     tie_break_terms,
 )
 from graspopt.solvers import ipm
-from graspopt.solvers.base import Backend, BackendResult, certified_optimum, polish, restore_bound
+from graspopt.solvers.base import (
+    Backend,
+    BackendResult,
+    certified_optimum,
+    hold_torque_limits,
+    polish,
+    restore_bound,
+)
 from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
 
 __all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP",
@@ -257,13 +264,13 @@ class NativeBackend(Backend):
         info: dict[str, object] = {"backend": self.name}
         warm = self.warm_start and self._warm_ready
         self._warm_ready = False
-        status, x, z = self._solve_kernel(Gs, w, info, warm)
+        status, x, z = self._solve_kernel(Gs, w, info, warm, Ts, torque_limits)
         accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
         missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
         if warm and missed is not None and status not in (INFEASIBLE, UNBOUNDED):
             # the warm start did not end certified: this tick from the cold start, as without it
             info["warm_start_failed"] = True
-            status, x, z = self._solve_kernel(Gs, w, info, False)
+            status, x, z = self._solve_kernel(Gs, w, info, False, Ts, torque_limits)
             accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
             missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
         if accepted and x is not None:
@@ -312,7 +319,8 @@ class NativeBackend(Backend):
             return "torque_limits_missed"
         return None
 
-    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool = False
+    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool = False,
+                      Ts: FloatArray | None = None, torque_limits: FloatArray | None = None,
                       ) -> tuple[str, FloatArray | None, FloatArray]:
         iterations = int(info.get("iterations", 0))  # type: ignore[call-overload]
         self.settings[ipm.SETTINGS["warm_start"][0]] = WARM_START_SHIFT if warm else 0.0
@@ -361,6 +369,8 @@ class NativeBackend(Backend):
         else:
             info["value"] = float(self.program.q @ z)
         polish(x, Gs, w, self.layout, z[self.program.i_delta])
+        if Ts is not None and torque_limits is not None:
+            hold_torque_limits(x, Gs, w, Ts, torque_limits, self.layout, z[self.program.i_delta])
         return status, x, z
 
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
