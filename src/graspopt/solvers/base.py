@@ -124,13 +124,19 @@ def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatAr
     The polish (:func:`polish`) knows no torque rows; the soak saw 4 of 30,000 controller ticks flagged
     "|tau| = 0.7 N*m > limit 0.7 N*m" for it.  The caller's checks judge the result.
     """
-    tau = Ts @ x
-    over = np.flatnonzero(outside_torque_limits(tau, limits))
-    if over.size == 0 or not np.isfinite(tau).all():
-        return
-    rows = np.vstack([Gs, Ts[over]])
-    held = np.concatenate([w, -np.sign(tau[over]) * limits[over] * (1.0 - 1e-12)])
-    project_equilibrium(x, rows, held, slack_weights(layout, slack))
+    held = np.zeros(len(limits), dtype=bool)
+    sign = np.zeros(len(limits))
+    weight = None
+    for _ in range(3):  # holding one joint can push another over: hold it too
+        tau = Ts @ x
+        over = outside_torque_limits(tau, limits) & ~held
+        if not over.any() or not np.isfinite(tau).all():
+            return
+        sign[over] = np.sign(tau[over])
+        held |= over
+        weight = slack_weights(layout, slack) if weight is None else weight
+        target = sign[held] * limits[held] * (1.0 - 1e-12)
+        project_equilibrium(x, np.vstack([Gs, Ts[held]]), np.concatenate([w, -target]), weight)
 
 
 def slip_slack(layout: Layout, x: FloatArray) -> FloatArray:
