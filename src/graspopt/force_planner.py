@@ -107,8 +107,10 @@ class ForcePlanner:
         (``backend.fallbacks`` counts them).  Each tick's kernel starts from the last
         certified answer (``backend.warm_start``, on by default: ~5 iterations instead of
         ~15 on a control loop's ticks).  The engine of :func:`graspopt.plan_batch`.
-        Measured (``graspopt bench``): ~1.3x slower than "clarabel" per tick today
-        (1.28x steady state, 1.41x cold), hence not the default (docs/theory.md, section 7).
+        Measured: on new, unrelated geometry every call (``graspopt bench``'s criterion) ~1.2x
+        slower than "clarabel", hence not the default; on a control loop's slowly varying
+        ticks, warm-started, 1.5x faster (4 contacts: 212 against 318 us median, interleaved;
+        docs/theory.md, section 7).
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);
         ``"qp:daqp"``: one persistent DAQP model (dual active-set, the exact QP
