@@ -8,10 +8,12 @@ calls for the batch.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from helpers import max_eps, plan_defects, tightened_torque_limits
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from graspopt import (
@@ -183,8 +185,12 @@ def test_uncertified_answers_go_to_clarabel(monkeypatch):
     assert plan.objective == pytest.approx(reference.objective, rel=1e-6)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("GRASPOPT_PROPERTY_EXAMPLES", "25")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), k=st.integers(2, 6), scale=st.floats(0.05, 3.0))
+# found by hypothesis: restore_bound returned a plan 5.7e-8 N out of equilibrium, which the kernel's
+# bound check let through and the verdict then refused (now None: the active set certifies it)
+@example(seed=4384, k=2, scale=2.6747929262183625)
 def test_property_native_is_a_checked_optimum_or_says_why(seed, k, scale):
     """Any grasp and wrench: the native answer is either flagged, or balanced, inside every limit
     and at plan_forces' optimum (1e-6)."""

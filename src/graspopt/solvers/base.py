@@ -178,9 +178,10 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
     active rows are nearly dependent: unfiltered, a 1e-10 N perturbation moved x by 1e-2 N and
     took 20 rounds); where that plan misses the bound, again keeping them all (1e-14: slip distances of
     ~1e-9 N need them), then unscaled (numpy's lstsq: 2 of the 12 suite cases at 1 - 1e-6 are met
-    only so); the plan closest to the bound is returned.  None only when no step is
-    defined (a bound t at or below a contact's force term, NaN).  The caller's checks (the limits,
-    meets_bound) decide whether the result is accepted.
+    only so); the plan closest to the bound is returned.  None when no step is defined (a bound t
+    at or below a contact's force term, NaN) or when every plan found leaves equilibrium (1e-10
+    relative), a slip cone or a normal-force limit.  The caller's checks (the limits, meets_bound)
+    decide whether the result is accepted.
     """
     best, best_excess = None, np.inf
     for rcond in RESTORE_RCOND:
@@ -192,7 +193,9 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
             best, best_excess = out, excess
         if excess <= 0.0:
             break
-    return best
+    # a plan out of equilibrium, a slip cone or a normal-force limit is no restored plan (seen: a
+    # two-contact grasp left 5.7e-8 N out of equilibrium, which the caller's bound check cannot see)
+    return best if best_excess < np.inf else None
 
 
 def _bound_excess(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float) -> float:
