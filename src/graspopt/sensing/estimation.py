@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
 from graspopt._validate import MAX_MAGNITUDE, finite_number, shown
-from graspopt.sensing.inversion import SensingStatus
+from graspopt.sensing.inversion import SensingStatus, _solve_ellipsoid_rows
 from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
 
 __all__ = ["ContactEstimate", "estimate_contact", "estimate_contacts", "sensor_reading"]
@@ -118,6 +118,7 @@ def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArr
 # status codes as plain integers for the compiled code
 _OK, _NO_CONTACT, _NON_FINITE, _PURE_MOMENT, _TANGENT, _OUT_OF_RANGE = (int(SensingStatus[name]) for name in (
     "OK", "NO_CONTACT", "NON_FINITE", "PURE_MOMENT", "TANGENT", "OUT_OF_RANGE"))
+OK_STATUS, NO_CONTACT_STATUS = _OK, _NO_CONTACT  # for callers that test the status array (plain ints: cheap)
 
 
 @njit(cache=True, error_model="numpy")
@@ -189,6 +190,61 @@ def _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max
             normal[r, :] = nan
 
 
+@njit(cache=True, error_model="numpy")
+def _estimate_ellipsoid_rows(lin, lin_inv, det, p0, f_on_tip, m_on_tip, threshold, moment_threshold, max_ratio,
+                             point, normal, status, fn, ft, torsion):
+    """:func:`estimate_rows` on an ellipsoid-family tip (p0 + lin (unit sphere)) in one compiled call.
+
+    The same three steps as for any tip (:func:`_screen_readings`, the surface solve
+    :func:`~graspopt.sensing.inversion.solve_ellipsoid`'s rows, :func:`_contact_figures`), the
+    same functions, so the same numbers; without the Python between them (every control tick).
+    """
+    B = f_on_tip.shape[0]
+    f_solve = np.empty((B, 3))
+    no_force = np.empty(B, dtype=np.bool_)
+    usable = _screen_readings(f_on_tip, m_on_tip, threshold, f_solve, no_force)
+    m_solve = np.empty((B, 3))
+    for r in range(B):
+        for i in range(3):
+            m_solve[r, i] = m_on_tip[r, i] if usable[r] else 0.0
+    ok = np.empty(B, dtype=np.bool_)
+    _solve_ellipsoid_rows(lin, lin_inv, det, p0, f_solve, m_solve, point, normal, ok)
+    for r in range(B):
+        status[r] = _OK if ok[r] else _TANGENT
+    _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
+                     fn, ft, torsion)
+
+
+def estimate_rows(tip: FingertipSurface, f_on_tip: FloatArray, m_on_tip: FloatArray, threshold: float,
+                  moment_threshold: float, max_ratio: float, ellipsoid: Any = None
+                  ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], FloatArray, FloatArray, FloatArray]:
+    """:func:`estimate_contacts`' work without its checks: (point, normal, status, f_n, f_t, torsion) of rows.
+
+    ``f_on_tip``, ``m_on_tip``: C-contiguous float (B, 3) readings; the parameters already
+    checked (a caller that checked them once, :class:`graspopt.control.GraspController`, calls
+    this every tick).  ``ellipsoid``: the tip's ``ellipsoid_map()`` when the caller keeps it.
+    """
+    B = f_on_tip.shape[0]
+    point, normal, ft = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
+    fn, torsion = np.empty(B), np.empty(B)
+    status = np.empty(B, dtype=np.int8)
+    if not isinstance(tip, CapsuleTip):
+        lin, lin_inv, det, p0 = tip.ellipsoid_map() if ellipsoid is None else ellipsoid
+        _estimate_ellipsoid_rows(lin, lin_inv, det, p0, f_on_tip, m_on_tip, threshold, moment_threshold, max_ratio,
+                                 point, normal, status, fn, ft, torsion)
+        return point, normal, status, fn, ft, torsion
+    f_solve = np.empty((B, 3))
+    no_force = np.empty(B, dtype=np.bool_)
+    usable = _screen_readings(f_on_tip, m_on_tip, threshold, f_solve, no_force)
+    # every row is solved (rows without a usable force with a dummy one, masked out below)
+    point, normal, status = tip.solve(f_solve, np.where(usable[:, None], m_on_tip, 0.0))
+    point, normal = np.ascontiguousarray(point), np.ascontiguousarray(normal)
+    status = np.ascontiguousarray(status, dtype=np.int8)
+    _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
+                     fn, ft, torsion)
+    return point, normal, status, fn, ft, torsion
+
+
 def estimate_contacts(
     tip: FingertipSurface,
     forces: ArrayLike,
@@ -243,19 +299,10 @@ def estimate_contacts(
     if not max_ratio > 0.0:
         raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
 
-    B = f_on_tip.shape[0]
-    f_solve = np.empty((B, 3))
-    no_force = np.empty(B, dtype=np.bool_)
-    usable = _screen_readings(f_on_tip, m_on_tip, threshold, f_solve, no_force)
-    # every row is solved (rows without a usable force with a dummy one, masked out below)
-    point, normal, status = tip.solve(f_solve, np.where(usable[:, None], m_on_tip, 0.0))
-    point, normal = np.ascontiguousarray(point), np.ascontiguousarray(normal)
-    fn, ft, torsion = np.empty(B), np.empty((B, 3)), np.empty(B)
-    status = np.ascontiguousarray(status, dtype=np.int8)
-    _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
-                     fn, ft, torsion)
-    valid = (status == SensingStatus.OK) | (status == SensingStatus.NO_CONTACT)
-    contact = status == SensingStatus.OK
+    point, normal, status, fn, ft, torsion = estimate_rows(tip, f_on_tip, m_on_tip, threshold, moment_threshold,
+                                                           max_ratio)
+    contact = status == _OK
+    valid = contact | (status == _NO_CONTACT)
 
     if np.ndim(forces) == 1:
         return ContactEstimate(

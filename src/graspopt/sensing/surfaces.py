@@ -76,10 +76,19 @@ class SphereTip:
 
     radius: float
     center: FloatArray = field(default_factory=lambda: np.zeros(3))
+    _lin: FloatArray = field(init=False, repr=False)
+    _lin_inv: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
         object.__setattr__(self, "center", readonly(vector3("center", self.center)))
+        # the sphere as the ellipsoid p0 + L (unit sphere), once: every control tick inverts readings on it
+        object.__setattr__(self, "_lin", readonly(self.radius * np.eye(3)))
+        object.__setattr__(self, "_lin_inv", readonly(np.eye(3) / self.radius))
+
+    def ellipsoid_map(self) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+        """(L, L^-1, det L, p0): the sphere as p0 + L (unit sphere) (:func:`solve_ellipsoid`'s arguments)."""
+        return self._lin, self._lin_inv, self.radius**3, self.center
 
     @property
     def bounding_radius(self) -> float:
@@ -113,10 +122,7 @@ class SphereTip:
         :func:`~graspopt.sensing.estimate_contacts` passes); rows without a pushing
         contact are NaN, their status says why (:class:`~graspopt.sensing.SensingStatus`).
         """
-        lin = self.radius * np.eye(3)
-        point, normal, ok = solve_ellipsoid(
-            lin, np.eye(3) / self.radius, self.radius**3, self.center, f, mom
-        )
+        point, normal, ok = solve_ellipsoid(*self.ellipsoid_map(), f, mom)
         status = np.where(ok, SensingStatus.OK, SensingStatus.TANGENT).astype(np.int8)
         return point, normal, status
 
@@ -171,6 +177,11 @@ class EllipsoidTip:
         set_(self, "_lin", readonly(rot * axes))
         set_(self, "_lin_inv", readonly((rot / axes).T))
 
+    def ellipsoid_map(self) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+        """(L, L^-1, det L, p0) with L = R diag(semi_axes): the surface p0 + L (unit sphere)
+        (:func:`solve_ellipsoid`'s arguments)."""
+        return self._lin, self._lin_inv, float(np.prod(self.semi_axes)), self.center
+
     @property
     def matrix(self) -> FloatArray:
         """A = R diag(semi_axes)^-2 R^T, 1/m^2: the surface is x^T A x = 1 about the centre."""
@@ -206,8 +217,7 @@ class EllipsoidTip:
         self, f: FloatArray, mom: FloatArray
     ) -> tuple[FloatArray, FloatArray, NDArray[np.int8]]:
         """As :meth:`SphereTip.solve`: point, outward normal and status of each reading."""
-        det = float(np.prod(self.semi_axes))
-        point, normal, ok = solve_ellipsoid(self._lin, self._lin_inv, det, self.center, f, mom)
+        point, normal, ok = solve_ellipsoid(*self.ellipsoid_map(), f, mom)
         status = np.where(ok, SensingStatus.OK, SensingStatus.TANGENT).astype(np.int8)
         return point, normal, status
 
