@@ -17,14 +17,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._linalg import cross
 from graspopt._validate import finite_number as _finite
 from graspopt.contact import Contact
 from graspopt.layout import Layout
-from graspopt.sensing import SphereTip, estimate_contacts
+from graspopt.sensing import CapsuleTip, SphereTip
+from graspopt.sensing.estimation import NO_CONTACT_STATUS, OK_STATUS, estimate_rows
 from graspopt.status import ACCEPTED
 
 __all__ = ["GraspCommand", "GraspController"]
+
+#: estimate_contacts' default max_friction_ratio: the readings the loop refuses as (nearly) tangent
+_MAX_FRICTION_RATIO = 10.0
 
 @dataclass(frozen=True)
 class GraspCommand:
@@ -129,7 +132,15 @@ class GraspController:
         self.origin = np.array(planner.grasp.origin)
         # the fingers' slip margins, all at once (from the grasp: a planner need only have grasp and solve)
         self._layout = Layout.from_grasp(planner.grasp)
-        self._tip_rows = [(tip, [i for i in range(k) if self.tips[i] == tip]) for tip in dict.fromkeys(self.tips)]
+        # per distinct tip surface: its fingers, its no-contact moment threshold (estimate_contacts' default,
+        # fixed: tips are immutable) and its ellipsoid map, all once, not every tick
+        self._tip_rows = [
+            (tip, np.array([i for i in range(k) if self.tips[i] == tip]), self.threshold * tip.bounding_radius,
+             None if isinstance(tip, CapsuleTip) else tip.ellipsoid_map())
+            for tip in dict.fromkeys(self.tips)]
+        from graspopt.control._tick import world_contacts_compiled  # numba, on first use
+
+        self._world_contacts = world_contacts_compiled
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
         self._tau = np.zeros(hand.nv)
@@ -166,36 +177,34 @@ class GraspController:
         q = np.asarray(q, dtype=float).reshape(-1)
         F = np.asarray(forces, dtype=float).reshape(k, 3)
         M = np.asarray(moments, dtype=float).reshape(k, 3)
-        if q.shape != (self.hand.nq,) or not np.all(np.isfinite(q)):
+        if q.shape != (self.hand.nq,) or not np.isfinite(q).all():
             return self._flagged(start, "bad joint configuration q", k, bad=np.ones(k, dtype=bool))
         # one batch estimate per distinct tip surface (the fingers usually share one), gathered per finger
-        valid, touching = np.zeros(k, dtype=bool), np.zeros(k, dtype=bool)
-        point_s, normal_s, f_t = np.zeros((k, 3)), np.zeros((k, 3)), np.zeros((k, 3))
-        f_n, m = np.zeros(k), np.zeros(k)
-        for tip, rows in self._tip_rows:
-            est = estimate_contacts(tip, F[rows], M[rows], threshold=self.threshold)
-            valid[rows], touching[rows] = est.valid, est.in_contact
-            point_s[rows], normal_s[rows], f_t[rows] = est.point, est.normal, est.tangential_force
-            f_n[rows], m[rows] = est.normal_force, est.torsion
+        if len(self._tip_rows) == 1:
+            tip, _, moment_threshold, ellipsoid = self._tip_rows[0]
+            point_s, normal_s, status, f_n, f_t, m = estimate_rows(
+                tip, np.ascontiguousarray(F), np.ascontiguousarray(M), self.threshold, moment_threshold,
+                _MAX_FRICTION_RATIO, ellipsoid)
+        else:
+            point_s, normal_s, f_t = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+            f_n, m, status = np.empty(k), np.empty(k), np.empty(k, dtype=np.int8)
+            for tip, rows, moment_threshold, ellipsoid in self._tip_rows:
+                point_s[rows], normal_s[rows], status[rows], f_n[rows], f_t[rows], m[rows] = estimate_rows(
+                    tip, F[rows], M[rows], self.threshold, moment_threshold, _MAX_FRICTION_RATIO, ellipsoid)
+        use = status == OK_STATUS
+        valid = use | (status == NO_CONTACT_STATUS)
         bad = ~valid
-        lost = valid & ~touching
-        use = valid & touching
-        # the rows without a contact (NaN or zero figures) take no part below
-        point_s[~use], normal_s[~use], f_t[~use] = 0.0, 0.0, 0.0
-        f_n[~use], m[~use] = 0.0, 0.0
+        lost = valid & ~use
         # the tick's one forward-kinematics pass: the planner's torque map (solve(..., q=q)) and
         # hand.joint_torques below read this same state, which the hand keeps for q
         state = self.hand.state(q)
-        R = state.fingertip_rotations
-        point = state.fingertip_positions + np.einsum("kij,kj->ki", R, point_s)
-        normal = np.einsum("kij,kj->ki", R, normal_s)
-        force = np.einsum("kij,kj->ki", R, f_n[:, None] * normal_s + f_t)
-        self._positions[use], self._normals[use] = point[use], normal[use]
-        total = np.zeros(6)
-        total[:3] = force[use].sum(axis=0)
-        total[3:] = (cross(point - self.origin, force) + m[:, None] * normal)[use].sum(axis=0)
-        margins = self._layout.slip_margins(f_n, np.linalg.norm(f_t, axis=1), m)
-        slip = use & (margins < 0.0)
+        # the fingers with a contact (the others take no part) to the world frame, their wrench and
+        # measured state in one compiled call; the last valid geometry is kept for the others
+        total, c = np.empty(6), np.empty(self._layout.n_vars)
+        self._world_contacts(status, point_s, normal_s, f_n, f_t, m, state.fingertip_rotations,
+                             state.fingertip_positions, self.origin, self._layout.offsets, self._layout.soft,
+                             self._positions, self._normals, total, c)
+        slip = use & (self._layout.figures(c).margins < 0.0)
         if wrench is None:
             if bad.any() or lost.any():
                 return self._flagged(start, "cannot estimate the external wrench without every finger's reading",

@@ -1,0 +1,133 @@
+"""The compiled steps of GraspController's tick against the numpy rules they replaced, to the bit.
+
+- :func:`graspopt.sensing.estimation.estimate_rows` on a sphere or ellipsoid (one compiled call)
+  against the three-call path any tip takes (screen, the tip's own ``solve``, the figures);
+- :func:`graspopt.control._tick.world_contacts_compiled` against the tick's former numpy
+  arithmetic (einsum rotations, masked sums, ``Layout.slip_margins`` of |f_t|).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from graspopt.control._tick import world_contacts_compiled
+from graspopt.layout import Layout
+from graspopt.sensing import EllipsoidTip, SphereTip
+from graspopt.sensing.estimation import _contact_figures, _screen_readings, estimate_rows
+from graspopt.sensing.inversion import SensingStatus
+from graspopt.testing import random_grasp
+
+FIELDS = ("point", "normal", "status", "f_n", "f_t", "torsion")
+
+
+def _three_calls(tip, f, m, threshold, moment_threshold, max_ratio):
+    """The generic path: screen the readings, the tip's own solve, the per-row figures."""
+    B = f.shape[0]
+    f_solve, no_force = np.empty((B, 3)), np.empty(B, dtype=np.bool_)
+    usable = _screen_readings(f, m, threshold, f_solve, no_force)
+    point, normal, status = tip.solve(f_solve, np.where(usable[:, None], m, 0.0))
+    point, normal = np.ascontiguousarray(point), np.ascontiguousarray(normal)
+    status = np.ascontiguousarray(status, dtype=np.int8)
+    fn, ft, torsion = np.empty(B), np.empty((B, 3)), np.empty(B)
+    _contact_figures(f, m, usable, no_force, moment_threshold, max_ratio, point, normal, status, fn, ft, torsion)
+    return point, normal, status, fn, ft, torsion
+
+
+def _readings(rng, tip, B):
+    """Readings of every kind: contacts, tangent pushes, NaN, no contact, pure moments, out of range."""
+    pts, nrm = tip.sample_surface(B, rng)
+    f = -(nrm * rng.uniform(0.0, 3.0, (B, 1)) + 0.8 * rng.normal(size=(B, 3)))
+    m = np.cross(pts, f) + 0.003 * rng.normal(size=(B, 3))
+    kind = rng.integers(0, 8, B)
+    f[kind == 1] = np.nan
+    f[kind == 2] *= 1e-5
+    m[kind == 2] *= 1e-7
+    f[kind == 3] *= 1e-5
+    m[kind == 4] = np.inf
+    f[kind == 5] = 2e12
+    f[kind == 6] = 0.0
+    return np.ascontiguousarray(f), np.ascontiguousarray(m)
+
+
+def test_one_call_estimate_is_the_three_call_estimate_to_the_bit(rng):
+    tips = [SphereTip(radius=0.012), SphereTip(radius=0.02, center=[0.001, -0.002, 0.003]),
+            EllipsoidTip(semi_axes=[0.01, 0.02, 0.015], center=[0.0, 0.001, 0.0],
+                         rotation=Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix())]
+    seen = set()
+    for tip in tips:
+        for trial in range(40):
+            f, m = _readings(rng, tip, int(rng.integers(1, 10)))
+            threshold = (1e-3, 0.05, 0.0)[trial % 3]
+            max_ratio = (10.0, 0.5, np.inf)[trial % 3]
+            moment_threshold = threshold * tip.bounding_radius
+            one = estimate_rows(tip, f, m, threshold, moment_threshold, max_ratio)
+            ref = _three_calls(tip, f, m, threshold, moment_threshold, max_ratio)
+            for name, a, b in zip(FIELDS, one, ref, strict=True):
+                assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), (tip, trial, name, a, b)
+            seen.update(int(s) for s in one[2])
+    assert seen >= {int(s) for s in (SensingStatus.OK, SensingStatus.NO_CONTACT, SensingStatus.NON_FINITE,
+                                     SensingStatus.PURE_MOMENT, SensingStatus.TANGENT, SensingStatus.OUT_OF_RANGE)}
+
+
+def _numpy_world(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout, positions, normals):
+    """The tick's former numpy arithmetic (graspopt 87d1204, GraspController._tick)."""
+    use = status == SensingStatus.OK
+    point_s, normal_s, f_t, f_n, m = point_s.copy(), normal_s.copy(), f_t.copy(), f_n.copy(), m.copy()
+    point_s[~use], normal_s[~use], f_t[~use] = 0.0, 0.0, 0.0
+    f_n[~use], m[~use] = 0.0, 0.0
+    point = tips + np.einsum("kij,kj->ki", R, point_s)
+    normal = np.einsum("kij,kj->ki", R, normal_s)
+    force = np.einsum("kij,kj->ki", R, f_n[:, None] * normal_s + f_t)
+    positions[use], normals[use] = point[use], normal[use]
+    total = np.zeros(6)
+    total[:3] = force[use].sum(axis=0)
+    total[3:] = (np.cross(point - origin, force) + m[:, None] * normal)[use].sum(axis=0)
+    return total, layout.slip_margins(f_n, np.linalg.norm(f_t, axis=1), m)
+
+
+def test_world_contacts_is_the_numpy_rule_to_the_bit(rng):
+    compared = 0
+    for trial in range(300):
+        k = int(rng.integers(1, 7))
+        grasp = random_grasp(rng, k, passive=trial % 4 == 0)
+        layout = Layout.from_grasp(grasp)
+        status = rng.choice(np.array([0, 0, 0, 1, 2, 4], dtype=np.int8), size=k)
+        if trial % 3 == 0:
+            status[:] = 0
+        scale = (1e-3, 1.0, 40.0)[trial % 3]
+        normal_s = rng.normal(size=(k, 3))
+        normal_s /= np.linalg.norm(normal_s, axis=1, keepdims=True)
+        point_s = 0.02 * normal_s
+        f_n = scale * rng.uniform(0.0, 3.0, k)
+        f_t = scale * rng.normal(size=(k, 3))
+        f_t -= np.einsum("ij,ij->i", f_t, normal_s)[:, None] * normal_s
+        m = scale * 0.01 * rng.normal(size=k)
+        if trial % 5 == 0:  # on the slip line / cone: margin 0 to rounding, the flag's edge
+            f_t[0] *= layout.mu[0] * f_n[0] / max(np.linalg.norm(f_t[0]), 1e-300)
+            m[0] = 0.0
+        bad = status >= 2  # refused rows are NaN, idle ones zero: neither may leak into the sums
+        point_s[bad], normal_s[bad], f_t[bad], f_n[bad], m[bad] = np.nan, np.nan, np.nan, np.nan, np.nan
+        idle = status == 1
+        point_s[idle], normal_s[idle] = np.nan, np.nan
+        f_t[idle], f_n[idle], m[idle] = 0.0, 0.0, 0.0
+        R = Rotation.random(k, random_state=int(rng.integers(1 << 31))).as_matrix()
+        tips = rng.normal(scale=0.1, size=(k, 3))
+        origin = rng.normal(scale=0.05, size=3)
+        last_p, last_n = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
+        pos_ref, nrm_ref = last_p.copy(), last_n.copy()
+        total_ref, margins_ref = _numpy_world(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout,
+                                              pos_ref, nrm_ref)
+        positions, normals = last_p.copy(), last_n.copy()
+        total, c = np.empty(6), np.empty(layout.n_vars)
+        world_contacts_compiled(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout.offsets,
+                                layout.soft, positions, normals, total, c)
+        assert np.array_equal(positions, pos_ref) and np.array_equal(normals, nrm_ref), trial
+        use = status == 0
+        if use.any():  # (without a contact the tick does not use the sum)
+            assert np.array_equal(total, total_ref), (trial, total, total_ref)
+        margins = layout.figures(c).margins
+        assert np.array_equal(margins, margins_ref), (trial, margins, margins_ref)
+        assert np.array_equal(use & (margins < 0.0), use & (margins_ref < 0.0))
+        compared += 1
+    assert compared == 300
