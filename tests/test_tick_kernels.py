@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from graspopt.control._tick import world_contacts_compiled
+from graspopt import analytic
+from graspopt.control._tick import BAD, LOST, SLIP, world_contacts_compiled
 from graspopt.layout import Layout
 from graspopt.sensing import EllipsoidTip, SphereTip
 from graspopt.sensing.estimation import _contact_figures, _screen_readings, estimate_rows
@@ -87,7 +88,7 @@ def _numpy_world(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout
 
 
 def test_world_contacts_is_the_numpy_rule_to_the_bit(rng):
-    compared = 0
+    compared = edge = 0
     for trial in range(300):
         k = int(rng.integers(1, 7))
         grasp = random_grasp(rng, k, passive=trial % 4 == 0)
@@ -119,15 +120,24 @@ def test_world_contacts_is_the_numpy_rule_to_the_bit(rng):
         total_ref, margins_ref = _numpy_world(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout,
                                               pos_ref, nrm_ref)
         positions, normals = last_p.copy(), last_n.copy()
-        total, c = np.empty(6), np.empty(layout.n_vars)
-        world_contacts_compiled(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout.offsets,
-                                layout.soft, positions, normals, total, c)
+        total, c, margins = np.empty(6), np.empty(layout.n_vars), np.empty(k)
+        bad, lost, slip = np.empty(k, dtype=bool), np.empty(k, dtype=bool), np.empty(k, dtype=bool)
+        flags = world_contacts_compiled(status, point_s, normal_s, f_n, f_t, m, R, tips, origin, layout.offsets,
+                                        layout.soft, layout.mu, layout.torsion,
+                                        analytic.limit_surface_norm(layout.mu, layout.torsion), positions, normals,
+                                        total, c, margins, bad, lost, slip)
         assert np.array_equal(positions, pos_ref) and np.array_equal(normals, nrm_ref), trial
-        use = status == 0
+        use = status == SensingStatus.OK
         if use.any():  # (without a contact the tick does not use the sum)
             assert np.array_equal(total, total_ref), (trial, total, total_ref)
-        margins = layout.figures(c).margins
-        assert np.array_equal(margins, margins_ref), (trial, margins, margins_ref)
-        assert np.array_equal(use & (margins < 0.0), use & (margins_ref < 0.0))
+        assert np.array_equal(margins[use], margins_ref[use]), (trial, margins, margins_ref)
+        assert np.array_equal(layout.figures(c).margins, margins_ref)  # c: the measured state, Layout's layout
+        # the flags as the tick computed them from the estimate's status and the margins
+        valid = use | (status == SensingStatus.NO_CONTACT)
+        ref_flags = (~valid, valid & ~use, use & (margins_ref < 0.0))
+        for got, want in zip((bad, lost, slip), ref_flags, strict=True):
+            assert np.array_equal(got, want), (trial, status, got, want)
+        assert flags == sum(bit for bit, want in zip((BAD, LOST, SLIP), ref_flags, strict=True) if want.any())
+        edge += bool(slip.any())
         compared += 1
-    assert compared == 300
+    assert compared == 300 and edge > 10  # slipping contacts among them

@@ -1,7 +1,9 @@
 """The compiled per-finger step of :meth:`graspopt.control.GraspController.tick` (numba).
 
-Imported on first use by the controller (numba: not at ``import graspopt``).  A test checks it
-against the numpy rule it replaced, to the bit.
+Imported on first use by the controller (numba: not at ``import graspopt``).  It calls
+:func:`graspopt.kernels.contact_figures_compiled` (numba's cache tracks only this file: after
+editing kernels.py, ``find src -name '*.nb[ic]' -delete``).  A test checks it against the numpy
+rule it replaced, to the bit.
 """
 
 from __future__ import annotations
@@ -11,34 +13,44 @@ import math
 import numpy as np
 from numba import njit
 
-from graspopt.sensing.estimation import OK_STATUS
+from graspopt.kernels import contact_figures_compiled
+from graspopt.sensing.estimation import NO_CONTACT_STATUS, OK_STATUS
 
-__all__ = ["world_contacts_compiled"]
+__all__ = ["BAD", "LOST", "SLIP", "world_contacts_compiled"]
+
+#: the bits of world_contacts_compiled's result: some finger's reading refused / without contact / slipping
+BAD, LOST, SLIP = 1, 2, 4
 
 
 @njit(cache=True, error_model="numpy")
 def world_contacts_compiled(status: np.ndarray, point_s: np.ndarray, normal_s: np.ndarray, f_n: np.ndarray,
                             f_t: np.ndarray, torsion: np.ndarray, rotations: np.ndarray, tips: np.ndarray,
-                            origin: np.ndarray, offsets: np.ndarray, soft: np.ndarray, positions: np.ndarray,
-                            normals: np.ndarray, total: np.ndarray, c: np.ndarray) -> None:
-    """The sensed contacts (sensor frame) in the world frame, their summed wrench and their local vector.
+                            origin: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu: np.ndarray,
+                            k_torsion: np.ndarray, norm: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+                            total: np.ndarray, c: np.ndarray, margins: np.ndarray, bad: np.ndarray,
+                            lost: np.ndarray, slip: np.ndarray) -> int:
+    """The sensed contacts (sensor frame) in the world frame, their summed wrench, slip margins and flags.
 
     For each finger i whose estimate has a contact (``status`` OK), with R, t its fingertip
     rotation and position: positions[i] = t + R point_s, normals[i] = R normal_s (the other rows
     are left as they are: the last valid geometry), and its force R (f_n normal_s + f_t) and moment
     (p - origin) x force + torsion n enter ``total`` (6,), N and N*m, the sum over those fingers.
     ``c`` (n_vars) gets the measured state in :class:`graspopt.layout.Layout`'s stacked layout,
-    (|f_t|, 0, f_n[, torsion]) at offsets[i], zeros for the fingers without a contact, so that
-    ``Layout.figures(c).margins`` are the measured slip margins (hypot(|f_t|, 0) = |f_t| exactly).
+    (|f_t|, 0, f_n[, torsion]) at offsets[i] (zeros without a contact), and ``margins`` (k,) its
+    slip margins by :func:`graspopt.kernels.contact_figures_compiled` (hypot(|f_t|, 0) = |f_t|
+    exactly; ``norm``: :func:`graspopt.analytic.limit_surface_norm` of mu, K').  Flags per
+    finger: ``bad`` (refused reading), ``lost`` (no contact), ``slip`` (a contact with margin
+    < 0); returns BAD | LOST | SLIP of those that any finger has.
 
     R v is summed in the order of ``np.einsum("kij,kj->ki", R, v)`` ((x0 + x2) + x1), the
     finger sums in row order and |f_t| as np.linalg.norm: the numbers of the numpy rule.
     """
+    k = status.shape[0]
     total[:] = 0.0
     c[:] = 0.0
     first = True
     wf, wn, wp = np.empty(3), np.empty(3), np.empty(3)
-    for i in range(status.shape[0]):
+    for i in range(k):
         if status[i] != OK_STATUS:
             continue
         ps0, ps1, ps2 = point_s[i, 0], point_s[i, 1], point_s[i, 2]
@@ -71,3 +83,15 @@ def world_contacts_compiled(status: np.ndarray, point_s: np.ndarray, normal_s: n
         c[j + 2] = fn
         if soft[i]:
             c[j + 3] = m
+    # the margins alone are wanted: no eps terms (alpha = beta = 0)
+    zeros = np.zeros(k)
+    contact_figures_compiled(c, offsets, soft, mu, k_torsion, norm, zeros, zeros, zeros, np.empty(k),
+                             np.empty((k, 2)), np.empty(k), margins, np.empty(k))
+    flags = 0
+    for i in range(k):
+        ok = status[i] == OK_STATUS
+        lost[i] = status[i] == NO_CONTACT_STATUS
+        bad[i] = not (ok or lost[i])
+        slip[i] = ok and margins[i] < 0.0
+        flags |= (BAD if bad[i] else 0) | (LOST if lost[i] else 0) | (SLIP if slip[i] else 0)
+    return flags

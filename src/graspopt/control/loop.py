@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt import analytic
 from graspopt._validate import finite_number as _finite
 from graspopt.contact import Contact
 from graspopt.layout import Layout
 from graspopt.sensing import CapsuleTip, SphereTip
-from graspopt.sensing.estimation import NO_CONTACT_STATUS, OK_STATUS, estimate_rows
+from graspopt.sensing.estimation import estimate_rows
 from graspopt.status import ACCEPTED
 
 __all__ = ["GraspCommand", "GraspController"]
@@ -138,9 +139,16 @@ class GraspController:
             (tip, np.array([i for i in range(k) if self.tips[i] == tip]), self.threshold * tip.bounding_radius,
              None if isinstance(tip, CapsuleTip) else tip.ellipsoid_map())
             for tip in dict.fromkeys(self.tips)]
-        from graspopt.control._tick import world_contacts_compiled  # numba, on first use
+        from graspopt.control import _tick  # numba, on first use
 
-        self._world_contacts = world_contacts_compiled
+        self._world_contacts = _tick.world_contacts_compiled
+        self._no_wrench = _tick.BAD | _tick.LOST  # the flags with which the wrench cannot be estimated
+        lay = self._layout
+        # the slip law's constants (Layout's), once; the tick's work arrays, reused every tick (not returned)
+        self._law = (lay.offsets, lay.soft, lay.mu, lay.torsion, analytic.limit_surface_norm(lay.mu, lay.torsion))
+        self._work = (np.empty(6), np.empty(lay.n_vars), np.empty(k))
+        self._sensed = (np.empty((k, 3)), np.empty((k, 3)), np.empty(k, dtype=np.int8), np.empty(k),
+                        np.empty((k, 3)), np.empty(k))
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
         self._tau = np.zeros(hand.nv)
@@ -180,33 +188,27 @@ class GraspController:
         if q.shape != (self.hand.nq,) or not np.isfinite(q).all():
             return self._flagged(start, "bad joint configuration q", k, bad=np.ones(k, dtype=bool))
         # one batch estimate per distinct tip surface (the fingers usually share one), gathered per finger
+        point_s, normal_s, status, f_n, f_t, m = sensed = self._sensed
         if len(self._tip_rows) == 1:
             tip, _, moment_threshold, ellipsoid = self._tip_rows[0]
-            point_s, normal_s, status, f_n, f_t, m = estimate_rows(
-                tip, np.ascontiguousarray(F), np.ascontiguousarray(M), self.threshold, moment_threshold,
-                _MAX_FRICTION_RATIO, ellipsoid)
+            estimate_rows(tip, np.ascontiguousarray(F), np.ascontiguousarray(M), self.threshold, moment_threshold,
+                          _MAX_FRICTION_RATIO, ellipsoid, out=sensed)
         else:
-            point_s, normal_s, f_t = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
-            f_n, m, status = np.empty(k), np.empty(k), np.empty(k, dtype=np.int8)
             for tip, rows, moment_threshold, ellipsoid in self._tip_rows:
                 point_s[rows], normal_s[rows], status[rows], f_n[rows], f_t[rows], m[rows] = estimate_rows(
                     tip, F[rows], M[rows], self.threshold, moment_threshold, _MAX_FRICTION_RATIO, ellipsoid)
-        use = status == OK_STATUS
-        valid = use | (status == NO_CONTACT_STATUS)
-        bad = ~valid
-        lost = valid & ~use
         # the tick's one forward-kinematics pass: the planner's torque map (solve(..., q=q)) and
         # hand.joint_torques below read this same state, which the hand keeps for q
         state = self.hand.state(q)
-        # the fingers with a contact (the others take no part) to the world frame, their wrench and
-        # measured state in one compiled call; the last valid geometry is kept for the others
-        total, c = np.empty(6), np.empty(self._layout.n_vars)
-        self._world_contacts(status, point_s, normal_s, f_n, f_t, m, state.fingertip_rotations,
-                             state.fingertip_positions, self.origin, self._layout.offsets, self._layout.soft,
-                             self._positions, self._normals, total, c)
-        slip = use & (self._layout.figures(c).margins < 0.0)
+        # the fingers with a contact (the others take no part) to the world frame, their wrench, slip
+        # margins and flags in one compiled call; the last valid geometry is kept for the others
+        total, c, margins = self._work
+        bad, lost, slip = np.empty(k, dtype=bool), np.empty(k, dtype=bool), np.empty(k, dtype=bool)
+        flags = self._world_contacts(status, point_s, normal_s, f_n, f_t, m, state.fingertip_rotations,
+                                     state.fingertip_positions, self.origin, *self._law, self._positions,
+                                     self._normals, total, c, margins, bad, lost, slip)
         if wrench is None:
-            if bad.any() or lost.any():
+            if flags & self._no_wrench:
                 return self._flagged(start, "cannot estimate the external wrench without every finger's reading",
                                      k, bad=bad, no_contact=lost, slip=slip)
             w = -total
@@ -219,7 +221,7 @@ class GraspController:
                                  infeasible=True, crush="crush" in reason, plan=plan)
         tau = plan.joint_torques if plan.joint_torques is not None else self.hand.joint_torques(q, plan)
         self._tau = np.asarray(tau, dtype=float).copy()
-        flagged = bad.any() or lost.any() or slip.any()
+        flagged = flags != 0
         return GraspCommand(
             joint_torques=self._tau.copy(), plan=plan, slip=slip, no_contact=lost, bad_reading=bad,
             infeasible=False, crush_limited=False, held=False,

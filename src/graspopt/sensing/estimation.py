@@ -216,18 +216,23 @@ def _estimate_ellipsoid_rows(lin, lin_inv, det, p0, f_on_tip, m_on_tip, threshol
 
 
 def estimate_rows(tip: FingertipSurface, f_on_tip: FloatArray, m_on_tip: FloatArray, threshold: float,
-                  moment_threshold: float, max_ratio: float, ellipsoid: Any = None
+                  moment_threshold: float, max_ratio: float, ellipsoid: Any = None, out: Any = None
                   ) -> tuple[FloatArray, FloatArray, NDArray[np.int8], FloatArray, FloatArray, FloatArray]:
     """:func:`estimate_contacts`' work without its checks: (point, normal, status, f_n, f_t, torsion) of rows.
 
     ``f_on_tip``, ``m_on_tip``: C-contiguous float (B, 3) readings; the parameters already
     checked (a caller that checked them once, :class:`graspopt.control.GraspController`, calls
-    this every tick).  ``ellipsoid``: the tip's ``ellipsoid_map()`` when the caller keeps it.
+    this every tick).  ``ellipsoid``: the tip's ``ellipsoid_map()`` when the caller keeps it;
+    ``out``: arrays for the six results (the shapes and dtypes returned) to write into, when
+    the caller reuses them (a sphere or ellipsoid tip only).
     """
     B = f_on_tip.shape[0]
-    point, normal, ft = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
-    fn, torsion = np.empty(B), np.empty(B)
-    status = np.empty(B, dtype=np.int8)
+    if out is not None and not isinstance(tip, CapsuleTip):
+        point, normal, status, fn, ft, torsion = out
+    else:
+        point, normal, ft = np.empty((B, 3)), np.empty((B, 3)), np.empty((B, 3))
+        fn, torsion = np.empty(B), np.empty(B)
+        status = np.empty(B, dtype=np.int8)
     if not isinstance(tip, CapsuleTip):
         lin, lin_inv, det, p0 = tip.ellipsoid_map() if ellipsoid is None else ellipsoid
         _estimate_ellipsoid_rows(lin, lin_inv, det, p0, f_on_tip, m_on_tip, threshold, moment_threshold, max_ratio,
