@@ -23,7 +23,10 @@ from graspopt._validate import MAX_MAGNITUDE, finite_number, shown
 from graspopt.sensing.inversion import SensingStatus, _solve_ellipsoid_rows
 from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
 
-__all__ = ["ContactEstimate", "estimate_contact", "estimate_contacts", "sensor_reading"]
+__all__ = [
+    "NO_CONTACT_STATUS", "OK_STATUS", "ContactEstimate", "estimate_contact", "estimate_contacts", "estimate_rows",
+    "sensor_reading",
+]
 
 FloatArray = NDArray[np.float64]
 
