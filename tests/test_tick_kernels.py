@@ -141,3 +141,40 @@ def test_world_contacts_is_the_numpy_rule_to_the_bit(rng):
         edge += bool(slip.any())
         compared += 1
     assert compared == 300 and edge > 10  # slipping contacts among them
+
+
+def test_a_capsule_tip_senses_in_the_tick_as_the_sphere_it_caps():
+    """A capsule (numpy path, not the compiled ellipsoid one) whose cap is the fingertip sphere and holds
+    every contact: the tick senses the same contacts as with the sphere, alone and beside spheres."""
+    from graspopt.control import GraspController
+    from graspopt.force_planner import ForcePlanner
+    from graspopt.robot import Hand, Sphere
+    from graspopt.sensing import CapsuleTip
+
+    hand = Hand.salisbury()
+    ball = Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
+    q = hand.grasp_configuration(ball)
+    grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    planner = ForcePlanner(grasp, backend="native", hand=hand, q=q)
+    plan = planner.solve([0.1, 0.0, -0.981, 0.0, 0.001, 0.0], q=q)
+    F, M = [], []
+    axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    for i, placement in enumerate(hand.fingertip_placements(q)):
+        R, p = placement.rotation, placement.translation
+        f, m = plan.forces_world[i], plan.moments_world[i]
+        F.append(-R.T @ f)
+        M.append(-R.T @ (np.cross(grasp.contacts[i].position - p, f) + m))
+        assert (R.T @ (grasp.contacts[i].position - p)) @ axis > 0.0  # on the cap's hemisphere
+    F, M = np.array(F), np.array(M)
+    r = float(hand.fingertip_radii[0])
+    cap = CapsuleTip(radius=r, length=0.02, center=-0.02 * axis, axis=axis)
+    sphere = GraspController(hand, planner)
+    want = sphere.tick(q, F, M)
+    assert want.ok
+    for tips in ([cap] * 3, [SphereTip(radius=r), cap, SphereTip(radius=r)]):
+        controller = GraspController(hand, planner, tips=tips)
+        got = controller.tick(q, F, M)
+        assert got.ok, got.reason
+        np.testing.assert_allclose(got.wrench, want.wrench, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(controller._positions, sphere._positions, rtol=0.0, atol=1e-15)
+        np.testing.assert_allclose(controller._normals, sphere._normals, rtol=0.0, atol=1e-12)

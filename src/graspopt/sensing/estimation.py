@@ -226,8 +226,8 @@ def estimate_rows(tip: FingertipSurface, f_on_tip: FloatArray, m_on_tip: FloatAr
     ``f_on_tip``, ``m_on_tip``: C-contiguous float (B, 3) readings; the parameters already
     checked (a caller that checked them once, :class:`graspopt.control.GraspController`, calls
     this every tick).  ``ellipsoid``: the tip's ``ellipsoid_map()`` when the caller keeps it;
-    ``out``: arrays for the six results (the shapes and dtypes returned) to write into, when
-    the caller reuses them (a sphere or ellipsoid tip only).
+    ``out``: arrays for the six results (the shapes and dtypes returned) to write into and
+    return, when the caller reuses them.
     """
     B = f_on_tip.shape[0]
     if out is not None and not isinstance(tip, CapsuleTip):
@@ -250,7 +250,11 @@ def estimate_rows(tip: FingertipSurface, f_on_tip: FloatArray, m_on_tip: FloatAr
     status = np.ascontiguousarray(status, dtype=np.int8)
     _contact_figures(f_on_tip, m_on_tip, usable, no_force, moment_threshold, max_ratio, point, normal, status,
                      fn, ft, torsion)
-    return point, normal, status, fn, ft, torsion
+    if out is None:
+        return point, normal, status, fn, ft, torsion
+    for dest, value in zip(out, (point, normal, status, fn, ft, torsion), strict=True):
+        dest[...] = value
+    return out
 
 
 def estimate_contacts(
