@@ -196,7 +196,7 @@ def _brute_force_optimum(f_t, m, mu, k, f_nom, f_crush, f_min, alpha, beta) -> f
         return (k * mu * f - mu * abs(m) - k * abs(f_t)) / norm if k else (mu * f - abs(f_t)) / norm
 
     def eps(f):
-        d = margin(f)
+        d = float(margin(f))  # a Python float: beta / d is inf, not a NumPy overflow warning, for d ~ 1e-310
         if d < 0 or (d == 0 and beta > 0):
             return math.inf
         return alpha * abs(f - f_nom) + (beta / d if beta > 0 else 0.0)
