@@ -95,7 +95,8 @@ def slack_weights(layout: Layout, slack: FloatArray) -> FloatArray:
     return out
 
 
-def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: FloatArray) -> None:
+def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: FloatArray,
+           Ts: FloatArray | None = None, torque_limits: FloatArray | None = None) -> None:
     """A solver's answer put exactly onto equilibrium and back inside every slip floor, in place.
 
     1. :func:`project_equilibrium` in the metric of :func:`slack_weights` (``slack``: the
@@ -106,13 +107,16 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
        is projected again with that contact held (weight 1e8 x the heaviest other);
     3. a normal force the projection left above F_crush or below f_min is put back on the
        limit and held there (its f_n weighted as a held contact) in the next projection;
-    at most three rounds.
+    at most three rounds;
+    4. with a hand's torque rows (``Ts``, ``torque_limits``): :func:`hold_torque_limits`.
     The caller's checks (ForcePlanner: solution.verdict) judge the result.  Compiled
     (:func:`graspopt.kernels.polish_compiled`): it runs every tick.
     """
     target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)
     polish_compiled(x, np.ascontiguousarray(Gs, dtype=float), np.asarray(w, dtype=float), layout.offsets,
                     layout.soft, layout.mu, target, layout.f_min, layout.f_crush, np.asarray(slack, dtype=float))
+    if Ts is not None and torque_limits is not None:
+        hold_torque_limits(x, Gs, w, Ts, torque_limits, layout, slack)
 
 
 def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatArray, limits: FloatArray,
@@ -121,8 +125,9 @@ def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatAr
     layout.LIMIT_TOL), in place: projected onto equilibrium with those joints held at their limit
     (1e-12 inside it), in :func:`slack_weights`' metric; unchanged where no joint is over.
 
-    The polish (:func:`polish`) knows no torque rows; the soak saw 4 of 30,000 controller ticks flagged
-    "|tau| = 0.7 N*m > limit 0.7 N*m" for it.  The caller's checks judge the result.
+    The last step of :func:`polish` with a hand (its compiled part knows no torque rows; without this the
+    soak saw 4 of 30,000 controller ticks flagged "|tau| = 0.7 N*m > limit 0.7 N*m").  The caller's checks
+    judge the result.
     """
     held = np.zeros(len(limits), dtype=bool)
     sign = np.zeros(len(limits))

@@ -45,7 +45,6 @@ from graspopt.solvers.base import (
     Backend,
     BackendResult,
     certified_optimum,
-    hold_torque_limits,
     polish,
     project_equilibrium,
     restore_bound,
@@ -286,9 +285,7 @@ class ClarabelBackend(Backend):
         if z is None:
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
-        polish(x1, Gs, w, layout, z[self.program.i_delta])
-        if Ts is not None and torque_limits is not None:
-            hold_torque_limits(x1, Gs, w, Ts, torque_limits, layout, z[self.program.i_delta])
+        polish(x1, Gs, w, layout, z[self.program.i_delta], Ts, torque_limits)
         if self.objective == "minmax":
             t_bound = float(z[self.i_t])
             info["t"] = t_bound
@@ -297,9 +294,7 @@ class ClarabelBackend(Backend):
             if true_eps is not None and (layout.active.any() or layout.with_u(self.objective).any()) and (
                     status != OPTIMAL or not meets_bound(true_eps(x1), t_bound)):
                 x1, status = self._refine(x1, z, status, true_eps, info)
-                polish(x1, Gs, w, layout, z[self.program.i_delta])
-                if Ts is not None and torque_limits is not None:
-                    hold_torque_limits(x1, Gs, w, Ts, torque_limits, layout, z[self.program.i_delta])
+                polish(x1, Gs, w, layout, z[self.program.i_delta], Ts, torque_limits)
                 eps, bound = float(true_eps(x1)), float(info["t"])  # type: ignore[arg-type]
                 # the re-solves missed it (near the load limit): the active set's Newton steps at the bound
                 restored = None if meets_bound(eps, bound) or status != OPTIMAL else \

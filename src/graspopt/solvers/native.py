@@ -43,7 +43,6 @@ from graspopt.solvers.base import (
     Backend,
     BackendResult,
     certified_optimum,
-    hold_torque_limits,
     polish,
     restore_bound,
 )
@@ -264,15 +263,12 @@ class NativeBackend(Backend):
         info: dict[str, object] = {"backend": self.name}
         warm = self.warm_start and self._warm_ready
         self._warm_ready = False
-        status, x, z = self._solve_kernel(Gs, w, info, warm, Ts, torque_limits)
-        accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
-        missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
-        if warm and missed is not None and status not in (INFEASIBLE, UNBOUNDED):
-            # the warm start did not end certified: this tick from the cold start, as without it
+        status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, warm, Ts, torque_limits, true_eps)
+        if warm and missed is not None and status not in (INFEASIBLE, UNBOUNDED) and "warm_start_failed" not in info:
+            # the warm start ended accepted but not certified: this tick from the cold start, as without it
+            # (a warm run that failed outright was already solved again cold, in _solve_kernel)
             info["warm_start_failed"] = True
-            status, x, z = self._solve_kernel(Gs, w, info, False, Ts, torque_limits)
-            accepted = x is not None and (status == OPTIMAL or bool(dual_certified(self._info)))
-            missed = self._missed(x, z, Ts, torque_limits, true_eps) if accepted else status  # type: ignore[arg-type]
+            status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, False, Ts, torque_limits, true_eps)
         if accepted and x is not None:
             if missed is not None and self.objective == "minmax" and Ts is None:
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
@@ -299,6 +295,17 @@ class NativeBackend(Backend):
                 info.update(t=found[1], active_set=True, unique=False, kernel_status=status)
                 return BackendResult(found[0], OPTIMAL, info)
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
+
+    def _checked_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool,
+                        Ts: FloatArray | None, torque_limits: FloatArray | None, true_eps: Any
+                        ) -> tuple[str, FloatArray | None, FloatArray, bool, str | None]:
+        """The kernel's (status, polished x, z), whether it accepted that answer (solved, or almost solved
+        with a certified dual: :func:`dual_certified`) and why the answer is not certified (None when it
+        is; the status when not accepted; else :meth:`_missed`'s reason)."""
+        status, x, z = self._solve_kernel(Gs, w, info, warm, Ts, torque_limits)
+        if x is None or not (status == OPTIMAL or bool(dual_certified(self._info))):
+            return status, x, z, False, status
+        return status, x, z, True, self._missed(x, z, Ts, torque_limits, true_eps)
 
     def _missed(self, x: FloatArray, z: FloatArray, Ts: FloatArray | None, limits: FloatArray | None,
                 true_eps: Any) -> str | None:
@@ -368,9 +375,7 @@ class NativeBackend(Backend):
             info["t"] = float(z[self.program.i_t])
         else:
             info["value"] = float(self.program.q @ z)
-        polish(x, Gs, w, self.layout, z[self.program.i_delta])
-        if Ts is not None and torque_limits is not None:
-            hold_torque_limits(x, Gs, w, Ts, torque_limits, self.layout, z[self.program.i_delta])
+        polish(x, Gs, w, self.layout, z[self.program.i_delta], Ts, torque_limits)
         return status, x, z
 
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
