@@ -272,16 +272,13 @@ class ForcePlanner:
         passive ones included, is outside its limit surface (an "almost solved" tie-break can be)."""
         c = self.layout.scale * x
         figures = self.layout.figures(c)
-        self._figures = (x.copy(), c, figures)  # the plan of this x reuses them (solve, _plan)
+        self._figures = (x.copy(), c, figures)  # the plan of this x reuses them (solve)
         return self.layout.max_eps(figures, tolerance=0.0)
 
     def _plan(
         self, grasp: Grasp, frames: FloatArray, w: FloatArray, c: FloatArray, status: str,
-        start: float, info: dict[str, object], tau: FloatArray | None,
+        start: float, info: dict[str, object], tau: FloatArray | None, figures: ContactFigures | None = None,
     ) -> ForcePlan:
-        cached = self._figures
-        figures = cached[2] if cached is not None and cached[1] is c else None
-        self._figures = None
         return ForcePlan.from_contact_vector(
             grasp, w, c, status=status, solve_time=time.perf_counter() - start,
             objective_name=self.objective, joint_torques=tau, info=info, layout=self.layout,
@@ -407,11 +404,14 @@ class ForcePlanner:
             info["solver_status"] = result.status
             flag = "infeasible" if result.status.startswith("infeasible") else "solver_error"
             return self._fallback(grasp, frames, w, flag, start, info)
-        cached = self._figures
-        # the figures of the answer itself were computed by its check (_true_objective): kept, with its c
-        c = cached[1] if cached is not None and np.array_equal(cached[0], result.x) else self.layout.scale * result.x
+        cached, self._figures = self._figures, None
+        # the answer's own c and figures were computed by its check (_true_objective): kept
+        if cached is not None and np.array_equal(cached[0], result.x):
+            _x, c, figures = cached
+        else:
+            c, figures = self.layout.scale * result.x, None
         tau = T @ c if T is not None else None
-        plan = self._plan(grasp, frames, w, c, result.status, start, info, tau)
+        plan = self._plan(grasp, frames, w, c, result.status, start, info, tau, figures)
         # a plan is returned only when it passes the one rule (solution.verdict): every limit,
         # equilibrium (EQUILIBRIUM_RTOL relative: backends project onto it), finite eps
         checked = verdict(plan, torque_limits=self._limits, layout=self.layout)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,18 +39,6 @@ LIMIT_TOL = 1e-9
 #: solver's rounding.  Larger floors measurably move the optimum (the slack of a
 #: soft contact is amplified by N / K' ~ 100 in the torsion direction).
 MARGIN_FLOOR = 1e-9
-
-
-_FIGURES_KERNEL: list[object] = []
-
-
-def _compiled_figures() -> Any:
-    """graspopt.kernels.contact_figures_compiled, imported on first use (numba: not at ``import graspopt``)."""
-    if not _FIGURES_KERNEL:
-        from graspopt.kernels import contact_figures_compiled
-
-        _FIGURES_KERNEL.append(contact_figures_compiled)
-    return _FIGURES_KERNEL[0]
 
 
 def distance_floor(contact: Contact) -> float:
@@ -149,7 +137,6 @@ class Layout:
     _law_torsion: FloatArray = field(init=False, repr=False, compare=False)
     _law_norm: FloatArray = field(init=False, repr=False, compare=False)
     _counted: NDArray[np.bool_] = field(init=False, repr=False, compare=False)
-    _any_counted: bool = field(init=False, repr=False, compare=False)
     _slack_over_distance: FloatArray = field(init=False, repr=False, compare=False)
     _eps_alpha: FloatArray = field(init=False, repr=False, compare=False)
 
@@ -187,7 +174,6 @@ class Layout:
             # the contacts the objective counts: every active one (eq. 3), and every passive one with
             # beta > 0 by its slip term beta / d alone (docs/theory.md, "Passive contacts")
             "_counted": self.active | (self.beta > 0),
-            "_any_counted": bool((self.active | (self.beta > 0)).any()),
             "_eps_alpha": np.where(self.active, self.alpha, 0.0),
             "_slack_over_distance": readonly(np.where(soft, self.slip_norm / self.torsion, self.slip_norm)),
         }
@@ -217,10 +203,12 @@ class Layout:
         slip term alone), so the result equals the per-contact scalar calls.
         """
         if c.ndim == 1 and c.dtype == np.float64:  # one plan (every tick): one compiled call, the same figures
+            from graspopt.kernels import contact_figures_compiled  # numba: not at ``import graspopt``
+
             k = self.k
             f_n, f_t, m, margins, eps = np.empty(k), np.empty((k, 2)), np.empty(k), np.empty(k), np.empty(k)
-            _compiled_figures()(c, self.offsets, self.soft, self.mu, self.torsion, self._law_norm,
-                                self._eps_alpha, self.beta, self.f_nom, f_n, f_t, m, margins, eps)
+            contact_figures_compiled(c, self.offsets, self.soft, self.mu, self.torsion, self._law_norm,
+                                     self._eps_alpha, self.beta, self.f_nom, f_n, f_t, m, margins, eps)
             return ContactFigures(f_n, f_t, m, margins, eps)
         f_t = c[..., self.ft_index]
         f_n = c[..., self.fn_index]
@@ -258,7 +246,7 @@ class Layout:
 
     def objective(self, eps: FloatArray) -> float:
         """:meth:`max_eps` without the limit check, from eps (k,) alone."""
-        return float(eps[self._counted].max()) if self._any_counted else 0.0
+        return float(eps[self._counted].max()) if self._counted.any() else 0.0
 
     def objectives(self, eps: FloatArray) -> FloatArray:
         """:meth:`objective` of each row of a batch eps (B, k)."""

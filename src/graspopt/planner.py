@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from functools import partial
 from typing import TYPE_CHECKING
 
 import cvxpy as cp
@@ -332,9 +333,7 @@ def _certified(
     "bound_missed"`` and ``info["bound_gap"]`` (eps / t* - 1).
     """
     t_star = float(info["stage_one"])  # type: ignore[arg-type]
-
-    def true_eps(xx: NDArray[np.float64]) -> float:
-        return layout.max_eps(layout.figures(layout.scale * xx), tolerance=0.0)
+    true_eps = partial(_strict_max_eps, layout)
 
     floor = layout.floor * layout.slack_over_distance()
 
@@ -382,6 +381,11 @@ def _certified(
     return x, status
 
 
+def _strict_max_eps(layout: Layout, x: NDArray[np.float64]) -> float:
+    """The true max eps (eq. 3 evaluated) of a scaled plan x, inf when any contact leaves its limit surface."""
+    return layout.max_eps(layout.figures(layout.scale * x), tolerance=0.0)
+
+
 def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64]
                  ) -> tuple[NDArray[np.float64], dict[str, object]] | None:
     """The min-max plan of a bare grasp from the direct-Clarabel backend (the same program, its
@@ -393,12 +397,9 @@ def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64]
     failing outright), before it flags or refuses."""
     from graspopt.solvers.clarabel_conic import ClarabelBackend  # the backend, only on this path
 
-    def true_eps(xx: NDArray[np.float64]) -> float:
-        return layout.max_eps(layout.figures(layout.scale * xx), tolerance=0.0)
-
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            result = ClarabelBackend(layout, "minmax", Gs=Gs).solve(Gs, w, true_eps=true_eps)
+            result = ClarabelBackend(layout, "minmax", Gs=Gs).solve(Gs, w, true_eps=partial(_strict_max_eps, layout))
     except Exception:  # noqa: BLE001 - a last resort: its failure leaves plan_forces' own verdict
         return None
     if result.status != OPTIMAL or result.x is None:

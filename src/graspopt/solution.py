@@ -235,8 +235,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     slips = margins < -LIMIT_TOL
     on_limit = ~slips & active & ~np.isfinite(epsilon)
     low, high = outside_force_limits(normal, f_min, f_crush)
-    failing = slips | on_limit | low | high
-    for i in np.flatnonzero(failing).tolist() if failing.any() else ():  # only a failing plan loops
+    for i in np.flatnonzero(slips | on_limit | low | high).tolist():  # only a failing plan loops
         label = repr(names[i]) if names is not None and i < len(names) else str(i)
         margin, f_n = float(margins[i]), float(normal[i])
         if slips[i]:
@@ -254,11 +253,11 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
         reasons.append(f"out of equilibrium by {residual:.3g} (N or N*m)")
     if torque_limits is not None and plan.joint_torques is not None:
         tau = np.abs(plan.joint_torques)
-        over = outside_torque_limits(tau, np.asarray(torque_limits, dtype=float))
-        limits = np.broadcast_to(np.asarray(torque_limits, dtype=float), tau.shape) if over.any() else tau
-        for j in np.flatnonzero(over).tolist() if over.any() else ():
+        limits = np.asarray(torque_limits, dtype=float)  # one per joint, or one for all (broadcast)
+        for j in np.flatnonzero(outside_torque_limits(tau, limits)).tolist():
             joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
-            reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limits[j]:.4g} N*m")
+            limit = float(np.broadcast_to(limits, tau.shape)[j])
+            reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limit:.4g} N*m")
     return Verdict(not reasons, tuple(reasons))
 
 
