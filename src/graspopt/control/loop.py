@@ -22,13 +22,10 @@ from graspopt._validate import finite_number as _finite
 from graspopt.contact import Contact
 from graspopt.layout import Layout
 from graspopt.sensing import CapsuleTip, SphereTip
-from graspopt.sensing.estimation import estimate_rows
+from graspopt.sensing.estimation import MAX_FRICTION_RATIO, default_moment_threshold, estimate_rows
 from graspopt.status import ACCEPTED
 
 __all__ = ["GraspCommand", "GraspController"]
-
-#: estimate_contacts' default max_friction_ratio: the readings the loop refuses as (nearly) tangent
-_MAX_FRICTION_RATIO = 10.0
 
 @dataclass(frozen=True)
 class GraspCommand:
@@ -136,7 +133,7 @@ class GraspController:
         # per distinct tip surface: its fingers, its no-contact moment threshold (estimate_contacts' default,
         # fixed: tips are immutable) and its ellipsoid map, all once, not every tick
         self._tip_rows = [
-            (tip, np.array([i for i in range(k) if self.tips[i] == tip]), self.threshold * tip.bounding_radius,
+            (tip, np.array([i for i in range(k) if self.tips[i] == tip]), default_moment_threshold(tip, self.threshold),
              None if isinstance(tip, CapsuleTip) else tip.ellipsoid_map())
             for tip in dict.fromkeys(self.tips)]
         from graspopt.control import _tick  # numba, on first use
@@ -192,11 +189,11 @@ class GraspController:
         if len(self._tip_rows) == 1:
             tip, _, moment_threshold, ellipsoid = self._tip_rows[0]
             estimate_rows(tip, np.ascontiguousarray(F), np.ascontiguousarray(M), self.threshold, moment_threshold,
-                          _MAX_FRICTION_RATIO, ellipsoid, out=sensed)
+                          MAX_FRICTION_RATIO, ellipsoid, out=sensed)
         else:
             for tip, rows, moment_threshold, ellipsoid in self._tip_rows:
                 point_s[rows], normal_s[rows], status[rows], f_n[rows], f_t[rows], m[rows] = estimate_rows(
-                    tip, F[rows], M[rows], self.threshold, moment_threshold, _MAX_FRICTION_RATIO, ellipsoid)
+                    tip, F[rows], M[rows], self.threshold, moment_threshold, MAX_FRICTION_RATIO, ellipsoid)
         # the tick's one forward-kinematics pass: the planner's torque map (solve(..., q=q)) and
         # hand.joint_torques below read this same state, which the hand keeps for q
         state = self.hand.state(q)

@@ -24,8 +24,8 @@ from graspopt.sensing.inversion import SensingStatus, _solve_ellipsoid_rows
 from graspopt.sensing.surfaces import CapsuleTip, EllipsoidTip, FingertipSurface, SphereTip
 
 __all__ = [
-    "NO_CONTACT_STATUS", "OK_STATUS", "ContactEstimate", "estimate_contact", "estimate_contacts", "estimate_rows",
-    "sensor_reading",
+    "MAX_FRICTION_RATIO", "NO_CONTACT_STATUS", "OK_STATUS", "ContactEstimate", "default_moment_threshold",
+    "estimate_contact", "estimate_contacts", "estimate_rows", "sensor_reading",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -257,6 +257,15 @@ def estimate_rows(tip: FingertipSurface, f_on_tip: FloatArray, m_on_tip: FloatAr
     return out
 
 
+#: estimate_contacts' default max_friction_ratio: readings needing |f_t| / f_n above it are refused as tangent
+MAX_FRICTION_RATIO = 10.0
+
+
+def default_moment_threshold(tip: FingertipSurface, threshold: float) -> float:
+    """estimate_contacts' default moment_threshold, N*m: ``threshold * tip.bounding_radius``."""
+    return threshold * tip.bounding_radius
+
+
 def estimate_contacts(
     tip: FingertipSurface,
     forces: ArrayLike,
@@ -264,7 +273,7 @@ def estimate_contacts(
     *,
     threshold: float = 1e-3,
     moment_threshold: float | None = None,
-    max_friction_ratio: float = 10.0,
+    max_friction_ratio: float = MAX_FRICTION_RATIO,
 ) -> ContactEstimate:
     """Estimate the contacts of a batch of F/T readings; never raises on a bad row.
 
@@ -300,7 +309,7 @@ def estimate_contacts(
     if threshold < 0.0:
         raise ValueError(f"threshold={threshold!r}: must be >= 0 (N)")
     if moment_threshold is None:
-        moment_threshold = threshold * tip.bounding_radius
+        moment_threshold = default_moment_threshold(tip, threshold)
     moment_threshold = finite_number("moment_threshold", moment_threshold)
     if moment_threshold < 0.0:
         raise ValueError(f"moment_threshold={moment_threshold!r}: must be >= 0 (N*m)")
@@ -373,7 +382,7 @@ def estimate_contact(
     *,
     threshold: float = 1e-3,
     moment_threshold: float | None = None,
-    max_friction_ratio: float = 10.0,
+    max_friction_ratio: float = MAX_FRICTION_RATIO,
 ) -> ContactEstimate:
     """Estimate the contact from a fingertip F/T reading; raise on an impossible one.
 
