@@ -270,6 +270,21 @@ _garbage = st.one_of(
 )
 
 
+def test_a_tangential_vector_beyond_the_float_range_is_a_bad_reading_without_a_warning() -> None:
+    """(1.7e308, 1.7e308) as f_t: its norm overflows, so the reading is refused and the set-point held,
+    with no NumPy warning on the console (found by test_never_raises_on_garbage in a clean CI run)."""
+    import warnings
+
+    grip = AdaptiveGrip(point_contact(), NormalForceController(DEFAULT_GAIN, f_a_min=0.0, f_a_max=20.0))
+    grip.step(3.0, 0.5, 0.0)
+    held = grip.held_set_point
+    with warnings.catch_warnings(record=True) as caught:  # (an error filter would be caught by the grip itself)
+        warnings.simplefilter("always")
+        cmd = grip.step(3.0, [1.7e308, 1.7e308], 0.0)
+    assert [str(w.message) for w in caught] == []
+    assert cmd.bad_reading and cmd.set_point == held
+
+
 @settings(max_examples=500, deadline=None)
 @given(f_n=_garbage, f_t=_garbage, m=_garbage, in_contact=_garbage, soft=st.booleans())
 def test_never_raises_on_garbage(f_n, f_t, m, in_contact, soft: bool) -> None:

@@ -259,7 +259,8 @@ def _tangential_reading(value: Any) -> float | None:
         vec = arr.astype(float)
         if not np.all(np.isfinite(vec)):
             return None
-        out = float(np.hypot(vec[0], vec[1]))
+        with np.errstate(over="ignore"):  # |f_t| beyond the float range: inf, refused below (no console warning)
+            out = float(np.hypot(vec[0], vec[1]))
     except Exception:  # noqa: BLE001 - never raise inside the loop
         return None
     return out if math.isfinite(out) else None
