@@ -178,3 +178,60 @@ def test_a_capsule_tip_senses_in_the_tick_as_the_sphere_it_caps():
         np.testing.assert_allclose(got.wrench, want.wrench, rtol=0.0, atol=1e-12)
         np.testing.assert_allclose(controller._positions, sphere._positions, rtol=0.0, atol=1e-15)
         np.testing.assert_allclose(controller._normals, sphere._normals, rtol=0.0, atol=1e-12)
+
+
+def _rule_by_numpy(c, f_n, margins, eps, active, f_min, f_crush, tol, G, w):
+    """The verdict's numbers by its former numpy arithmetic (solution.verdict before it was compiled)."""
+    if not np.isfinite(np.concatenate([c, f_n, margins])).all():
+        return False, 0, None, None
+    slips = margins < -tol
+    on_limit = ~slips & active & ~np.isfinite(eps)
+    failing = int((slips | on_limit | (f_n < f_min - tol) | (f_n > f_crush + tol)).sum())
+    with np.errstate(invalid="ignore"):
+        scale = 1.0 + max(float(np.abs(w).max(initial=0.0)), float(np.abs(c).max(initial=0.0)))
+        residual = float(np.abs(G @ c + w).max())
+    return True, failing, residual, scale
+
+
+def test_plan_rule_compiled_matches_the_numpy_rule():
+    """kernels.plan_rule_compiled (what solution.verdict decides on) against the numpy rule on random
+    plans with slipping, on-limit, crushing and NaN entries: the same flags and counts, the residual
+    to rounding (a loop against BLAS), NaN where the numpy one is NaN."""
+    from graspopt.kernels import plan_rule_compiled
+
+    rng = np.random.default_rng(3)
+    tol = 1e-9
+    seen = {"nonfinite": 0, "failing": 0, "nan_wrench": 0, "clean": 0}
+    for trial in range(400):
+        k = int(rng.integers(1, 7))
+        n = 4 * k
+        c = rng.normal(size=n) * 10.0 ** rng.uniform(-3, 3)
+        f_n, margins, eps = rng.uniform(0, 10, k), rng.normal(size=k), rng.uniform(0, 5, k)
+        margins[rng.random(k) < 0.2] = -tol / 2  # inside the tolerance
+        eps[rng.random(k) < 0.2] = np.inf
+        active = rng.random(k) < 0.7
+        f_min, f_crush = rng.uniform(0, 2, k), rng.uniform(8, 12, k)
+        G, w = rng.normal(size=(6, n)), rng.normal(size=6)
+        kind = trial % 8
+        if kind == 1:
+            (c if rng.random() < 0.5 else margins)[0] = np.nan
+        elif kind == 2:
+            f_n[-1] = np.inf
+        elif kind == 3:
+            w[2] = np.nan
+        elif kind == 4:  # a plan that passes every contact rule
+            margins, eps, f_n = np.abs(margins) + 1.0, np.abs(eps), np.clip(f_n, f_min, f_crush)
+        want = _rule_by_numpy(c, f_n, margins, eps, active, f_min, f_crush, tol, G, w)
+        got = plan_rule_compiled(c, f_n, margins, eps, active, f_min, f_crush, tol, G, w)
+        assert got[:2] == want[:2], (trial, got, want)
+        if not want[0]:
+            seen["nonfinite"] += 1
+            continue
+        seen["failing" if want[1] else "clean"] += 1
+        if np.isnan(want[2]):
+            seen["nan_wrench"] += 1
+            assert np.isnan(got[2]) and np.isnan(got[3])
+        else:
+            assert got[3] == want[3]
+            assert abs(got[2] - want[2]) <= 1e-13 * (1.0 + np.abs(G).sum(axis=1).max() * np.abs(c).max())
+    assert min(seen.values()) >= 20, seen

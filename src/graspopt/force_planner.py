@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
-from graspopt.kernels import grip_transform_compiled
+from graspopt.kernels import grip_transform_compiled, tick_input_figures
 from graspopt.layout import ContactFigures, Layout
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
@@ -80,6 +80,8 @@ class _TickGrasp(Grasp):
 
 
 _MAX_SQUARED = MAX_MAGNITUDE**2
+_NO_ROWS = np.zeros((0, 3))  # tick_input_figures' stand-ins for inputs a tick leaves out
+_NO_VALUES = np.zeros(0)
 
 
 class ForcePlanner:
@@ -353,15 +355,9 @@ class ForcePlanner:
         # are refused here: they cannot be planned at LIMIT_TOL (N).  Normals only need to be
         # finite and non-zero (a huge one is scaled down in the compiled geometry).  No NumPy
         # warning may reach the console from a control loop.
-        with np.errstate(over="ignore", invalid="ignore"):
-            total = float(w @ w)
-            if P is not None:
-                total += float(np.vdot(P, P))
-            if qq is not None:
-                total += float(qq @ qq)
-            if N is not None:
-                norms = (N * N).sum(axis=1)
-        if total <= _MAX_SQUARED and (N is None or (norms.min() >= 1e-24 and np.isfinite(N).all())):
+        total, smallest, normals_finite = tick_input_figures(
+            w, _NO_ROWS if P is None else P, _NO_ROWS if N is None else N, _NO_VALUES if qq is None else qq)
+        if total <= _MAX_SQUARED and smallest >= 1e-24 and normals_finite:
             pass
         elif not np.all(np.isfinite(w)):
             bad = "wrench is not finite"
@@ -369,7 +365,7 @@ class ForcePlanner:
             bad = "positions are not finite"
         elif N is not None and not np.all(np.isfinite(N)):
             bad = "normals are not finite"
-        elif N is not None and np.any(norms < 1e-24):
+        elif smallest < 1e-24:
             bad = "a normal is zero"
         elif qq is not None and not np.all(np.isfinite(qq)):
             bad = "q is not finite"

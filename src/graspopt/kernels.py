@@ -12,6 +12,9 @@
   arithmetic of :mod:`graspopt.analytic` to the bit (:meth:`graspopt.layout.Layout.figures`).
 - :func:`torque_map_compiled`: a hand's torque map T from its fingertip Jacobians
   (:meth:`graspopt.robot.HandState.torque_map`).
+- :func:`plan_rule_compiled`, :func:`equilibrium_residual_compiled`: the numbers the one rule
+  (:func:`graspopt.solution.verdict`) decides on; :func:`tick_input_figures`: ForcePlanner's test
+  that a tick's inputs are plannable.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from numba import njit
 from graspopt.contact import unit_frame
 
 __all__ = [
-    "contact_figures_compiled", "grip_transform_compiled", "polish_compiled", "project_equilibrium_compiled",
-    "slack_weights_compiled", "slip_slack_compiled", "torque_map_compiled",
+    "contact_figures_compiled", "equilibrium_residual_compiled", "grip_transform_compiled", "plan_rule_compiled",
+    "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled", "slip_slack_compiled",
+    "tick_input_figures", "torque_map_compiled",
 ]
 
 
@@ -280,3 +284,85 @@ def torque_map_compiled(J: np.ndarray, origins: np.ndarray, positions: np.ndarra
                 T[col, j + a] = v0 * frames[i, 0, a] + v1 * frames[i, 1, a] + v2 * frames[i, 2, a]
             if soft[i]:
                 T[col, j + 3] = w0 * frames[i, 0, 2] + w1 * frames[i, 1, 2] + w2 * frames[i, 2, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def equilibrium_residual_compiled(G: np.ndarray, c: np.ndarray, w: np.ndarray) -> float:
+    """||G c + w||_inf (N or N*m), NaN when any entry is NaN
+    (:meth:`graspopt.solution.ForcePlan.equilibrium_residual`)."""
+    residual = 0.0
+    for r in range(G.shape[0]):
+        acc = w[r]
+        for j in range(G.shape[1]):
+            acc += G[r, j] * c[j]
+        v = abs(acc)
+        if v != v:
+            return math.nan
+        if v > residual:
+            residual = v
+    return residual
+
+
+@njit(cache=True, error_model="numpy")
+def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps: np.ndarray, active: np.ndarray,
+                       f_min: np.ndarray, f_crush: np.ndarray, tol: float, G: np.ndarray,
+                       w: np.ndarray) -> tuple[bool, int, float, float]:
+    """The numbers :func:`graspopt.solution.verdict` decides on, in one pass:
+    (every entry of c, f_n, margins finite; how many contacts fail a contact rule; ||G c + w||_inf; the
+    equilibrium scale 1 + max(|w|, |c|)).
+
+    A contact fails when it slips (margin < -tol), sits on its slip limit (active, margin >= -tol, eps
+    not finite) or has f_n outside [f_min - tol, f_crush + tol]: the verdict's rules (layout's
+    :func:`~graspopt.layout.outside_force_limits`), which say which one when any fails.
+    """
+    for v in c:
+        if not math.isfinite(v):
+            return False, 0, math.nan, math.nan
+    for i in range(f_n.shape[0]):
+        if not (math.isfinite(f_n[i]) and math.isfinite(margins[i])):
+            return False, 0, math.nan, math.nan
+    fails = 0
+    for i in range(f_n.shape[0]):
+        slips = margins[i] < -tol
+        on_limit = not slips and active[i] and not math.isfinite(eps[i])
+        if slips or on_limit or f_n[i] < f_min[i] - tol or f_n[i] > f_crush[i] + tol:
+            fails += 1
+    big = 0.0
+    for v in w:
+        a = abs(v)
+        if a != a:
+            big = math.nan
+            break
+        big = a if a > big else big
+    for v in c:
+        a = abs(v)
+        big = a if a > big else big
+    return True, fails, equilibrium_residual_compiled(G, c, w), 1.0 + big
+
+
+@njit(cache=True, error_model="numpy")
+def tick_input_figures(w: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+                       q: np.ndarray) -> tuple[float, float, bool]:
+    """One tick's inputs in one pass: (the sum of squares of w, positions and q, inf on overflow;
+    the smallest squared norm of a normal row, inf without normals; every normal finite).
+
+    ForcePlanner.solve's test that a tick is plannable (a finite sum proves every entry finite and
+    below MAX_MAGNITUDE); compiled code raises no floating-point warning on overflow.
+    """
+    total = 0.0
+    for v in w:
+        total += v * v
+    for i in range(positions.shape[0]):
+        for a in range(positions.shape[1]):
+            total += positions[i, a] * positions[i, a]
+    for v in q:
+        total += v * v
+    smallest = math.inf
+    finite = True
+    for i in range(normals.shape[0]):
+        s = 0.0
+        for a in range(normals.shape[1]):
+            finite = finite and math.isfinite(normals[i, a])
+            s += normals[i, a] * normals[i, a]
+        smallest = s if s < smallest else smallest
+    return total, smallest, finite

@@ -139,8 +139,12 @@ class ForcePlan:
         )
 
     def equilibrium_residual(self) -> float:
-        """||G c + wrench||_inf, N or N*m: how far the plan is from balancing the wrench."""
-        return float(np.abs(self.grasp.G @ self.contact_vector + self.wrench).max())
+        """||G c + wrench||_inf, N or N*m: how far the plan is from balancing the wrench (NaN when any entry is)."""
+        from graspopt.kernels import equilibrium_residual_compiled  # numba: not at ``import graspopt``
+
+        return float(equilibrium_residual_compiled(np.asarray(self.grasp.G, dtype=float),
+                                                   np.asarray(self.contact_vector, dtype=float),
+                                                   np.asarray(self.wrench, dtype=float)))
 
     def is_slip_safe(self, tol: float = LIMIT_TOL) -> bool:
         """True when every contact (active or passive) is inside its slip limit."""
@@ -220,10 +224,9 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     ``layout`` (``Layout.from_grasp(plan.grasp)``), when the caller has it, saves reading
     the contacts' parameters one by one (a ForcePlanner, every tick).
     """
+    from graspopt.kernels import plan_rule_compiled  # numba: not at ``import graspopt``
+
     reasons: list[str] = []
-    numbers = np.concatenate([plan.contact_vector, plan.normal_forces, plan.margins])
-    if not np.isfinite(numbers).all():
-        return Verdict(False, ("the plan has non-finite forces or margins",))
     if layout is None:
         contacts = plan.grasp.contacts
         active = np.array([c.active for c in contacts], dtype=bool)
@@ -231,24 +234,28 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
         f_crush = np.array([c.f_crush for c in contacts], dtype=float)
     else:
         active, f_min, f_crush = layout.active, layout.f_min, layout.f_crush
-    margins, normal, epsilon = plan.margins, plan.normal_forces, plan.epsilon
-    slips = margins < -LIMIT_TOL
-    on_limit = ~slips & active & ~np.isfinite(epsilon)
-    low, high = outside_force_limits(normal, f_min, f_crush)
-    for i in np.flatnonzero(slips | on_limit | low | high).tolist():  # only a failing plan loops
-        label = repr(names[i]) if names is not None and i < len(names) else str(i)
-        margin, f_n = float(margins[i]), float(normal[i])
-        if slips[i]:
-            reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")
-        elif on_limit[i]:
-            reasons.append(f"contact {label} is on its slip limit (margin {margin:.3g} N, eps = inf)")
-        if low[i]:
-            reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {f_min[i]:g} N")
-        if high[i]:
-            reasons.append(f"contact {label}: f_n = {f_n:.6g} N > f_crush = {f_crush[i]:g} N")
-    scale = 1.0 + max(float(np.abs(plan.wrench).max(initial=0.0)),
-                      float(np.abs(plan.contact_vector).max(initial=0.0)))
-    residual = plan.equilibrium_residual()
+    margins, normal, epsilon = (np.asarray(a, dtype=float) for a in (plan.margins, plan.normal_forces, plan.epsilon))
+    # the rule's numbers in one compiled pass; the reasons are spelled out only for a failing plan
+    finite, failing, residual, scale = plan_rule_compiled(
+        np.asarray(plan.contact_vector, dtype=float), normal, margins, epsilon, active, f_min, f_crush, LIMIT_TOL,
+        np.asarray(plan.grasp.G, dtype=float), np.asarray(plan.wrench, dtype=float))
+    if not finite:
+        return Verdict(False, ("the plan has non-finite forces or margins",))
+    if failing:
+        slips = margins < -LIMIT_TOL
+        on_limit = ~slips & active & ~np.isfinite(epsilon)
+        low, high = outside_force_limits(normal, f_min, f_crush)
+        for i in np.flatnonzero(slips | on_limit | low | high).tolist():
+            label = repr(names[i]) if names is not None and i < len(names) else str(i)
+            margin, f_n = float(margins[i]), float(normal[i])
+            if slips[i]:
+                reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")
+            elif on_limit[i]:
+                reasons.append(f"contact {label} is on its slip limit (margin {margin:.3g} N, eps = inf)")
+            if low[i]:
+                reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {f_min[i]:g} N")
+            if high[i]:
+                reasons.append(f"contact {label}: f_n = {f_n:.6g} N > f_crush = {f_crush[i]:g} N")
     if not residual <= EQUILIBRIUM_RTOL * scale:
         reasons.append(f"out of equilibrium by {residual:.3g} (N or N*m)")
     if torque_limits is not None and plan.joint_torques is not None:
