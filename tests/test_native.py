@@ -456,6 +456,40 @@ def test_native_warm_start_plans_what_the_cold_start_plans(with_hand: bool) -> N
     assert iterations["warm"] <= 0.6 * iterations["cold"], iterations
 
 
+def test_native_warm_start_on_a_new_grasp_moves_further_in(monkeypatch) -> None:
+    """One planner re-used on 40 unrelated grasps (the benchmark's pool: new geometry and wrench every call):
+    each warm start sees a new grasp (Gs or w moved by more than NEW_GRASP_CHANGE) and moves s and z
+    NEW_GRASP_SHIFT in; the plans equal a cold planner's within 2e-6 in max eps, and it takes fewer
+    iterations than the same warm starts with the control loop's WARM_START_SHIFT (measured: 13.9 against
+    16.0 a grasp).  A control loop's nearby tick keeps WARM_START_SHIFT."""
+    from graspopt.bench.cases import speed_pool
+    from graspopt.solvers import native
+
+    pool = speed_pool(np.random.default_rng(5), 4, 40)
+    iterations = {}
+    plans: dict[str, list[float]] = {}
+    for name, shift in (("new_grasp", native.NEW_GRASP_SHIFT), ("tick_shift", native.WARM_START_SHIFT),
+                        ("cold", None)):
+        monkeypatch.setattr(native, "NEW_GRASP_SHIFT", shift or native.NEW_GRASP_SHIFT)
+        planner = ForcePlanner(pool[0]["grasp"], backend="native")
+        planner.backend.warm_start = shift is not None
+        iterations[name], plans[name] = 0, []
+        for case in pool:
+            plan = planner.solve(case["w"], case["p"], case["n"])
+            assert plan.status == "optimal" and "fallback_solver" not in plan.info, (name, plan.info)
+            iterations[name] += int(plan.info["iterations"])
+            plans[name].append(max_eps(plan.grasp, plan))
+    monkeypatch.undo()
+    for name in ("new_grasp", "tick_shift"):
+        assert np.allclose(plans[name], plans["cold"], rtol=2e-6, atol=0.0), name
+    assert iterations["new_grasp"] < 0.95 * iterations["tick_shift"] < iterations["cold"], iterations
+    last = pool[-1]
+    nearby = ForcePlanner(last["grasp"], backend="native")
+    nearby.solve(last["w"])
+    assert nearby.backend._warm_shift(nearby._Gs, 1.001 * last["w"]) == native.WARM_START_SHIFT
+    assert nearby.backend._warm_shift(nearby._Gs, -last["w"]) == native.NEW_GRASP_SHIFT
+
+
 def test_native_warm_start_that_fails_is_solved_cold() -> None:
     """A warm start from a corrupt last answer (NaN, as if memory were overwritten) or after an infeasible
     tick ends certified all the same: the kernel's failure sends the tick to the cold start (info

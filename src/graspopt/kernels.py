@@ -27,9 +27,9 @@ from numba import njit
 from graspopt.contact import unit_frame
 
 __all__ = [
-    "contact_figures_compiled", "equilibrium_residual_compiled", "grip_transform_compiled", "plan_rule_compiled",
-    "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled", "slip_slack_compiled",
-    "tick_input_figures", "torque_map_compiled",
+    "contact_figures_compiled", "equilibrium_residual_compiled", "grip_transform_compiled", "max_eps_compiled",
+    "plan_rule_compiled", "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled",
+    "slip_slack_compiled", "tick_input_figures", "torque_map_compiled",
 ]
 
 
@@ -366,3 +366,23 @@ def tick_input_figures(w: np.ndarray, positions: np.ndarray, normals: np.ndarray
             s += normals[i, a] * normals[i, a]
         smallest = s if s < smallest else smallest
     return total, smallest, finite
+
+
+@njit(cache=True, error_model="numpy")
+def max_eps_compiled(margins: np.ndarray, eps: np.ndarray, counted: np.ndarray, tolerance: float) -> float:
+    """:meth:`graspopt.layout.Layout.max_eps` of one plan: inf when a margin is below -``tolerance``
+    (N), else the largest eps over the ``counted`` contacts (0 when none is)."""
+    for v in margins:
+        if v < -tolerance:
+            return math.inf
+    out = -math.inf
+    anyone = False
+    for i in range(eps.shape[0]):
+        if counted[i]:
+            anyone = True
+            v = eps[i]
+            if v > out or v != v:  # NaN propagates, as numpy's max does
+                out = v
+                if v != v:
+                    break
+    return out if anyone else 0.0

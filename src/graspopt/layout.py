@@ -235,9 +235,14 @@ class Layout:
         contact strictly keep its surface (a solver's own check of its answer),
         ``tolerance=inf`` checks nothing (the objective a plan reports).
         """
-        if tolerance < math.inf and bool((figures.margins < -tolerance).any()):
+        margins, eps = figures.margins, figures.epsilon
+        if margins.ndim == 1 and eps.dtype == np.float64 and margins.dtype == np.float64:  # one plan: one call
+            from graspopt.kernels import max_eps_compiled  # numba: not at ``import graspopt``
+
+            return float(max_eps_compiled(margins, eps, self._counted, tolerance))
+        if tolerance < math.inf and bool((margins < -tolerance).any()):
             return math.inf
-        return self.objective(figures.epsilon)
+        return self.objective(eps)
 
     def force_limits_missed(self, f_n: FloatArray, tolerance: float = LIMIT_TOL
                             ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:

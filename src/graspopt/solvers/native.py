@@ -13,8 +13,9 @@ Warm start (on by default): after a tick whose kernel answer was certified, the 
 tick's kernel starts from that answer, its s and z moved WARM_START_SHIFT into their
 cones (:data:`graspopt.solvers.ipm.SETTINGS` "warm_start"); a warm solve that does not end
 certified is solved again from the cold start before anything else is tried.  On a
-control loop's slowly varying ticks it takes ~5 iterations instead of ~15 (docs/decisions.md,
-"Native solver: warm start from the last tick").
+control loop's slowly varying ticks it takes ~5 iterations instead of ~15; a tick that is a
+new grasp (Gs or w moved by more than NEW_GRASP_CHANGE) is moved NEW_GRASP_SHIFT in: ~14
+iterations against ~18 cold (docs/decisions.md, "Native solver: warm start from the last tick").
 """
 
 from __future__ import annotations
@@ -58,6 +59,13 @@ IntArray = NDArray[np.int64]
 #: newtons, its columns being scaled to them); measured: 5 iterations instead of 15 on the
 #: Salisbury hand's ticks, 5 instead of 12 with forces 100x smaller, 10 instead of 14 100x larger
 WARM_START_SHIFT = 1e-2
+
+#: a tick whose grip transform or wrench moved by more than NEW_GRASP_CHANGE (relative, max norm) since
+#: the last certified answer is a new grasp: its warm start moves s and z NEW_GRASP_SHIFT in instead
+#: (measured on the benchmark's unrelated grasps: 13.9 iterations against 16.0 with WARM_START_SHIFT and
+#: 17.9 cold, 4 contacts; a control loop's ticks change by ~1e-2 and keep WARM_START_SHIFT)
+NEW_GRASP_CHANGE = 0.1
+NEW_GRASP_SHIFT = 0.1
 
 #: kernel status -> the status string plan_forces (cvxpy) uses for it
 STATUS_MAP: dict[str, str] = {
@@ -200,6 +208,7 @@ class NativeBackend(Backend):
         #: start each tick's kernel from the last certified answer (see the module notes)
         self.warm_start = bool(warm_start)
         self._warm_ready = False
+        self._warm_data: tuple[FloatArray, FloatArray] | None = None  # the certified answer's Gs and w
         self.program = build_program(layout, objective, n_torque=n_torque)
         self.kp = KernelProblem.from_program(self.program)
         self.settings = ipm.default_settings()
@@ -261,14 +270,15 @@ class NativeBackend(Backend):
         """
         self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
-        warm = self.warm_start and self._warm_ready
+        shift = self._warm_shift(Gs, w) if self.warm_start and self._warm_ready else 0.0
+        warm = shift > 0.0
         self._warm_ready = False
-        status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, warm, Ts, torque_limits, true_eps)
+        status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, shift, Ts, torque_limits, true_eps)
         if warm and missed is not None and status not in (INFEASIBLE, UNBOUNDED) and "warm_start_failed" not in info:
             # the warm start ended accepted but not certified: this tick from the cold start, as without it
             # (a warm run that failed outright was already solved again cold, in _solve_kernel)
             info["warm_start_failed"] = True
-            status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, False, Ts, torque_limits, true_eps)
+            status, x, z, accepted, missed = self._checked_kernel(Gs, w, info, 0.0, Ts, torque_limits, true_eps)
         if accepted and x is not None:
             if missed is not None and self.objective == "minmax" and Ts is None:
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
@@ -281,6 +291,8 @@ class NativeBackend(Backend):
                 if status != OPTIMAL:
                     info["kernel_status"] = status
                 self._warm_ready = status == OPTIMAL  # the kernel's own answer: the next tick may start there
+                if self._warm_ready:
+                    self._warm_data = (Gs.copy(), np.array(w, dtype=float))
                 return BackendResult(x, OPTIMAL, info)
             info["native_status"] = missed
         elif status in (INFEASIBLE, UNBOUNDED):
@@ -296,13 +308,21 @@ class NativeBackend(Backend):
                 return BackendResult(found[0], OPTIMAL, info)
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
 
-    def _checked_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool,
+    def _warm_shift(self, Gs: FloatArray, w: FloatArray) -> float:
+        """How far this tick's warm start moves s and z into their cones: WARM_START_SHIFT after a
+        nearby tick, NEW_GRASP_SHIFT when Gs or w moved by more than NEW_GRASP_CHANGE (relative)."""
+        last_G, last_w = self._warm_data  # type: ignore[misc]
+        moved = np.abs(Gs - last_G).max() > NEW_GRASP_CHANGE * np.abs(Gs).max() or \
+            np.abs(w - last_w).max() > NEW_GRASP_CHANGE * np.abs(w).max()
+        return NEW_GRASP_SHIFT if moved else WARM_START_SHIFT
+
+    def _checked_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], shift: float,
                         Ts: FloatArray | None, torque_limits: FloatArray | None, true_eps: Any
                         ) -> tuple[str, FloatArray | None, FloatArray, bool, str | None]:
         """The kernel's (status, polished x, z), whether it accepted that answer (solved, or almost solved
         with a certified dual: :func:`dual_certified`) and why the answer is not certified (None when it
         is; the status when not accepted; else :meth:`_missed`'s reason)."""
-        status, x, z = self._solve_kernel(Gs, w, info, warm, Ts, torque_limits)
+        status, x, z = self._solve_kernel(Gs, w, info, shift, Ts, torque_limits)
         if x is None or not (status == OPTIMAL or bool(dual_certified(self._info))):
             return status, x, z, False, status
         return status, x, z, True, self._missed(x, z, Ts, torque_limits, true_eps)
@@ -326,11 +346,12 @@ class NativeBackend(Backend):
             return "torque_limits_missed"
         return None
 
-    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], warm: bool = False,
+    def _solve_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], shift: float = 0.0,
                       Ts: FloatArray | None = None, torque_limits: FloatArray | None = None,
                       ) -> tuple[str, FloatArray | None, FloatArray]:
         iterations = int(info.get("iterations", 0))  # type: ignore[call-overload]
-        self.settings[ipm.SETTINGS["warm_start"][0]] = WARM_START_SHIFT if warm else 0.0
+        warm = shift > 0.0
+        self.settings[ipm.SETTINGS["warm_start"][0]] = shift  # 0: the cold start
         if self.tie_break and not self.scale.calibrated:
             # first tick: the kernel solves the pure min-max problem until its residuals and gap are
             # below CALIBRATION_TOL, then goes on with the tie-break at w(t) of its t there (~t*)
