@@ -235,3 +235,41 @@ def test_plan_rule_compiled_matches_the_numpy_rule():
             assert got[3] == want[3]
             assert abs(got[2] - want[2]) <= 1e-13 * (1.0 + np.abs(G).sum(axis=1).max() * np.abs(c).max())
     assert min(seen.values()) >= 20, seen
+
+
+def test_small_compiled_rules_match_their_numpy_twins():
+    """The tick's small compiled helpers against the numpy rules they stand for, on random data with
+    NaN and boundary values: local_to_world (to rounding), outside_force_limits (any), the warm start's
+    moved test."""
+    from graspopt.grasp import local_to_world
+    from graspopt.kernels import force_limits_missed_compiled, moved_beyond, world_wrenches_compiled
+    from graspopt.layout import outside_force_limits
+
+    rng = np.random.default_rng(8)
+    outcomes = {"missed": 0, "kept": 0, "moved": 0, "still": 0}
+    for trial in range(300):
+        k = int(rng.integers(1, 7))
+        frames = Rotation.random(k, random_state=int(rng.integers(1 << 30))).as_matrix()
+        f_t, f_n, m = rng.normal(size=(k, 2)), rng.uniform(0, 10, k), rng.normal(size=k)
+        forces, moments = np.empty((k, 3)), np.empty((k, 3))
+        world_wrenches_compiled(frames, f_t, f_n, m, forces, moments)
+        want_f, want_m = local_to_world(frames, np.column_stack([f_t, f_n]), m)
+        assert np.allclose(forces, want_f, rtol=0, atol=1e-14 * (1 + np.abs(want_f).max()))
+        assert np.array_equal(moments, want_m)
+        x = rng.uniform(-1, 12, 4 * k)
+        fn_index = 4 * np.arange(k) + 2
+        f_min, f_crush = rng.uniform(0, 2, k), rng.uniform(8, 12, k)
+        if trial % 5 == 0:
+            x[fn_index[0]] = f_crush[0] + 1e-9  # on the tolerance: not outside
+        if trial % 7 == 0:
+            x[fn_index[-1]] = np.nan
+        low, high = outside_force_limits(x[fn_index], f_min, f_crush)
+        got = force_limits_missed_compiled(x, fn_index, f_min, f_crush, 1e-9)
+        assert got == bool(low.any() or high.any())
+        outcomes["missed" if got else "kept"] += 1
+        G = rng.normal(size=(6, 4 * k))
+        other = G + rng.normal(size=G.shape) * 10.0 ** rng.uniform(-4, 0)
+        moved = moved_beyond(other, G, 0.1)
+        assert moved == bool(np.abs(other - G).max() > 0.1 * np.abs(other).max())
+        outcomes["moved" if moved else "still"] += 1
+    assert min(outcomes.values()) >= 20, outcomes

@@ -27,9 +27,10 @@ from numba import njit
 from graspopt.contact import unit_frame
 
 __all__ = [
-    "contact_figures_compiled", "equilibrium_residual_compiled", "grip_transform_compiled", "max_eps_compiled",
-    "plan_rule_compiled", "polish_compiled", "project_equilibrium_compiled", "slack_weights_compiled",
-    "slip_slack_compiled", "tick_input_figures", "torque_map_compiled",
+    "contact_figures_compiled", "equilibrium_residual_compiled", "force_limits_missed_compiled",
+    "grip_transform_compiled", "max_eps_compiled", "moved_beyond", "plan_rule_compiled", "polish_compiled",
+    "project_equilibrium_compiled", "slack_weights_compiled", "slip_slack_compiled", "tick_input_figures",
+    "torque_map_compiled", "world_wrenches_compiled",
 ]
 
 
@@ -386,3 +387,42 @@ def max_eps_compiled(margins: np.ndarray, eps: np.ndarray, counted: np.ndarray, 
                 if v != v:
                     break
     return out if anyone else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def moved_beyond(new: np.ndarray, old: np.ndarray, tolerance: float) -> bool:
+    """max |new - old| > tolerance * max |new| over every entry (any shape, the same for both):
+    whether a tick's data moved relative to the last (solvers.native's warm start)."""
+    a = new.ravel()
+    b = old.ravel()
+    change = 0.0
+    size = 0.0
+    for i in range(a.shape[0]):
+        d = abs(a[i] - b[i])
+        change = d if d > change else change
+        v = abs(a[i])
+        size = v if v > size else size
+    return change > tolerance * size
+
+
+@njit(cache=True, error_model="numpy")
+def force_limits_missed_compiled(x: np.ndarray, fn_index: np.ndarray, f_min: np.ndarray, f_crush: np.ndarray,
+                                 tolerance: float) -> bool:
+    """Whether any f_n = x[fn_index] lies outside [f_min - tolerance, f_crush + tolerance] (N):
+    :func:`graspopt.layout.outside_force_limits`' rule, any contact, one call (NaN is not outside)."""
+    for i in range(fn_index.shape[0]):
+        f = x[fn_index[i]]
+        if f < f_min[i] - tolerance or f > f_crush[i] + tolerance:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def world_wrenches_compiled(frames: np.ndarray, f_t: np.ndarray, f_n: np.ndarray, m: np.ndarray,
+                            forces: np.ndarray, moments: np.ndarray) -> None:
+    """:func:`graspopt.grasp.local_to_world` written into forces and moments (k, 3):
+    f = f_t1 t1 + f_t2 t2 + f_n n, moment m n, frames (k, 3, 3) with [t1, t2, n] as columns."""
+    for i in range(frames.shape[0]):
+        for a in range(3):
+            forces[i, a] = frames[i, a, 0] * f_t[i, 0] + frames[i, a, 1] * f_t[i, 1] + frames[i, a, 2] * f_n[i]
+            moments[i, a] = m[i] * frames[i, a, 2]

@@ -124,10 +124,16 @@ class ForcePlan:
         if figures is None:
             figures = layout.figures(c)
         f_n, f_t, m, margins, eps = figures
-        local = np.empty((layout.k, 3))
-        local[:, :2] = f_t
-        local[:, 2] = f_n
-        forces, moments = local_to_world(frames, local, m)
+        if f_n.dtype == np.float64 and frames.dtype == np.float64:  # (every tick) one compiled call
+            from graspopt.kernels import world_wrenches_compiled  # numba: not at ``import graspopt``
+
+            forces, moments = np.empty((layout.k, 3)), np.empty((layout.k, 3))
+            world_wrenches_compiled(frames, f_t, f_n, m, forces, moments)
+        else:
+            local = np.empty((layout.k, 3))
+            local[:, :2] = f_t
+            local[:, 2] = f_n
+            forces, moments = local_to_world(frames, local, m)
         return cls(
             grasp=grasp, wrench=np.asarray(wrench, dtype=float), contact_vector=c,
             forces_world=forces, moments_world=moments, normal_forces=f_n, tangential_forces=f_t,

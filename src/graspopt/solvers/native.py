@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt.layout import outside_torque_limits
+from graspopt.kernels import force_limits_missed_compiled, moved_beyond
+from graspopt.layout import LIMIT_TOL, outside_torque_limits
 from graspopt.problem import (
     NONNEG_CONE,
     SOC_CONE,
@@ -228,6 +229,8 @@ class NativeBackend(Backend):
         self._z = np.zeros(self.program.m)
         self._info = np.zeros(ipm.N_INFO)
         self._tb_q, self._tb_p = tie_break_terms(layout, 1.0)  # the tie-break per unit weight
+        # whether max eps counts any contact (else there is no bound to check)
+        self._counted = bool(layout.active.any() or layout.with_u(objective).any())
         self._no_calibration = np.zeros(3)
         self.scale = TieBreakScale(layout)
         self._weight = 0.0
@@ -312,8 +315,7 @@ class NativeBackend(Backend):
         """How far this tick's warm start moves s and z into their cones: WARM_START_SHIFT after a
         nearby tick, NEW_GRASP_SHIFT when Gs or w moved by more than NEW_GRASP_CHANGE (relative)."""
         last_G, last_w = self._warm_data  # type: ignore[misc]
-        moved = np.abs(Gs - last_G).max() > NEW_GRASP_CHANGE * np.abs(Gs).max() or \
-            np.abs(w - last_w).max() > NEW_GRASP_CHANGE * np.abs(w).max()
+        moved = moved_beyond(Gs, last_G, NEW_GRASP_CHANGE) or moved_beyond(w, last_w, NEW_GRASP_CHANGE)
         return NEW_GRASP_SHIFT if moved else WARM_START_SHIFT
 
     def _checked_kernel(self, Gs: FloatArray, w: FloatArray, info: dict[str, object], shift: float,
@@ -331,16 +333,15 @@ class NativeBackend(Backend):
                 true_eps: Any) -> str | None:
         """Why the (projected) plan x is not certified: a limit missed, "bound_missed"; None when it is."""
         missed = self._limits_missed(x, Ts, limits)
-        counted = self.layout.active.any() or self.layout.with_u(self.objective).any()
-        if missed is None and self.objective == "minmax" and true_eps is not None and counted \
+        if missed is None and self.objective == "minmax" and true_eps is not None and self._counted \
                 and not meets_bound(float(true_eps(x)), float(z[self.program.i_t])):
             return "bound_missed"
         return missed
 
     def _limits_missed(self, x: FloatArray, Ts: FloatArray | None, limits: FloatArray | None) -> str | None:
         """Which limit the (projected) plan misses by more than layout.LIMIT_TOL (the verdict's rules), or None."""
-        low, high = self.layout.force_limits_missed(x[self.layout.fn_index])  # the verdict's rule
-        if low.any() or high.any():
+        lay = self.layout
+        if force_limits_missed_compiled(x, lay.fn_index, lay.f_min, lay.f_crush, LIMIT_TOL):  # the verdict's rule
             return "force_limits_missed"
         if Ts is not None and limits is not None and outside_torque_limits(Ts @ x, limits).any():
             return "torque_limits_missed"
