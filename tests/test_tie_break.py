@@ -72,17 +72,21 @@ def test_tie_break_plan_minimises_the_regularised_objective(seed, backend):
     assert mine <= _regularised(grasp, stage_one, weight) + slack
 
 
-def test_tie_break_pulls_towards_nominal(monkeypatch):
-    """A much heavier weight moves the plan towards nominal, as R's gradient says it must."""
-    rng = np.random.default_rng(11)
+@pytest.mark.parametrize("backend", ["native", "clarabel"])
+def test_tie_break_pulls_towards_nominal(monkeypatch, backend):
+    """A much heavier weight moves the plan towards nominal, as R's gradient says it must (both backends
+    read problem.TIE_BREAK_WEIGHT when they plan).  The grasp's min-max optimum is not unique (measured:
+    x1e3 the weight brings the plan 40% nearer nominal); where it is unique (seed 11, used before) the
+    weight changes nothing but rounding, and the test passed by noise alone."""
+    rng = np.random.default_rng(13)
     grasp = random_grasp(rng, 4, model="soft")
     w = random_wrench(rng, force=1.0, moment=0.01)
-    plan = ForcePlanner(grasp).solve(w)
+    plan = ForcePlanner(grasp, backend=backend).solve(w)
     monkeypatch.setattr(problem, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
-    heavy = ForcePlanner(grasp).solve(w)
+    heavy = ForcePlanner(grasp, backend=backend).solve(w)
     assert heavy.is_optimal() and heavy.is_slip_safe()
-    assert _distance(grasp, heavy) < _distance(grasp, plan)
-    assert heavy.objective > plan.objective  # the price: max eps rises with the weight
+    assert _distance(grasp, heavy) < 0.9 * _distance(grasp, plan)
+    assert heavy.objective > (1.0 + 1e-4) * plan.objective  # the price: max eps rises with the weight
 
 
 @pytest.mark.parametrize("backend", [

@@ -24,10 +24,11 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt import problem
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import OBJECTIVES, TIE_BREAK_WEIGHT, Layout, TieBreakScale, meets_bound, tie_break_terms
+from graspopt.problem import OBJECTIVES, Layout, TieBreakScale, meets_bound, tie_break_terms
 from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
 from graspopt.solvers.base import polish
@@ -245,8 +246,8 @@ def plan_batch(
         program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
         kp.row_kind, kp.twin, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
         int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
-        TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale), backend.settings,
-        X, frames, G, info,
+        problem.TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale),
+        backend.settings, X, frames, G, info,
     )
     Gs = G * layout.scale
     z = X[:, kp.new_of]

@@ -26,12 +26,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt import problem
 from graspopt.kernels import force_limits_missed_compiled, moved_beyond
 from graspopt.layout import LIMIT_TOL, outside_torque_limits
 from graspopt.problem import (
     NONNEG_CONE,
     SOC_CONE,
-    TIE_BREAK_WEIGHT,
     ZERO_CONE,
     ConicProgram,
     Layout,
@@ -104,7 +104,7 @@ CALIBRATION_TOL = 3e-2
 
 def calibration_vector(scale: TieBreakScale) -> FloatArray:
     """The kernel's in-solve calibration: (tolerance, weight per unit t, reference where t <= 0)."""
-    return np.array([CALIBRATION_TOL, TIE_BREAK_WEIGHT, scale.fallback])
+    return np.array([CALIBRATION_TOL, problem.TIE_BREAK_WEIGHT, scale.fallback])  # (read at call time)
 
 
 @dataclass
@@ -359,7 +359,7 @@ class NativeBackend(Backend):
             self._set_weight(0.0)
             status, z = self.run(calibration_vector(self.scale))
             weight = float(self._info[11])
-            self.scale.calibrate(weight / TIE_BREAK_WEIGHT if weight > 0.0 else None)
+            self.scale.calibrate(weight / problem.TIE_BREAK_WEIGHT if weight > 0.0 else None)
             self._weight = weight
         else:
             if self.tie_break:
