@@ -316,7 +316,7 @@ def salisbury_grasp_loop(
     disturbance_std: float = 0.6,
     noise: float = 0.005,
     seed: int = 0,
-    backend: str = "clarabel",
+    backend: str = "native",
     tie_break: bool = True,
 ) -> GraspLoopResult:
     """The multi-finger loop on the Salisbury hand holding a 100 g sphere (r = 30 mm).

@@ -96,23 +96,22 @@ class ForcePlanner:
     objective : {"minmax", "sum", "min_normal"}
         As :func:`graspopt.plan_forces`.  The QP backend supports "minmax" only.
     backend : str
-        ``"clarabel"`` (default): plan_forces' SOCP (:mod:`graspopt.problem`),
-        assembled once as sparse conic data with a fixed pattern and solved by
-        calling Clarabel directly (``solver.update`` of A's values and b each
-        tick; Clarabel is an interior-point method, so there is no warm start of
-        the iterate).  Same optimum as plan_forces.
-        ``"native"``: the same cone program solved by graspopt's own compiled
-        interior-point method (:mod:`graspopt.solvers.ipm`: the KKT system
-        factorised per contact block and a small Schur complement, cost linear in
-        the number of contacts, infeasibility with a certificate); every answer is
-        certified (equilibrium, limits, the bound) or re-solved by Clarabel
-        (``backend.fallbacks`` counts them).  Each tick's kernel starts from the last
-        certified answer (``backend.warm_start``, on by default: ~5 iterations instead of
-        ~15 on a control loop's ticks).  The engine of :func:`graspopt.plan_batch`.
-        Measured: on new, unrelated geometry every call (``graspopt bench``'s criterion) ~1.2x
-        slower than "clarabel", hence not the default; on a control loop's slowly varying
-        ticks, warm-started, 1.5x faster (4 contacts: 212 against 318 us median, interleaved;
-        docs/theory.md, section 7).
+        ``"native"`` (default): plan_forces' cone program (:mod:`graspopt.problem`) solved by
+        graspopt's own compiled interior-point method (:mod:`graspopt.solvers.ipm`: the KKT
+        system factorised per contact block and a small Schur complement, cost linear in the
+        number of contacts, infeasibility with a certificate); every answer is certified
+        (equilibrium, limits, the bound) or re-solved by Clarabel (``backend.fallbacks`` counts
+        them).  Each tick's kernel starts from the last certified answer (``backend.warm_start``,
+        on by default: ~5 iterations instead of ~15 on a control loop's ticks).  The engine of
+        :func:`graspopt.plan_batch`.  Measured against "clarabel", interleaved tick by tick: on a
+        control loop's slowly varying ticks (the Salisbury grasp) 1.8x faster bare, 1.7x with the
+        hand's torque rows; on new, unrelated geometry every call (``graspopt bench``'s criterion)
+        as fast at 4 contacts and 0.85x at 16 (docs/theory.md, section 7).  numba compiles it on
+        first use (~40-50 s, once per installation: the compiled code is cached).
+        ``"clarabel"``: the same cone program assembled once as sparse conic data with a fixed
+        pattern and solved by calling Clarabel directly (``solver.update`` of A's values and b
+        each tick; Clarabel is an interior-point method, so there is no warm start of the
+        iterate).  Same optimum as plan_forces; no compilation.
         ``"qp"`` / ``"qp:osqp"``: a QP on one persistent ``osqp.OSQP`` object (set up
         once, per tick ``update`` of A's values and the bounds, warm-started);
         ``"qp:daqp"``: one persistent DAQP model (dual active-set, the exact QP
@@ -169,7 +168,7 @@ class ForcePlanner:
         self,
         grasp: Grasp,
         objective: str = "minmax",
-        backend: str = "clarabel",
+        backend: str = "native",
         *,
         tie_break: bool = True,
         hand: object | None = None,

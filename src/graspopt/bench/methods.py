@@ -35,9 +35,9 @@ METHOD_LABELS = {
     "analytic_law_baseline": "analytic-law baseline (iterated)",
     "plan_forces": "plan_forces (cvxpy, rebuilt)",
     "dpp_cvxpy_clarabel": "reference: cvxpy DPP + Clarabel (stage one)",
-    "force_planner_native": "ForcePlanner native (graspopt's IPM, tie-break)",
+    "force_planner_native": "ForcePlanner native (default: graspopt's IPM, tie-break)",
     "force_planner_native_stage1": "ForcePlanner native, tie_break=False",
-    "force_planner_clarabel": "ForcePlanner clarabel (default, one-solve tie-break)",
+    "force_planner_clarabel": "ForcePlanner clarabel (one-solve tie-break)",
     "force_planner_clarabel_stage1": "ForcePlanner clarabel, tie_break=False",
     "force_planner_qp": "ForcePlanner qp (OSQP)",
     "force_planner_qp_daqp": "ForcePlanner qp:daqp",
@@ -106,7 +106,7 @@ def judge_targets(speed: dict[str, Any]) -> dict[str, Any]:
     out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
                    "criterion of issue 4's targets); cold = the same ratio from single calls interleaved "
                    "with the others (cold caches: the pass criterion of issue 11's native targets); 'native' "
-                   "is graspopt's own solver; 'clarabel' is the default "
+                   "is graspopt's own solver, the default; 'clarabel' is the "
                    "Clarabel backend (one interior-point solve of min t + w_tb R, the tie-break), "
                    "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
                    "default QP backend (OSQP), 'qp_daqp' the same QP solved by DAQP")

@@ -192,9 +192,9 @@ def markdown(result: dict[str, Any]) -> str:
               f"median {fmt(tg['reference_median_us'])} us, p99 {fmt(tg['reference_p99_us'])} us)", "",
               "| method | median [us] | p99 [us] | speed-up | target | result | cold: median [us] (p99) | "
               "cold speed-up |", "|---|---:|---:|---:|---|---|---:|---:|"]
-    for key, label in (("native", "ForcePlanner native (judged cold)"),
+    for key, label in (("native", "ForcePlanner native, default (judged cold)"),
                        ("native_stage1", "ForcePlanner native, tie_break=False (judged cold)"),
-                       ("clarabel", "ForcePlanner clarabel (default, one-solve tie-break)"),
+                       ("clarabel", "ForcePlanner clarabel (one-solve tie-break)"),
                        ("clarabel_stage1", "ForcePlanner clarabel, tie_break=False"),
                        ("qp", "ForcePlanner qp (OSQP)"), ("qp_daqp", "ForcePlanner qp:daqp")):
         e = tg[key]
