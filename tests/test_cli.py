@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -145,6 +146,33 @@ def test_verdict_checks_equilibrium_and_finiteness():
     nan = ForcePlan.from_contact_vector(plan.grasp, plan.wrench, [np.nan, 0.0, 1.0], status="optimal",
                                         solve_time=0.0)
     assert not nan.is_held()
+
+
+def test_verdict_refuses_a_malformed_plan_by_name():
+    """A hand-built plan whose arrays do not fit its grasp is refused with a ValueError naming the field
+    (the verdict's compiled pass reads them by the grasp's shape, so it must never see a wrong one)."""
+    import dataclasses
+
+    plan = one_point_contact(0.1, 1.0)
+    for field, value, words in (("contact_vector", np.zeros(5), "contact_vector shape (5,)"),
+                                ("wrench", np.zeros(3), "wrench shape (3,)"),
+                                ("margins", np.zeros(2), "plan.margins: shape (2,)"),
+                                ("epsilon", np.zeros(0), "plan.epsilon: shape (0,)"),
+                                ("normal_forces", np.zeros((1, 1)), "plan.normal_forces: shape (1, 1)")):
+        bad = dataclasses.replace(plan, **{field: value})
+        with pytest.raises(ValueError, match=re.escape(words)):
+            verdict(bad)
+    with pytest.raises(ValueError, match="do not fit the grasp's G"):
+        dataclasses.replace(plan, contact_vector=np.zeros(7)).equilibrium_residual()
+    # figures of the wrong length never reach the compiled max eps (the numpy rule decides, or refuses)
+    from graspopt.layout import ContactFigures, Layout
+
+    layout = Layout.from_grasp(plan.grasp)
+    two = ContactFigures(np.ones(2), np.zeros((2, 2)), np.zeros(2), np.ones(2), np.ones(2))
+    with pytest.raises(IndexError):
+        layout.max_eps(two)
+    with pytest.raises(IndexError):
+        layout.figures(np.zeros(2))
 
 
 def test_verdict_with_torque_limits():

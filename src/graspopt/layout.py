@@ -202,7 +202,7 @@ class Layout:
         :func:`graspopt.analytic.error_figure` from the same margins (a passive contact: its
         slip term alone), so the result equals the per-contact scalar calls.
         """
-        if c.ndim == 1 and c.dtype == np.float64:  # one plan (every tick): one compiled call, the same figures
+        if c.shape == (self.n_vars,) and c.dtype == np.float64:  # one plan (every tick): one compiled call
             from graspopt.kernels import contact_figures_compiled  # numba: not at ``import graspopt``
 
             k = self.k
@@ -236,7 +236,8 @@ class Layout:
         ``tolerance=inf`` checks nothing (the objective a plan reports).
         """
         margins, eps = figures.margins, figures.epsilon
-        if margins.ndim == 1 and eps.dtype == np.float64 and margins.dtype == np.float64:  # one plan: one call
+        if margins.shape == eps.shape == (self.k,) and eps.dtype == np.float64 and margins.dtype == np.float64:
+            # one plan: one compiled call
             from graspopt.kernels import max_eps_compiled  # numba: not at ``import graspopt``
 
             return float(max_eps_compiled(margins, eps, self._counted, tolerance))

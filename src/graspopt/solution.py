@@ -124,7 +124,9 @@ class ForcePlan:
         if figures is None:
             figures = layout.figures(c)
         f_n, f_t, m, margins, eps = figures
-        if f_n.dtype == np.float64 and frames.dtype == np.float64:  # (every tick) one compiled call
+        k = layout.k
+        if (f_n.dtype == np.float64 and frames.dtype == np.float64 and frames.shape == (k, 3, 3)
+                and f_t.shape == (k, 2) and f_n.shape == (k,) and m.shape == (k,)):  # (every tick) one compiled call
             from graspopt.kernels import world_wrenches_compiled  # numba: not at ``import graspopt``
 
             forces, moments = np.empty((layout.k, 3)), np.empty((layout.k, 3))
@@ -148,9 +150,7 @@ class ForcePlan:
         """||G c + wrench||_inf, N or N*m: how far the plan is from balancing the wrench (NaN when any entry is)."""
         from graspopt.kernels import equilibrium_residual_compiled  # numba: not at ``import graspopt``
 
-        return float(equilibrium_residual_compiled(np.asarray(self.grasp.G, dtype=float),
-                                                   np.asarray(self.contact_vector, dtype=float),
-                                                   np.asarray(self.wrench, dtype=float)))
+        return float(equilibrium_residual_compiled(*_equilibrium_arrays(self)))
 
     def is_slip_safe(self, tol: float = LIMIT_TOL) -> bool:
         """True when every contact (active or passive) is inside its slip limit."""
@@ -206,6 +206,18 @@ class Verdict:
         return "held" if self.held else "not held: " + "; ".join(self.reasons)
 
 
+def _equilibrium_arrays(plan: ForcePlan) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(G, c, wrench) of a plan as float arrays, their shapes checked against each other (the compiled
+    residual reads them by G's shape)."""
+    G = np.asarray(plan.grasp.G, dtype=float)
+    c = np.asarray(plan.contact_vector, dtype=float)
+    w = np.asarray(plan.wrench, dtype=float)
+    if G.ndim != 2 or c.shape != G.shape[1:] or w.shape != G.shape[:1]:
+        raise ValueError(f"plan: contact_vector shape {c.shape} and wrench shape {w.shape} do not fit the grasp's "
+                         f"G {G.shape}: expected ({G.shape[-1]},) and ({G.shape[0]},)")
+    return G, c, w
+
+
 def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
             names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
             layout: Layout | None = None) -> Verdict:
@@ -240,11 +252,17 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
         f_crush = np.array([c.f_crush for c in contacts], dtype=float)
     else:
         active, f_min, f_crush = layout.active, layout.f_min, layout.f_crush
-    margins, normal, epsilon = (np.asarray(a, dtype=float) for a in (plan.margins, plan.normal_forces, plan.epsilon))
+    per_contact = []
+    for name in ("margins", "normal_forces", "epsilon"):
+        value = np.asarray(getattr(plan, name), dtype=float)
+        if value.shape != active.shape:  # (the compiled pass reads them by the grasp's contact count)
+            raise ValueError(f"plan.{name}: shape {value.shape}, expected {active.shape} (one per contact)")
+        per_contact.append(value)
+    margins, normal, epsilon = per_contact
+    G, c, w = _equilibrium_arrays(plan)
     # the rule's numbers in one compiled pass; the reasons are spelled out only for a failing plan
-    finite, failing, residual, scale = plan_rule_compiled(
-        np.asarray(plan.contact_vector, dtype=float), normal, margins, epsilon, active, f_min, f_crush, LIMIT_TOL,
-        np.asarray(plan.grasp.G, dtype=float), np.asarray(plan.wrench, dtype=float))
+    finite, failing, residual, scale = plan_rule_compiled(c, normal, margins, epsilon, active, f_min, f_crush,
+                                                          LIMIT_TOL, G, w)
     if not finite:
         return Verdict(False, ("the plan has non-finite forces or margins",))
     if failing:
