@@ -315,6 +315,8 @@ class NativeBackend(Backend):
         """How far this tick's warm start moves s and z into their cones: WARM_START_SHIFT after a
         nearby tick, NEW_GRASP_SHIFT when Gs or w moved by more than NEW_GRASP_CHANGE (relative)."""
         last_G, last_w = self._warm_data  # type: ignore[misc]
+        if Gs.shape != last_G.shape or np.shape(w) != last_w.shape:  # (moved_beyond reads both by one shape)
+            return NEW_GRASP_SHIFT
         moved = moved_beyond(Gs, last_G, NEW_GRASP_CHANGE) or moved_beyond(w, last_w, NEW_GRASP_CHANGE)
         return NEW_GRASP_SHIFT if moved else WARM_START_SHIFT
 
