@@ -106,7 +106,8 @@ class ForcePlanner:
         :func:`graspopt.plan_batch`.  Measured against "clarabel", interleaved tick by tick: on a
         control loop's slowly varying ticks (the Salisbury grasp) 1.8x faster bare, 1.7x with the
         hand's torque rows; on new, unrelated geometry every call (``graspopt bench``'s criterion)
-        as fast at 4 contacts and 0.85x at 16 (docs/theory.md, section 7).  numba compiles it on
+        0.85x its speed at 4 contacts (alternated with it alone: 0.99x) and 0.85x at 16
+        (docs/theory.md, section 7).  numba compiles it on
         first use (~40-50 s, once per installation: the compiled code is cached).
         ``"clarabel"``: the same cone program assembled once as sparse conic data with a fixed
         pattern and solved by calling Clarabel directly (``solver.update`` of A's values and b

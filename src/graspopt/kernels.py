@@ -305,6 +305,12 @@ def equilibrium_residual_compiled(G: np.ndarray, c: np.ndarray, w: np.ndarray) -
 
 
 @njit(cache=True, error_model="numpy")
+def _outside_force_limit(f_n: float, f_min: float, f_crush: float, tol: float) -> bool:
+    """:func:`graspopt.layout.outside_force_limits`' rule for one contact (NaN is not outside)."""
+    return f_n < f_min - tol or f_n > f_crush + tol
+
+
+@njit(cache=True, error_model="numpy")
 def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps: np.ndarray, active: np.ndarray,
                        f_min: np.ndarray, f_crush: np.ndarray, tol: float, G: np.ndarray,
                        w: np.ndarray) -> tuple[bool, int, float, float]:
@@ -326,7 +332,7 @@ def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps:
     for i in range(f_n.shape[0]):
         slips = margins[i] < -tol
         on_limit = not slips and active[i] and not math.isfinite(eps[i])
-        if slips or on_limit or f_n[i] < f_min[i] - tol or f_n[i] > f_crush[i] + tol:
+        if slips or on_limit or _outside_force_limit(f_n[i], f_min[i], f_crush[i], tol):
             fails += 1
     big = 0.0
     for v in w:
@@ -411,8 +417,7 @@ def force_limits_missed_compiled(x: np.ndarray, fn_index: np.ndarray, f_min: np.
     """Whether any f_n = x[fn_index] lies outside [f_min - tolerance, f_crush + tolerance] (N):
     :func:`graspopt.layout.outside_force_limits`' rule, any contact, one call (NaN is not outside)."""
     for i in range(fn_index.shape[0]):
-        f = x[fn_index[i]]
-        if f < f_min[i] - tolerance or f > f_crush[i] + tolerance:
+        if _outside_force_limit(x[fn_index[i]], f_min[i], f_crush[i], tolerance):
             return True
     return False
 

@@ -129,10 +129,10 @@ class ForcePlan:
                 and f_t.shape == (k, 2) and f_n.shape == (k,) and m.shape == (k,)):  # (every tick) one compiled call
             from graspopt.kernels import world_wrenches_compiled  # numba: not at ``import graspopt``
 
-            forces, moments = np.empty((layout.k, 3)), np.empty((layout.k, 3))
+            forces, moments = np.empty((k, 3)), np.empty((k, 3))
             world_wrenches_compiled(frames, f_t, f_n, m, forces, moments)
         else:
-            local = np.empty((layout.k, 3))
+            local = np.empty((k, 3))
             local[:, :2] = f_t
             local[:, 2] = f_n
             forces, moments = local_to_world(frames, local, m)
