@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from graspopt import analytic
@@ -273,3 +274,55 @@ def test_small_compiled_rules_match_their_numpy_twins():
         assert moved == bool(np.abs(other - G).max() > 0.1 * np.abs(other).max())
         outcomes["moved" if moved else "still"] += 1
     assert min(outcomes.values()) >= 20, outcomes
+
+
+def test_max_eps_and_tick_inputs_match_their_numpy_rules():
+    """kernels.max_eps_compiled against Layout.max_eps' numpy rule (inf past the tolerance, the largest
+    counted eps, NaN kept, 0 with nothing counted), and kernels.tick_input_figures against the numpy
+    sums ForcePlanner used (overflow to inf, NaN and zero normals, inputs left out)."""
+    from graspopt.kernels import max_eps_compiled, tick_input_figures
+
+    rng = np.random.default_rng(9)
+    kinds = {"inf": 0, "finite": 0, "nan": 0, "none_counted": 0}
+    for trial in range(400):
+        k = int(rng.integers(1, 7))
+        margins, eps = rng.normal(size=k), rng.uniform(0, 5, k)
+        counted = rng.random(k) < 0.7
+        if trial % 9 == 0:
+            counted[:] = False
+        if trial % 7 == 0:
+            eps[int(rng.integers(k))] = np.nan
+        tol = (0.0, 1e-9, 0.5, np.inf)[trial % 4]
+        if tol < np.inf and (margins < -tol).any():
+            want = np.inf
+        else:
+            want = float(eps[counted].max()) if counted.any() else 0.0
+        got = max_eps_compiled(margins, eps, counted, tol)
+        assert (got == want) or (np.isnan(got) and np.isnan(want)), (trial, got, want)
+        kinds["inf" if want == np.inf else "nan" if np.isnan(want) else
+              "none_counted" if not counted.any() else "finite"] += 1
+    assert min(kinds.values()) >= 10, kinds
+    seen = {"overflow": 0, "nan": 0, "zero_normal": 0, "plain": 0}
+    for trial in range(200):
+        k = int(rng.integers(1, 6))
+        w, P, N, q = rng.normal(size=6), rng.normal(size=(k, 3)), rng.normal(size=(k, 3)), rng.normal(size=4)
+        case = trial % 4
+        if case == 1:
+            P[0, 1] = 1e200  # its square overflows
+        elif case == 2:
+            (N if trial % 8 == 2 else w)[0] = np.nan
+        elif case == 3:
+            N[-1] = 0.0
+        for P_, N_, q_ in ((P, N, q), (np.zeros((0, 3)), N, np.zeros(0)), (P, np.zeros((0, 3)), q)):
+            total, smallest, finite = tick_input_figures(w, P_, N_, q_)
+            with np.errstate(over="ignore", invalid="ignore"):
+                want_total = float(w @ w) + float(np.vdot(P_, P_)) + float(q_ @ q_)
+                norms = (N_ * N_).sum(axis=1)
+            assert (np.isnan(total) and np.isnan(want_total)) or total == pytest.approx(want_total, rel=1e-12)
+            assert finite == bool(np.isfinite(N_).all())
+            if len(N_) == 0:
+                assert smallest == np.inf
+            elif finite:
+                assert smallest == pytest.approx(norms.min(), rel=1e-12, abs=0.0)
+        seen[("plain", "overflow", "nan", "zero_normal")[case]] += 1
+    assert min(seen.values()) >= 20, seen
