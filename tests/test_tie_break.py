@@ -159,3 +159,47 @@ def test_native_first_tick_sets_the_weight_inside_its_solve():
             assert plan.info["iterations"] == planner.backend.last_iterations
         checked += 1
     assert checked >= 8
+
+
+def test_native_tick_with_an_off_weight_is_solved_again_from_its_own_answer():
+    """A tick whose bound t is off the weight's reference by more than RESCALE is solved again at
+    w(t), warm from its own answer as a nearby problem (WARM_START_SHIFT, also after a new grasp's
+    NEW_GRASP_SHIFT start: 4.4 iterations against 6.1 measured): the plan is a cold solve's at that
+    weight, at a fraction of its iterations."""
+    from graspopt.solvers import ipm
+    from graspopt.solvers.native import NEW_GRASP_SHIFT, WARM_START_SHIFT
+
+    rng = np.random.default_rng(5)
+    grasp = random_grasp(rng, 4)
+    w = random_wrench(rng)
+    planner = ForcePlanner(grasp, backend="native")
+    first = planner.solve(w)
+    assert first.is_optimal() and not first.info.get("rescaled")
+    planner.backend.scale.reference = first.info["t"] / 10.0  # the next tick's weight is 10x too small
+    shifts = []
+    run = planner.backend.run
+
+    def recording_run(calibration=None):
+        shifts.append(float(planner.backend.settings[ipm.SETTINGS["warm_start"][0]]))
+        return run(calibration)
+
+    planner.backend.run = recording_run
+    w2 = 1.5 * w  # moved by more than NEW_GRASP_CHANGE: a new grasp's start
+    again = planner.solve(w2)
+    assert again.is_optimal() and again.info["rescaled"] and again.info["unique"], again.info
+    assert shifts == [NEW_GRASP_SHIFT, WARM_START_SHIFT], shifts
+    weight = again.info["tie_break_weight"]
+    # the same weight from the cold start
+    cold = ForcePlanner(grasp, backend="native")
+    cold.backend.warm_start = False
+    cold.solve(w2)
+    cold.backend.scale.reference = weight / TIE_BREAK_WEIGHT
+    reference = cold.solve(w2)
+    assert reference.info["tie_break_weight"] == weight and not reference.info.get("rescaled")
+    assert again.objective == pytest.approx(reference.objective, rel=1e-7)
+    # the kernel stops on the gap of t + w R (1e-8 relative), which fixes R's weakly pinned directions
+    # only to ~1e-8 / 5e-5: plans of two starts differ by up to ~6e-4 of the largest force (measured)
+    scale = np.max(np.abs(reference.contact_vector))
+    assert np.max(np.abs(again.contact_vector - reference.contact_vector)) <= 1e-3 * scale
+    assert 0 < planner.backend.last_iterations < reference.info["iterations"] / 2, (
+        planner.backend.last_iterations, reference.info["iterations"])

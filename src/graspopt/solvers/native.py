@@ -375,9 +375,17 @@ class NativeBackend(Backend):
         iterations += self.last_iterations
         if self.tie_break:
             if status == OPTIMAL and self.scale.rescale(float(z[self.program.i_t])):
+                # the weight was off: the same tick again at w(t), from its own answer (a nearby
+                # problem: WARM_START_SHIFT, 4.4 iterations against 6.1 from NEW_GRASP_SHIFT), and
+                # from the cold start if that fails
                 self._set_weight(self.scale.weight)
+                self.settings[ipm.SETTINGS["warm_start"][0]] = WARM_START_SHIFT
                 status, z = self.run()
                 iterations += self.last_iterations
+                if status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
+                    self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0
+                    status, z = self.run()
+                    iterations += self.last_iterations
                 info["rescaled"] = True
                 if status == OPTIMAL:
                     self.scale.rescale(float(z[self.program.i_t]))
