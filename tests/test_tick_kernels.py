@@ -326,3 +326,34 @@ def test_max_eps_and_tick_inputs_match_their_numpy_rules():
                 assert smallest == pytest.approx(norms.min(), rel=1e-12, abs=0.0)
         seen[("plain", "overflow", "nan", "zero_normal")[case]] += 1
     assert min(seen.values()) >= 20, seen
+
+
+def test_torque_limits_missed_matches_the_numpy_rule():
+    """kernels.torque_limits_missed_compiled (the native backend's and hold_torque_limits' per-tick check)
+    against layout.outside_torque_limits on tau = Ts x: the count of joints outside, NaN and inf torques
+    (outside, not finite), joints without a limit (inf), a torque on the tolerance (not outside)."""
+    from graspopt.kernels import torque_limits_missed_compiled
+    from graspopt.layout import LIMIT_TOL, outside_torque_limits
+
+    rng = np.random.default_rng(10)
+    seen = {"none": 0, "some": 0, "not_finite": 0}
+    for trial in range(300):
+        nv, n = int(rng.integers(1, 10)), int(rng.integers(3, 20))
+        Ts, x = rng.normal(size=(nv, n)), rng.normal(size=n)
+        tau = Ts @ x
+        limits = np.abs(tau) * rng.uniform(0.5, 2.0, nv)
+        if trial % 4 == 0:
+            limits[0] = np.inf
+        if trial % 5 == 0:  # exactly on the tolerance (Ts's one column picks x[0]): not outside
+            Ts[-1] = 0.0
+            Ts[-1, 0] = 1.0
+            limits[-1] = abs(x[0]) - LIMIT_TOL
+        if trial % 11 == 0:
+            x[int(rng.integers(n))] = np.nan if trial % 2 else np.inf
+        with np.errstate(invalid="ignore"):
+            tau = Ts @ x
+            want = int(outside_torque_limits(tau, limits).sum())
+        got, finite = torque_limits_missed_compiled(Ts, x, limits, LIMIT_TOL)
+        assert (got, finite) == (want, bool(np.isfinite(tau).all())), (trial, got, want, tau, limits)
+        seen["not_finite" if not finite else "some" if got else "none"] += 1
+    assert min(seen.values()) >= 15, seen

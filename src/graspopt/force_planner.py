@@ -402,7 +402,8 @@ class ForcePlanner:
             return self._fallback(grasp, frames, w, flag, start, info)
         cached, self._figures = self._figures, None
         # the answer's own c and figures were computed by its check (_true_objective): kept
-        if cached is not None and np.array_equal(cached[0], result.x):
+        if cached is not None and cached[0].shape == result.x.shape and cached[0].tobytes() == result.x.tobytes():
+            # (the same bits: a byte comparison, ~10x cheaper than np.array_equal on a tick)
             _x, c, figures = cached
         else:
             c, figures = self.layout.scale * result.x, None

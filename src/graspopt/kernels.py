@@ -30,7 +30,7 @@ __all__ = [
     "contact_figures_compiled", "equilibrium_residual_compiled", "force_limits_missed_compiled",
     "grip_transform_compiled", "max_eps_compiled", "moved_beyond", "plan_rule_compiled", "polish_compiled",
     "project_equilibrium_compiled", "slack_weights_compiled", "slip_slack_compiled", "tick_input_figures",
-    "torque_map_compiled", "world_wrenches_compiled",
+    "torque_limits_missed_compiled", "torque_map_compiled", "world_wrenches_compiled",
 ]
 
 
@@ -262,17 +262,20 @@ def contact_figures_compiled(c: np.ndarray, offsets: np.ndarray, soft: np.ndarra
 
 @njit(cache=True, error_model="numpy")
 def torque_map_compiled(J: np.ndarray, origins: np.ndarray, positions: np.ndarray, frames: np.ndarray,
-                        offsets: np.ndarray, soft: np.ndarray, T: np.ndarray) -> None:
+                        offsets: np.ndarray, T: np.ndarray) -> None:
     """Write T (nv, n_vars), tau = T c, from the fingertip frames' Jacobians J (k, 6, nv, LOCAL_WORLD_ALIGNED at
     the frame origins ``origins``): :meth:`graspopt.robot.HandState.torque_map`'s rule, one finger per contact.
 
     The linear rows moved to the contact point p: v_p = v_o + w x (p - o); column j + a of contact i
-    (f_t1, f_t2, f_n) is J_p' frames[i][:, a], column j + 3 of a soft contact J_w' n_i.
+    (f_t1, f_t2, f_n) is J_p' frames[i][:, a], column j + 3 of a soft contact J_w' n_i (a contact
+    with 4 columns: offsets[i + 1] - offsets[i], T's width after the last).
     """
     T[:] = 0.0
     nv = J.shape[2]
-    for i in range(offsets.shape[0]):
+    k = offsets.shape[0]
+    for i in range(k):
         j = offsets[i]
+        soft = (offsets[i + 1] if i + 1 < k else T.shape[1]) - j == 4
         r0 = positions[i, 0] - origins[i, 0]
         r1 = positions[i, 1] - origins[i, 1]
         r2 = positions[i, 2] - origins[i, 2]
@@ -283,7 +286,7 @@ def torque_map_compiled(J: np.ndarray, origins: np.ndarray, positions: np.ndarra
             v2 = J[i, 2, col] - (r0 * w1 - r1 * w0)
             for a in range(3):
                 T[col, j + a] = v0 * frames[i, 0, a] + v1 * frames[i, 1, a] + v2 * frames[i, 2, a]
-            if soft[i]:
+            if soft:
                 T[col, j + 3] = w0 * frames[i, 0, 2] + w1 * frames[i, 1, 2] + w2 * frames[i, 2, 2]
 
 
@@ -420,6 +423,25 @@ def force_limits_missed_compiled(x: np.ndarray, fn_index: np.ndarray, f_min: np.
         if _outside_force_limit(x[fn_index[i]], f_min[i], f_crush[i], tolerance):
             return True
     return False
+
+
+@njit(cache=True, error_model="numpy")
+def torque_limits_missed_compiled(Ts: np.ndarray, x: np.ndarray, limits: np.ndarray, tolerance: float
+                                  ) -> tuple[int, bool]:
+    """(how many joints of tau = Ts x lie outside their limit, whether every tau_j is finite):
+    :func:`graspopt.layout.outside_torque_limits`' rule (|tau_j| above limits[j] by more than
+    ``tolerance`` N*m; NaN counts as outside), one call instead of a matrix product and four ufuncs."""
+    outside = 0
+    finite = True
+    for j in range(Ts.shape[0]):
+        acc = 0.0
+        for i in range(Ts.shape[1]):
+            acc += Ts[j, i] * x[i]
+        if not (abs(acc) <= limits[j] + tolerance):
+            outside += 1
+        if not math.isfinite(acc):
+            finite = False
+    return outside, finite
 
 
 @njit(cache=True, error_model="numpy")

@@ -157,7 +157,8 @@ class ConicProgram:
         """(the torque entries' signs, 0 for a joint without a limit; b's torque rows) of ``limits``,
         kept for the next tick while the limits stay the same (a hand's usually do)."""
         cached = self._limits_cache
-        if cached and np.array_equal(cached[0], limits):
+        limits = np.asarray(limits, dtype=float)
+        if cached and cached[0].shape == limits.shape and cached[0].tobytes() == limits.tobytes():  # the same bits
             return cached[1], cached[2]
         finite = np.isfinite(limits)
         terms = (self.t_sign * finite[self.t_src[0]], np.tile(np.where(finite, limits, 1.0), 2))

@@ -161,9 +161,8 @@ class HandState:
         check_grasp(grasp, self.n_fingers)
         from graspopt.kernels import torque_map_compiled  # numba: not at import
 
-        offsets = np.asarray(grasp.offsets, dtype=np.int64)
-        soft = np.diff(np.append(offsets, grasp.n_vars)) == 4  # arrays only: a planner's tick grasp builds no Contact
+        offsets = np.asarray(grasp.offsets, dtype=np.int64)  # (a contact's columns: 4 soft, 3 point)
         T = np.empty((self.nv, grasp.n_vars))
         torque_map_compiled(self.fingertip_jacobians, self.fingertip_positions, grasp.positions, grasp.frames,
-                            offsets, soft, T)
+                            offsets, T)
         return T

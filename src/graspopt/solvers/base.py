@@ -23,8 +23,9 @@ from graspopt.kernels import (
     project_equilibrium_compiled,
     slack_weights_compiled,
     slip_slack_compiled,
+    torque_limits_missed_compiled,
 )
-from graspopt.layout import Layout, outside_torque_limits
+from graspopt.layout import LIMIT_TOL, Layout, outside_torque_limits
 from graspopt.problem import STAGE2_ACCEPT, meets_bound
 from graspopt.status import ACCEPTED
 
@@ -129,6 +130,10 @@ def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatAr
     soak saw 4 of 30,000 controller ticks flagged "|tau| = 0.7 N*m > limit 0.7 N*m").  The caller's checks
     judge the result.
     """
+    limits = np.asarray(limits, dtype=float)
+    over_count, finite = torque_limits_missed_compiled(Ts, x, np.broadcast_to(limits, (Ts.shape[0],)), LIMIT_TOL)
+    if over_count == 0 or not finite:  # the usual tick: the rounds below would return at once
+        return
     held = np.zeros(len(limits), dtype=bool)
     sign = np.zeros(len(limits))
     weight = None

@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt import problem
-from graspopt.kernels import force_limits_missed_compiled, moved_beyond
-from graspopt.layout import LIMIT_TOL, outside_torque_limits
+from graspopt.kernels import force_limits_missed_compiled, moved_beyond, torque_limits_missed_compiled
+from graspopt.layout import LIMIT_TOL
 from graspopt.problem import (
     NONNEG_CONE,
     SOC_CONE,
@@ -345,7 +345,8 @@ class NativeBackend(Backend):
         lay = self.layout
         if force_limits_missed_compiled(x, lay.fn_index, lay.f_min, lay.f_crush, LIMIT_TOL):  # the verdict's rule
             return "force_limits_missed"
-        if Ts is not None and limits is not None and outside_torque_limits(Ts @ x, limits).any():
+        if Ts is not None and limits is not None and torque_limits_missed_compiled(
+                Ts, x, np.broadcast_to(limits, (Ts.shape[0],)), LIMIT_TOL)[0] > 0:  # the verdict's rule
             return "torque_limits_missed"
         return None
 
