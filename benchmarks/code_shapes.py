@@ -42,6 +42,24 @@ SOLVES = 4  # solves an iteration (measured: 4.4 at 4 contacts)
 
 
 @njit(cache=False)
+def _ldl(K, D, ld):
+    """L D L' of K in place (lower triangle), as graspopt.solvers.kkt._ldl (without its pivot guard)."""
+    n = K.shape[0]
+    for j in range(n):
+        dj = K[j, j]
+        for k in range(j):
+            ld[k] = K[j, k] * D[k]
+            dj -= K[j, k] * ld[k]
+        D[j] = dj
+        inv = 1.0 / dj
+        for i in range(j + 1, n):
+            acc = K[i, j]
+            for k in range(j):
+                acc -= K[i, k] * ld[k]
+            K[i, j] = acc * inv
+
+
+@njit(cache=False)
 def _factor_loops(K, D, V, VD, S, Sd, ld, K0, B0, S0):
     nb, n, ny = K.shape[0], K.shape[1], S.shape[0]
     S[:, :] = S0
@@ -50,18 +68,7 @@ def _factor_loops(K, D, V, VD, S, Sd, ld, K0, B0, S0):
         for i in range(n):
             for j in range(n):
                 Kb[i, j] = K0[bk, i, j]
-        for j in range(n):
-            dj = Kb[j, j]
-            for k in range(j):
-                ld[k] = Kb[j, k] * Db[k]
-                dj -= Kb[j, k] * ld[k]
-            Db[j] = dj
-            inv = 1.0 / dj
-            for i in range(j + 1, n):
-                acc = Kb[i, j]
-                for k in range(j):
-                    acc -= Kb[i, k] * ld[k]
-                Kb[i, j] = acc * inv
+        _ldl(Kb, Db, ld)
         for i in range(n):
             ld[i] = 1.0 / Db[i]
         for c in range(ny):
@@ -78,18 +85,7 @@ def _factor_loops(K, D, V, VD, S, Sd, ld, K0, B0, S0):
                 for k in range(n):
                     acc += Vb[i, k] * VDb[j, k]
                 S[i, j] -= acc
-    for j in range(ny):
-        dj = S[j, j]
-        for k in range(j):
-            ld[k] = S[j, k] * Sd[k]
-            dj -= S[j, k] * ld[k]
-        Sd[j] = dj
-        inv = 1.0 / dj
-        for i in range(j + 1, ny):
-            acc = S[i, j]
-            for k in range(j):
-                acc -= S[i, k] * ld[k]
-            S[i, j] = acc * inv
+    _ldl(S, Sd, ld)
 
 
 @njit(cache=False)

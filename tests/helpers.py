@@ -12,6 +12,20 @@ import numpy as np
 
 from graspopt import Contact, ForcePlan, Grasp, plan_forces
 
+#: The project's benchmark scripts (benchmarks/*.py), loaded by tests as modules.
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def load_benchmark(name: str):
+    """benchmarks/<name>.py as a module (the scripts are not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 #: Grasps of pinned regression tests (see its "note").
 REGRESSION_GRASPS = Path(__file__).parent / "data" / "regression_grasps.json"
 

@@ -4,21 +4,15 @@ like with like."""
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-from pathlib import Path
 
 import pytest
-
-SHAPES = Path(__file__).resolve().parents[1] / "benchmarks" / "code_shapes.py"
+from helpers import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def shapes():
-    spec = importlib.util.spec_from_file_location("code_shapes", SHAPES)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("code_shapes")
 
 
 def test_every_code_shape_gives_the_numba_loops_bits(shapes) -> None:

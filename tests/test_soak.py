@@ -8,12 +8,9 @@ normals, saturation and huge values.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
+from helpers import load_benchmark
 
-SOAK = Path(__file__).resolve().parents[1] / "benchmarks" / "soak.py"
 #: A tick may not block: generous for a shared 2-core machine (a tick is ~0.1-5 ms; the first
 #: of a new planner compiles nothing but can reach ~0.3 s), far below the 17 s seen in issue 12.
 MAX_TICK_S = 2.0
@@ -21,10 +18,7 @@ MAX_TICK_S = 2.0
 
 @pytest.fixture(scope="module")
 def soak():
-    spec = importlib.util.spec_from_file_location("soak", SOAK)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("soak")
 
 
 @pytest.mark.parametrize("backend", [None, "native"])  # ForcePlanner's default, and the native solver
