@@ -89,6 +89,7 @@ def test_json_has_every_field(quick):
     nat = r["native"]
     assert nat["growth"]["stats"]["native_k16"]["median_us"] > 0
     assert nat["batch"]["grasps"] == 400 and nat["batch"]["optimal"] > 0
+    assert nat["batch"]["plans_per_s_one_thread"] > 0 and nat["batch"]["thread_scaling"] > 0
     assert nat["batch"]["single_call_max_rel_diff"] <= 1e-9  # plan_batch = single calls
     assert nat["controller_tick"]["ticks"] == 200 and nat["controller_tick"]["p99_us"] > 0
     assert nat["first_use"]["cached"]["status"] == "optimal"

@@ -98,12 +98,22 @@ def _batch(rng: np.random.Generator, size: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     plan_batch(P[:8], N[:8], W[:8], grasp)  # compile (or load from numba's cache)
     warm_s = time.perf_counter() - t0
-    runs = []
+    import numba
+
+    runs, one_thread = [], []
     result = None
-    for _ in range(3):
+    threads = numba.get_num_threads()
+    for _ in range(3):  # all threads, then one thread, alternated: how far the threads scale in this run
         t0 = time.perf_counter()
         result = plan_batch(P, N, W, grasp)
         runs.append(time.perf_counter() - t0)
+        numba.set_num_threads(1)
+        try:
+            t0 = time.perf_counter()
+            plan_batch(P, N, W, grasp)
+            one_thread.append(time.perf_counter() - t0)
+        finally:
+            numba.set_num_threads(threads)
     assert result is not None
     diffs = []
     for i in range(min(size, 50)):
@@ -111,7 +121,9 @@ def _batch(rng: np.random.Generator, size: int) -> dict[str, Any]:
         if single.is_optimal() and result.status[i] == "optimal":
             diffs.append(abs(single.objective - result.objective[i]) / max(single.objective, 1e-12))
     rate = size / float(np.median(runs))
+    rate_one = size / float(np.median(one_thread))
     return {"grasps": size, "contacts": 4, "median_s": float(np.median(runs)), "plans_per_s": rate,
+            "plans_per_s_one_thread": rate_one, "thread_scaling": rate / rate_one,
             "first_call_s": warm_s, "optimal": int(result.is_optimal().sum()), "replanned": int(result.replanned),
             "threads": _threads(), "single_call_max_rel_diff": max(diffs) if diffs else None,
             "target": TARGETS["batch_plans_per_s"], "pass": bool(rate >= TARGETS["batch_plans_per_s"])}

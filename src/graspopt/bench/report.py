@@ -215,7 +215,9 @@ def markdown(result: dict[str, Any]) -> str:
               f"{fmt(g['ratio_16_over_4'])}x ({fmt(g['stats']['native_k4']['median_us'])} vs "
               f"{fmt(g['stats']['native_k16']['median_us'])} us) | {fmt(g['pass'])} |",
               f"| plan_batch >= {bt['target']:g} plans/s (4 soft contacts, {bt['threads']} threads) | "
-              f"{fmt(bt['plans_per_s'])} plans/s ({bt['grasps']} grasps, {bt['replanned']} re-planned) | "
+              f"{fmt(bt['plans_per_s'])} plans/s ({bt['grasps']} grasps, {bt['replanned']} re-planned; one "
+              f"thread, alternated: {fmt(bt['plans_per_s_one_thread'])}, threads scale "
+              f"{fmt(bt['thread_scaling'])}x) | "
               f"{fmt(bt['pass'])} |",
               f"| GraspController tick, Salisbury hand, p99 < {tk['target_p99_us']:g} us | median "
               f"{fmt(tk['median_us'])} us, p99 {fmt(tk['p99_us'])} us | {fmt(tk['pass'])} |",
