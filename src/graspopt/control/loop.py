@@ -97,6 +97,10 @@ class GraspController:
     plan or anything unexpected give a flagged :class:`GraspCommand` that holds
     the last good torques (zeros before the first).  The constructor validates.
 
+    The first tick is slower: numba loads each compiled function of the tick from its cache on
+    its first call.  That took 45 ms on the Salisbury hand after one planner.solve; the next tick
+    took 0.8 ms.  A loop with a hard deadline runs one tick before it closes.
+
     Parameters
     ----------
     hand : graspopt.robot.Hand
