@@ -334,6 +334,7 @@ def test_torque_limits_missed_matches_the_numpy_rule():
     (outside, not finite), joints without a limit (inf), a torque on the tolerance (not outside)."""
     from graspopt.kernels import torque_limits_missed_compiled
     from graspopt.layout import LIMIT_TOL, outside_torque_limits
+    from graspopt.solvers.base import torque_limits_missed
 
     rng = np.random.default_rng(10)
     seen = {"none": 0, "some": 0, "not_finite": 0}
@@ -355,5 +356,9 @@ def test_torque_limits_missed_matches_the_numpy_rule():
             want = int(outside_torque_limits(tau, limits).sum())
         got, finite = torque_limits_missed_compiled(Ts, x, limits, LIMIT_TOL)
         assert (got, finite) == (want, bool(np.isfinite(tau).all())), (trial, got, want, tau, limits)
+        one = float(np.median(limits))  # solvers.base's wrapper: one limit for every joint, broadcast
+        with np.errstate(invalid="ignore"):
+            want_one = int(outside_torque_limits(tau, one).sum())
+        assert torque_limits_missed(Ts, x, one) == (want_one, finite)
         seen["not_finite" if not finite else "some" if got else "none"] += 1
     assert min(seen.values()) >= 15, seen

@@ -285,8 +285,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     if torque_limits is not None and plan.joint_torques is not None:
         tau = np.abs(plan.joint_torques)
         limits = np.asarray(torque_limits, dtype=float)  # one per joint, or one for all (broadcast)
-        outside = outside_torque_limits(tau, limits)
-        for j in np.flatnonzero(outside).tolist() if outside.any() else ():
+        for j in np.flatnonzero(outside_torque_limits(tau, limits)).tolist():
             joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
             limit = float(np.broadcast_to(limits, tau.shape)[j])
             reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limit:.4g} N*m")

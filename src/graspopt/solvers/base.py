@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from graspopt.kernels import (
     polish_compiled,
@@ -120,6 +120,16 @@ def polish(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, slack: 
         hold_torque_limits(x, Gs, w, Ts, torque_limits, layout, slack)
 
 
+def torque_limits_missed(Ts: FloatArray, x: FloatArray, limits: ArrayLike) -> tuple[int, bool]:
+    """(how many joints of tau = Ts x lie outside their limit by more than layout.LIMIT_TOL, whether
+    every tau_j is finite): the verdict's torque rule in one compiled call
+    (:func:`graspopt.kernels.torque_limits_missed_compiled`); ``limits`` one per joint or one for all."""
+    lim = np.asarray(limits, dtype=float)
+    if lim.shape != (Ts.shape[0],):
+        lim = np.broadcast_to(lim, (Ts.shape[0],))
+    return torque_limits_missed_compiled(Ts, x, lim, LIMIT_TOL)
+
+
 def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatArray, limits: FloatArray,
                        layout: Layout, slack: FloatArray) -> None:
     """A polished answer whose joint torques the solver's tolerance left above a limit (by more than
@@ -130,8 +140,7 @@ def hold_torque_limits(x: FloatArray, Gs: FloatArray, w: FloatArray, Ts: FloatAr
     soak saw 4 of 30,000 controller ticks flagged "|tau| = 0.7 N*m > limit 0.7 N*m").  The caller's checks
     judge the result.
     """
-    limits = np.asarray(limits, dtype=float)
-    over_count, finite = torque_limits_missed_compiled(Ts, x, np.broadcast_to(limits, (Ts.shape[0],)), LIMIT_TOL)
+    over_count, finite = torque_limits_missed(Ts, x, limits)
     if over_count == 0 or not finite:  # the usual tick: the rounds below would return at once
         return
     held = np.zeros(len(limits), dtype=bool)

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from graspopt import problem
-from graspopt.kernels import force_limits_missed_compiled, moved_beyond, torque_limits_missed_compiled
+from graspopt.kernels import force_limits_missed_compiled, moved_beyond
 from graspopt.layout import LIMIT_TOL
 from graspopt.problem import (
     NONNEG_CONE,
@@ -47,6 +47,7 @@ from graspopt.solvers.base import (
     certified_optimum,
     polish,
     restore_bound,
+    torque_limits_missed,
 )
 from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
 
@@ -345,8 +346,7 @@ class NativeBackend(Backend):
         lay = self.layout
         if force_limits_missed_compiled(x, lay.fn_index, lay.f_min, lay.f_crush, LIMIT_TOL):  # the verdict's rule
             return "force_limits_missed"
-        if Ts is not None and limits is not None and torque_limits_missed_compiled(
-                Ts, x, np.broadcast_to(limits, (Ts.shape[0],)), LIMIT_TOL)[0] > 0:  # the verdict's rule
+        if Ts is not None and limits is not None and torque_limits_missed(Ts, x, limits)[0] > 0:  # the verdict's rule
             return "torque_limits_missed"
         return None
 
@@ -354,39 +354,30 @@ class NativeBackend(Backend):
                       Ts: FloatArray | None = None, torque_limits: FloatArray | None = None,
                       ) -> tuple[str, FloatArray | None, FloatArray]:
         iterations = int(info.get("iterations", 0))  # type: ignore[call-overload]
-        warm = shift > 0.0
-        self.settings[ipm.SETTINGS["warm_start"][0]] = shift  # 0: the cold start
         if self.tie_break and not self.scale.calibrated:
             # first tick: the kernel solves the pure min-max problem until its residuals and gap are
             # below CALIBRATION_TOL, then goes on with the tie-break at w(t) of its t there (~t*)
+            self.settings[ipm.SETTINGS["warm_start"][0]] = shift
             self._set_weight(0.0)
             status, z = self.run(calibration_vector(self.scale))
+            iterations += self.last_iterations
             weight = float(self._info[11])
             self.scale.calibrate(weight / problem.TIE_BREAK_WEIGHT if weight > 0.0 else None)
             self._weight = weight
         else:
             if self.tie_break:
                 self._set_weight(self.scale.weight)
-            status, z = self.run()
-            if warm and status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
-                iterations += self.last_iterations  # the warm start failed: the same problem from the cold start
+            status, z, its, failed = self._run_warm_or_cold(shift)
+            iterations += its
+            if failed:
                 info["warm_start_failed"] = True
-                self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0
-                status, z = self.run()
-        iterations += self.last_iterations
         if self.tie_break:
             if status == OPTIMAL and self.scale.rescale(float(z[self.program.i_t])):
                 # the weight was off: the same tick again at w(t), from its own answer (a nearby
-                # problem: WARM_START_SHIFT, 4.4 iterations against 6.1 from NEW_GRASP_SHIFT), and
-                # from the cold start if that fails
+                # problem: WARM_START_SHIFT, 4.4 iterations against 6.1 from NEW_GRASP_SHIFT)
                 self._set_weight(self.scale.weight)
-                self.settings[ipm.SETTINGS["warm_start"][0]] = WARM_START_SHIFT
-                status, z = self.run()
-                iterations += self.last_iterations
-                if status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
-                    self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0
-                    status, z = self.run()
-                    iterations += self.last_iterations
+                status, z, its, _failed = self._run_warm_or_cold(WARM_START_SHIFT)
+                iterations += its
                 info["rescaled"] = True
                 if status == OPTIMAL:
                     self.scale.rescale(float(z[self.program.i_t]))
@@ -395,9 +386,8 @@ class NativeBackend(Backend):
                 # the tie-break's problem failed (seen near the load limit, where its weight makes the thin
                 # level set harder to reach): the pure min-max problem, certified as usual; not unique
                 self._set_weight(0.0)
-                self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0  # not from the failed iterate
-                status, z = self.run()
-                iterations += self.last_iterations
+                status, z, its, _failed = self._run_warm_or_cold(0.0)  # not from the failed iterate
+                iterations += its
                 info.update(unique=False, tie_break_failed=True)
         info["iterations"] = iterations
         info["gap"] = float(self._info[4])
@@ -410,6 +400,19 @@ class NativeBackend(Backend):
             info["value"] = float(self.program.q @ z)
         polish(x, Gs, w, self.layout, z[self.program.i_delta], Ts, torque_limits)
         return status, x, z
+
+    def _run_warm_or_cold(self, shift: float) -> tuple[str, FloatArray, int, bool]:
+        """One kernel run from the last answer moved ``shift`` in (0: the cold start); a warm run that
+        fails (neither accepted nor a certificate) runs again from the cold start.
+        (status, z, the iterations of both runs, whether the warm run failed)."""
+        self.settings[ipm.SETTINGS["warm_start"][0]] = shift
+        status, z = self.run()
+        iterations = self.last_iterations
+        if shift > 0.0 and status not in ACCEPTED and status not in (INFEASIBLE, UNBOUNDED):
+            self.settings[ipm.SETTINGS["warm_start"][0]] = 0.0
+            status, z = self.run()
+            return status, z, iterations + self.last_iterations, True
+        return status, z, iterations, False
 
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
                   true_eps: Any, info: dict[str, object]) -> BackendResult:
