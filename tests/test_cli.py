@@ -247,7 +247,7 @@ def test_bench_missed_target_exits_3_naming_the_criterion(tmp_path, monkeypatch,
                         lambda out, **kw: {"meta": {"wall_s": 1.0}, "targets": targets})
     assert main(["bench", "--out", str(tmp_path)]) == 3
     out, err = capsys.readouterr()
-    assert "clarabel " in out and "FAIL (p99" in out  # the speed-up passed, the tail did not
+    assert "clarabel " in out and "FAIL (p99 10000 us >= 1000 us)" in out  # the speed-up passed, the tail did not
     assert "FAIL (speed-up 1.00x <" in out
     assert "missed" in err
 

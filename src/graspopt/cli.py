@@ -372,8 +372,9 @@ def _bench_args(p: argparse.ArgumentParser) -> None:
 def _missed(entry: dict[str, Any]) -> list[str]:
     """Which criteria of one benchmark target failed (empty: met)."""
     if "measured" in entry:  # a target with one number (bench.native: growth, plans/s, tick p99, first use)
-        return [] if entry.get("pass") else [f"{entry['measured']} {entry.get('unit', '')} vs "
-                                             f"{entry.get('target')} {entry.get('unit', '')}".strip()]
+        unit = entry.get("unit", "")
+        return [] if entry.get("pass") else [f"{_number(entry['measured'], '.4g')} {unit} vs "
+                                             f"{_number(entry.get('target'), 'g')} {unit}".strip()]
     cold = str(entry.get("criterion", "")).startswith("cold")  # judged on single interleaved calls
     out = _speed_missed(entry, "cold_" if cold else "")
     if not cold and "slip_safe" in entry and not entry["slip_safe"]:
@@ -381,6 +382,11 @@ def _missed(entry: dict[str, Any]) -> list[str]:
     if not out and not entry.get("pass"):
         out.append("failed")
     return out
+
+
+def _number(value: Any, spec: str) -> str:
+    """A benchmark number for a message: formatted by ``spec``, or "n/a" when it was not measured."""
+    return format(value, spec) if isinstance(value, (int, float)) else "n/a"
 
 
 def _speed_missed(entry: dict[str, Any], prefix: str) -> list[str]:
@@ -393,7 +399,7 @@ def _speed_missed(entry: dict[str, Any], prefix: str) -> list[str]:
     elif speedup < entry["speedup_target"]:
         out.append(f"{label}speed-up {speedup:.2f}x < {entry['speedup_target']:g}x")
     if entry.get("p99_target_us") is not None and not (p99 is not None and p99 < entry["p99_target_us"]):
-        out.append(f"{label}p99 {p99} us >= {entry['p99_target_us']:g} us")
+        out.append(f"{label}p99 {_number(p99, '.0f')} us >= {entry['p99_target_us']:g} us")
     return out
 
 
@@ -428,12 +434,12 @@ def _bench_cmd(args: argparse.Namespace) -> int:
         for key, entry in targets.items():
             mark = "PASS" if not missed[key] else "FAIL (" + "; ".join(missed[key]) + ")"
             if "measured" in entry:
-                print(f"  {key:16s} {entry['measured']:.4g} {entry.get('unit', '')} "
+                print(f"  {key:16s} {_number(entry['measured'], '.4g')} {entry.get('unit', '')} "
                       f"(target {entry.get('relation', '')} {entry['target']:g}): {mark}")
                 continue
             cold = str(entry.get("criterion", "")).startswith("cold")
             value = entry["cold_speedup"] if cold else entry["speedup"]
-            speedup = f"{value:.2f}x" if value is not None else "n/a"
+            speedup = _number(value, ".2f") + ("x" if value is not None else "")
             label = "cold speed-up" if cold else "speed-up"
             print(f"  {key:16s} {label} {speedup:>8s} (target {entry['speedup_target']:g}x): {mark}")
     failed = [k for k, m in missed.items() if m]
