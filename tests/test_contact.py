@@ -184,3 +184,29 @@ def test_local_vector_inverts_world_wrenches():
     assert np.allclose(g.local_vector(forces, tilted), c, atol=1e-14)
     with pytest.raises(ValueError, match="forces"):
         g.local_vector(forces[:2], moments)
+
+
+def test_grasp_numbers_beyond_the_computable_range_are_refused_without_warnings():
+    """An origin beyond +-1e12 m (a contact position's range), and forces or contact vectors beyond
+    +-1e12 N, are refused naming the field: rotating them overflowed (inf and a RuntimeWarning,
+    found by the fuzz tests).  The edges and NaN (NaN in, NaN out) pass."""
+    import warnings
+
+    g = Grasp([make(position=[0.05, 0.0, 0.0], normal=[-1.0, 0.0, 0.0]),
+               make(position=[-0.05, 0.0, 0.0], normal=[1.0, 1.0, 0.0], model="point")])
+    huge = np.zeros((2, 3))
+    huge[1] = [0.0, 1.4397569820243256e308, 1.439756982024326e308]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"origin=.*within \+-1e\+12 m"):
+            Grasp(g.contacts, origin=[0.0, 1.7e308, 0.0])
+        with pytest.raises(ValueError, match=r"forces: entries must be within \+-1e\+12 N; got 1.4"):
+            g.local_vector(huge, np.zeros((2, 3)))
+        with pytest.raises(ValueError, match=r"moments: entries must be within \+-1e\+12 N\*m"):
+            g.local_vector(np.zeros((2, 3)), -huge)
+        with pytest.raises(ValueError, match=r"c: entries must be within"):
+            g.world_wrenches([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, np.inf])
+        far = Grasp(g.contacts, origin=[1e12, 0.0, 0.0]).G
+        assert np.isfinite(far).all() and np.abs(far).max() == pytest.approx(1e12)
+        assert np.isfinite(g.local_vector(np.full((2, 3), 1e12), np.zeros((2, 3)))).all()
+        assert np.isnan(g.world_wrenches([np.nan, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])[0][0]).any()

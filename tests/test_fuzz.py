@@ -4,7 +4,8 @@ Every constructor and function here gets hostile input (NaN, inf, 10**400, strin
 nested lists, wrong shapes, huge and tiny magnitudes) and plausible input.  Two properties:
 
 - only documented exceptions escape: ValueError (naming the field) or a GraspOptError; per-tick
-  ``step`` methods raise nothing at all;
+  ``step`` methods raise nothing at all; no RuntimeWarning reaches the console (an overflow the
+  code handles is silenced where it happens: a loop run with ``-W error`` must not die of it);
 - every accepted input gives a result that passes an independent check (a unit normal parallel to
   the input, the closed form against a brute-force 1-D minimisation, G c against the wrench summed
   contact by contact, a sensor reading estimated back to its contact...).
@@ -29,6 +30,8 @@ from graspopt import analytic as A
 from graspopt import sensing as S
 from graspopt.control import AdaptiveGrip, NormalForceController
 from graspopt.exceptions import GraspOptError
+
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 # Deterministic in the suite (the same examples every run, so a shared CI run never fails at
 # random); GRASPOPT_FUZZ_EXAMPLES=1500 explores with fresh random examples (41,774 calls in 53 s,
@@ -205,11 +208,12 @@ def _brute_force_optimum(f_t, m, mu, k, f_nom, f_crush, f_min, alpha, beta) -> f
     lo = max(f_min, boundary)
     if lo >= f_crush:
         return f_crush, eps
-    grid = np.linspace(lo, f_crush, 2001)
-    values = [eps(f) for f in grid]
-    i = int(np.argmin(values))
-    a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    res = minimize_scalar(eps, bounds=(a, b), method="bounded", options={"xatol": 1e-13 * max(1.0, b)})
+    with np.errstate(over="ignore", invalid="ignore"):  # (the reference's own arithmetic, f_crush up to ~1e308)
+        grid = np.linspace(lo, f_crush, 2001)
+        values = [eps(f) for f in grid]
+        i = int(np.argmin(values))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+        res = minimize_scalar(eps, bounds=(a, b), method="bounded", options={"xatol": 1e-13 * max(1.0, b)})
     return min([grid[i], res.x, lo, f_crush], key=eps), eps
 
 
@@ -245,6 +249,15 @@ def test_closed_form_vs_brute_force(p: dict) -> None:
     m = float(p["m"]) if p["soft"] else 0.0
     args = (float(p["f_t"]), m, float(p["mu"]), k, float(p["f_nom"]), float(p["f_crush"]), float(p["f_min"]),
             float(p["alpha"]), float(p["beta"]))
+    if not math.isfinite(args[5]):  # no crush limit: the brute force needs a finite interval holding the optimum
+        if args[7] == 0.0:  # eps = beta / margin falls for ever: the law squeezes without bound
+            assert f == math.inf
+            return
+        # beyond f_nom + eps(f1) / alpha every f_n is worse than f1, a point inside the limit surface
+        boundary = abs(args[0]) / args[2] + (abs(m) / k if k else 0.0)
+        f1 = max(args[6], boundary) + 1.0
+        _, eps = _brute_force_optimum(*args[:5], f1, *args[6:])
+        args = (*args[:5], max(f1, args[4]) + eps(f1) / args[7], *args[6:])
     ref, eps = _brute_force_optimum(*args)
     assert float(p["f_min"]) <= f <= float(p["f_crush"])
     boundary = abs(args[0]) / args[2] + (abs(m) / k if k else 0.0)
@@ -350,7 +363,7 @@ def test_adaptive_grip(kw: dict, ticks) -> None:
         assert grip.controller.f_a_min <= cmd.command <= grip.controller.f_a_max
         if cmd.ok:
             # independent: the set-point minimises eq. 3 at the sensed load (within the crush limit)
-            ft = float(np.hypot(*tick[1])) if np.ndim(tick[1]) else abs(float(tick[1]))
+            ft = float(np.hypot(*tick[1])) if np.size(tick[1]) == 2 else abs(float(np.reshape(tick[1], ())))
             k = contact.torsion if contact.is_soft else 0.0
             m = float(tick[2]) if contact.is_soft else 0.0
             ref, eps = _brute_force_optimum(ft, m, contact.mu, k or 0.0, contact.f_nom, contact.f_crush,
@@ -412,7 +425,9 @@ def test_capsule_tip_and_friction_estimate(radius, length, axis, fn, ft, drop) -
         assert abs(np.linalg.norm(tip.axis) - 1.0) < 1e-15
     mu = documented("friction_coefficient_from_slip", lambda: S.friction_coefficient_from_slip(fn, ft, drop=drop))
     if mu is not None:
-        ratio = np.linalg.norm(np.atleast_2d(np.asarray(ft, dtype=float)).reshape(len(fn), -1), axis=1) / np.asarray(fn)
+        rows = np.atleast_2d(np.asarray(ft, dtype=float)).reshape(len(fn), -1)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # (the check's own ratios)
+            ratio = np.array([math.hypot(*row) for row in rows]) / np.asarray(fn, dtype=float)
         assert mu > 0 and np.any(np.isclose(ratio, mu, rtol=1e-12))
 
 

@@ -595,3 +595,42 @@ def test_readings_beyond_the_plannable_range_are_refused_without_warnings():
     assert est.valid.tolist() == [True, False, False]
     single = estimate_contacts(tip, forces[:1], moments[:1])
     assert np.array_equal(est.point[0], single.point[0]) and est.normal_force[0] == single.normal_force[0]
+
+
+def test_tip_parameters_out_of_range_are_refused_naming_the_field():
+    """A tip centre beyond +-1e12 m (a contact's range), a 'rotation' whose entries exceed 1 (its R'R
+    would overflow) and a sample count beyond MAX_SAMPLES are refused with the field and the rule,
+    without a NumPy warning on the way (found by the fuzz tests with RuntimeWarning as an error)."""
+    import warnings
+
+    from graspopt.sensing.surfaces import MAX_SAMPLES
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for make in (lambda: SphereTip(0.01, center=[1.0, 1.3407807929942597e154, 0.0]),
+                     lambda: EllipsoidTip([0.01, 0.01, 0.02], center=[0.0, 0.0, 2e12]),
+                     lambda: CapsuleTip(0.01, 0.02, center=[-1e13, 0.0, 0.0])):
+            with pytest.raises(ValueError, match=r"center=.*within \+-1e\+12 m"):
+                make()
+        with pytest.raises(ValueError, match="rotation=.*orthonormal"):
+            EllipsoidTip([0.01, 0.01, 0.02], rotation=[[-2e272, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+        with pytest.raises(ValueError, match=r"count=10000001: must be an integer in \[0, 10,000,000\]"):
+            SphereTip(0.01).sample_surface(MAX_SAMPLES + 1)
+    # the edges themselves are accepted
+    assert SphereTip(0.01, center=[1e12, 0.0, 0.0]).bounding_radius == pytest.approx(1e12)
+    assert len(SphereTip(0.01).sample_surface(0)[0]) == 0
+
+
+def test_friction_from_slip_handles_magnitudes_whose_squares_overflow():
+    """Tangential vectors of ~1e154 N (|f_t|^2 overflows) give the right ratio, and a ratio beyond the
+    float range (f_n = 5e-324 N) is refused as a peak, never a NumPy warning."""
+    import warnings
+
+    big = 1.3407807929942597e154
+    fn = np.array([1.0, 2.0, 2.0, 1.0])
+    ft = np.array([[0.0, 0.0], [big, big], [0.0, 0.1], [0.0, 0.1]])  # peak sqrt(2) big / 2 N at sample 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert friction_coefficient_from_slip(fn, ft) == pytest.approx(big / np.sqrt(2.0), rel=1e-15)
+        with pytest.raises(ValueError, match="peak friction ratio is inf|never drops|peaks at the first"):
+            friction_coefficient_from_slip([1.0, 5e-324, 1.0, 1.0], [0.5, 1.0, 0.1, 0.1])

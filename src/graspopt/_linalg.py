@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cross"]
+__all__ = ["cross", "norm"]
 
 
 def cross(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
@@ -23,3 +23,17 @@ def cross(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     out[..., 1] = a2 * b0 - a0 * b2
     out[..., 2] = a0 * b1 - a1 * b0
     return out
+
+
+def norm(a: ArrayLike, axis: int = -1) -> NDArray[np.float64] | float:
+    """Euclidean norm over ``axis`` without squaring: finite wherever the norm is.
+
+    numpy.linalg.norm squares first, so it overflows (inf, and a RuntimeWarning) from
+    components of ~1.3e154 on; hypot never does.  An empty axis has norm 0.
+    """
+    a = np.asarray(a, dtype=float)
+    if a.shape[axis] == 0:
+        return np.zeros(np.delete(a.shape, axis)) if a.ndim > 1 else 0.0
+    with np.errstate(invalid="ignore"):  # (NaN in, NaN out, no warning: callers refuse it)
+        out = np.hypot.reduce(a, axis=axis)
+    return float(out) if np.ndim(out) == 0 else out

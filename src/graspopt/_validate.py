@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "nonnegative",
-    "plannable", "positive", "read_bounded", "readonly", "shown", "vector3",
+    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "in_range",
+    "nonnegative", "plannable", "point3", "positive", "read_bounded", "readonly", "shown", "vector3",
 ]
 
 #: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
@@ -89,6 +89,25 @@ def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[
 def vector3(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """Three finite numbers as a new float array of shape (3,)."""
     return finite_vector(name, value, 3, "three finite numbers")
+
+
+def point3(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """A point, m: three finite numbers within +-MAX_MAGNITUDE (farther cannot be planned)."""
+    p = vector3(name, value)
+    if np.abs(p).max() > MAX_MAGNITUDE:
+        raise ValueError(f"{name}={shown(value)}: coordinates must be within +-{MAX_MAGNITUDE:g} m; "
+                         "larger ones cannot be planned in double precision")
+    return p
+
+
+def in_range(name: str, arr: NDArray[np.float64], unit: str) -> NDArray[np.float64]:
+    """``arr`` if no entry exceeds MAX_MAGNITUDE in magnitude (NaN passes: NaN in, NaN out),
+    else ValueError naming ``name``: beyond it, products overflow or lose every digit."""
+    big = np.abs(arr) > MAX_MAGNITUDE
+    if big.any():
+        raise ValueError(f"{name}: entries must be within +-{MAX_MAGNITUDE:g} {unit}; "
+                         f"got {float(arr[big].flat[0])!r}, which cannot be computed reliably in double precision")
+    return arr
 
 
 def read_bounded(path: Path, limit: int) -> bytes:

@@ -111,7 +111,8 @@ def _weights(alpha: ArrayLike, beta: ArrayLike) -> tuple[FloatArray, FloatArray]
 def _beta_over_alpha(a: FloatArray, b: FloatArray) -> FloatArray:
     """beta/alpha with 0/alpha = 0 and beta/0 = inf."""
     safe_a = np.where(a > 0.0, a, 1.0)
-    return np.where(a > 0.0, b / safe_a, np.inf)
+    with np.errstate(over="ignore"):  # beta / alpha beyond the float range is inf, as beta / 0 is
+        return np.where(a > 0.0, b / safe_a, np.inf)
 
 
 def limit_surface_norm(mu: ArrayLike, torsion: ArrayLike) -> FloatArray:

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
-from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, shown, vector3
+from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, point3, shown
 from graspopt._validate import plannable as _plannable
 
 __all__ = [
@@ -151,10 +151,7 @@ class Contact:
         active: bool = True,
     ) -> None:
         set_ = object.__setattr__
-        p = vector3("position", position)
-        if np.abs(p).max() > MAX_MAGNITUDE:
-            raise ValueError(f"position={shown(position)}: coordinates must be within +-{MAX_MAGNITUDE:g} m; "
-                             "larger ones cannot be planned in double precision")
+        p = point3("position", position)
         n = direction3("normal", normal)
         if not isinstance(model, str) or model not in ("soft", "point"):
             raise ValueError(f"model={shown(model)}: must be 'soft' or 'point'")

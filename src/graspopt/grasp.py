@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_number, finite_vector, float_array, shown, vector3
+from graspopt._validate import finite_number, finite_vector, float_array, in_range, point3, shown
 from graspopt.contact import Contact
 
 __all__ = ["Grasp", "as_wrench", "grip_transform", "local_to_world", "skew", "world_to_local"]
@@ -114,12 +114,13 @@ class Grasp:
     contacts : sequence of Contact
         The fingertip contacts, in finger order.
     origin : (3,) array_like
-        Point about which wrench moments are taken, world frame, m.
+        Point about which wrench moments are taken, world frame, m (coordinates within +-1e12).
 
     Raises
     ------
     ValueError
-        ``contacts`` is not an iterable of :class:`Contact`, or ``origin`` not three finite numbers.
+        ``contacts`` is not an iterable of :class:`Contact`, or ``origin`` not three finite numbers
+        within +-1e12 m (a contact position's range).
     """
 
     def __init__(self, contacts: Iterable[Contact], origin: ArrayLike = (0.0, 0.0, 0.0)) -> None:
@@ -133,7 +134,7 @@ class Grasp:
         for i, c in enumerate(self.contacts):
             if not isinstance(c, Contact):
                 raise ValueError(f"contacts[{i}]={shown(c)}: must be a graspopt.Contact")
-        self.origin = vector3("origin", origin)
+        self.origin = point3("origin", origin)
         dims = [c.dim for c in self.contacts]
         #: index of contact i's first local coordinate in the stacked vector c
         self.offsets: tuple[int, ...] = tuple(int(x) for x in np.cumsum([0, *dims])[:-1])
@@ -183,8 +184,10 @@ class Grasp:
         return [c[j : j + k.dim] for k, j in zip(self.contacts, self.offsets, strict=True)]
 
     def world_wrenches(self, c: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Forces (k, 3) and torsional moments (k, 3) the fingers apply, world frame (:func:`local_to_world`)."""
-        c = self._vector(c)
+        """Forces (k, 3) and torsional moments (k, 3) the fingers apply, world frame (:func:`local_to_world`).
+
+        Entries of c beyond +-1e12 (N, N*m) are refused (ValueError)."""
+        c = in_range("c", self._vector(c), "N or N*m")
         _, force_cols, moment_cols, soft = _grip_columns(self._soft)
         m = np.zeros(len(self))
         m[soft] = c[moment_cols]
@@ -194,7 +197,8 @@ class Grasp:
         """The stacked local vector c of world forces and moments (k, 3) per contact (:func:`world_to_local`).
 
         The inverse of :meth:`world_wrenches` for moments along the normals; a point
-        contact's moment, and any component off a normal, is dropped.
+        contact's moment, and any component off a normal, is dropped.  Entries beyond +-1e12
+        (N, N*m) are refused (ValueError).
         """
         k = len(self)
         f = float_array("forces", forces, f"({k}, 3) numbers (N)")
@@ -202,6 +206,7 @@ class Grasp:
         for name, arr in (("forces", f), ("moments", mo)):
             if arr.shape != (k, 3):
                 raise ValueError(f"{name} of shape {arr.shape}: must be ({k}, 3), one world vector per contact")
+            in_range(name, arr, "N" if name == "forces" else "N*m")
         local, m = world_to_local(self.frames, f, mo)
         _, force_cols, moment_cols, soft = _grip_columns(self._soft)
         c = np.zeros(self.n_vars)

@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from graspopt._linalg import norm
 from graspopt._validate import finite_number
 
 __all__ = ["friction_coefficient_from_slip"]
@@ -70,7 +71,7 @@ def friction_coefficient_from_slip(
     if fn.ndim != 1:
         raise ValueError(f"normal_force of shape {fn.shape}: must be a 1-D time series (T,)")
     if ft.ndim == 2:
-        ft = np.linalg.norm(ft, axis=1)
+        ft = np.asarray(norm(ft, axis=1))  # (NaN rows stay NaN: refused as non-finite below)
     if ft.shape != fn.shape:
         raise ValueError(
             f"tangential_force of shape {np.shape(tangential_force)}: must be (T,) or (T, k) "
@@ -94,7 +95,8 @@ def friction_coefficient_from_slip(
             f"normal_force: only {int(np.count_nonzero(usable))} samples with f_n > "
             f"min_normal_force={min_fn!r}; need at least 3"
         )
-    ratio = ft[usable] / fn[usable]
+    with np.errstate(over="ignore"):  # |f_t| / f_n beyond the float range is inf: refused as the peak below
+        ratio = ft[usable] / fn[usable]
     running = np.maximum.accumulate(ratio)
     below = np.flatnonzero(ratio < (1.0 - drop) * running)
     if below.size == 0:

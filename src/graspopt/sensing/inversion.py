@@ -122,15 +122,14 @@ class SensingStatus(IntEnum):
 
 
 def unit_rows(v: FloatArray) -> FloatArray:
-    """Each row (last axis) of ``v`` divided by its norm; NaN for a zero row."""
+    """Each row (last axis) of ``v`` divided by its norm; NaN for a zero or non-finite row.
+
+    Each row is scaled by its largest entry first: its squares would overflow from entries of
+    ~1e154 and lose digits (denormal) below ~1e-154, giving normals that are not unit.
+    """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        norm = np.linalg.norm(v, axis=-1, keepdims=True)
-        if np.isfinite(norm).all():
-            return v / norm
-        # the squares overflowed in finite rows (entries ~1e154 or more): those rows scaled first
         big = np.abs(v).max(axis=-1, keepdims=True)
-        scaled = np.where(np.isfinite(big), big, 1.0)
-        u = v / scaled
+        u = v / np.where(np.isfinite(big) & (big > 0.0), big, 1.0)
         return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 

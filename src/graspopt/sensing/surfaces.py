@@ -14,7 +14,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import cross
-from graspopt._validate import MAX_MAGNITUDE, direction3, float_array, plannable, positive, readonly, shown, vector3
+from graspopt._validate import (
+    MAX_MAGNITUDE,
+    direction3,
+    float_array,
+    plannable,
+    point3,
+    positive,
+    readonly,
+    shown,
+    vector3,
+)
 from graspopt.sensing.inversion import SensingStatus, solve_cylinder_side, solve_ellipsoid, unit_rows
 
 __all__ = ["CapsulePiece", "CapsuleTip", "EllipsoidTip", "FingertipSurface", "SphereTip"]
@@ -53,10 +63,15 @@ def _rng(rng: np.random.Generator | int | None) -> np.random.Generator:
         raise ValueError(f"rng={shown(rng)}: must be a numpy Generator, an integer seed or None") from exc
 
 
+#: The most points one sample_surface call draws (240 MB of them): a larger count is refused
+#: with its reason instead of failing in numpy's allocator.
+MAX_SAMPLES = 10_000_000
+
+
 def _count(count: int) -> int:
-    """A sample count: an integer >= 0."""
-    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
-        raise ValueError(f"count={shown(count)}: must be an integer >= 0")
+    """A sample count: an integer in [0, MAX_SAMPLES]."""
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or not 0 <= count <= MAX_SAMPLES:
+        raise ValueError(f"count={shown(count)}: must be an integer in [0, {MAX_SAMPLES:,}] (points per call)")
     return int(count)
 
 
@@ -69,7 +84,7 @@ class SphereTip:
     radius : float
         Sphere radius, m; > 0.
     center : (3,) array_like, default (0, 0, 0)
-        Sphere centre in the sensor frame, m.
+        Sphere centre in the sensor frame, m (coordinates within +-1e12, as a contact's).
 
     The whole sphere is the sensing surface.  Instances compare by identity.
     """
@@ -81,7 +96,7 @@ class SphereTip:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
-        object.__setattr__(self, "center", readonly(vector3("center", self.center)))
+        object.__setattr__(self, "center", readonly(point3("center", self.center)))
         # the sphere as the ellipsoid p0 + L (unit sphere), once: every control tick inverts readings on it
         object.__setattr__(self, "_lin", readonly(self.radius * np.eye(3)))
         object.__setattr__(self, "_lin_inv", readonly(np.eye(3) / self.radius))
@@ -108,7 +123,7 @@ class SphereTip:
     def sample_surface(
         self, count: int, rng: np.random.Generator | int | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """``count`` points uniformly distributed on the sphere and their outward normals."""
+        """``count`` points (at most MAX_SAMPLES) uniformly distributed on the sphere and their outward normals."""
         n = unit_rows(_rng(rng).standard_normal((_count(count), 3)))
         return self.center + self.radius * n, n
 
@@ -139,7 +154,7 @@ class EllipsoidTip:
     semi_axes : (3,) array_like
         Semi-axis lengths along the columns of ``rotation``, m; each > 0.
     center : (3,) array_like, default (0, 0, 0)
-        Ellipsoid centre in the sensor frame, m.
+        Ellipsoid centre in the sensor frame, m (coordinates within +-1e12, as a contact's).
     rotation : (3, 3) array_like, default identity
         Proper rotation (orthonormal, det +1, to 1e-9) whose columns are the
         ellipsoid's axes in the sensor frame.
@@ -160,14 +175,16 @@ class EllipsoidTip:
             raise ValueError(f"semi_axes={shown(self.semi_axes)}: each must be > 0 (m)")
         for a in axes:
             plannable("semi_axes", float(a), "m")  # their product (det) must stay a normal double
-        center = vector3("center", self.center)
+        center = point3("center", self.center)
         try:
             rot = np.array(self.rotation, dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
         if rot.shape != (3, 3) or not np.all(np.isfinite(rot)):
             raise ValueError(f"rotation={rot.tolist()!r}: must be a 3x3 rotation matrix")
-        if not np.allclose(rot.T @ rot, np.eye(3), rtol=0.0, atol=1e-9) or np.linalg.det(rot) < 0:
+        # (a rotation's entries lie in [-1, 1]: larger ones are refused before R'R could overflow)
+        if np.abs(rot).max() > 1.0 + 1e-9 or not np.allclose(rot.T @ rot, np.eye(3), rtol=0.0, atol=1e-9) \
+                or np.linalg.det(rot) < 0:
             raise ValueError(
                 f"rotation={rot.tolist()!r}: must be orthonormal with determinant +1 (to 1e-9)"
             )
@@ -205,7 +222,7 @@ class EllipsoidTip:
     def sample_surface(
         self, count: int, rng: np.random.Generator | int | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        """``count`` surface points and outward normals.
+        """``count`` surface points (at most MAX_SAMPLES) and outward normals.
 
         The points are images of uniform points on the unit sphere: they cover
         the whole surface but are not uniform in area.
@@ -244,7 +261,7 @@ class CapsuleTip:
     length : float
         Length of the cylinder side, m; > 0.
     center : (3,) array_like, default (0, 0, 0)
-        Centre of the base disc in the sensor frame, m.
+        Centre of the base disc in the sensor frame, m (coordinates within +-1e12, as a contact's).
     axis : (3,) array_like, default (0, 0, 1)
         Direction from the base towards the cap; normalised on input.
 
@@ -260,7 +277,7 @@ class CapsuleTip:
         set_ = object.__setattr__
         set_(self, "radius", plannable("radius", positive("radius", self.radius, "m"), "m"))
         set_(self, "length", plannable("length", positive("length", self.length, "m"), "m"))
-        center = vector3("center", self.center)
+        center = point3("center", self.center)
         axis = direction3("axis", self.axis)
         set_(self, "center", readonly(center))
         set_(self, "axis", readonly(axis))
@@ -273,9 +290,7 @@ class CapsuleTip:
     @property
     def bounding_radius(self) -> float:
         """Radius of a ball about the sensor origin holding the sensing surface, m."""
-        return max(float(np.linalg.norm(self.center)), float(np.linalg.norm(self.tip_center))) + (
-            self.radius
-        )
+        return max(float(np.linalg.norm(self.center)), float(np.linalg.norm(self.tip_center))) + self.radius
 
     def _axial(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         x = _rows("points", points) - self.center
@@ -320,7 +335,7 @@ class CapsuleTip:
         *,
         piece: CapsulePiece | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """``count`` points uniform in area on the sensing surface and their normals.
+        """``count`` points (at most MAX_SAMPLES) uniform in area on the sensing surface and their normals.
 
         ``piece="side"`` or ``"cap"`` samples only the cylinder side or only
         the hemispherical cap; ``None`` both, in proportion to their areas.
