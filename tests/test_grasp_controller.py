@@ -133,3 +133,52 @@ def test_a_tick_runs_forward_kinematics_once(setup, monkeypatch):
     # and the kept state is the right one: the torque map equals a fresh hand's
     fresh = Hand.salisbury()
     assert np.allclose(hand.torque_map(moved, command.plan.grasp), fresh.torque_map(moved, command.plan.grasp))
+
+
+_FIRST_TICK_SCRIPT = r"""
+import sys
+import numpy as np
+from numba.core.registry import CPUDispatcher
+from graspopt import Hand, Sphere
+from graspopt.control import GraspController
+from graspopt.force_planner import ForcePlanner
+
+
+def loaded():
+    return {f"{name}.{key}": len(value.overloads) for name, module in list(sys.modules.items())
+            if name.startswith("graspopt") for key, value in vars(module).items() if isinstance(value, CPUDispatcher)}
+
+
+hand = Hand.salisbury()
+ball = Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
+q = hand.grasp_configuration(ball)
+grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+planner = ForcePlanner(grasp, hand=hand, q=q)
+controller = GraspController(hand, planner)
+plan = planner.solve(np.array([0.0, 0.0, -0.981, 0.0, 0.0, 0.0]), q=q)
+F, M = [], []
+for i, placement in enumerate(hand.fingertip_placements(q)):
+    R, p = placement.rotation, placement.translation
+    F.append(-R.T @ plan.forces_world[i])
+    M.append(-R.T @ (np.cross(grasp.contacts[i].position - p, plan.forces_world[i]) + plan.moments_world[i]))
+before = loaded()
+command = controller.tick(q + 1e-5, np.array(F) * 1.1, np.array(M))
+after = loaded()
+assert command.ok and command.plan.info.get("iterations", 0) > 0, command.reason
+print(sorted(k for k in after if after[k] != before.get(k, 0)))
+"""
+
+
+def test_first_tick_after_one_solve_loads_no_compiled_code(tmp_path):
+    """numba loads a compiled function from its cache on its first call (~5 ms each): the constructors
+    load the tick's own (GraspController: sensing and world frame; ForcePlanner: the grip transform;
+    the native backend: the warm start's test), so after one planner.solve the loop's first tick loads
+    nothing.  A fresh process: in this one earlier tests have loaded everything already."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "first_tick.py"
+    script.write_text(_FIRST_TICK_SCRIPT)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, check=False)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip().splitlines()[-1] == "[]", run.stdout

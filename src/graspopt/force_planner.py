@@ -220,6 +220,7 @@ class ForcePlanner:
         self._positions = grasp.positions
         self._last_c: FloatArray | None = None
         self._figures: tuple[FloatArray, FloatArray, ContactFigures] | None = None
+        self._geometry(self._positions, self._normals)  # (loads the compiled grip transform now, not in a tick)
 
     # -- properties -------------------------------------------------------------------------
     @property

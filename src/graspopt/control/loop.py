@@ -97,9 +97,11 @@ class GraspController:
     plan or anything unexpected give a flagged :class:`GraspCommand` that holds
     the last good torques (zeros before the first).  The constructor validates.
 
-    The first tick is slower: numba loads each compiled function of the tick from its cache on
-    its first call.  That took 45 ms on the Salisbury hand after one planner.solve; the next tick
-    took 0.8 ms.  A loop with a hard deadline runs one tick before it closes.
+    The constructor loads the tick's own compiled functions from numba's cache (it runs one tick
+    with no finger in contact at the hand's ``q_home``, which plans nothing, then :meth:`reset`);
+    the planner's are loaded by its first ``solve``.  So a loop that calls ``planner.solve`` once
+    before it starts has no slow first tick (before: 24-45 ms on the Salisbury hand, against
+    0.8 ms for the next tick).
 
     Parameters
     ----------
@@ -153,6 +155,10 @@ class GraspController:
         self._positions = np.array([c.position for c in self.contacts])
         self._normals = np.array([c.normal for c in self.contacts])
         self._tau = np.zeros(hand.nv)
+        q_home = getattr(hand, "q_home", None)
+        if q_home is not None:  # numba loads the sensing and world-frame kernels now, not in the loop
+            self.tick(q_home, np.zeros((k, 3)), np.zeros((k, 3)))  # (never raises; no contact: no plan)
+            self.reset()
 
     def reset(self) -> None:
         """Forget the held torques and the last geometry (back to the planner's grasp)."""

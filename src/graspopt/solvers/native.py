@@ -239,6 +239,10 @@ class NativeBackend(Backend):
         #: ticks handed to Clarabel because the kernel could not certify its answer
         self.fallbacks = 0
         self.last_iterations = 0
+        # the warm start's test, for both of its argument types, loaded from numba's cache now rather
+        # than inside a control loop's second tick (~5 ms each, once a process)
+        for shape in ((6, layout.n_vars), (6,)):
+            moved_beyond(np.zeros(shape), np.zeros(shape), NEW_GRASP_CHANGE)
 
     def _set_weight(self, weight: float) -> None:
         # weight times the unit terms: problem.tie_break_terms' arithmetic, without rebuilding them every tick
