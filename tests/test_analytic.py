@@ -164,6 +164,8 @@ def test_classifier_regions():
         (dict(beta=-0.1), "beta"),
         (dict(alpha=np.inf), "alpha"),
         (dict(alpha=0.0, beta=0.0), "alpha=0 and beta=0"),
+        # no closeness weight and no crush limit: eps = beta / distance falls for ever (no finite optimum)
+        (dict(alpha=0.0, f_crush=np.inf), r"alpha=0.0 with f_crush=inf: no finite normal force is optimal"),
     ],
 )
 def test_bad_parameters_raise(kwargs, match):
@@ -171,6 +173,18 @@ def test_bad_parameters_raise(kwargs, match):
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         A.optimal_normal_force_2d(1.0, **base)
+
+
+def test_no_crush_limit_is_fine_with_a_closeness_weight():
+    """F_crush = +inf (no limit) with alpha > 0: the unclipped law of eq. 4, in 2-D and 3-D; alpha = 0 refused
+    in both (a per-element rule: one alpha = 0 entry among several is enough)."""
+    f = A.optimal_normal_force_2d(1.0, mu=0.5, f_nom=1.0, f_crush=np.inf, alpha=1.0, beta=0.1)
+    assert f == pytest.approx(A.optimal_normal_force_2d(1.0, mu=0.5, f_nom=1.0, f_crush=1e9, alpha=1.0, beta=0.1))
+    assert np.isfinite(A.optimal_normal_force_3d(1.0, 0.001, mu=0.5, torsion=0.01, f_nom=1.0, f_crush=np.inf,
+                                                 alpha=1.0, beta=0.1))
+    with pytest.raises(ValueError, match="no finite normal force"):
+        A.optimal_normal_force_3d(1.0, 0.0, mu=0.5, torsion=0.01, f_nom=1.0, f_crush=np.inf, alpha=[1.0, 0.0],
+                                  beta=0.1)
 
 
 def test_bad_torsion_raises():

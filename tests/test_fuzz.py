@@ -250,9 +250,7 @@ def test_closed_form_vs_brute_force(p: dict) -> None:
     args = (float(p["f_t"]), m, float(p["mu"]), k, float(p["f_nom"]), float(p["f_crush"]), float(p["f_min"]),
             float(p["alpha"]), float(p["beta"]))
     if not math.isfinite(args[5]):  # no crush limit: the brute force needs a finite interval holding the optimum
-        if args[7] == 0.0:  # eps = beta / margin falls for ever: the law squeezes without bound
-            assert f == math.inf
-            return
+        assert args[7] > 0.0, "alpha = 0 without a crush limit has no finite optimum: the law must refuse it"
         # beyond f_nom + eps(f1) / alpha every f_n is worse than f1, a point inside the limit surface
         boundary = abs(args[0]) / args[2] + (abs(m) / k if k else 0.0)
         f1 = max(args[6], boundary) + 1.0

@@ -15,7 +15,8 @@ surface is symmetric), so a signed planar ``f_t`` may be passed as is.
 
 ``beta = 0`` (alpha/beta = infinity, total confidence in mu) is allowed, and so
 is ``alpha = 0`` with ``beta > 0`` (no preference for F_nom: the law then asks for
-F_crush).  ``alpha = beta = 0`` makes eps identically zero and is rejected.
+F_crush; without a crush limit, F_crush = +inf, no finite force is optimal and the law
+refuses it).  ``alpha = beta = 0`` makes eps identically zero and is rejected.
 
 Input checking.  The law functions (``optimal_normal_force_*``, ``error_figure_*``,
 ``classify_contact``, ``regime``) refuse non-numeric or non-finite input with a
@@ -94,6 +95,18 @@ def _force_limits(f_min: ArrayLike, f_crush: ArrayLike) -> tuple[FloatArray, Flo
     if np.any(np.isnan(hi)) or np.any(hi < lo):
         raise ValueError(f"f_crush={_shown(f_crush)}: must be a number (+inf: no limit) >= f_min={_shown(f_min)}")
     return lo, hi
+
+
+def _law_inputs(alpha: ArrayLike, beta: ArrayLike, f_min: ArrayLike, f_crush: ArrayLike
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The weights and force limits of the law (eq. 5, eq. 11); alpha = 0 without a crush limit is refused:
+    eps = beta / distance then falls for ever, so no finite f_n is optimal."""
+    a, b = _weights(alpha, beta)
+    lo, hi = _force_limits(f_min, f_crush)
+    if np.any((a == 0.0) & np.isinf(hi)):
+        raise ValueError(f"alpha={_shown(alpha)} with f_crush={_shown(f_crush)}: no finite normal force is optimal "
+                         "(eps falls for ever as f_n grows); give alpha > 0 or a finite f_crush")
+    return a, b, lo, hi
 
 
 def _weights(alpha: ArrayLike, beta: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -355,10 +368,9 @@ def optimal_normal_force_2d(
     optimum (and may slip): :func:`classify_contact` tells.
     """
     mu = _positive("mu", mu)
-    a, b = _weights(alpha, beta)
+    a, b, lo, hi = _law_inputs(alpha, beta, f_min, f_crush)
     load = _finite("f_t", f_t)
     nom = _finite("f_nom", f_nom)
-    lo, hi = _force_limits(f_min, f_crush)
     return _clip_law(unclipped_normal_force_2d(load, mu, nom, a, b), lo, hi)
 
 
@@ -396,11 +408,10 @@ def optimal_normal_force_3d(
     """
     mu = _positive("mu", mu)
     k = _positive("torsion", torsion)
-    a, b = _weights(alpha, beta)
+    a, b, lo, hi = _law_inputs(alpha, beta, f_min, f_crush)
     load = _finite("f_t", f_t)
     moment = _finite("m", m)
     nom = _finite("f_nom", f_nom)
-    lo, hi = _force_limits(f_min, f_crush)
     return _clip_law(unclipped_normal_force_3d(load, moment, mu, k, nom, a, b), lo, hi)
 
 
