@@ -302,6 +302,30 @@ def test_plan_batch_flags_bad_rows_and_plans_the_rest():
     assert batch.is_optimal().any()
 
 
+def test_plan_batch_flags_magnitudes_beyond_the_plannable_range_as_a_single_call_does():
+    """A wrench or a position beyond 1e12 (N, m) is "bad_input" in plan_batch as in ForcePlanner.solve
+    (before: the kernel certified the 1e13 N wrench "infeasible"), a huge origin too (Grasp refuses it;
+    before: the row's re-plan raised), and an overflowing row is flagged without a NumPy warning."""
+    import warnings
+
+    rng = np.random.default_rng(22)
+    grasp = random_grasp(rng, 3, model="soft")
+    P, N, W = _batch(rng, grasp, 5)
+    W *= 0.1
+    origins = np.zeros((5, 3))
+    W[1, 0] = 1e13
+    P[2, 1, 2] = 1e13
+    origins[3, 0] = 1e13
+    P[4, 0, 0] = 1e300  # its square overflows
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        batch = plan_batch(P, N, W, grasp, origins=origins)
+    assert list(batch.status[1:]) == ["bad_input"] * 4 and list(batch.reason[1:]) == ["bad_input"] * 4
+    for i in (1, 2, 4):  # what a single call says
+        assert ForcePlanner(grasp, backend="native").solve(W[i], P[i], N[i]).status == "bad_input"
+    assert batch.status[0] == ForcePlanner(grasp, backend="native").solve(W[0], P[0], N[0]).status
+
+
 def test_plan_batch_says_why_at_the_load_limit():
     """BatchPlan.reason: a grasp loaded to 1 - 1e-6 of its capacity (graspopt.load_capacity) that gets
     no optimal plan says "at_load_limit", and the capacity along its wrench (load_capacity again,

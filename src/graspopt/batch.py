@@ -25,6 +25,7 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import problem
+from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
@@ -59,7 +60,8 @@ class BatchPlan:
         rule, diagnosis.note_load_limit); ``"bound_missed"``: the best plan found exceeds the
         solver's bound on max eps by more than problem.STAGE2_ACCEPT; ``"checks_failed"``: it misses
         a limit or equilibrium (solution.verdict); ``"infeasible"``: the solver's certificate that
-        no plan exists; ``"bad_input"``: non-finite numbers or a zero normal; otherwise the
+        no plan exists; ``"bad_input"``: non-finite numbers, a zero normal or magnitudes beyond
+        1e12 (N, N*m, m: ForcePlanner's rule, docs/conventions.md); otherwise the
         solver's status (``"solver_error"``, ``"optimal_inaccurate"``...).
     contact_vector : (B, n_vars) ndarray
         Local contact coordinates (f_t1, f_t2, f_n[, m]) per contact; NaN without a plan.
@@ -230,10 +232,15 @@ def plan_batch(
     layout = Layout.from_grasp(template)
     backend = NativeBackend(layout, objective, tie_break=tie_break)
     kp, program = backend.kp, backend.program
-    # non-finite numbers or zero normals: flagged, never given to the kernel
-    norms = np.einsum("bki,bki->bk", N, N)
-    good = (np.isfinite(P).all(axis=(1, 2)) & np.isfinite(N).all(axis=(1, 2)) & np.isfinite(W).all(axis=1)
-            & np.isfinite(origin_arr).all(axis=1) & (norms.min(axis=1) > 1e-24) & np.isfinite(norms).all(axis=1))
+    # ForcePlanner.solve's input rule, row by row (a single call flags these rows "bad_input" too):
+    # the squares of a row's wrench and positions sum to at most MAX_MAGNITUDE^2 (finite, plannable),
+    # its normals are finite and non-zero; and its origin lies within +-MAX_MAGNITUDE (Grasp's rule).
+    # Flagged rows never reach the kernel.
+    with np.errstate(over="ignore", invalid="ignore"):  # (an overflowing row is flagged, silently)
+        squares = np.einsum("bi,bi->b", W, W) + np.einsum("bki,bki->b", P, P)
+        norms = np.einsum("bki,bki->bk", N, N)
+    good = ((squares <= MAX_MAGNITUDE**2) & np.isfinite(N).all(axis=(1, 2)) & (norms.min(axis=1) >= 1e-24)
+            & (np.abs(origin_arr) <= MAX_MAGNITUDE).all(axis=1))
     idx = np.flatnonzero(good)
     nb = len(idx)
     X = np.zeros((nb, program.n))
