@@ -15,9 +15,12 @@ The planners (plan_forces, ForcePlanner, solve_single_finger) are fuzzed with th
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import re
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -590,3 +593,43 @@ def test_planner_exceptions_of_issue_12() -> None:
     # was Clarabel's failure (a SolverError); the magnitude cannot be planned
     with pytest.raises(ValueError, match="wrench=.*magnitude"):
         go.plan_forces(grasp, [1e300, 0, 0, 0, 0, 0])
+
+
+# --------------------------------------------------------------------------- scene files (the CLI's input)
+
+_DEMO_LINES = (Path(go.__file__).parent / "data" / "demo.toml").read_text().splitlines()
+#: the demo scene's `key = value` lines: each example replaces one value
+_VALUE_LINES = [i for i, line in enumerate(_DEMO_LINES) if re.match(r"^\s*[a-z_]+\s*=", line)]
+toml_junk = st.one_of(
+    st.sampled_from(["nan", "inf", "-inf", "0", "-1", "0.0", "-0.0", "1e-320", "5e-324", "1e300", "1e400",
+                     "99999999999999999999", '"x"', '""', "[]", "[0.0, 0.0]", "[1, 2, 3]", "[[1.0]]", "[nan, 0, 0]",
+                     "[1e300, 0, 0]", "true", "{}", '"1.0"']),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3).map(lambda v: "[" + ", ".join(map(repr, v)) + "]"),
+)
+
+
+@settings(max_examples=_EXPLORE or 30, deadline=None, derandomize=not _EXPLORE,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(line=st.sampled_from(_VALUE_LINES), value=toml_junk)
+def test_hostile_scene_values_give_a_verdict_or_one_error_line(tmp_path, capsys, line: int, value: str) -> None:
+    """The demo scene with one value replaced by junk: `graspopt plan --json` exits 0 or 1 with strict JSON
+    (a verdict), or 2 with one `graspopt: error:` line naming the problem; never 4 (an internal error)."""
+    from graspopt.cli import main
+
+    lines = list(_DEMO_LINES)
+    key = lines[line].split("=")[0]
+    lines[line] = f"{key}= {value}"
+    path = tmp_path / "scene.toml"
+    path.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    CALLS["graspopt plan"] += 1
+    rc = main(["plan", str(path), "--json"])
+    out, err = capsys.readouterr()
+    assert rc in (0, 1, 2), (lines[line], rc, err)
+    if rc == 2:
+        CALLS["graspopt plan:refused"] += 1
+        assert err.startswith("graspopt: error: ") and err.count("\n") == 1, err
+    else:
+        CALLS["check:scene_verdict_json"] += 1
+        assert json.loads(out, parse_constant=lambda name: pytest.fail(f"non-JSON {name} in the output"))
