@@ -88,3 +88,41 @@ def test_hand_requires_q(salisbury):
     grasp = salisbury.grasp(q, obj, **PARAMS)
     with pytest.raises(ValueError, match="q=None"):
         plan_forces(grasp, np.zeros(6), hand=salisbury)
+
+
+#: Two draws of an exploration (Salisbury hand, one joint's limit tightened until it binds) where
+#: plan_forces' stage one ended "optimal_inaccurate" and it flagged the plan (10 of 150 draws):
+#: (wrench, the limit of joint 7, the other joints' limit; N*m).  The slack limits matter: they scale
+#: the model's torque rows (with 100 N*m elsewhere the same draws solve accurately)
+BINDING_TORQUE_CASES = (
+    ([0.21508254593675033, 2.047129690590013, -1.8975927374664554, -0.0020705624997733266,
+      -0.0028464889875551972, -0.0055385575560797685], 0.1799877158508257, 92.07270632197748),
+    ([0.3191600350877722, 1.2253408579936826, 0.5560626884800128, -0.0019772207136556463,
+      -0.004414153782702644, -0.005480586298230976], 0.2106908147687, 114.42355570717446),
+)
+
+
+@pytest.mark.parametrize("case", range(len(BINDING_TORQUE_CASES)))
+def test_plan_forces_with_a_binding_torque_limit_is_certified_not_flagged(salisbury, case):
+    """Where the cvxpy model's solve is inaccurate at a binding joint limit, plan_forces finishes with
+    the direct-Clarabel backend (torque rows included) and its checks: "optimal", at the native
+    backend's optimum (1e-6), every joint within its limit (before: flagged "solver_inaccurate")."""
+    from helpers import plan_defects
+
+    from graspopt import ForcePlanner
+
+    w, limit, others = BINDING_TORQUE_CASES[case]
+    w = np.array(w)
+    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
+    q = salisbury.grasp_configuration(ball)
+    grasp = salisbury.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    limits = np.full(salisbury.nv, others)
+    limits[7] = limit
+    tight = salisbury.with_torque_limits(limits)
+    plan = plan_forces(grasp, w, hand=tight, q=q)
+    assert plan.status == "optimal", plan.info
+    assert plan_defects(plan, grasp, w) == []
+    assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-9) + 1e-12)
+    assert abs(plan.joint_torques[7]) == pytest.approx(limit, rel=1e-6)  # the limit binds
+    native = ForcePlanner(grasp, backend="native", hand=tight, q=q).solve(w)
+    assert plan.objective == pytest.approx(native.objective, rel=1e-6)

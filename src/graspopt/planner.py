@@ -246,8 +246,8 @@ def plan_forces(
     except SolverError as exc:
         # the solver gave up: on a bare min-max grasp the program solved directly may still plan it
         # (seen at 1 - 1e-4 of capacity); else an infeasible problem is named as such, or the failure stands
-        rescued = _direct_plan(Layout.from_grasp(grasp), grasp.G * torsion_scale(grasp), w) \
-            if objective == "minmax" and torque_map is None else None
+        rescued = _direct_plan(Layout.from_grasp(grasp), grasp.G * torsion_scale(grasp), w, torque_map,
+                               torque_limits) if objective == "minmax" else None
         if rescued is None:
             raise explained_failure(exc, grasp, w, torque_map, torque_limits, names) from exc
         x, rescue_info = rescued
@@ -279,7 +279,7 @@ def plan_forces(
     if objective == "minmax":
         x_first = c_first / layout.scale
         project_equilibrium(x_first, Gs, w, slack_weights(layout, slip_slack(layout, x_first)))
-        x, status = _certified(x, x_first, Gs, w, layout, status, info, torque_map is None)
+        x, status = _certified(x, x_first, Gs, w, layout, status, info, torque_map, torque_limits)
     return _checked_plan(grasp, w, layout.scale * x, status, info, objective, torque_map, torque_limits, start)
 
 
@@ -308,7 +308,8 @@ def _checked_plan(
 
 def _certified(
     x: NDArray[np.float64], x_first: NDArray[np.float64], Gs: NDArray[np.float64], w: NDArray[np.float64],
-    layout: Layout, status: str, info: dict[str, object], bare: bool,
+    layout: Layout, status: str, info: dict[str, object], torque_map: NDArray[np.float64] | None,
+    torque_limits: NDArray[np.float64] | None,
 ) -> tuple[NDArray[np.float64], str]:
     """The min-max plan x (scaled, balanced) certified optimal, or flagged; (plan, status).
 
@@ -328,12 +329,18 @@ def _certified(
        solvers.base.active_set_optimum, whose KKT certificate gives the optimum t_opt whatever
        the solver; x is kept when it meets t_opt, else the active set's own plan.
 
+    3. the direct-Clarabel backend's plan of the same program (torque rows included: seen with
+       limits that bind, where stage one ends "optimal_inaccurate" on ~7% of draws), with its
+       re-solves and checks; its tie-break is the backends' (the distance from the nominal plan),
+       not least joint torques.
+
     A plan certified so is "optimal" (``info["certified"]`` says by what).  One still above its
     bound keeps its eps but is flagged ``optimal_inaccurate`` with ``info["reason"] =
     "bound_missed"`` and ``info["bound_gap"]`` (eps / t* - 1).
     """
     t_star = float(info["stage_one"])  # type: ignore[arg-type]
     true_eps = partial(_strict_max_eps, layout)
+    bare = torque_map is None
 
     floor = layout.floor * layout.slack_over_distance()
 
@@ -370,7 +377,7 @@ def _certified(
                     return plan, OPTIMAL
     # the direct backend's plans keep its own checks and the verdict (_checked_plan); they may sit a few
     # percent of a slip floor below it, as every ForcePlanner backend's may (docs/theory.md, "The slip floors")
-    rescued = _direct_plan(layout, Gs, w) if bare else None
+    rescued = _direct_plan(layout, Gs, w, torque_map, torque_limits)
     if rescued is not None:
         x_direct, direct_info = rescued
         info.update(direct_info, certified="direct", stage_one_bound=t_star, stage_one_status=status)
@@ -386,11 +393,12 @@ def _strict_max_eps(layout: Layout, x: NDArray[np.float64]) -> float:
     return layout.max_eps(layout.figures(layout.scale * x), tolerance=0.0)
 
 
-def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64]
+def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64],
+                 torque_map: NDArray[np.float64] | None = None, torque_limits: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], dict[str, object]] | None:
-    """The min-max plan of a bare grasp from the direct-Clarabel backend (the same program, its
-    re-solves and the active set's KKT certificate: solvers.clarabel_conic), when it certifies one;
-    (scaled x, {"stage_one": its t, "unique": ...}) or None.
+    """The min-max plan from the direct-Clarabel backend (the same program, with the hand's torque rows
+    T(q) and limits when given; its re-solves and, bare, the active set's KKT certificate:
+    solvers.clarabel_conic), when it certifies one; (scaled x, {"stage_one": its t, "unique": ...}) or None.
 
     plan_forces' last resort near the load limit, where the cvxpy model's solves stall (seen at
     1 - 1e-4 of capacity: stage one 8% below the optimum, its plan 1e3 times above it, or Clarabel
@@ -399,7 +407,10 @@ def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64]
 
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            result = ClarabelBackend(layout, "minmax", Gs=Gs).solve(Gs, w, true_eps=partial(_strict_max_eps, layout))
+            n_torque = 0 if torque_map is None else torque_map.shape[0]
+            Ts = None if torque_map is None else torque_map * layout.scale
+            result = ClarabelBackend(layout, "minmax", n_torque=n_torque, Gs=Gs).solve(
+                Gs, w, Ts, torque_limits, true_eps=partial(_strict_max_eps, layout))
     except Exception:  # noqa: BLE001 - a last resort: its failure leaves plan_forces' own verdict
         return None
     if result.status != OPTIMAL or result.x is None:
