@@ -199,9 +199,10 @@ def plan_forces(
         ``status`` is ``"optimal"`` only for a plan that passes solution.verdict and, for
         ``"minmax"``, whose true max eps is certified within problem.STAGE2_ACCEPT (1e-6
         relative) of the optimum: by stage one's bound t* (``info["stage_one"]``), by the
-        active set's KKT conditions (``info["certified"] == "active_set"``) or, where the cvxpy
-        solves stall or fail on a bare grasp, by the direct-Clarabel backend's own certificate
-        on the same program (``info["certified"] == "direct"``).  Any other plan is flagged
+        active set's KKT conditions (``info["certified"] == "active_set"``, bare grasps) or, where
+        the cvxpy solves stall or fail, by the direct-Clarabel backend's own certificate on the
+        same program, torque rows included (``info["certified"] == "direct"``; its tie-break is
+        closeness to the nominal plan, even with ``minimize_torques``).  Any other plan is flagged
         ``"optimal_inaccurate"`` and ``info["reason"]`` says why: ``"at_load_limit"`` (with
         ``info["capacity_ratio"]``; bare grasps), ``"bound_missed"`` (with ``info["bound_gap"]``,
         eps / t* - 1), ``"checks_failed"`` (with ``info["checks"]``, the verdict's reasons) or
