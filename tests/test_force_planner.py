@@ -312,3 +312,17 @@ def test_lowered_torque_limit_binds_in_both(salisbury_grasp):
         assert qp.status == "optimal", qp.info
         assert "fallback_solver" not in qp.info, qp.info
         assert np.all(np.abs(qp.joint_torques) <= limits * (1 + 1e-9)) and qp.is_slip_safe(tol=0.0)
+
+
+@pytest.mark.parametrize("backend", ["native", "clarabel"])
+@pytest.mark.parametrize("option", [{"solver_options": {"max_iter": 5}}, {"regularization": 1.0}, {"facets": 8}])
+def test_cone_backends_refuse_qp_options_instead_of_ignoring_them(backend, option):
+    """facets, regularization and solver_options are QP options: a cone backend used to drop them
+    silently, so a user tuning them saw no effect and no reason."""
+    grasp = random_grasp(np.random.default_rng(0), 3)
+    name = next(iter(option))
+    with pytest.raises(ValueError, match=f"{name}: taken by the QP backends only \\(backend='{backend}'"):
+        ForcePlanner(grasp, backend=backend, **option)
+    ForcePlanner(grasp, backend=backend)  # the defaults are no option given
+    if name != "solver_options":  # (OSQP's own option names differ)
+        assert ForcePlanner(grasp, backend="qp", **option).backend_name == "qp:osqp"  # the QP backends take it

@@ -143,7 +143,8 @@ class ForcePlanner:
         tick's configuration (default: the last one given).
     facets : int, default 16
         QP backend: facets of the inscribed polygon of each tangential disc
-        (:data:`graspopt.solvers.qp.DEFAULT_FACETS`).
+        (:data:`graspopt.solvers.qp.DEFAULT_FACETS`).  ``facets``, ``regularization`` and
+        ``solver_options`` are QP options: "native" and "clarabel" refuse them (ValueError).
     regularization : float, optional
         QP backend: weight of the distance-from-nominal term (default 10 with OSQP,
         :data:`graspopt.solvers.qp.DEFAULT_REGULARIZATION` otherwise: the adapter's

@@ -74,9 +74,21 @@ def make_backend(spec: str, layout: Layout, objective: str, **options: Any) -> B
 
 
 # -- the built-in backends: each solver's module is imported when it is first used -------------
+def _refuse_qp_options(backend: str, options: dict[str, Any]) -> None:
+    """ValueError when a QP-only option is given to a cone backend (it would be ignored silently)."""
+    from graspopt.solvers.qp import DEFAULT_FACETS
+
+    given = [name for name, unset in (("solver_options", None), ("regularization", None), ("facets", DEFAULT_FACETS))
+             if options.get(name, unset) != unset]
+    if given:
+        raise ValueError(f"{', '.join(given)}: taken by the QP backends only (backend={backend!r} solves the cone "
+                         "program with its own fixed settings: docs/decisions.md)")
+
+
 def _native(layout: Layout, objective: str, **options: Any) -> Backend:
     from graspopt.solvers.native import NativeBackend
 
+    _refuse_qp_options("native", options)
     return NativeBackend(layout, objective, n_torque=options.get("n_torque", 0),
                          tie_break=options.get("tie_break", True), Gs=options.get("Gs"),
                          warm_start=options.get("warm_start", True))
@@ -85,6 +97,7 @@ def _native(layout: Layout, objective: str, **options: Any) -> Backend:
 def _clarabel(layout: Layout, objective: str, **options: Any) -> Backend:
     from graspopt.solvers.clarabel_conic import ClarabelBackend
 
+    _refuse_qp_options("clarabel", options)
     return ClarabelBackend(layout, objective, n_torque=options.get("n_torque", 0),
                            tie_break=options.get("tie_break", True), Gs=options.get("Gs"))
 
