@@ -126,3 +126,28 @@ def test_plan_forces_with_a_binding_torque_limit_is_certified_not_flagged(salisb
     assert abs(plan.joint_torques[7]) == pytest.approx(limit, rel=1e-6)  # the limit binds
     native = ForcePlanner(grasp, backend="native", hand=tight, q=q).solve(w)
     assert plan.objective == pytest.approx(native.objective, rel=1e-6)
+
+
+def test_plan_forces_rescue_after_a_solver_failure_keeps_the_hand(salisbury, monkeypatch):
+    """When cvxpy's solve fails outright, the direct backend's plan with the torque rows is checked
+    against the joint limits and carries its joint torques, as any plan with a hand does."""
+    from graspopt import SolverError
+    from graspopt import planner as planner_module
+
+    w, limit, others = BINDING_TORQUE_CASES[0]
+    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
+    q = salisbury.grasp_configuration(ball)
+    grasp = salisbury.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    limits = np.full(salisbury.nv, others)
+    limits[7] = limit
+    tight = salisbury.with_torque_limits(limits)
+
+    def fail(*args, **kwargs):
+        raise SolverError("forced failure of the cvxpy solve")
+
+    monkeypatch.setattr(planner_module, "solve_problem", fail)
+    plan = plan_forces(grasp, np.array(w), hand=tight, q=q)
+    assert plan.status == "optimal" and plan.info["certified"] == "direct", plan.info
+    assert plan.joint_torques is not None
+    assert np.allclose(plan.joint_torques, tight.torque_map(q, grasp) @ plan.contact_vector)
+    assert np.all(np.abs(plan.joint_torques) <= limits + 1e-9)

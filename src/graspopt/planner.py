@@ -245,7 +245,7 @@ def plan_forces(
     try:
         status = solve_problem(problem, PLAN_OPTIONS)
     except SolverError as exc:
-        # the solver gave up: on a bare min-max grasp the program solved directly may still plan it
+        # the solver gave up: the min-max program solved directly (torque rows included) may still plan it
         # (seen at 1 - 1e-4 of capacity); else an infeasible problem is named as such, or the failure stands
         rescued = _direct_plan(Layout.from_grasp(grasp), grasp.G * torsion_scale(grasp), w, torque_map,
                                torque_limits) if objective == "minmax" else None
@@ -254,7 +254,7 @@ def plan_forces(
         x, rescue_info = rescued
         return _checked_plan(grasp, w, Layout.from_grasp(grasp).scale * x, OPTIMAL,
                              {"stage_one_status": "solver_error", "certified": "direct", **rescue_info},
-                             objective, None, None, start)
+                             objective, torque_map, torque_limits, start)
     if status not in ACCEPTED:
         raise diagnosed(grasp, w, status, torque_map, torque_limits, names)
     c_value = c_first = model.c_value()
