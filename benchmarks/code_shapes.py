@@ -143,6 +143,20 @@ def _iteration_loops(reps, K, D, V, VD, S, Sd, ld, K0, B0, S0, u, y, rhs):
 # The same loops in C++; Sz<0> reads the size at run time, Sz<13> / Sz<8> fix it at compile time.
 C_LOOPS = r"""
 template <int V> struct Sz { static constexpr int v = V; };
+// L D L' of K[:n, :n] in place (row-major, lower triangle; unit diagonal implied): solvers.kkt._ldl's loops
+template <int F> static inline void ldl(double* K, double* D, double* ld, int n_) {
+    const int n = F > 0 ? F : n_;
+    for (int j = 0; j < n; ++j) {
+        double dj = K[j * n + j];
+        for (int k = 0; k < j; ++k) { ld[k] = K[j * n + k] * D[k]; dj -= K[j * n + k] * ld[k]; }
+        D[j] = dj; double inv = 1.0 / dj;
+        for (int i = j + 1; i < n; ++i) {
+            double acc = K[i * n + j];
+            for (int k = 0; k < j; ++k) acc -= K[i * n + k] * ld[k];
+            K[i * n + j] = acc * inv;
+        }
+    }
+}
 template <class TN, class TY> static inline void factor(double* K, double* D, double* V, double* VD, double* S,
         double* Sd, double* ld, int nb, int N_, int ny_, const double* K0, const double* B0, const double* S0) {
     const int N = TN::v > 0 ? TN::v : N_, ny = TY::v > 0 ? TY::v : ny_;
@@ -150,16 +164,7 @@ template <class TN, class TY> static inline void factor(double* K, double* D, do
     for (int bk = 0; bk < nb; ++bk) {
         double *Kb = K + bk * N * N, *Db = D + bk * N, *Vb = V + bk * ny * N, *VDb = VD + bk * ny * N;
         for (int i = 0; i < N * N; ++i) Kb[i] = K0[bk * N * N + i];
-        for (int j = 0; j < N; ++j) {
-            double dj = Kb[j * N + j];
-            for (int k = 0; k < j; ++k) { ld[k] = Kb[j * N + k] * Db[k]; dj -= Kb[j * N + k] * ld[k]; }
-            Db[j] = dj; double inv = 1.0 / dj;
-            for (int i = j + 1; i < N; ++i) {
-                double acc = Kb[i * N + j];
-                for (int k = 0; k < j; ++k) acc -= Kb[i * N + k] * ld[k];
-                Kb[i * N + j] = acc * inv;
-            }
-        }
+        ldl<TN::v>(Kb, Db, ld, N);
         for (int i = 0; i < N; ++i) ld[i] = 1.0 / Db[i];
         for (int c = 0; c < ny; ++c) {
             for (int i = 0; i < N; ++i) {
@@ -175,16 +180,7 @@ template <class TN, class TY> static inline void factor(double* K, double* D, do
             S[i * ny + j] -= acc;
         }
     }
-    for (int j = 0; j < ny; ++j) {
-        double dj = S[j * ny + j];
-        for (int k = 0; k < j; ++k) { ld[k] = S[j * ny + k] * Sd[k]; dj -= S[j * ny + k] * ld[k]; }
-        Sd[j] = dj; double inv = 1.0 / dj;
-        for (int i = j + 1; i < ny; ++i) {
-            double acc = S[i * ny + j];
-            for (int k = 0; k < j; ++k) acc -= S[i * ny + k] * ld[k];
-            S[i * ny + j] = acc * inv;
-        }
-    }
+    ldl<TY::v>(S, Sd, ld, ny);
 }
 template <class TN, class TY> static inline void solve(const double* K, const double* D, const double* V,
         const double* VD, const double* S, const double* Sd, double* u, double* y, int nb, int N_, int ny_,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cross", "norm"]
+__all__ = ["cross", "norm", "same_bits"]
 
 
 def cross(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
@@ -25,15 +25,20 @@ def cross(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
-def norm(a: ArrayLike, axis: int = -1) -> NDArray[np.float64] | float:
+def same_bits(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+    """True when two float arrays hold the same shape and bits: a tick's cache test (~0.2 us, ~10x
+    cheaper than numpy.array_equal; NaN equals the same NaN)."""
+    return a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def norm(a: ArrayLike, axis: int = -1) -> NDArray[np.float64]:
     """Euclidean norm over ``axis`` without squaring: finite wherever the norm is.
 
     numpy.linalg.norm squares first, so it overflows (inf, and a RuntimeWarning) from
     components of ~1.3e154 on; hypot never does.  An empty axis has norm 0.
     """
     a = np.asarray(a, dtype=float)
-    if a.shape[axis] == 0:
-        return np.zeros(np.delete(a.shape, axis)) if a.ndim > 1 else 0.0
+    if a.shape[axis] == 0:  # (hypot's reduction has no identity)
+        return np.zeros(np.delete(a.shape, axis))
     with np.errstate(invalid="ignore"):  # (NaN in, NaN out, no warning: callers refuse it)
-        out = np.hypot.reduce(a, axis=axis)
-    return float(out) if np.ndim(out) == 0 else out
+        return np.asarray(np.hypot.reduce(a, axis=axis))

@@ -441,7 +441,7 @@ def _bench_cmd(args: argparse.Namespace) -> int:
                 continue
             cold = str(entry.get("criterion", "")).startswith("cold")
             value = entry["cold_speedup"] if cold else entry["speedup"]
-            speedup = _number(value, ".2f") + ("x" if value is not None else "")
+            speedup = f"{value:.2f}x" if value is not None else "n/a"
             label = "cold speed-up" if cold else "speed-up"
             print(f"  {key:16s} {label} {speedup:>8s} (target {entry['speedup_target']:g}x): {mark}")
     failed = [k for k, m in missed.items() if m]

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import same_bits
 from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
@@ -404,8 +405,7 @@ class ForcePlanner:
             return self._fallback(grasp, frames, w, flag, start, info)
         cached, self._figures = self._figures, None
         # the answer's own c and figures were computed by its check (_true_objective): kept
-        if cached is not None and cached[0].shape == result.x.shape and cached[0].tobytes() == result.x.tobytes():
-            # (the same bits: a byte comparison, ~10x cheaper than np.array_equal on a tick)
+        if cached is not None and same_bits(cached[0], result.x):
             _x, c, figures = cached
         else:
             c, figures = self.layout.scale * result.x, None

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt._linalg import same_bits
 from graspopt.grasp import Grasp
 from graspopt.layout import MARGIN_FLOOR, Layout, distance_floor, nominal_plan, torsion_scale
 from graspopt.status import OBJECTIVES
@@ -158,7 +159,7 @@ class ConicProgram:
         kept for the next tick while the limits stay the same (a hand's usually do)."""
         cached = self._limits_cache
         limits = np.asarray(limits, dtype=float)
-        if cached and cached[0].shape == limits.shape and cached[0].tobytes() == limits.tobytes():  # the same bits
+        if cached and same_bits(cached[0], limits):
             return cached[1], cached[2]
         finite = np.isfinite(limits)
         terms = (self.t_sign * finite[self.t_src[0]], np.tile(np.where(finite, limits, 1.0), 2))

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import same_bits
 from graspopt._validate import finite_number, positive, readonly, shown, vector3
 from graspopt.grasp import Grasp
 from graspopt.robot.grasping import fingertip_grasp, place_fingertips
@@ -320,7 +321,7 @@ class Hand:
         """
         qq = self._q(q)
         last = self._state
-        if last is not None and last.q.tobytes() == qq.tobytes():
+        if last is not None and same_bits(last.q, qq):
             return last
         self._state = HandState.compute(self.model, self.data, self.fingertip_frame_ids, qq)
         return self._state

@@ -71,7 +71,7 @@ def friction_coefficient_from_slip(
     if fn.ndim != 1:
         raise ValueError(f"normal_force of shape {fn.shape}: must be a 1-D time series (T,)")
     if ft.ndim == 2:
-        ft = np.asarray(norm(ft, axis=1))  # (NaN rows stay NaN: refused as non-finite below)
+        ft = norm(ft, axis=1)  # (NaN rows stay NaN: refused as non-finite below)
     if ft.shape != fn.shape:
         raise ValueError(
             f"tangential_force of shape {np.shape(tangential_force)}: must be (T,) or (T, k) "
