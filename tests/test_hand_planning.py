@@ -102,6 +102,18 @@ BINDING_TORQUE_CASES = (
 )
 
 
+def _binding_case(hand, case: int):
+    """(wrench, q, grasp, limits, the hand with them) of BINDING_TORQUE_CASES[case]: the Salisbury hand on
+    a 30 mm ball."""
+    w, limit, others = BINDING_TORQUE_CASES[case]
+    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
+    q = hand.grasp_configuration(ball)
+    grasp = hand.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
+    limits = np.full(hand.nv, others)
+    limits[7] = limit
+    return np.array(w), q, grasp, limits, hand.with_torque_limits(limits)
+
+
 @pytest.mark.parametrize("case", range(len(BINDING_TORQUE_CASES)))
 def test_plan_forces_with_a_binding_torque_limit_is_certified_not_flagged(salisbury, case):
     """Where the cvxpy model's solve is inaccurate at a binding joint limit, plan_forces finishes with
@@ -111,19 +123,12 @@ def test_plan_forces_with_a_binding_torque_limit_is_certified_not_flagged(salisb
 
     from graspopt import ForcePlanner
 
-    w, limit, others = BINDING_TORQUE_CASES[case]
-    w = np.array(w)
-    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
-    q = salisbury.grasp_configuration(ball)
-    grasp = salisbury.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
-    limits = np.full(salisbury.nv, others)
-    limits[7] = limit
-    tight = salisbury.with_torque_limits(limits)
+    w, q, grasp, limits, tight = _binding_case(salisbury, case)
     plan = plan_forces(grasp, w, hand=tight, q=q)
     assert plan.status == "optimal", plan.info
     assert plan_defects(plan, grasp, w) == []
     assert np.all(np.abs(plan.joint_torques) <= limits * (1 + 1e-9) + 1e-12)
-    assert abs(plan.joint_torques[7]) == pytest.approx(limit, rel=1e-6)  # the limit binds
+    assert abs(plan.joint_torques[7]) == pytest.approx(limits[7], rel=1e-6)  # the limit binds
     native = ForcePlanner(grasp, backend="native", hand=tight, q=q).solve(w)
     assert plan.objective == pytest.approx(native.objective, rel=1e-6)
 
@@ -134,19 +139,13 @@ def test_plan_forces_rescue_after_a_solver_failure_keeps_the_hand(salisbury, mon
     from graspopt import SolverError
     from graspopt import planner as planner_module
 
-    w, limit, others = BINDING_TORQUE_CASES[0]
-    ball = Sphere(center=[0, 0, 0.105], radius=0.03)
-    q = salisbury.grasp_configuration(ball)
-    grasp = salisbury.grasp(q, ball, mu=0.8, torsion=0.004, f_nom=1.0, f_crush=15.0, beta=0.02)
-    limits = np.full(salisbury.nv, others)
-    limits[7] = limit
-    tight = salisbury.with_torque_limits(limits)
+    w, q, grasp, limits, tight = _binding_case(salisbury, 0)
 
     def fail(*args, **kwargs):
         raise SolverError("forced failure of the cvxpy solve")
 
     monkeypatch.setattr(planner_module, "solve_problem", fail)
-    plan = plan_forces(grasp, np.array(w), hand=tight, q=q)
+    plan = plan_forces(grasp, w, hand=tight, q=q)
     assert plan.status == "optimal" and plan.info["certified"] == "direct", plan.info
     assert plan.joint_torques is not None
     assert np.allclose(plan.joint_torques, tight.torque_map(q, grasp) @ plan.contact_vector)
