@@ -15,7 +15,7 @@ SRC = Path(graspopt.__file__).parent
 
 #: the layers of docs/architecture.md, top (0) to bottom; a module is matched by its longest prefix
 LAYERS: dict[str, int] = {
-    "_validate": 0, "_linalg": 0, "exceptions": 0, "status": 0,
+    "_validate": 0, "_linalg": 0, "_jit": 0, "exceptions": 0, "status": 0,
     "contact": 1, "grasp": 1, "analytic": 1, "layout": 1,
     "problem": 2,
     "solution": 3,

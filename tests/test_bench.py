@@ -26,6 +26,7 @@ def quick(tmp_path_factory):
     return out, result
 
 
+@pytest.mark.long
 def test_quick_benchmark_writes_its_files(quick):
     out, result = quick
     for name in ("bench.json", "bench.md", "speed.png", "quality.png"):
@@ -41,6 +42,7 @@ def test_quick_benchmark_writes_its_files(quick):
     assert "| method | k=2 | k=4 |" in md
 
 
+@pytest.mark.long
 def test_json_has_every_field(quick):
     _, r = quick
     assert r["meta"]["quick"] is True and r["meta"]["seed"] == 1

@@ -352,24 +352,3 @@ def test_capacity_escapes_contact_names(tmp_path, capsys):
     assert "\x1b" not in out and "\r" not in out
     assert not any(x.startswith("verdict") for x in out.splitlines())
     assert "left\\x1b[2K\\rverdict: HELD" in out
-
-
-def test_a_first_compile_is_announced_once_on_stderr(capsys):
-    """numba compiling graspopt's code (a first use, ~40 s) prints COMPILE_NOTICE once; compiling
-    someone else's code, and loading from the cache, print nothing."""
-    import numba
-
-    from graspopt.cli import COMPILE_NOTICE, announce_compilation
-
-    listener = announce_compilation()
-    assert announce_compilation() is listener  # one listener however often main() runs
-    listener.announced = False  # (whatever compiled before this test in this process)
-    foreign: dict = {"__name__": "not_graspopt"}
-    exec("def f(x):\n    return x + 1\n", foreign)
-    numba.njit(foreign["f"])(1)  # a compile, but not graspopt's
-    assert COMPILE_NOTICE not in capsys.readouterr().err
-    ours: dict = {"__name__": "graspopt._compile_probe"}  # a function that numba sees as graspopt's
-    exec("def g(x):\n    return x * 2\n\ndef h(x):\n    return x * 3\n", ours)
-    numba.njit(ours["g"])(1)
-    numba.njit(ours["h"])(1)
-    assert capsys.readouterr().err.count(COMPILE_NOTICE) == 1

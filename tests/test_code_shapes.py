@@ -9,6 +9,9 @@ import shutil
 import pytest
 from helpers import load_benchmark
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 
 @pytest.fixture(scope="module")
 def shapes():

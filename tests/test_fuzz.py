@@ -34,7 +34,8 @@ from graspopt import sensing as S
 from graspopt.control import AdaptiveGrip, NormalForceController
 from graspopt.exceptions import GraspOptError
 
-pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+#: a long battery (`python -m pytest --full`, tests/conftest.py), run with every RuntimeWarning an error
+pytestmark = [pytest.mark.long, pytest.mark.filterwarnings("error::RuntimeWarning")]
 
 # Deterministic in the suite (the same examples every run, so a shared CI run never fails at
 # random); GRASPOPT_FUZZ_EXAMPLES=1500 explores with fresh random examples (41,774 calls in 53 s,

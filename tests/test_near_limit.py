@@ -55,6 +55,9 @@ from test_capacity import bisection_capacity
 from graspopt import ForcePlan, ForcePlanner, InfeasibleGraspError, SolverError, load_capacity, plan_batch, plan_forces
 from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 LEVELS = (1e-2, 1e-4, 1e-6)
 SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
 BACKENDS = SOCP + ("qp", "qp:daqp")
@@ -319,9 +322,10 @@ def test_a_two_finger_vertex_at_1e4_is_the_exact_optimum() -> None:
     """Seed 7025 (a point contact and a passive soft one, 1 - 1e-4 of capacity): equilibrium leaves one
     internal force, and along it the optimum is where the point contact reaches F_crush (the passive
     contact's slip term falls towards it).  Found independently here (the null space of G, f_n = F_crush
-    solved for, eps = beta / slip distance from helpers), every SOCP backend plans it to 1e-9.  Before,
-    every backend flagged it: the interior-point bounds were 13% below it and the active set's Newton
-    steps stalled at this vertex (solvers.base.active_set_optimum now solves H dy = -h there)."""
+    solved for, eps = beta / slip distance from helpers), every SOCP backend plans it to within that
+    computation's own rounding (~1e-6 here).  Before, every backend flagged it: the interior-point bounds
+    were 13% below it and the active set's Newton steps stalled at this vertex
+    (solvers.base.active_set_optimum now solves H dy = -h there)."""
     import scipy.linalg
     from helpers import slip_distances
 
@@ -344,8 +348,14 @@ def test_a_two_finger_vertex_at_1e4_is_the_exact_optimum() -> None:
     assert passive_eps(-1e-6 * np.sign(basis[fn, 0])) > optimum
     c_opt = particular + lam * basis[:, 0]
     assert point.alpha * abs(c_opt[fn] - point.f_nom) + point.beta / slip_distances(grasp, c_opt)[0] < optimum
+    # How exact the independent optimum itself is: the least-squares point is backward stable, so c is off by
+    # ~u * cond(G) * |c|, and the passive slip distance (a difference of terms ~1e5 times larger than it at
+    # this load) carries that error, relative to itself, into eps = beta / distance.
+    terms = np.abs(c_opt).max() * np.linalg.cond(G) + np.abs(c_opt).sum()
+    rtol = 8 * np.finfo(float).eps * terms / float(slip_distances(grasp, c_opt)[1])
+    assert rtol < 1e-5  # still far tighter than the 13% the backends missed this vertex by before
     for backend in SOCP:
         plan = _plan(backend, grasp, w)
         assert plan is not None and plan.status == "optimal", (backend, plan and plan.info)
         assert plan_defects(plan, grasp, w) == [], backend
-        assert abs(max_eps(grasp, plan) - optimum) <= 1e-9 * optimum, (backend, max_eps(grasp, plan), optimum)
+        assert abs(max_eps(grasp, plan) - optimum) <= rtol * optimum, (backend, max_eps(grasp, plan), optimum)

@@ -43,6 +43,9 @@ def test_notebook_is_stripped(path):
 LABEL_CHECK = """
 import matplotlib.pyplot as _plt
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 _graspopt_label_problems = []
 
 

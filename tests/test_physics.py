@@ -25,6 +25,9 @@ from graspopt.physics.assets import object_inertia, resolve_package_uris  # noqa
 from graspopt.robot import Box, Cylinder, Hand  # noqa: E402
 from graspopt.scene import demo_scene_path  # noqa: E402
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 
 @pytest.fixture(scope="module")
 def salisbury():

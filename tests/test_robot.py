@@ -411,11 +411,12 @@ def test_cylinder_queries() -> None:
 def test_box_queries() -> None:
     rot = pin.rpy.rpyToMatrix(0.3, -0.2, 0.9)
     b = Box([0.1, 0, 0], rot, [0.2, 0.4, 0.6])
-    local = np.array([0.05, 0.1, 0.25])  # inside, nearest face +z (0.05 away)
+    # inside, nearest face +z by a clear margin (0.03 m away; +x 0.08, +y 0.1), so no tie for rounding to decide
+    local = np.array([0.02, 0.1, 0.27])
     p, n, d = b.project(b.center + rot @ local)
-    np.testing.assert_allclose(p, b.center + rot @ [0.05, 0.1, 0.3])
+    np.testing.assert_allclose(p, b.center + rot @ [0.02, 0.1, 0.3])
     np.testing.assert_allclose(n, rot[:, 2])
-    assert d == pytest.approx(-0.05)
+    assert d == pytest.approx(-0.03)
     corner = np.array([0.1, 0.2, 0.3])
     p, n, d = b.project(b.center + rot @ (corner + 0.01))
     np.testing.assert_allclose(p, b.center + rot @ corner)

@@ -11,6 +11,9 @@ from __future__ import annotations
 import pytest
 from helpers import load_benchmark
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 #: A tick may not block: generous for a shared 2-core machine (a tick is ~0.1-5 ms; the first
 #: of a new planner compiles nothing but can reach ~0.3 s), far below the 17 s seen in issue 12.
 MAX_TICK_S = 2.0

@@ -21,10 +21,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import problem
+from graspopt._jit import njit, prange
 from graspopt._validate import MAX_MAGNITUDE
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp

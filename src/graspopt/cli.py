@@ -25,7 +25,7 @@ Every error is one line on stderr, ``graspopt: error: ...``; user-supplied text
 (names, paths, values) is printed with control characters escaped, so a scene
 cannot move the cursor or fake a verdict line.  ``GRASPOPT_DEBUG=1`` adds the
 traceback of an internal error.  The first run after an install also prints one line on
-stderr while numba compiles graspopt's kernels (:data:`COMPILE_NOTICE`; stdout stays clean).
+stderr while numba compiles graspopt's kernels (``graspopt._jit.COMPILE_NOTICE``; stdout stays clean).
 
 Adding a subcommand: write ``_x_args(parser)`` and ``_x(args) -> int`` and add one
 entry to :data:`COMMANDS`.  The heavy modules (cvxpy, Pinocchio, matplotlib) are
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
     from graspopt.scene import Scene
     from graspopt.solution import ForcePlan
 
-__all__ = ["COMMANDS", "COMPILE_NOTICE", "EXIT_STATUS", "announce_compilation", "main", "plan_to_dict", "run_capacity",
+__all__ = ["COMMANDS", "EXIT_STATUS", "main", "plan_to_dict", "run_capacity",
            "run_scene"]
 
 EXIT_OK, EXIT_NOT_HELD, EXIT_BAD_INPUT, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 2, 3, 4
@@ -558,47 +558,10 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: What a first use prints while numba compiles graspopt's kernels (otherwise ~40 s of silence).
-COMPILE_NOTICE = ("graspopt: numba is compiling graspopt's kernels on their first use (once per installation, "
-                  "cached afterwards; up to ~40 s for the native solver)...")
-
-
-def announce_compilation() -> Any:
-    """Print :data:`COMPILE_NOTICE` on stderr, once, when numba starts compiling graspopt's code.
-
-    Loading compiled code from numba's cache is not compiling (no notice).  Uses numba's event
-    API (``numba.core.event``, "numba:compile"); returns the registered listener.
-    """
-    from numba.core import event
-
-    class FirstCompile(event.Listener):
-        announced = False
-
-        def on_start(self, ev: Any) -> None:
-            dispatcher = (ev.data or {}).get("dispatcher")
-            module = str(getattr(getattr(dispatcher, "py_func", None), "__module__", "") or "")
-            if not self.announced and module.split(".")[0] == "graspopt":
-                self.announced = True
-                print(COMPILE_NOTICE, file=sys.stderr, flush=True)
-
-        def on_end(self, ev: Any) -> None:
-            pass
-
-    global _compile_listener
-    if _compile_listener is None:  # once a process, however often main() runs
-        _compile_listener = FirstCompile()
-        event.register("numba:compile", _compile_listener)
-    return _compile_listener
-
-
-_compile_listener: Any = None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``graspopt`` console script; returns the exit status (:data:`EXIT_STATUS`)."""
     try:
         args = _parser().parse_args(argv)
-        announce_compilation()
         return COMMANDS[args.command][2](args)
     except CLIError as exc:
         _error(exc)

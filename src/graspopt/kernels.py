@@ -22,8 +22,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from graspopt._jit import njit
 from graspopt.contact import unit_frame
 
 __all__ = [

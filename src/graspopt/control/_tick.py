@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from graspopt._jit import njit
 from graspopt.kernels import contact_figures_compiled
 from graspopt.sensing.estimation import NO_CONTACT_STATUS, OK_STATUS
 

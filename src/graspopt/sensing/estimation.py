@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._jit import njit
 from graspopt._linalg import cross
 from graspopt._validate import MAX_MAGNITUDE, finite_number, shown
 from graspopt.sensing.inversion import SensingStatus, _solve_ellipsoid_rows

@@ -86,9 +86,9 @@ import math
 from enum import IntEnum
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from graspopt._jit import njit
 from graspopt._linalg import cross
 
 __all__ = ["SensingStatus", "solve_cylinder_side", "solve_ellipsoid", "unit_rows"]

@@ -12,7 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from graspopt._jit import njit
 
 __all__ = [
     "NONNEG", "SOC", "ZERO", "jordan_product", "kernel", "lambda_solve", "max_step", "nt_scaling",

@@ -38,8 +38,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from graspopt._jit import njit
 from graspopt.solvers.cones import (
     NONNEG,
     SOC,
