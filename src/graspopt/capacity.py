@@ -79,7 +79,8 @@ class BindingLimit:
     joint : int or None
         Velocity index of the joint (torque limits).
     name : str
-        ``"contact 2"`` or the joint's name (``Hand.dof_names``).
+        The contact's name (:attr:`graspopt.Contact.name`; ``"contact 2"`` for an unnamed one) or
+        the joint's name (``Hand.dof_names``).
     dual : float
         The constraint's dual value at the optimum: d(capacity)/d(limit), per N of relaxation
         for contact limits (slip: per N added to mu f_n - |f_t| ...), per N*m for torque limits,
@@ -333,13 +334,14 @@ def load_capacity(
             slack = (contact.mu * ci[2] - contact.mu * abs(ci[3]) / contact.k_torsion - load) / (contact.mu * ref)
         else:
             slack = (contact.mu * ci[2] - load) / (contact.mu * ref)
+        label = f"contact {i}" if contact.name is None else contact.name
         dual = float(sum(_dual(k).sum() for k in slip[i]))
         # scale mu f_n: relaxing mu (and K') by a fraction e widens the cone by e mu f_n
-        found.append(BindingLimit("slip", i, None, f"contact {i}", dual / d_norm,
+        found.append(BindingLimit("slip", i, None, label, dual / d_norm,
                                   dual * contact.mu * max(float(ci[2]), 0.0) / d_norm, float(slack)))
         for kind, con, gap in (("crush", upper, f_crush[i] - f_n[i]), ("f_min", lower, f_n[i] - f_min[i])):
             dual = float(_dual(con)[i]) if _dual(con).size > i else 0.0
-            found.append(BindingLimit(kind, i, None, f"contact {i}", dual / d_norm, dual * ref / d_norm,  # type: ignore[arg-type]
+            found.append(BindingLimit(kind, i, None, label, dual / d_norm, dual * ref / d_norm,  # type: ignore[arg-type]
                                       float(gap) / ref))
     if torque_cons and torque_map is not None and limits is not None:
         tau_val = torque_map @ c

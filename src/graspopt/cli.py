@@ -100,14 +100,19 @@ def _plan(scene: Scene, wrench: Any) -> ForcePlan:
     return plan_forces(scene.grasp, wrench, scene.objective, hand=scene.hand, q=scene.q)  # type: ignore[arg-type]
 
 
-def plan_to_dict(plan: ForcePlan, names: Sequence[str]) -> dict[str, Any]:
-    """JSON-ready summary of a plan (SI units; non-finite numbers are left to the caller)."""
+def plan_to_dict(plan: ForcePlan, names: Sequence[str] | None = None) -> dict[str, Any]:
+    """JSON-ready summary of a plan (SI units; non-finite numbers are left to the caller).
+
+    ``names`` label the contacts; default: their own names (``plan.contact_labels()``: the
+    Contact's name, else ``"contact i"``).
+    """
     import numpy as np
 
+    labels = plan.contact_labels()
     contacts = []
     for i, c in enumerate(plan.grasp.contacts):
         contacts.append({
-            "name": names[i] if i < len(names) else f"contact {i}",
+            "name": names[i] if names is not None and i < len(names) else labels[i],
             "active": c.active, "model": c.model,
             "position": c.position.tolist(), "normal": c.normal.tolist(),
             "force_world": plan.forces_world[i].tolist(), "moment_world": plan.moments_world[i].tolist(),

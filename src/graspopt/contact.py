@@ -111,6 +111,10 @@ class Contact:
     active : bool, default True
         Active (sensorised) contacts enter the planner's objective; passive ones
         are only kept slip-safe and within their force limits.
+    name : str, optional
+        A label ("thumb"): non-empty, printable text.  It names the contact in plans'
+        tables, reasons and JSON (:attr:`graspopt.ForcePlan.contact_names`); without
+        one the contact is known by its index.  It does not enter the planning.
 
     Raises
     ------
@@ -133,6 +137,7 @@ class Contact:
     beta: float = 0.0
     model: ContactModel = "soft"
     active: bool = True
+    name: str | None = None
     frame: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __init__(
@@ -149,6 +154,7 @@ class Contact:
         beta: float = 0.0,
         model: str = "soft",
         active: bool = True,
+        name: str | None = None,
     ) -> None:
         set_ = object.__setattr__
         p = point3("position", position)
@@ -193,16 +199,22 @@ class Contact:
         _plannable("beta", b, "", zero_ok=True)
         if not isinstance(active, bool | np.bool_):
             raise ValueError(f"active={shown(active)}: must be True or False")
+        if name is not None:
+            if not isinstance(name, str):
+                raise ValueError(f"name={shown(name)}: must be a string (or None: the contact is known by its index)")
+            if not name or not name.isprintable():
+                raise ValueError(f"name={shown(name)}: must be non-empty printable text (no newlines, tabs or "
+                                 "other control characters)")
         p.flags.writeable = False
         n.flags.writeable = False
         frame = tangent_basis(n)
         frame.flags.writeable = False
-        for name, value in (
+        for key, value in (
             ("position", p), ("normal", n), ("mu", mu_), ("torsion", k), ("f_min", lo),
             ("f_crush", hi), ("f_nom", nom), ("alpha", a), ("beta", b), ("model", model),
-            ("active", bool(active)), ("frame", frame),
+            ("active", bool(active)), ("name", None if name is None else str(name)), ("frame", frame),
         ):
-            set_(self, name, value)
+            set_(self, key, value)
 
     @property
     def is_soft(self) -> bool:

@@ -116,6 +116,12 @@ class Grasp:
     origin : (3,) array_like
         Point about which wrench moments are taken, world frame, m (coordinates within +-1e12).
 
+    Attributes
+    ----------
+    names : tuple of (str or None)
+        Each contact's :attr:`Contact.name <graspopt.Contact.name>` (None: unnamed, known by its
+        index), read once here (plans and a ForcePlanner's ticks share it).
+
     Raises
     ------
     ValueError
@@ -135,6 +141,7 @@ class Grasp:
             if not isinstance(c, Contact):
                 raise ValueError(f"contacts[{i}]={shown(c)}: must be a graspopt.Contact")
         self.origin = point3("origin", origin)
+        self.names: tuple[str | None, ...] = tuple(c.name for c in self.contacts)
         dims = [c.dim for c in self.contacts]
         #: index of contact i's first local coordinate in the stacked vector c
         self.offsets: tuple[int, ...] = tuple(int(x) for x in np.cumsum([0, *dims])[:-1])

@@ -471,7 +471,7 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
                 return f"defaults.{k}" if k in defaults else (f"{key}.{k}" if k in _CONTACT_KEYS else None)
 
             try:
-                contact = Contact(position=spec["position"], normal=spec["normal"], **params)
+                contact = Contact(position=spec["position"], normal=spec["normal"], name=spec.get("name"), **params)
             except (ValueError, TypeError) as exc:
                 raise _located(source, exc, where, key) from None
             if np.dot(contact.normal, origin - contact.position) < -1e-9 * (1 + np.linalg.norm(contact.position)):

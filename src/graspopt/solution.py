@@ -146,6 +146,15 @@ class ForcePlan:
             joint_torques=joint_torques, info={} if info is None else info,
         )
 
+    @property
+    def contact_names(self) -> tuple[str | None, ...]:
+        """Each contact's name (:attr:`graspopt.Contact.name`; None: unnamed, known by its index)."""
+        return self.grasp.names
+
+    def contact_labels(self) -> list[str]:
+        """Each contact's name, or ``"contact i"`` for an unnamed one (the CLI's and JSON's labels)."""
+        return [f"contact {i}" if n is None else n for i, n in enumerate(self.contact_names)]
+
     def equilibrium_residual(self) -> float:
         """||G c + wrench||_inf, N or N*m: how far the plan is from balancing the wrench (NaN when any entry is)."""
         from graspopt.kernels import equilibrium_residual_compiled  # numba: not at ``import graspopt``
@@ -175,12 +184,16 @@ class ForcePlan:
         return verdict(self, torque_limits=torque_limits).held
 
     def table(self) -> str:
-        """Per-contact table: f_n, |f_t|, m, eps, margin (SI units)."""
-        lines = [f"{'#':>2} {'model':>5} {'act':>3} {'f_n [N]':>9} {'|f_t| [N]':>9} "
+        """Per-contact table: index (and name, when a contact has one), f_n, |f_t|, m, eps, margin (SI units)."""
+        names = ["" if n is None else n for n in self.contact_names]
+        width = max(4, *(len(n) for n in names)) if any(names) else 0
+        name_col = f" {'name':<{width}}" if width else ""
+        lines = [f"{'#':>2}{name_col} {'model':>5} {'act':>3} {'f_n [N]':>9} {'|f_t| [N]':>9} "
                  f"{'m [N*m]':>10} {'eps':>10} {'margin':>10}"]
         for i, c in enumerate(self.grasp.contacts):
+            name = f" {names[i]:<{width}}" if width else ""
             lines.append(
-                f"{i:>2} {c.model:>5} {'yes' if c.active else 'no':>3} {self.normal_forces[i]:9.4f} "
+                f"{i:>2}{name} {c.model:>5} {'yes' if c.active else 'no':>3} {self.normal_forces[i]:9.4f} "
                 f"{np.hypot(*self.tangential_forces[i]):9.4f} {self.torsional_moments[i]:10.2e} "
                 f"{self.epsilon[i]:10.4g} {self.margins[i]:10.3e}"
             )
@@ -219,7 +232,7 @@ def _equilibrium_arrays(plan: ForcePlan) -> tuple[FloatArray, FloatArray, FloatA
 
 
 def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
-            names: Sequence[str] | None = None, joint_names: Sequence[str] | None = None,
+            names: Sequence[str | None] | None = None, joint_names: Sequence[str] | None = None,
             layout: Layout | None = None) -> Verdict:
     """The one rule for "this plan holds the object" (CLI, its JSON and :meth:`ForcePlan.is_held`).
 
@@ -238,7 +251,8 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     The solver's status is not part of the rule: an ``optimal_inaccurate`` plan that
     passes every check holds (the checks are on the plan itself, not on the solver's
     claim), and an ``optimal`` one that fails a check does not.  ``names`` and
-    ``joint_names`` label contacts and joints in the reasons (default: their indices).
+    ``joint_names`` label contacts and joints in the reasons (default: the contacts' own
+    names, :attr:`ForcePlan.contact_names`, else their indices; the joints' indices).
     ``layout`` (``Layout.from_grasp(plan.grasp)``), when the caller has it, saves reading
     the contacts' parameters one by one (a ForcePlanner, every tick).
     """
@@ -269,8 +283,10 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
         slips = margins < -LIMIT_TOL
         on_limit = ~slips & active & ~np.isfinite(epsilon)
         low, high = outside_force_limits(normal, f_min, f_crush)
+        if names is None:
+            names = plan.contact_names
         for i in np.flatnonzero(slips | on_limit | low | high).tolist():
-            label = repr(names[i]) if names is not None and i < len(names) else str(i)
+            label = repr(names[i]) if i < len(names) and names[i] is not None else str(i)
             margin, f_n = float(margins[i]), float(normal[i])
             if slips[i]:
                 reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")

@@ -50,6 +50,9 @@ def fingertip_grasp(
         else:
             for i in range(k):
                 per_finger[i][key] = value
+    for i, frame in enumerate(hand.fingertip_frames):  # contacts are named after their fingertips (or name=[...])
+        if frame and frame.isprintable():
+            per_finger[i].setdefault("name", frame)
     centres = hand.state(q).fingertip_positions
     contacts = []
     for i, c in enumerate(centres):

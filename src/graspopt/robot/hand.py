@@ -518,7 +518,9 @@ class Hand:
         **contact_params
             Passed to every :class:`~graspopt.contact.Contact` (``mu``,
             ``f_nom``, ``f_crush``, ``torsion``, ``model``, ...).  A list or
-            tuple value gives one value per finger.
+            tuple value gives one value per finger.  Each contact is named after
+            its fingertip frame (:attr:`fingertip_frames`) unless ``name`` (one
+            per finger) says otherwise.
 
         Raises
         ------
