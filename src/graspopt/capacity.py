@@ -249,7 +249,9 @@ def load_capacity(
         holdable on its own.
     hand, q : graspopt.robot.Hand and its configuration (nq,), optional
         With a hand, |tau_j| <= ``hand.torque_limits`` is a limit too (joints without a limit
-        add none).
+        add none).  A grasp from :meth:`Hand.grasp <graspopt.robot.Hand.grasp>` does not carry
+        its hand: without ``hand`` and ``q`` the capacity is the contacts' alone (torque
+        limits left out, so it can be far above what the actuators hold).
 
     Returns
     -------
