@@ -8,6 +8,7 @@ theme:
 nav:
   - Home: index.md
   - Command line: cli.md
+  - Scene files: scenes.md
   - Your own hand: own_hand.md
   - Closed loop: closed_loop.md
   - Physics (MuJoCo): physics.md

@@ -1,6 +1,6 @@
 """Scene files: contacts (or a hand and an object), parameters and a wrench, in TOML.
 
-The format (README "Scene files" documents it for users; :data:`SCHEMA` is the
+The format (docs/scenes.md documents it for users; :data:`SCHEMA` is the
 machine-readable version every file is checked against)::
 
     [object]                  # the grasped object; without it the scene has no weight (a warning)
