@@ -103,13 +103,12 @@ class ForcePlanner:
         number of contacts, infeasibility with a certificate); every answer is certified
         (equilibrium, limits, the bound) or re-solved by Clarabel (``backend.fallbacks`` counts
         them).  Each tick's kernel starts from the last certified answer (``backend.warm_start``,
-        on by default: ~5 iterations instead of ~15 on a control loop's ticks).  The engine of
-        :func:`graspopt.plan_batch`.  Measured against "clarabel", interleaved tick by tick: on a
-        control loop's slowly varying ticks (the Salisbury grasp) 1.8x faster bare, 1.7x with the
-        hand's torque rows; on new, unrelated geometry every call (``graspopt bench``'s criterion)
-        0.85x its speed at 4 contacts (alternated with it alone: 0.99x) and 0.85x at 16
-        (docs/theory.md, section 7).  numba compiles it on
-        first use (~40-50 s, once per installation: the compiled code is cached).
+        on by default: far fewer iterations than a cold start on a control loop's ticks).  The
+        engine of :func:`graspopt.plan_batch`.  On new, unrelated geometry every call it is a little
+        slower than "clarabel" (``graspopt bench`` measures both; the last run's numbers are in
+        benchmarks/README.md), and faster on a control loop's slowly varying ticks, where the warm
+        start pays (docs/theory.md, section 7).  numba compiles it on first use (once per
+        installation, then cached; the README's "Install and quick start" gives the time).
         ``"clarabel"``: the same cone program assembled once as sparse conic data with a fixed
         pattern and solved by calling Clarabel directly (``solver.update`` of A's values and b
         each tick; Clarabel is an interior-point method, so there is no warm start of the
@@ -122,8 +121,9 @@ class ForcePlanner:
         through qpsolvers every tick.  Polyhedral inner approximation of the
         limit surface, slip-safe for the true conic surface, in equilibrium to
         machine precision; a sum-of-squares objective, so its worst eps is
-        higher than the SOCP's (measured by the benchmark on 881 random grasps:
-        median +7.8% with OSQP's loose solve, +4.8% with DAQP's exact one); see
+        higher than the SOCP's (``graspopt bench``'s quality section measures the median
+        loss with OSQP's loose solve and DAQP's exact one; the last run's numbers are in
+        benchmarks/README.md); see
         :mod:`graspopt.solvers.qp` for which path each string takes and why.
     tie_break : bool, default True
         "clarabel" and "native", "minmax" only.  True: minimise t + w_tb R(x) in one solve, R the
