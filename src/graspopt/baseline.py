@@ -2,7 +2,7 @@
 
 This is what a hand running the paper's single-finger law on every finger
 would do, and the reference the multi-finger min-max planner is measured
-against (issue 4, ``graspopt bench``).  It is a heuristic, not an optimiser:
+against (``graspopt bench``'s quality section).  It is a heuristic, not an optimiser:
 
 1. start from the minimum-norm equilibrium solution ``c = grasp.particular_solution(w)``
    (least squares, ``G c = -w``): it gives every finger its tangential load

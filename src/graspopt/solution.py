@@ -22,7 +22,7 @@ ContactArrays = Layout
 #: Largest equilibrium residual ||G c + w||_inf of a plan that holds, relative to
 #: 1 + the largest |wrench| or |contact force| component (N, N*m).  Every planner
 #: projects its plan onto equilibrium (solvers.base.project_equilibrium), so its plans
-#: balance to ~1e-15; 1e-9 is issue 12's promise.
+#: balance to ~1e-15; 1e-9 is what every plan returned as a solution promises.
 EQUILIBRIUM_RTOL = 1e-9
 
 

@@ -1,4 +1,4 @@
-"""The benchmark of issue 4: accuracy, speed and plan quality (``graspopt bench``).
+"""The benchmark: accuracy, speed and plan quality (``graspopt bench``).
 
 :func:`run_benchmark` writes ``bench.json``, ``bench.md`` and PNG plots into a
 folder and returns the JSON content as a dict.  Sections:
@@ -15,10 +15,10 @@ folder and returns the JSON content as a dict.  Sections:
   per-contact cost over a large batch), solve_single_finger (one call per
   contact), the analytic-law baseline, plan_forces, ForcePlanner clarabel
   (with and without the tie-break stage) and ForcePlanner qp, for 2 to 8 soft
-  contacts, **new contact geometry every call**; and the reference the issue
-  defines: the same min-max problem written once in cvxpy with Parameters for
-  the scaled grip transform (6 x n) and the wrench (DPP), re-solved with
-  Clarabel every call;
+  contacts, **new contact geometry every call**; and the reference every speed
+  target is judged against: the same min-max problem written once in cvxpy
+  with Parameters for the scaled grip transform (6 x n) and the wrench (DPP),
+  re-solved with Clarabel every call;
 - **targets**: ForcePlanner clarabel >= 4x faster than that reference at 4 soft
   contacts with p99 < 1 ms, ForcePlanner qp >= 10x faster with slip-safe plans;
 - **quality** on random grasps and wrenches: the min-max plan (plan_forces)

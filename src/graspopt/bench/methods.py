@@ -1,4 +1,4 @@
-"""The methods the benchmark compares and the targets they are judged by (issues 4 and 11)."""
+"""The methods the benchmark compares and the targets they are judged by."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = [
 #: max_iter of the analytic-law baseline in the benchmark (its default is 50).
 BASELINE_MAX_ITER = 1000
 
-#: Targets of issue 4 (4 soft contacts).
+#: The clarabel and qp speed targets are judged at 4 soft contacts.
 TARGET_CONTACTS = 4
 
 TARGET_CLARABEL_SPEEDUP = 4.0
@@ -87,7 +87,7 @@ def judge_targets(speed: dict[str, Any]) -> dict[str, Any]:
                 "p99_target_us": p99_target, "pass": bool(ok), "cold_median_us": c.get("median_us"),
                 "cold_p99_us": c.get("p99_us"), "cold_speedup": cold_speedup}
 
-    # issue 11: judged on single calls interleaved call by call with the reference (cold)
+    # the native targets: judged on single calls interleaved call by call with the reference (cold)
     for label, name in (("native", "force_planner_native"), ("native_stage1", "force_planner_native_stage1")):
         e = entry(name, TARGETS["native_speedup"], TARGETS["native_p99_us"])
         e["pass"] = bool(e["cold_speedup"] is not None and e["cold_speedup"] >= TARGETS["native_speedup"]
@@ -104,8 +104,8 @@ def judge_targets(speed: dict[str, Any]) -> dict[str, Any]:
         qp["pass"] = bool(qp["pass"] and qp["slip_safe"])
         out[label] = qp
     out["note"] = ("speed-up = reference median / method median, same run, steady state (the pass "
-                   "criterion of issue 4's targets); cold = the same ratio from single calls interleaved "
-                   "with the others (cold caches: the pass criterion of issue 11's native targets); 'native' "
+                   "criterion of the clarabel and qp targets); cold = the same ratio from single calls interleaved "
+                   "with the others (cold caches: the pass criterion of the native targets); 'native' "
                    "is graspopt's own solver, the default; 'clarabel' is the "
                    "Clarabel backend (one interior-point solve of min t + w_tb R, the tie-break), "
                    "'clarabel_stage1' solves the same problem as the reference (min t); 'qp' is the "
@@ -114,7 +114,7 @@ def judge_targets(speed: dict[str, Any]) -> dict[str, Any]:
 
 
 def native_targets(native: dict[str, Any]) -> dict[str, Any]:
-    """Issue 11's targets with one number each, from :func:`graspopt.bench.native.native_section`'s result."""
+    """The native solver's targets with one number each, from :func:`graspopt.bench.native.native_section`'s result."""
     g, bt, tk = native["growth"], native["batch"], native["controller_tick"]
     cached = native["first_use"].get("cached", {}).get("first_solve_s")
     return {

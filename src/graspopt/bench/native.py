@@ -1,7 +1,7 @@
 """The benchmark's sections for graspopt's own solver: linear growth, bulk planning, the 1 kHz tick, first use.
 
-Run by :func:`graspopt.bench.run_benchmark` (``graspopt bench``); the issue's
-pass criteria are the ones judged here, each timing interleaved with its
+Run by :func:`graspopt.bench.run_benchmark` (``graspopt bench``); the native solver's
+pass criteria (:data:`TARGETS`) are the ones judged here, each timing interleaved with its
 reference or with the other size in the same run (this machine is shared).
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 
 __all__ = ["TARGETS", "native_section"]
 
-#: Issue 11's targets.
+#: The native solver's targets, set when it was written (30x the cvxpy DPP reference and the rest).
 TARGETS: dict[str, float] = {
     "native_speedup": 30.0,  # vs the cvxpy DPP reference, single calls interleaved call by call
     "native_p99_us": 250.0,

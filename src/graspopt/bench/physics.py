@@ -1,4 +1,4 @@
-"""The physics section (issue 13): every controller of :mod:`graspopt.physics` on scenes A and B in MuJoCo."""
+"""The physics section: every controller of :mod:`graspopt.physics` on scenes A and B in MuJoCo."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ from typing import Any
 
 __all__ = ["PHYSICS_DURATION", "physics_section"]
 
-#: Simulated seconds of the physics section (issue 13: 10 s per scene; quick: 1 s).
+#: Simulated seconds of the physics section (10 s per scene; quick: 1 s).
 PHYSICS_DURATION = {"full": 10.0, "quick": 1.0}
 
 
 def physics_section(*, quick: bool = False, progress: bool = False, duration: float | None = None) -> dict[str, Any]:
-    """The physics section (issue 13): every controller on scenes A and B in MuJoCo.
+    """The physics section: every controller on scenes A and B in MuJoCo.
 
     Scene A: the Salisbury demo (100 g sphere) under gravity and a 3 N vertical sinusoid at
     4 Hz; scene B: the Allegro demo (100 g sphere) under a band-limited random wrench (2 N,

@@ -1,6 +1,6 @@
 """The references the benchmark measures against: the cvxpy DPP problem and the closed form.
 
-:class:`DPPMinMax` is the reference issue 4 defines for the speed targets: the min-max
+:class:`DPPMinMax` is the reference every speed target is judged against: the min-max
 stage-one problem written once in cvxpy with Parameters, re-solved by Clarabel every call.
 :func:`closed_form_normal_force` is the paper's single-finger law (eq. 4-5, 11-12), the
 reference of the accuracy section.
@@ -34,7 +34,7 @@ def grip_transform(grasp: Grasp, positions: FloatArray, normals: FloatArray) -> 
 
 
 class DPPMinMax:
-    """The issue's reference: the min-max stage-one problem written once in cvxpy (DPP).
+    """The speed targets' reference: the min-max stage-one problem written once in cvxpy (DPP).
 
     Parameters: ``Gs`` (6 x n_vars), the grip transform scaled as in the planner
     (c = torsion_scale * x), and ``w`` (6,); everything else (the contacts'

@@ -209,7 +209,7 @@ def markdown(result: dict[str, Any]) -> str:
     nat = result["native"]
     g, bt, tk, fu = nat["growth"], nat["batch"], nat["controller_tick"], nat["first_use"]
     nq = q["force_planner_native_vs_plan_forces"]
-    lines += ["", "## graspopt's own solver (issue 11 targets)", "",
+    lines += ["", "## graspopt's own solver (its targets)", "",
               "| target | measured | result |", "|---|---|---|",
               f"| 16 contacts <= {g['target']:g}x the 4-contact time (interleaved) | "
               f"{fmt(g['ratio_16_over_4'])}x ({fmt(g['stats']['native_k4']['median_us'])} vs "

@@ -301,7 +301,7 @@ def constant_squeeze(normal_force: float | ArrayLike) -> ConstantTorqueControlle
     """Constant torques: the static plan's tangential forces, every normal force set to ``normal_force``.
 
     ``normal_force`` (N, scalar or one per finger) is typically the closed loop's mean normal
-    force (the issue's "same mean normal force as the min-max run").  The torsional moments
+    force (the comparison's rule: the same mean normal force as the min-max run).  The torsional moments
     are the static plan's.
     """
     def vector(scene: Any) -> FloatArray:

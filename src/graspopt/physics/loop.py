@@ -343,7 +343,7 @@ def simulate(
     duration : float
         Simulated time after release, s.
     control_rate : float
-        Controller rate, Hz (200-1000 in the issue); a whole number of physics steps per tick.
+        Controller rate, Hz (a hand's loop: 200-1000); a whole number of physics steps per tick.
     delay : int
         Ticks between reading the sensors and the torques acting (>= 0).
     disturbance : ObjectWrench or callable t -> (6,), optional
