@@ -1,5 +1,5 @@
-"""The native kernel's block linear algebra in four code shapes (issue 11: "if numba cannot reach
-the targets, measure a C++ extension before switching").
+"""The native kernel's block linear algebra in four code shapes: a C++ extension
+was to be measured before any switch away from numba (docs/decisions.md).
 
 One interior-point iteration's KKT work at 4 soft contacts, as ``graspopt.solvers.kkt`` does it
 (dense 13 x 13 blocks, a Schur complement over 8 unknowns): per block L D L', V = L^-1 B,

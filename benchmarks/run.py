@@ -1,4 +1,4 @@
-"""Run the graspopt benchmark (issue 4): ``python benchmarks/run.py [--quick] [--out DIR] [--seed N] [--json]``.
+"""Run the graspopt benchmark: ``python benchmarks/run.py [--quick] [--out DIR] [--seed N] [--json]``.
 
 The same as ``graspopt bench`` (see :func:`graspopt.bench.run_benchmark`): writes
 bench.json, bench.md, speed.png and quality.png into the output folder.

@@ -1,4 +1,4 @@
-"""Soak: ForcePlanner and GraspController under faulty geometry and sensor data (issue 12, "Tests").
+"""Soak: ForcePlanner and GraspController under faulty geometry and sensor data.
 
     python benchmarks/soak.py [--ticks N] [--seed S] [--backend NAME] [--json]   (default 100,000 ticks, ~2 min)
 

@@ -89,7 +89,7 @@ amplitudes = [0.0, 0.5]
 """
 
 
-#: The checks of issue 12, item 1, on a plan returned as a solution: equilibrium to this
+#: The checks every plan returned as a solution must pass: equilibrium to this
 #: relative to max(1, |w|, |c|), every contact within this (N) of its slip limit and of
 #: [f_min, F_crush].
 PLAN_TOL = 1e-9
@@ -155,6 +155,6 @@ def below_floor(grasp: Grasp, plan: ForcePlan, rtol: float) -> list[int]:
 
 def max_eps(grasp: Grasp, plan: ForcePlan) -> float:
     """max eps_i (eq. 3) over the contacts the objective counts (its reported figures): the
-    active ones, and the passive ones with beta > 0 by their slip term (issue 12, item 4)."""
+    active ones, and the passive ones with beta > 0 by their slip term."""
     counted = np.array([c.active or c.beta > 0 for c in grasp.contacts])
     return float(np.max(plan.epsilon[counted])) if counted.any() else 0.0

@@ -1,4 +1,4 @@
-"""Item 7 of issue 12: with beta = 0 the closed forms land exactly on (never a rounding step
+"""With beta = 0 the closed forms land exactly on (never a rounding step
 outside) the slip boundary, and the classifier calls that state slip-safe, on many random inputs."""
 
 from __future__ import annotations

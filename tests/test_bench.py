@@ -1,4 +1,4 @@
-"""The benchmark (issue 4): runs in quick mode, writes JSON with every field, markdown and PNGs."""
+"""The benchmark: runs in quick mode, writes JSON with every field, markdown and PNGs."""
 
 from __future__ import annotations
 
@@ -81,7 +81,7 @@ def test_json_has_every_field(quick):
     assert cold["contacts"] == 4 and set(cold["methods"]) == set(bench.COLD_METHODS)
     for key in ("native", "native_stage1", "clarabel", "clarabel_stage1", "qp", "qp_daqp"):
         assert tg[key]["cold_median_us"] > 0 and tg[key]["cold_speedup"] > 0
-    # issue 11: the native targets are judged on those cold timings
+    # the native targets are judged on those cold timings
     assert tg["native"]["speedup_target"] == 30.0 and tg["native"]["p99_target_us"] == 250.0
     assert tg["native"]["pass"] == (tg["native"]["cold_speedup"] >= 30.0 and tg["native"]["cold_p99_us"] < 250.0)
     for key in ("native_growth", "plan_batch", "tick_p99", "first_solve"):

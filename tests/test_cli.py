@@ -189,7 +189,7 @@ def test_verdict_with_torque_limits():
 
 
 def test_min_normal_on_its_slip_limit_is_not_held(capsys):
-    """The issue's case: rows with eps = inf used to end in HELD and `Infinity` in the JSON."""
+    """The case that was wrong: rows with eps = inf used to end in HELD and `Infinity` in the JSON."""
     path = demo_scene_path("allegro")
     assert main(["plan", str(path), "--objective", "min_normal", "--json"]) == 1
     text = capsys.readouterr().out

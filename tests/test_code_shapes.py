@@ -1,6 +1,6 @@
-"""benchmarks/code_shapes.py (issue 11's "measure a C++ extension"): every code shape of the kernel's
-block linear algebra computes the same bits as the numba loops it stands for, so its timings compare
-like with like."""
+"""benchmarks/code_shapes.py (the C++ measurement made before any switch away from numba): every code
+shape of the kernel's block linear algebra computes the same bits as the numba loops it stands for,
+so its timings compare like with like."""
 
 from __future__ import annotations
 

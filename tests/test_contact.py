@@ -119,7 +119,7 @@ def test_grasp_rejects_non_contacts():
         Grasp([object()])  # type: ignore[list-item]
 
 
-# ------------------------------------------------------------ issue 12: extreme input, refused or exact
+# ------------------------------------------------------------ extreme input, refused or exact
 
 
 def test_huge_non_unit_normal_normalises_exactly():

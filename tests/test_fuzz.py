@@ -1,4 +1,4 @@
-"""Fuzzing the non-solver public API (issue 12, item 5).
+"""Fuzzing the non-solver public API.
 
 Every constructor and function here gets hostile input (NaN, inf, 10**400, strings, None,
 nested lists, wrong shapes, huge and tiny magnitudes) and plausible input.  Two properties:
@@ -579,7 +579,7 @@ def test_plan_forces_input(salisbury, _planner_grasps, which, seed, junk, scale,
 
 
 def test_planner_exceptions_of_issue_12() -> None:
-    """The escaping exceptions the issue lists are ValueErrors naming the field now."""
+    """The exceptions that used to escape are ValueErrors naming the field now."""
     c = go.Contact(position=[0, 0, -0.05], normal=[0, 0, 1], mu=0.5, torsion=0.005, f_nom=1.0, f_crush=20.0)
     for args, field in (((None, 0.5), "contact="), ((c, object()), "f_t="), ((c, [10**400]), "f_t="),
                         ((c, 0.5, "x"), "m="), ((c, 1e300), "magnitude")):

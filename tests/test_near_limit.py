@@ -1,4 +1,4 @@
-"""Plans near the load limit (issue 12, "Tests", first bullet; item 1's checks).
+"""Plans near the load limit (every plan checked: equilibrium, limits, the optimum).
 
 Random grasps (graspopt.testing.random_grasp) get a random load direction d
 (graspopt.testing.random_wrench); s* = load_capacity(grasp, d).capacity is the largest holdable
@@ -29,9 +29,9 @@ Each returned plan must be either right or flagged:
   SolverError.  ForcePlanner.solve and plan_batch must not raise at all;
 - refused at the limit (counted apart, "at limit"): plan_forces raising
   InfeasibleGraspError(reason="at_load_limit"), a ForcePlanner plan flagged with
-  info["reason"] == "at_load_limit" (issue 12, item 2), both with the capacity ratio.
+  info["reason"] == "at_load_limit", both with the capacity ratio.
 
-Issue 12, item 2: at 1 - 1e-4 every SOCP plan is right; at 1 - 1e-6 every SOCP plan that is
+The promise: at 1 - 1e-4 every SOCP plan is right; at 1 - 1e-6 every SOCP plan that is
 not right is refused at the limit or flagged with a reason (plan_batch: BatchPlan.reason).
 
 The pass / flag counts per backend and level are printed at the end of the module (-s).  The
@@ -58,7 +58,7 @@ from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
 LEVELS = (1e-2, 1e-4, 1e-6)
 SOCP = ("plan_forces", "native", "clarabel", "plan_batch")
 BACKENDS = SOCP + ("qp", "qp:daqp")
-#: max eps of an SOCP plan within this of the program's optimum (issue 12, item 1; _optima)
+#: max eps of an SOCP plan within this of the program's optimum (what every plan promises; _optima)
 EPS_RTOL = 1e-6
 #: a plan counts as keeping the program's slip floors within this fraction of them (the
 #: solvers' feasibility tolerance is the floors' size: the backends' plans sit up to 0.2% below
@@ -76,7 +76,7 @@ SEEDS = tuple(range(int(os.environ.get("GRASPOPT_NEAR_LIMIT_GRASPS", "6"))))
 #: the suite so those bugs stay visible (the grasps and directions that seed drew from the
 #: suite's former generator, pinned as data: graspopt.testing draws in another order; the counts
 #: of the suite are therefore not an unbiased sample: the exploration's are, see the module
-#: notes and the issue's closing note)
+#: notes and docs/decisions.md's near-limit entries)
 REGRESSION_SEEDS = (7010, 7017, 7022, 7027, 7035, 7045)
 #: Seeds of the current generator that the 40-grasp exploration found flagged at 1 - 1e-4 (every
 #: backend at 7025, the ForcePlanner backends at 7048, plan_forces at 7026 and 7042: docs/decisions.md,
@@ -210,7 +210,7 @@ def _optima(cases, e: float) -> dict[str, float]:
 # conditions, planner._certified: seed 7010's plan 4.4e-6 above the optimum at 1 - 1e-4 was the last
 # entry here)
 KNOWN_BUGS: dict[tuple[str, float], str] = {}
-# Issue 12, item 2 (every SOCP plan right at 1 - 1e-4) is not met yet where listed here, strict.
+# The promise that every SOCP plan is right at 1 - 1e-4 is not met yet where listed here, strict.
 # (met: seed 7000, where the kernel and Clarabel stalled at a bound 8.5% below the optimum, is
 # certified by solvers.base.active_set_optimum holding its torsion-only contact's f_t at 0, from the
 # Clarabel re-solves that reach the optimum's bound: ClarabelBackend._active_set)
@@ -284,14 +284,14 @@ def _counts(cases, backend: str, e: float) -> Counter[str]:
 
 @pytest.mark.parametrize("backend", list(_exact_params()))
 def test_every_plan_is_right_at_1e4(cases, backend: str) -> None:
-    """Issue 12, item 2: at 1 - 1e-4 of capacity every SOCP backend plans exactly (right, as above)."""
+    """At 1 - 1e-4 of capacity every SOCP backend plans exactly (right, as above)."""
     c = _counts(cases, backend, 1e-4)
     assert c["right"] == len(cases), f"{backend} at 1 - 1e-4: {dict(c)}"
 
 
 @pytest.mark.parametrize("backend", list(_said_params()))
 def test_every_plan_at_1e6_is_right_or_says_why(cases, backend: str) -> None:
-    """Issue 12, item 2: at 1 - 1e-6 an SOCP plan is right, refused at the limit (reason
+    """At 1 - 1e-6 an SOCP plan is right, refused at the limit (reason
     "at_load_limit", see the module notes) or flagged with a reason."""
     c = _counts(cases, backend, 1e-6)
     unexplained = c["flagged"] - c["flagged with reason"]
@@ -301,7 +301,7 @@ def test_every_plan_at_1e6_is_right_or_says_why(cases, backend: str) -> None:
 
 def test_a_failure_at_the_load_limit_says_so(cases):
     """Within 1e-6 of capacity plan_forces either plans (checked above) or refuses; a refusal of a
-    solver that gave up there names the load limit (issue 12, item 2), never a bare solver error."""
+    solver that gave up there names the load limit, never a bare solver error."""
     reasons = Counter()
     for _seed, grasp, _d, cap in cases:
         try:

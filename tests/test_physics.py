@@ -1,4 +1,4 @@
-"""graspopt.physics: the MuJoCo scene, its sensors against MuJoCo's contacts, the closed loop (issue 13).
+"""graspopt.physics: the MuJoCo scene, its sensors against MuJoCo's contacts, the closed loop.
 
 Short runs (at most ~1 s simulated).  Every figure is checked against something computed
 independently: Pinocchio's kinematics and gravity for MuJoCo's, MuJoCo's own geom-derived

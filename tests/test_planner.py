@@ -314,9 +314,9 @@ def test_near_slip_grasp_plan_meets_its_bound():
 
 @pytest.mark.parametrize("planner", ["plan_forces", "native", "clarabel"])
 def test_passive_contacts_keep_the_margin_the_model_promises(planner):
-    """A passive contact with beta > 0 counts by its slip term beta N / d in the max (issue 12,
-    item 4), so no plan leaves it closer to slip than d >= beta N / t: it sat a rounding error from
-    slipping before (issue 12: 91 of 131 passive contacts within 1e-6 of their scale)."""
+    """A passive contact with beta > 0 counts by its slip term beta N / d in the max, so no plan leaves
+    it closer to slip than d >= beta N / t: it sat a rounding error from slipping before (most passive
+    contacts of random grasps within 1e-6 of their scale)."""
     from graspopt.force_planner import ForcePlanner
 
     rng = np.random.default_rng(77)

@@ -1,4 +1,4 @@
-"""A short soak (issue 12, "Tests"): benchmarks/soak.py's code for ~3 s.
+"""A short soak: benchmarks/soak.py's code for ~3 s.
 
 The >= 1e5-tick run is ``python benchmarks/soak.py`` (its numbers are in the benchmark notes);
 this runs the same loops for 800 ticks per backend (ForcePlanner's default, and native):
@@ -12,7 +12,7 @@ import pytest
 from helpers import load_benchmark
 
 #: A tick may not block: generous for a shared 2-core machine (a tick is ~0.1-5 ms; the first
-#: of a new planner compiles nothing but can reach ~0.3 s), far below the 17 s seen in issue 12.
+#: of a new planner compiles nothing but can reach ~0.3 s), far below the 17 s tick an early soak run recorded.
 MAX_TICK_S = 2.0
 
 

@@ -96,7 +96,7 @@ def test_tie_break_pulls_towards_nominal(monkeypatch, backend):
         "first solve ends AlmostSolved on this grasp (a beta = 0 contact on its slip line) and its "
         "re-solve ladder lands on different points of the weakly pinned tie-break: steps of 0.04 N "
         "against a median 0.005 N; the fixed 2e-4 eps_scale weight was smooth here but 2% off the "
-        "optimum elsewhere (issue 11)"))),
+        "optimum elsewhere"))),
 ])
 def test_plans_are_continuous_in_the_wrench(backend):
     """Small wrench steps give small plan steps (no jumps between optimal plans)."""
