@@ -203,3 +203,38 @@ def test_surface_mesh_rejects_unknown_shapes():
         gp.surface_mesh(object())
     with pytest.raises(ValueError, match="n="):
         gp.surface_mesh(SHAPES["sphere"], n=2)
+
+
+# --------------------------------------------------------------------------- the benchmark's speed plot
+
+
+def test_speed_plot_styles_every_method_apart():
+    from graspopt.bench.methods import METHOD_LABELS, METHOD_STYLES
+    from graspopt.bench.report import speed_figure
+
+    assert list(METHOD_STYLES) == list(METHOD_LABELS)  # every method has a style, and only they
+    ks = [2, 4]
+    speed = {"contacts": ks, "methods": {
+        name: {str(k): {"median_us": 10.0 * (i + 1) * k, "p99_us": 20.0 * (i + 1) * k} for k in ks}
+        for i, name in enumerate(METHOD_LABELS)}}
+    ax = speed_figure(speed).axes[0]
+    by_label = {line.get_label(): line for line in ax.lines if not line.get_label().startswith("_")}
+    medians = [by_label[label] for label in METHOD_LABELS.values()]
+    looks = [(matplotlib.colors.to_hex(line.get_color()), line.get_marker(), line.get_linestyle())
+             for line in medians]
+    assert len(set(looks)) == len(looks) == len(METHOD_LABELS)
+    # pairwise distinct colours alone (the p99 line has only its colour), and markers alone
+    assert len({c for c, _, _ in looks}) == len(looks)
+    assert len({m for _, m, _ in looks}) == len(looks)
+    # stable: a method's look does not depend on which other methods the run has
+    fewer = {"contacts": ks, "methods": {n: speed["methods"][n] for n in list(METHOD_LABELS)[5:]}}
+    ax2 = speed_figure(fewer).axes[0]
+    for line in ax2.lines:
+        if line.get_label() in by_label:
+            ref = by_label[line.get_label()]
+            assert (line.get_color(), line.get_marker()) == (ref.get_color(), ref.get_marker())
+    # each p99 line: dotted, the colour of its method's median
+    for i in range(len(METHOD_LABELS)):
+        p99 = [ln for ln in ax.lines if ln.get_linestyle() == ":"
+               and np.allclose(ln.get_ydata(), [20.0 * (i + 1) * k for k in ks])]
+        assert len(p99) == 1 and matplotlib.colors.to_hex(p99[0].get_color()) == looks[i][0]

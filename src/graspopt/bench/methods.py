@@ -8,7 +8,7 @@ from graspopt.bench.native import TARGETS
 from graspopt.solution import LIMIT_TOL
 
 __all__ = [
-    "BASELINE_MAX_ITER", "COLD_METHODS", "MARGIN_TOL", "METHOD_LABELS", "QP_KEYS", "QP_METHODS",
+    "BASELINE_MAX_ITER", "COLD_METHODS", "MARGIN_TOL", "METHOD_LABELS", "METHOD_STYLES", "QP_KEYS", "QP_METHODS",
     "TARGET_CLARABEL_P99_US", "TARGET_CLARABEL_SPEEDUP", "TARGET_CONTACTS", "TARGET_QP_SPEEDUP",
     "force_planner_class", "judge_targets", "native_targets",
 ]
@@ -41,6 +41,25 @@ METHOD_LABELS = {
     "force_planner_clarabel_stage1": "ForcePlanner clarabel, tie_break=False",
     "force_planner_qp": "ForcePlanner qp (OSQP)",
     "force_planner_qp_daqp": "ForcePlanner qp:daqp",
+}
+
+#: How the speed plot draws each method (matplotlib ``color`` and ``marker``): fixed per method, so a
+#: method keeps its look from run to run whichever methods a run has, and no two methods share one
+#: (12 methods do not fit matplotlib's 10-colour cycle).  Variants of one method share a hue, dark
+#: and light (tab20's pairs), with different markers: closed form, native, clarabel, QP.
+METHOD_STYLES: dict[str, dict[str, str]] = {
+    "closed_form_scalar": {"color": "#1f77b4", "marker": "d"},  # blue
+    "closed_form_vectorised": {"color": "#aec7e8", "marker": "s"},  # light blue
+    "solve_single_finger": {"color": "#17becf", "marker": "v"},  # cyan
+    "analytic_law_baseline": {"color": "#8c564b", "marker": "^"},  # brown
+    "plan_forces": {"color": "#e377c2", "marker": "P"},  # pink
+    "dpp_cvxpy_clarabel": {"color": "#000000", "marker": "D"},  # black: the reference
+    "force_planner_native": {"color": "#d62728", "marker": "o"},  # red
+    "force_planner_native_stage1": {"color": "#ff9896", "marker": "X"},  # light red
+    "force_planner_clarabel": {"color": "#ff7f0e", "marker": "<"},  # orange
+    "force_planner_clarabel_stage1": {"color": "#ffbb78", "marker": ">"},  # light orange
+    "force_planner_qp": {"color": "#2ca02c", "marker": "h"},  # green
+    "force_planner_qp_daqp": {"color": "#98df8a", "marker": "p"},  # light green
 }
 
 #: The QP backends timed and checked (method name -> ForcePlanner backend).

@@ -8,13 +8,17 @@ import os
 import platform
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from graspopt.bench.methods import METHOD_LABELS, QP_KEYS
+from graspopt.bench.methods import METHOD_LABELS, METHOD_STYLES, QP_KEYS
 
-__all__ = ["fmt", "json_safe", "library_versions", "machine_info", "markdown", "physics_markdown", "write_plots"]
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    from matplotlib.figure import Figure
+
+__all__ = ["fmt", "json_safe", "library_versions", "machine_info", "markdown", "physics_markdown", "speed_figure",
+           "write_plots"]
 
 
 def json_safe(x: Any, keep_inf: bool = False) -> Any:
@@ -59,13 +63,11 @@ def library_versions() -> dict[str, str | None]:
     return out
 
 
-def write_plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> list[str]:
-    """speed.png (time per plan against contacts) and quality.png (eps per grasp, QP loss) in
-    ``out``; returns the file names."""
+def speed_figure(speed: dict[str, Any]) -> Figure:
+    """The speed plot: time per plan against contacts, one line per method of ``speed["methods"]``
+    (solid: median, with the method's marker; dotted, same colour: p99), styled by METHOD_STYLES."""
     from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
 
-    files = []
     fig = Figure(figsize=(11, 5.5))
     ax = fig.add_subplot()
     ks = speed["contacts"]
@@ -75,9 +77,11 @@ def write_plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> li
             continue
         ys = [per_k[str(k)]["median_us"] for k in xs]
         p99 = [per_k[str(k)]["p99_us"] for k in xs]
-        line, = ax.plot(xs, ys, marker="o", label=METHOD_LABELS[name])
+        style = METHOD_STYLES[name]
+        ax.plot(xs, ys, ls="-", color=style["color"], marker=style["marker"], ms=6, mec="0.15", mew=0.6,
+                label=METHOD_LABELS[name])
         # p99 as a thin dotted line of the same colour: shaded bands overlapped until unreadable
-        ax.plot(xs, p99, ls=":", lw=1, color=line.get_color())
+        ax.plot(xs, p99, ls=":", lw=1, color=style["color"])
     ax.axhline(1000.0, color="k", lw=0.8, ls="--", label="1 ms (1 kHz loop)")
     ax.set_yscale("log")
     ax.set_xticks(ks)  # contact counts are integers
@@ -87,7 +91,17 @@ def write_plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> li
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
-    fig.savefig(out / "speed.png", dpi=110)
+    return fig
+
+
+def write_plots(out: Path, speed: dict[str, Any], quality: dict[str, Any]) -> list[str]:
+    """speed.png (time per plan against contacts, :func:`speed_figure`) and quality.png (eps per
+    grasp, QP loss) in ``out``; returns the file names."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    files = []
+    speed_figure(speed).savefig(out / "speed.png", dpi=110)
     files.append("speed.png")
 
     fig = Figure(figsize=(11, 4.5))
