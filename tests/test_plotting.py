@@ -154,6 +154,66 @@ def test_set_axes_equal_from_points():
     assert np.allclose(ax.get_xlim3d(), (0.0, 1.0))
     assert np.allclose(ax.get_ylim3d(), (-0.4, 0.6))
     assert np.allclose(ax.get_zlim3d(), (-0.45, 0.55))
+    # equal scales: the box's sides are in the ratio of the limits' spans (matplotlib's default
+    # box, 4:4:3, would draw a sphere as a flattened ellipsoid)
+    spans = np.diff([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()], axis=1).ravel()
+    box = np.asarray(ax.get_box_aspect())
+    assert np.allclose(box / box[0], spans / spans[0])
+    # and so after drawing more (the limits are set, autoscaling no longer moves them)
+    ax.plot([0.0, 3.0], [0.0, 0.0], [0.0, 0.0])
+    fig.canvas.draw()
+    spans = np.diff([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()], axis=1).ravel()
+    assert np.allclose(np.asarray(ax.get_box_aspect()) / box[0], spans / spans[0])
+
+
+def _labelled_ticks(ax):
+    """The labels of the y ticks inside the view, as drawn."""
+    ax.figure.canvas.draw()
+    lo, hi = sorted(ax.get_ylim())
+    fmt = ax.yaxis.get_major_formatter()
+    locs = [v for v in ax.yaxis.get_majorticklocs() if lo * (1 - 1e-9) <= v <= hi * (1 + 1e-9)]
+    return [fmt(v) for v in locs if fmt(v)]
+
+
+@pytest.mark.parametrize("lo, hi, expected", [
+    # a drift in mm as in notebook 08: from 0.1 um to a few mm, one label per decade
+    (1e-4, 3.0, ["0.0001", "0.001", "0.01", "0.1", "1"]),
+    (0.05, 3.0, ["0.05", "0.1", "0.2", "0.5", "1", "2"]),  # under two decades: 1, 2, 5
+    (0.2, 0.9, ["0.2", "0.3", "0.5", "0.7"]),  # within one decade: 1, 2, 3, 5, 7
+    (0.2, 0.35, None),  # too narrow for 3 multiples: matplotlib's linear ticks (0.2, 0.22, ...)
+    (1e-6, 1e3, None),  # many decades: powers of ten outside 1e-4 .. 1e5
+])
+def test_log_scale_readable_labels_enough_ticks(lo, hi, expected):
+    fig, ax = plt.subplots(figsize=(6, 2.5))
+    ax.plot([0.0, 0.5, 1.0], [0.0, lo, hi])  # a series starting at 0, as a drift does
+    gp.log_scale_readable(ax)
+    assert ax.get_yscale() == "log"
+    labels = _labelled_ticks(ax)
+    if expected is not None:
+        assert labels == expected
+    elif hi / lo > 10.0:
+        assert len(labels) >= 3 and "$10^{-6}$" in labels and "1" in labels
+    else:
+        assert len(labels) >= 3 and all(lo / 1.1 <= float(t) <= hi * 1.1 for t in labels)
+    # minor ticks stay unlabelled
+    assert all(t.get_text() == "" for t in ax.yaxis.get_minorticklabels())
+    # the axis stays readable when the limits change later
+    ax.set_ylim(0.5, 4.0)
+    assert _labelled_ticks(ax) == ["0.5", "1", "2"]
+
+
+def test_log_scale_readable_x_and_validation():
+    fig, ax = plt.subplots()
+    ax.plot([1.0, 30.0], [0.0, 1.0])
+    gp.log_scale_readable(ax, "x", min_ticks=4)
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "linear"
+    fig.canvas.draw()
+    lo, hi = ax.get_xlim()
+    assert len([v for v in ax.xaxis.get_majorticklocs() if lo <= v <= hi]) >= 4
+    with pytest.raises(ValueError, match="which"):
+        gp.log_scale_readable(ax, "z")
+    with pytest.raises(ValueError, match="min_ticks"):
+        gp.log_scale_readable(ax, min_ticks=0)
 
 
 # --------------------------------------------------------------------------- shapes

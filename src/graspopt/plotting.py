@@ -36,6 +36,7 @@ __all__ = [
     "hand_skeleton",
     "label_axes_3d",
     "limit_surface_mesh",
+    "log_scale_readable",
     "plot_admissible_region",
     "plot_torques",
     "set_axes_equal",
@@ -184,6 +185,64 @@ def shade_slip(ax: Axes, t: ArrayLike, slip: ArrayLike, *, color: str = "tab:red
     for i, (a, b) in enumerate(spans):
         ax.axvspan(a - half, b + half, color=color, alpha=alpha, lw=0, label=label if i == 0 else None)
     return len(spans)
+
+
+# --------------------------------------------------------------------------- axes
+
+
+def _plain_number(v: float, _pos: Any = None) -> str:
+    """A log axis' tick label as a plain number (0.001, 0.5, 20), powers of ten beyond 1e-4 .. 1e5."""
+    if v <= 0.0 or not np.isfinite(v):
+        return ""
+    if 1e-4 <= v < 1e5:
+        return f"{v:.6g}"
+    exponent = np.log10(v)
+    if np.isclose(exponent, round(exponent)):
+        return rf"$10^{{{round(exponent)}}}$"
+    return f"{v:.0e}"
+
+
+#: The tick multiples a readable log axis tries per decade, fewest first.
+_LOG_SUBS = ((1.0,), (1.0, 2.0, 5.0), (1.0, 2.0, 3.0, 5.0, 7.0), tuple(float(i) for i in range(1, 10)))
+
+
+def log_scale_readable(ax: Axes, which: str = "y", *, min_ticks: int = 3) -> None:
+    """A log scale on the x or y axis of ``ax`` with at least ``min_ticks`` labelled ticks, as plain numbers.
+
+    Each time the axis is drawn its major ticks are the decades (1, 10, 100) where the view
+    spans enough of them, else 1, 2 and 5 per decade, else 1, 2, 3, 5, 7, else every integer
+    multiple, else (a view too narrow for these) evenly spaced ticks as on a linear axis; the
+    labels read 0.01, 0.2, 5 rather than 10^-2 (powers of ten outside 1e-4 .. 1e5).
+    Minor ticks stay unlabelled.  (Matplotlib's own log axis labels only the decades, so a
+    quantity between 0.001 and 3 mm gets about two labels; ``symlog`` with a linear range
+    around 0 shows "0" and "10^0".)  Non-positive values are not drawn on a log axis: an
+    all-zero start of a series disappears.
+    """
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+
+    min_ticks = _count("min_ticks", min_ticks, 1)
+    if which not in ("x", "y"):
+        raise ValueError(f"which={which!r}: must be 'x' or 'y'")
+
+    class ReadableLogLocator(LogLocator):
+        """LogLocator with the fewest subs that give ``min_ticks`` ticks in view."""
+
+        def tick_values(self, vmin: float, vmax: float) -> Any:
+            lo, hi = min(vmin, vmax), max(vmin, vmax)
+            for subs in _LOG_SUBS:
+                self.set_params(subs=subs)
+                ticks = np.asarray(super().tick_values(vmin, vmax), dtype=float)
+                inside = np.count_nonzero((ticks >= lo * (1 - 1e-9)) & (ticks <= hi * (1 + 1e-9)))
+                if inside >= min_ticks:
+                    return ticks
+            linear = np.asarray(MaxNLocator(nbins=max(min_ticks, 4), steps=[1, 2, 5, 10]).tick_values(lo, hi))
+            return linear[linear > 0.0]
+
+    axis = ax.yaxis if which == "y" else ax.xaxis
+    (ax.set_yscale if which == "y" else ax.set_xscale)("log")
+    axis.set_major_locator(ReadableLogLocator(base=10.0))
+    axis.set_major_formatter(FuncFormatter(_plain_number))
+    axis.set_minor_formatter(NullFormatter())
 
 
 # --------------------------------------------------------------------------- hands
