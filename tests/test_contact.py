@@ -158,6 +158,27 @@ def test_messages_cut_huge_values():
     assert len(str(info.value)) < 300
 
 
+def test_messages_show_plain_numbers_not_numpy_reprs():
+    from graspopt._validate import shown
+
+    # was "normal=array([0., 0., 0.])"
+    with pytest.raises(ValueError) as info:
+        make(normal=np.zeros(3))
+    assert str(info.value).startswith("normal=[0.0, 0.0, 0.0]: must be a non-zero vector")
+    with pytest.raises(ValueError) as info:
+        make(mu=np.float64(-1.0))
+    assert "np.float64" not in str(info.value) and "mu=-1.0" in str(info.value)
+    assert shown(np.float64(-1.0)) == "-1.0"
+    assert shown(np.int64(3)) == "3"
+    assert shown([np.float64(0.5), 2]) == "[0.5, 2]"
+    assert shown(np.eye(2)) == "[[1.0, 0.0], [0.0, 1.0]]"
+    long = shown(np.arange(100000.0).reshape(-1, 2))  # shortened, with its size and shape
+    assert long.startswith("[0.0, 1.0, 2.0,") and long.endswith("...] (100000 numbers, shape 50000x2)")
+    assert len(long) <= 80
+    assert shown(list(range(1000))).endswith(", ...] (1000 items)")
+    assert shown(10**5000) == "<an integer of about 5000 digits>"  # its repr raises
+
+
 def test_wrenches_are_numbers_of_the_right_shape():
     from graspopt.grasp import as_wrench
 

@@ -330,6 +330,14 @@ def test_with_torque_limits(salisbury: Hand) -> None:
         salisbury.torque_limits[0] = 3.0
 
 
+def test_torque_limit_messages_show_plain_numbers(salisbury: Hand) -> None:
+    # was "torque_limits[0]=np.float64(-1.0)": a numpy repr in a user-facing message
+    with pytest.raises(ValueError) as info:
+        salisbury.with_torque_limits(np.array([-1.0] + [1.0] * 8))
+    assert str(info.value).startswith("torque_limits[0]=-1.0: ")
+    assert "np." not in str(info.value) and "array(" not in str(info.value)
+
+
 def test_q_validation(salisbury: Hand) -> None:
     with pytest.raises(ValueError, match="9 finite numbers"):
         salisbury.fingertip_positions(np.zeros(8))

@@ -24,10 +24,55 @@ MAX_MAGNITUDE = 1e12
 
 
 def shown(value: Any, limit: int = 80) -> str:
-    """repr of a user value for an error message, cut to ``limit`` characters (a 50 MB array
-    must not come back as a 50 MB message)."""
-    text = repr(value)
+    """A user value for an error message: numbers plain (``-1.0``, not ``np.float64(-1.0)``),
+    arrays as plain lists (``[0.0, 0.0, 0.0]``, not ``array([0., 0., 0.])``), anything else its
+    repr; cut to about ``limit`` characters (a 50 MB array must not come back as a 50 MB message).
+    A list or array too long to show whole shows its first entries and how many there are."""
+    text = _plain(value, limit)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _plain(value: Any, budget: int) -> str:
+    """The text of ``shown`` before its cut; builds about ``budget`` characters of a long list
+    or array, never the whole."""
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return _plain(value[()], budget)
+        if value.size <= budget:
+            whole = _plain(value.tolist(), budget)
+            if not whole.endswith(" items)]"):
+                return whole
+        what = "numbers" if value.dtype.kind in "biuf" else "entries"
+        shape = "" if value.ndim == 1 else ", shape " + "x".join(str(n) for n in value.shape)
+        return _head(value.reshape(-1)[: max(budget, 1)].tolist(), budget, f", ...] ({value.size} {what}{shape})")
+    if isinstance(value, np.generic):  # before float: np.float64 is a float, whose repr is np.float64(...)
+        return _plain(value.item(), budget)
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
+        return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"  # repr may refuse it
+    if type(value) is list:
+        whole = _head(value, budget, "]")
+        return whole if len(whole) <= budget or len(value) < 2 else _head(value, budget, f", ...] ({len(value)} items)")
+    if type(value) is tuple:
+        return "(" + _head(list(value), budget, ",)" if len(value) == 1 else ")")[1:]
+    return repr(value)
+
+
+def _head(items: list[Any], budget: int, tail: str) -> str:
+    """``[a, b, ...`` + ``tail``: as many leading ``items`` as fit in ``budget`` characters (at
+    least one); all of them when ``tail`` is just the closing bracket."""
+    closing = tail in ("]", ")", ",)")
+    parts: list[str] = []
+    used = 1 + len(tail)
+    for x in items:
+        part = _plain(x, max(budget - used, 8))
+        if parts and not closing and used + len(part) + 2 > budget:
+            break
+        parts.append(part)
+        used += len(part) + 2
+        if closing and used > budget:  # the whole will not fit: the caller shortens
+            parts.append("...")
+            break
+    return "[" + ", ".join(parts) + tail
 
 
 def readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -154,7 +199,7 @@ def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) ->
     if (value == 0.0 and zero_ok) or MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
         return value
     allowed = "0 or " if zero_ok else ""
-    raise ValueError(f"{name}={value!r}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
+    raise ValueError(f"{name}={shown(value)}: magnitude must be {allowed}within [{MIN_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]"
                      f"{' ' + unit if unit else ''}; values outside cannot be computed reliably in double precision")
 
 

@@ -113,9 +113,9 @@ def _weights(alpha: ArrayLike, beta: ArrayLike) -> tuple[FloatArray, FloatArray]
     a = _floats("alpha", alpha, "finite and >= 0")
     b = _floats("beta", beta, "finite and >= 0")
     if not np.all(np.isfinite(a)) or np.any(a < 0.0):
-        raise ValueError(f"alpha={alpha!r}: must be finite and >= 0")
+        raise ValueError(f"alpha={_shown(alpha)}: must be finite and >= 0")
     if not np.all(np.isfinite(b)) or np.any(b < 0.0):
-        raise ValueError(f"beta={beta!r}: must be finite and >= 0 (beta = 0 means alpha/beta = inf)")
+        raise ValueError(f"beta={_shown(beta)}: must be finite and >= 0 (beta = 0 means alpha/beta = inf)")
     if np.any((a == 0.0) & (b == 0.0)):
         raise ValueError("alpha=0 and beta=0: at least one weight must be positive")
     return a, b

@@ -65,6 +65,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
+from graspopt._validate import shown
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.layout import Layout
 from graspopt.solution import ForcePlan
@@ -145,9 +146,9 @@ def analytic_law_plan(
     if not isinstance(grasp, Grasp):
         raise ValueError(f"grasp={grasp!r}: must be a graspopt.Grasp")
     if max_iter < 1:
-        raise ValueError(f"max_iter={max_iter!r}: must be >= 1")
+        raise ValueError(f"max_iter={shown(max_iter)}: must be >= 1")
     if anderson < 0:
-        raise ValueError(f"anderson={anderson!r}: must be >= 0")
+        raise ValueError(f"anderson={shown(anderson)}: must be >= 0")
     if metric not in ("scaled", "raw"):
         raise ValueError(f"metric={metric!r}: must be 'scaled' or 'raw'")
     if len(grasp) == 0:

@@ -175,7 +175,7 @@ class Contact:
         _plannable("f_min", lo, "N", zero_ok=True)
         hi = finite_number("f_crush", f_crush)
         if hi <= lo:
-            raise ValueError(f"f_crush={shown(f_crush)}: must be > f_min={lo!r}")
+            raise ValueError(f"f_crush={shown(f_crush)}: must be > f_min={shown(lo)}")
         _plannable("f_crush", hi, "N", zero_ok=False)
         nom = finite_number("f_nom", f_nom)
         if not lo <= nom <= hi:

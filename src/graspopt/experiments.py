@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from graspopt._validate import shown
 from graspopt.contact import Contact
 from graspopt.control import DEFAULT_GAIN, AdaptiveGrip, NormalForceController
 from graspopt.sim import BandLimitedNoise, Disturbance, Plant, SimResult, Sinusoid, simulate
@@ -93,15 +94,15 @@ def weights_from_ratio(alpha_over_beta: float) -> tuple[float, float]:
         If alpha/beta is not a number > 0 (NaN, 0, negative, non-numeric).
     """
     if isinstance(alpha_over_beta, bool | str | bytes):
-        raise ValueError(f"alpha_over_beta={alpha_over_beta!r}: must be a number > 0 (inf allowed)")
+        raise ValueError(f"alpha_over_beta={shown(alpha_over_beta)}: must be a number > 0 (inf allowed)")
     try:
         ratio = float(alpha_over_beta)
     except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(
-            f"alpha_over_beta={alpha_over_beta!r}: must be a number > 0 (inf allowed)"
+            f"alpha_over_beta={shown(alpha_over_beta)}: must be a number > 0 (inf allowed)"
         ) from exc
     if math.isnan(ratio) or ratio <= 0.0:
-        raise ValueError(f"alpha_over_beta={alpha_over_beta!r}: must be a number > 0 (inf allowed)")
+        raise ValueError(f"alpha_over_beta={shown(alpha_over_beta)}: must be a number > 0 (inf allowed)")
     return 1.0, (0.0 if math.isinf(ratio) else 1.0 / ratio)
 
 

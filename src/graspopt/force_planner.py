@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
-from graspopt._validate import MAX_MAGNITUDE
+from graspopt._validate import MAX_MAGNITUDE, shown
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled, tick_input_figures
@@ -187,7 +187,7 @@ class ForcePlanner:
         if objective not in OBJECTIVES:
             raise ValueError(f"objective={objective!r}: must be one of {OBJECTIVES}")
         if not isinstance(tie_break, bool | np.bool_):
-            raise ValueError(f"tie_break={tie_break!r}: must be True or False")
+            raise ValueError(f"tie_break={shown(tie_break)}: must be True or False")
         self.objective = objective
         self.layout = Layout.from_grasp(grasp)
         self._hand = hand
@@ -247,7 +247,7 @@ class ForcePlanner:
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}={value!r}: must be numbers of shape {shape}") from exc
+            raise ValueError(f"{name}={shown(value)}: must be numbers of shape {shape}") from exc
         if arr.shape != shape:
             if arr.size != math.prod(shape):
                 raise ValueError(f"{name}: shape {arr.shape}, expected {shape}")

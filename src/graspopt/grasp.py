@@ -226,7 +226,7 @@ class Grasp:
         """
         rtol = finite_number("rtol", rtol)
         if not 0.0 < rtol < 1.0:
-            raise ValueError(f"rtol={rtol!r}: must lie in (0, 1)")
+            raise ValueError(f"rtol={shown(rtol)}: must lie in (0, 1)")
         return np.asarray(scipy.linalg.null_space(self.G, rcond=rtol))
 
     def rank(self) -> int:

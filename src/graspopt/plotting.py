@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.contact import tangent_basis
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
@@ -50,7 +51,7 @@ Mesh = tuple[FloatArray, FloatArray, FloatArray]
 
 def _count(name: str, n: Any, minimum: int = 3) -> int:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < minimum:
-        raise ValueError(f"{name}={n!r}: must be an integer >= {minimum}")
+        raise ValueError(f"{name}={shown(n)}: must be an integer >= {minimum}")
     return int(n)
 
 
@@ -58,9 +59,9 @@ def _positive(name: str, value: Any) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}={value!r}: must be a finite number > 0") from exc
+        raise ValueError(f"{name}={shown(value)}: must be a finite number > 0") from exc
     if not np.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name}={value!r}: must be a finite number > 0")
+        raise ValueError(f"{name}={shown(value)}: must be a finite number > 0")
     return v
 
 
@@ -135,7 +136,7 @@ def plot_admissible_region(
     mu = _positive("mu", mu)
     f_crush = _positive("f_crush", f_crush)
     if not (np.isfinite(f_min) and 0.0 <= f_min < f_crush):
-        raise ValueError(f"f_min={f_min!r}: must satisfy 0 <= f_min < f_crush={f_crush!r}")
+        raise ValueError(f"f_min={shown(f_min)}: must satisfy 0 <= f_min < f_crush={shown(f_crush)}")
     top = 1.1 * mu * f_crush if f_t_max is None else _positive("f_t_max", f_t_max)
     f = np.linspace(f_min, f_crush, 200)
     ax.fill_between(f, -mu * f, mu * f, color=color, alpha=0.2,

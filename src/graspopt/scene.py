@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt._validate import read_bounded
+from graspopt._validate import read_bounded, shown
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, SceneError
 from graspopt.grasp import Grasp
@@ -90,14 +90,9 @@ MAX_ECHO = 80
 
 
 def shorten(value: Any, limit: int = MAX_ECHO) -> str:
-    """``repr(value)`` cut to ``limit`` characters: error messages never echo a whole file."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
-        return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"  # repr may refuse it
-    if isinstance(value, list) and len(value) > 16:  # don't build the repr of a huge list just to cut it
-        text = repr(value[:8])[:-1] + f", ... ({len(value)} items)]"
-    else:
-        text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    """``value`` as an error message shows it (:func:`graspopt._validate.shown`: plain numbers and
+    lists), cut to ``limit`` characters: error messages never echo a whole file."""
+    return shown(value, limit)
 
 
 class _Bad(Exception):

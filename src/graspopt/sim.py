@@ -46,6 +46,7 @@ from scipy import signal
 from graspopt._validate import finite_number as _real
 from graspopt._validate import nonnegative as _nonneg
 from graspopt._validate import positive as _positive
+from graspopt._validate import shown
 from graspopt.control import AdaptiveGrip, GripCommand
 
 __all__ = [
@@ -223,10 +224,10 @@ class BandLimitedNoise(Disturbance):
         ts = _positive("sample_period", self.sample_period)
         _real("mean", self.mean)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
-            raise ValueError(f"seed={self.seed!r}: must be an integer")
+            raise ValueError(f"seed={shown(self.seed)}: must be an integer")
         if cutoff >= 0.5 / ts:
             raise ValueError(
-                f"cutoff={self.cutoff!r}: must be below the Nyquist frequency {0.5 / ts} Hz"
+                f"cutoff={shown(self.cutoff)}: must be below the Nyquist frequency {0.5 / ts} Hz"
             )
         n = int(math.ceil(duration / ts)) + 1
         t = np.arange(n) * ts
@@ -364,7 +365,7 @@ def _samples(name: str, value: float, dt: float, minimum: int) -> int:
     n = int(round(value / dt))
     if n < minimum:
         raise ValueError(
-            f"{name}={value!r}: must be at least {minimum} integration step(s) of dt={dt!r} s"
+            f"{name}={shown(value)}: must be at least {minimum} integration step(s) of dt={shown(dt)} s"
         )
     return n
 

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import finite_number as _finite
+from graspopt._validate import shown
 from graspopt.analytic import (
     optimal_normal_force_2d,
     optimal_normal_force_3d,
@@ -101,14 +102,14 @@ class NormalForceController:
     ) -> None:
         self.gain = _finite("gain", gain)
         if self.gain < 0.0:
-            raise ValueError(f"gain={gain!r}: must be >= 0")
+            raise ValueError(f"gain={shown(gain)}: must be >= 0")
         self.f_a_min = _finite("f_a_min", f_a_min)
         self.f_a_max = _finite("f_a_max", f_a_max)
         if not self.f_a_min < self.f_a_max:
-            raise ValueError(f"f_a_max={f_a_max!r}: must be > f_a_min={f_a_min!r}")
+            raise ValueError(f"f_a_max={shown(f_a_max)}: must be > f_a_min={shown(f_a_min)}")
         self.ff_gain = _finite("ff_gain", ff_gain)
         if self.ff_gain < 0.0:
-            raise ValueError(f"ff_gain={ff_gain!r}: must be >= 0")
+            raise ValueError(f"ff_gain={shown(ff_gain)}: must be >= 0")
         self.ff_bias = _finite("ff_bias", ff_bias)
         self._last = self.saturate(self.ff_bias)
 

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
 from graspopt._validate import finite_number as _finite
+from graspopt._validate import shown
 from graspopt.contact import Contact
 from graspopt.layout import Layout
 from graspopt.sensing import CapsuleTip, SphereTip
@@ -132,7 +133,7 @@ class GraspController:
             raise ValueError(f"tips: {len(self.tips)} surfaces for {k} fingers")
         self.threshold = _finite("threshold", threshold)
         if self.threshold <= 0:
-            raise ValueError(f"threshold={threshold!r}: must be > 0 (N)")
+            raise ValueError(f"threshold={shown(threshold)}: must be > 0 (N)")
         self.origin = np.array(planner.grasp.origin)
         # the fingers' slip margins, all at once (from the grasp: a planner need only have grasp and solve)
         self._layout = Layout.from_grasp(planner.grasp)

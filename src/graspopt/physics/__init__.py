@@ -18,6 +18,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from graspopt._validate import shown
 from graspopt.exceptions import SceneError
 from graspopt.physics.controllers import (
     CONTROLLERS,
@@ -87,7 +88,7 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     obj_table = data.get("object", {})
     mass = obj_table.get("mass", 0.0)
     if not isinstance(mass, int | float) or mass <= 0:
-        raise SceneError(f"{path}: object.mass = {mass!r}: a physics scene needs the object's mass > 0 (kg)")
+        raise SceneError(f"{path}: object.mass = {shown(mass)}: a physics scene needs the object's mass > 0 (kg)")
     hand_name = data["hand"].get("name")
     urdf = None
     if hand_name not in ("salisbury", "allegro"):

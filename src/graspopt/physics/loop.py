@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.sim import BandLimitedNoise, Disturbance, Sinusoid
 
 __all__ = [
@@ -68,7 +69,7 @@ class ObjectWrench:
     def __post_init__(self) -> None:
         for axis, d in self.channels.items():
             if axis not in range(6):
-                raise ValueError(f"channels: axis {axis!r} must be 0-5 (fx, fy, fz, mx, my, mz)")
+                raise ValueError(f"channels: axis {shown(axis)} must be 0-5 (fx, fy, fz, mx, my, mz)")
             if not isinstance(d, Disturbance):
                 raise ValueError(f"channels[{axis}]={d!r}: must be a graspopt.sim.Disturbance")
 
@@ -368,15 +369,15 @@ def simulate(
     import mujoco
 
     if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration={duration!r}: must be > 0 (s)")
+        raise ValueError(f"duration={shown(duration)}: must be > 0 (s)")
     if not (math.isfinite(control_rate) and control_rate > 0):
-        raise ValueError(f"control_rate={control_rate!r}: must be > 0 (Hz)")
+        raise ValueError(f"control_rate={shown(control_rate)}: must be > 0 (Hz)")
     if not (isinstance(delay, int) and delay >= 0):
-        raise ValueError(f"delay={delay!r}: must be an integer number of ticks >= 0")
+        raise ValueError(f"delay={shown(delay)}: must be an integer number of ticks >= 0")
     dt = scene.timestep
     sub = int(round(1.0 / (control_rate * dt)))
     if sub < 1 or abs(sub * dt * control_rate - 1.0) > 1e-6:
-        raise ValueError(f"control_rate={control_rate!r}: must give a whole number of physics steps "
+        raise ValueError(f"control_rate={shown(control_rate)}: must give a whole number of physics steps "
                          f"of {dt:g} s per tick (e.g. 200, 250, 500, 1000 Hz)")
     period = sub * dt
     n_ticks = int(round(duration / period))

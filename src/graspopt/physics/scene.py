@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
 from graspopt.physics.assets import (
@@ -379,9 +380,9 @@ def build_scene(
     from graspopt.robot import GraspConfigurationError
 
     if not (isinstance(mass, int | float) and math.isfinite(mass) and mass > 0):
-        raise SceneError(f"mass={mass!r}: must be a finite number > 0 (kg)")
+        raise SceneError(f"mass={shown(mass)}: must be a finite number > 0 (kg)")
     if not (math.isfinite(timestep) and 0 < timestep <= 5e-3):
-        raise SceneError(f"timestep={timestep!r}: must be in (0, 0.005] s")
+        raise SceneError(f"timestep={shown(timestep)}: must be in (0, 0.005] s")
     g = np.asarray(gravity, dtype=float).reshape(3)
     inertia, rot = object_inertia(obj, float(mass))
     path = Path(urdf) if urdf is not None else hand_urdf_path(hand)

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspConfigurationError
 from graspopt.grasp import Grasp
@@ -44,7 +45,7 @@ def fingertip_grasp(
             raise ValueError(f"{key}: set by the hand's kinematics, not a contact parameter")
         if isinstance(value, list | tuple | np.ndarray):
             if len(value) != k:
-                raise ValueError(f"{key}={value!r}: a per-finger list needs {k} values, got {len(value)}")
+                raise ValueError(f"{key}={shown(value)}: a per-finger list needs {k} values, got {len(value)}")
             for i in range(k):
                 per_finger[i][key] = value[i]
         else:

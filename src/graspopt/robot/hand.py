@@ -117,7 +117,7 @@ class Hand:
                              "one per fingertip") from exc
         if radii.shape != (k,) or not np.all(np.isfinite(radii)) or np.any(radii <= 0.0):
             raise ValueError(
-                f"fingertip_radii={fingertip_radii!r}: must be {k} finite radii > 0 (m), one per fingertip"
+                f"fingertip_radii={shown(fingertip_radii)}: must be {k} finite radii > 0 (m), one per fingertip"
             )
         self.fingertip_radii = readonly(radii)
         self.lower = readonly(np.array(model.lowerPositionLimit, dtype=float))
@@ -269,7 +269,7 @@ class Hand:
         try:
             arr = np.array(q, dtype=float).reshape(-1)
         except (TypeError, ValueError, OverflowError) as exc:
-            raise ValueError(f"{name}={q!r}: must be {self.nq} finite numbers") from exc
+            raise ValueError(f"{name}={shown(q)}: must be {self.nq} finite numbers") from exc
         if arr.shape != (self.nq,) or not np.isfinite(arr).all():
             raise ValueError(f"{name}: must be {self.nq} finite numbers, got shape {arr.shape}")
         return arr
@@ -278,7 +278,7 @@ class Hand:
         try:
             arr = np.array(limits, dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
-            raise ValueError(f"torque_limits={limits!r}: must be {self.nv} finite numbers > 0") from exc
+            raise ValueError(f"torque_limits={shown(limits)}: must be {self.nv} finite numbers > 0") from exc
         if arr.ndim == 0:
             arr = np.full(self.nv, float(arr))
         arr = arr.reshape(-1) if arr.ndim == 1 else arr
@@ -290,7 +290,7 @@ class Hand:
         if np.any(bad):
             j = int(np.argmax(bad))
             raise ValueError(
-                f"torque_limits[{j}]={arr[j]!r}: every torque limit must be finite and > 0 (N*m)"
+                f"torque_limits[{j}]={shown(arr[j])}: every torque limit must be finite and > 0 (N*m)"
             )
         return readonly(arr.copy())
 
@@ -592,7 +592,7 @@ class Hand:
             raise ValueError(f"max_iter={shown(max_iter)}: must be an integer >= 1")
         if not (tol > 0.0 and max_iter >= 1 and damping >= 0.0 and max_step > 0.0):
             raise ValueError(
-                f"tol={tol!r}, max_iter={max_iter!r}, damping={damping!r}, max_step={max_step!r}: "
+                f"tol={shown(tol)}, max_iter={shown(max_iter)}, damping={shown(damping)}, max_step={shown(max_step)}: "
                 "need tol > 0, max_iter >= 1, damping >= 0, max_step > 0"
             )
         q, iterations, residuals = place_fingertips(self, obj, q, tol=tol, max_iter=int(max_iter), damping=damping,

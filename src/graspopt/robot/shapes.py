@@ -186,7 +186,7 @@ class Box(_ShapeMethods):
         try:
             rot = np.array(self.rotation, dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
-            raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
+            raise ValueError(f"rotation={shown(self.rotation)}: must be a 3x3 rotation matrix") from exc
         if (
             rot.shape != (3, 3)
             or not np.all(np.isfinite(rot))
@@ -194,13 +194,13 @@ class Box(_ShapeMethods):
             or np.linalg.det(rot) < 0.0
         ):
             raise ValueError(
-                f"rotation={self.rotation!r}: must be a 3x3 rotation matrix "
+                f"rotation={shown(self.rotation)}: must be a 3x3 rotation matrix "
                 "(orthonormal columns, determinant +1)"
             )
         set_(self, "rotation", readonly(rot))
         size = vector3("size", self.size)
         if np.any(size <= 0.0):
-            raise ValueError(f"size={self.size!r}: every edge length must be > 0 (m)")
+            raise ValueError(f"size={shown(self.size)}: every edge length must be > 0 (m)")
         set_(self, "size", readonly(size))
 
     def project(self, point: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:

@@ -109,7 +109,7 @@ def _readings(force: ArrayLike, moment: ArrayLike) -> tuple[FloatArray, FloatArr
         m = np.array(moment, dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:
         raise ValueError(
-            f"force={force!r}, moment={moment!r}: must be arrays of numbers, shape (3,) or (B, 3)"
+            f"force={shown(force)}, moment={shown(moment)}: must be arrays of numbers, shape (3,) or (B, 3)"
         ) from exc
     if f.shape != m.shape or f.shape[-1:] != (3,) or f.ndim not in (1, 2):
         raise ValueError(
@@ -307,18 +307,18 @@ def estimate_contacts(
     f_on_tip, m_on_tip = _readings(forces, moments)
     threshold = finite_number("threshold", threshold)
     if threshold < 0.0:
-        raise ValueError(f"threshold={threshold!r}: must be >= 0 (N)")
+        raise ValueError(f"threshold={shown(threshold)}: must be >= 0 (N)")
     if moment_threshold is None:
         moment_threshold = default_moment_threshold(tip, threshold)
     moment_threshold = finite_number("moment_threshold", moment_threshold)
     if moment_threshold < 0.0:
-        raise ValueError(f"moment_threshold={moment_threshold!r}: must be >= 0 (N*m)")
+        raise ValueError(f"moment_threshold={shown(moment_threshold)}: must be >= 0 (N*m)")
     try:
         max_ratio = float(max_friction_ratio)
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0") from exc
+        raise ValueError(f"max_friction_ratio={shown(max_friction_ratio)}: must be > 0") from exc
     if not max_ratio > 0.0:
-        raise ValueError(f"max_friction_ratio={max_friction_ratio!r}: must be > 0")
+        raise ValueError(f"max_friction_ratio={shown(max_friction_ratio)}: must be > 0")
 
     point, normal, status, fn, ft, torsion = estimate_rows(tip, f_on_tip, m_on_tip, threshold, moment_threshold,
                                                            max_ratio)

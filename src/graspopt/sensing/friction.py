@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from graspopt._linalg import norm
-from graspopt._validate import finite_number
+from graspopt._validate import finite_number, shown
 
 __all__ = ["friction_coefficient_from_slip"]
 
@@ -80,20 +80,20 @@ def friction_coefficient_from_slip(
     if not (np.all(np.isfinite(fn)) and np.all(np.isfinite(ft))):
         raise ValueError("normal_force, tangential_force: must be finite")
     if np.any(fn < 0.0):
-        raise ValueError(f"normal_force: must be >= 0 (N), min is {fn.min()!r}")
+        raise ValueError(f"normal_force: must be >= 0 (N), min is {shown(fn.min())}")
     if np.any(ft < 0.0):
-        raise ValueError(f"tangential_force: magnitudes must be >= 0 (N), min is {ft.min()!r}")
+        raise ValueError(f"tangential_force: magnitudes must be >= 0 (N), min is {shown(ft.min())}")
     drop = finite_number("drop", drop)
     if not 0.0 < drop < 1.0:
-        raise ValueError(f"drop={drop!r}: must lie in (0, 1)")
+        raise ValueError(f"drop={shown(drop)}: must lie in (0, 1)")
     min_fn = finite_number("min_normal_force", min_normal_force)
     if min_fn < 0.0:
-        raise ValueError(f"min_normal_force={min_normal_force!r}: must be >= 0 (N)")
+        raise ValueError(f"min_normal_force={shown(min_normal_force)}: must be >= 0 (N)")
     usable = fn > min_fn
     if int(np.count_nonzero(usable)) < 3:
         raise ValueError(
             f"normal_force: only {int(np.count_nonzero(usable))} samples with f_n > "
-            f"min_normal_force={min_fn!r}; need at least 3"
+            f"min_normal_force={shown(min_fn)}; need at least 3"
         )
     with np.errstate(over="ignore"):  # |f_t| / f_n beyond the float range is inf: refused as the peak below
         ratio = ft[usable] / fn[usable]
@@ -101,7 +101,7 @@ def friction_coefficient_from_slip(
     below = np.flatnonzero(ratio < (1.0 - drop) * running)
     if below.size == 0:
         raise ValueError(
-            f"no break-away found: the friction ratio never drops by drop={drop!r} "
+            f"no break-away found: the friction ratio never drops by drop={shown(drop)} "
             f"({100 * drop:g}%) below its running peak (max ratio {running[-1]:.6g})"
         )
     j = int(below[0])
@@ -113,5 +113,5 @@ def friction_coefficient_from_slip(
         )
     mu = float(ratio[peak])
     if not math.isfinite(mu) or mu <= 0.0:
-        raise ValueError(f"no break-away found: the peak friction ratio is {mu!r}")
+        raise ValueError(f"no break-away found: the peak friction ratio is {shown(mu)}")
     return mu

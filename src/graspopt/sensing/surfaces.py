@@ -44,7 +44,7 @@ def _rows(name: str, value: ArrayLike) -> FloatArray:
     with np.errstate(invalid="ignore"):
         huge = np.abs(arr) > MAX_MAGNITUDE  # NaN passes (NaN in, NaN out); inf is refused with these
     if huge.any():
-        raise ValueError(f"{name}: a coordinate {arr[huge].flat[0]!r} beyond {MAX_MAGNITUDE:g} m; such points "
+        raise ValueError(f"{name}: a coordinate {shown(arr[huge].flat[0])} beyond {MAX_MAGNITUDE:g} m; such points "
                          "cannot be computed reliably in double precision (their squares overflow)")
     return arr.reshape(-1, 3)
 
@@ -179,7 +179,7 @@ class EllipsoidTip:
         try:
             rot = np.array(self.rotation, dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
-            raise ValueError(f"rotation={self.rotation!r}: must be a 3x3 rotation matrix") from exc
+            raise ValueError(f"rotation={shown(self.rotation)}: must be a 3x3 rotation matrix") from exc
         if rot.shape != (3, 3) or not np.all(np.isfinite(rot)):
             raise ValueError(f"rotation={rot.tolist()!r}: must be a 3x3 rotation matrix")
         # (a rotation's entries lie in [-1, 1]: larger ones are refused before R'R could overflow)

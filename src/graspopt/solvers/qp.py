@@ -75,6 +75,7 @@ from numpy.typing import NDArray
 from scipy.linalg.lapack import dpotrf as _potrf
 from scipy.linalg.lapack import dpotrs as _potrs
 
+from graspopt._validate import shown
 from graspopt.analytic import optimum_offset
 from graspopt.layout import Layout
 from graspopt.solvers.base import Backend, BackendResult, slip_slack
@@ -136,11 +137,11 @@ class QPBackend(Backend):
             raise ValueError(f"backend='qp:{solver}': not an installed qpsolvers solver "
                              f"(installed: {sorted(qpsolvers.available_solvers)})")
         if isinstance(facets, bool) or not isinstance(facets, int | np.integer) or facets < 3:
-            raise ValueError(f"facets={facets!r}: must be an integer >= 3")
+            raise ValueError(f"facets={shown(facets)}: must be an integer >= 3")
         if regularization is None:
             regularization = self.default_regularization
         if not np.isfinite(regularization) or regularization <= 0:
-            raise ValueError(f"regularization={regularization!r}: must be > 0")
+            raise ValueError(f"regularization={shown(regularization)}: must be > 0")
         super().__init__(layout, objective, n_torque=n_torque)
         self.solver = solver
         self.name = f"qp:{solver}"
