@@ -96,7 +96,12 @@ def test_console_script_help_version_and_bad_args():
 def test_missing_command_is_one_line(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "required" in err
+    # was "graspopt: error: graspopt: the following arguments are required: COMMAND": the name twice
+    assert err == "graspopt: error: a command is required (demo, plan, bench, simulate); see graspopt --help\n"
+    assert main(["--bogus"]) == 2
+    assert capsys.readouterr().err == "graspopt: error: unrecognized arguments: --bogus (see graspopt --help)\n"
+    assert main(["plan"]) == 2  # a subcommand's error says which subcommand
+    assert capsys.readouterr().err.startswith("graspopt: error: plan: the following arguments are required: scene")
 
 
 # --------------------------------------------------------------------------- the verdict

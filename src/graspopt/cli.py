@@ -542,7 +542,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit status 2) instead of usage + message."""
 
     def error(self, message: str) -> NoReturn:
-        raise CLIError(EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)")
+        # "graspopt: error: " is the prefix of every error line: a subcommand adds its own name only
+        command = self.prog.removeprefix("graspopt").strip()
+        raise CLIError(EXIT_BAD_INPUT, f"{command + ': ' if command else ''}{message} (see {self.prog} --help)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -552,7 +554,7 @@ def _parser() -> argparse.ArgumentParser:
                     "(Bicchi, Salisbury & Dario, ICRA 1989, generalised).",
         epilog="Exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_STATUS.items()) + ".")
     parser.add_argument("--version", action="version", version=f"graspopt {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")  # none given: main says which there are
     for name, (text, add_args, _) in COMMANDS.items():
         add_args(sub.add_parser(name, help=text, description=text))
     return parser
@@ -598,6 +600,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``graspopt`` console script; returns the exit status (:data:`EXIT_STATUS`)."""
     try:
         args = _parser().parse_args(argv)
+        if args.command is None:
+            raise CLIError(EXIT_BAD_INPUT, f"a command is required ({', '.join(COMMANDS)}); see graspopt --help")
         announce_compilation()
         return COMMANDS[args.command][2](args)
     except CLIError as exc:
