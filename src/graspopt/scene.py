@@ -238,7 +238,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 
 def _did_you_mean(word: str, options: list[str]) -> str:
-    close = difflib.get_close_matches(word, options, n=1, cutoff=0.6)
+    """``"; did you mean 'x'?"`` for the option ``word`` is closest to (case aside first), else ``""``."""
+    same = [o for o in options if o.lower() == word.lower()]
+    close = same or difflib.get_close_matches(word.lower(), [o.lower() for o in options], n=1, cutoff=0.6)
+    if close and not same:
+        close = [next(o for o in options if o.lower() == close[0])]
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
@@ -342,11 +346,20 @@ def load_scene(path: str | Path) -> Scene:
     return parse_scene(data, source=source)
 
 
+#: The hands ``[hand] name`` knows by name (anything else is a URDF path).
+_HANDS = ("salisbury", "allegro")
+
+
 def _hand(source: str, spec: dict[str, Any]) -> Any:
     from graspopt.robot import Hand
 
     name = spec["name"]
-    builtin = name in ("salisbury", "allegro")
+    builtin = name in _HANDS
+    path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+    if not builtin and not path.is_file():
+        raise SceneError(f"{source}: hand.name = {shorten(name)}: must be a built-in hand ({' | '.join(_HANDS)}) "
+                         f"or the path of a URDF file (relative to the scene file); there is no file "
+                         f"{shorten(str(path), 200)}{_did_you_mean(name, list(_HANDS))}")
     if builtin and "fingertips" in spec:
         raise SceneError(f"{source}: hand.fingertips: only with a URDF path (the {name} hand has its own)")
     if not builtin and "fingertips" not in spec:
@@ -360,7 +373,6 @@ def _hand(source: str, spec: dict[str, Any]) -> Any:
         if builtin:
             hand = Hand.salisbury() if name == "salisbury" else Hand.allegro()
         else:
-            path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
             hand = Hand.from_urdf(path, fingertips=spec["fingertips"], fingertip_radii=spec.get("fingertip_radii"))
         if {"fingertip_radii", "q_home", "torque_limits"} & spec.keys():
             hand = Hand(hand.model, hand.fingertip_frames, spec.get("fingertip_radii", hand.fingertip_radii),
