@@ -548,6 +548,8 @@ def test_grasp_configuration_out_of_reach(salisbury: Hand) -> None:
     with pytest.raises(GraspConfigurationError, match=r"finger \d \('\w+_tip'\) is \+\d+\.\d+ mm") as err:
         salisbury.grasp_configuration(obj, max_iter=100)
     assert isinstance(err.value, GraspOptError)
+    # the start is the argument q0 or the hand's q_home (a scene's [hand] q_home), not "another q0" alone
+    assert "grasp_configuration(obj, q0=...)" in str(err.value) and "[hand] q_home" in str(err.value)
     assert err.value.residual > 0.1
     assert err.value.frame == salisbury.fingertip_frames[err.value.finger]
     assert np.all(err.value.q <= salisbury.upper) and np.all(err.value.q >= salisbury.lower)

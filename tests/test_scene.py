@@ -120,6 +120,8 @@ def test_scene_mistakes(tmp_path, capsys, edit, needles):
          ["hand.name = 'Salisbury': must be a built-in hand (salisbury | allegro) or the path of a URDF file",
           "did you mean 'salisbury'?"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "ALLEGRO"'), ["did you mean 'allegro'?"]),
+        (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 0.3]"),
+         ["the fingertips cannot all reach the object", "[hand] q_home"]),  # the scene's key, not "q0"
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbur"'), ["did you mean 'salisbury'?"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "shadow"\nfingertips = ["a"]'),
          ["hand.name = 'shadow': must be a built-in hand", "there is no file"]),

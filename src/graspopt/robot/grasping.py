@@ -117,7 +117,8 @@ def place_fingertips(
             f"grasp_configuration: finger {worst} ({hand.fingertip_frames[worst]!r}) is "
             f"{e[worst] * 1e3:+.4f} mm from the object surface after {it} iterations "
             f"(tol {tol * 1e3:.4f} mm): object out of reach or joint limits bind; "
-            "move the object or give another q0",
+            "move the object, or start from another pre-shape: Hand.grasp_configuration(obj, q0=...) "
+            "(default: the hand's q_home; in a scene file, [hand] q_home)",
             finger=worst,
             frame=hand.fingertip_frames[worst],
             residual=float(e[worst]),
