@@ -193,6 +193,15 @@ def test_physics_scene_needs_a_hand_and_a_mass(tmp_path):
         load_physics_scene(demo_scene_path())
 
 
+def test_physics_scene_file_may_start_with_a_byte_order_mark(tmp_path, salisbury):
+    # load_physics_scene reads the file a second time (for the mass and shape): it, too, skips a BOM
+    path = tmp_path / "s.toml"
+    path.write_text(demo_scene_path("salisbury").read_text(), encoding="utf-8-sig")
+    scene = load_physics_scene(path)
+    assert scene.mass == salisbury.mass
+    np.testing.assert_array_equal(scene.q0, salisbury.q0)
+
+
 def test_other_rates_delays_and_generators(salisbury):
     """250 Hz with two ticks of delay, under an impulse plus a ramp (graspopt.sim's generators)."""
     from graspopt.physics import ObjectWrench

@@ -263,6 +263,18 @@ def test_file_problems(tmp_path, capsys):
     assert "not UTF-8" in one_error_line(capsys.readouterr().err)
 
 
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    """Windows editors start UTF-8 files with a BOM; it was "Invalid statement (at line 1, column 1)"."""
+    plain, bom = tmp_path / "plain.toml", tmp_path / "bom.toml"
+    plain.write_text(SCENE, encoding="utf-8")
+    bom.write_text(SCENE, encoding="utf-8-sig")
+    assert bom.read_bytes().startswith(b"\xef\xbb\xbf")
+    a, b = load_scene(plain), load_scene(bom)
+    np.testing.assert_array_equal(a.wrench, b.wrench)
+    np.testing.assert_array_equal(a.grasp.positions, b.grasp.positions)
+    assert a.names == b.names
+
+
 def test_schema_documents_every_key_of_the_demo_scenes():
     """The README's scene table and the schema agree (every schema key is documented there)."""
     readme = (Path(__file__).parents[1] / "README.md").read_text()

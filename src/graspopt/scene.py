@@ -327,23 +327,27 @@ def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene file (at most :data:`MAX_SCENE_BYTES`); errors name the file and key."""
     path = Path(path)
     source = shorten(str(path), 200)[1:-1]
+    return parse_scene(_read_toml(path, source), source=source)
+
+
+def _read_toml(path: Path, source: str) -> dict[str, Any]:
+    """The TOML document of a scene file (UTF-8, a byte-order mark allowed); SceneError naming ``source``."""
     try:
         raw = read_bounded(path, MAX_SCENE_BYTES)
     except ValueError as exc:
         raise SceneError(f"{source}: scene file: {exc}") from None
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # -sig: a BOM (Windows editors write one) is not part of the TOML
     except UnicodeDecodeError:
         raise SceneError(f"{source}: not UTF-8 text") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{source}: not valid TOML: {shorten(str(exc), 200)[1:-1]}") from None
     except RecursionError:
         raise SceneError(f"{source}: not a scene: values nested too deeply (at most 2 levels)") from None
     except ValueError as exc:  # e.g. an integer literal beyond Python's int/str digit limit
         raise SceneError(f"{source}: not a scene: {shorten(str(exc), 200)[1:-1]}") from None
-    return parse_scene(data, source=source)
 
 
 #: The hands ``[hand] name`` knows by name (anything else is a URDF path).

@@ -14,7 +14,6 @@ Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headl
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -78,13 +77,13 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     SceneError
         No ``[hand]``, no mass, an unreachable object, a missing mesh (named).
     """
-    from graspopt.scene import _shape, load_scene
+    from graspopt.scene import _read_toml, _shape, load_scene
 
     path = Path(path)
     scene = load_scene(path)
     if scene.hand is None:
         raise SceneError(f"{path}: [hand]: a physics scene needs a hand model (and an [object] shape)")
-    data = tomllib.loads(path.read_text())
+    data = _read_toml(path, str(path))  # as load_scene read it (UTF-8, a BOM allowed)
     obj_table = data.get("object", {})
     mass = obj_table.get("mass", 0.0)
     if not isinstance(mass, int | float) or mass <= 0:
