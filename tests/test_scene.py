@@ -76,6 +76,23 @@ def one_error_line(err: str) -> str:
         (lambda s: s.replace("mass = 0.2", "mass = inf"), ["object.mass = inf: must be a finite number"]),
         (lambda s: s + "\n[planner]\nobjective = 'best'\n", ["planner.objective = 'best'", "'minmax'"]),
         (lambda s: s.replace("amplitudes = [0.0, 0.5]", "amplitudes = []"), ["sweep.amplitudes = []"]),
+        # each valid alone, beyond the plannable range combined: the file and the key, not "wrench=[...]"
+        (lambda s: s.replace("mass = 0.2", "mass = 1e300"),
+         ["object.mass = 1e+300: the weight object.mass x object.gravity is [0, 0, -9.81e+300] N",
+          "within +-1e+12 (N, N*m)"]),
+        (lambda s: s.replace("mass = 0.2", "mass = 1e200\ngravity = [0.0, 0.0, -1e200]"),
+         ["object.mass = 1e+200: the weight", "-inf] N"]),  # the product overflows
+        (lambda s: s.replace("mass = 0.2", "mass = 1.0\ngravity = [0.0, 0.0, -1e13]"),
+         ["object.gravity = [0.0, 0.0, -10000000000000.0]: the weight"]),
+        (lambda s: s.replace("force = [0.5, 0.0, 0.0]", "force = [1e300, 0.0, 0.0]"),
+         ["wrench.force = [1e+300, 0.0, 0.0]: a planned wrench's entries must be within +-1e+12"]),
+        (lambda s: s.replace("mass = 0.2", "mass = 1e10").replace("force = [0.5, 0.0, 0.0]", "force = [0, 0, -9.5e11]"),
+         ["wrench.force = [0.0, 0.0, -950000000000.0]: with the weight [0, 0, -9.81e+10] N", "-1.0481e+12] N"]),
+        (lambda s: s.replace("amplitudes = [0.0, 0.5]", "amplitudes = [0.0, 1e300]"),
+         ["sweep.amplitudes = [0.0, 1e+300]: level 1 (amplitude 1e+300) plans the wrench [1e+300, 0,"]),
+        (lambda s: s.replace("wrench = [1.0, 0.0", "wrench = [1e300, 0.0"), ["sweep.wrench = [1e+300, 0.0,"]),
+        (lambda s: s.replace("origin = [0.0, 0.0, 0.0]", "origin = [1e300, 0.0, 0.0]"),
+         ["object.origin=[1e+300, 0.0, 0.0]: coordinates must be within +-1e+12 m"]),
         # required fields named as such
         (lambda s: s.replace("position = [0.0, 0.0, -0.04]", ""), ["contacts[2].position: required"]),
         (lambda s: s.replace("f_nom = 1.0", ""), ["contacts[0].f_nom: required", "[defaults]"]),
@@ -120,6 +137,11 @@ def test_scene_mistakes(tmp_path, capsys, edit, needles):
          ["hand.name = 'Salisbury': must be a built-in hand (salisbury | allegro) or the path of a URDF file",
           "did you mean 'salisbury'?"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "ALLEGRO"'), ["did you mean 'allegro'?"]),
+        (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 1e300]"),
+         ["object.center=[0.0, 0.0, 1e+300]: coordinates must be within +-1e+12 m"]),  # was "q: must be 9 ..."
+        (lambda s: s.replace("radius = 0.03", "radius = 1e300"), ["object.radius=1e+300: must be <= 1e+12 m"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\nfingertip_radii = 1e300'),
+         ["hand.fingertip_radii=1e+300: every radius must be <= 1e+12 m"]),
         (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 0.3]"),
          ["the fingertips cannot all reach the object", "[hand] q_home"]),  # the scene's key, not "q0"
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbur"'), ["did you mean 'salisbury'?"]),

@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt._validate import read_bounded, shown
+from graspopt._validate import MAX_MAGNITUDE, point3, read_bounded, shown
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, SceneError
 from graspopt.grasp import Grasp
@@ -416,6 +416,49 @@ def _shape(source: str, obj: dict[str, Any]) -> Any:
         raise _located(source, exc, where, "[object]") from None
 
 
+def _planned_wrench(source: str, mass: float, gravity: NDArray[np.float64], wrench_spec: dict[str, Any],
+                    sweep: dict[str, Any] | None) -> NDArray[np.float64]:
+    """The scene wrench, [wrench] plus the weight (at the origin, the centre of mass); SceneError
+    naming the key when it, or a sweep level, leaves the range a wrench can be planned in.
+
+    Each value passes its key's rule alone; a product or sum of them can still be beyond
+    ``MAX_MAGNITUDE`` (or overflow), which the planner would refuse without naming the key.
+    """
+    rule = (f"a planned wrench's entries must be within +-{MAX_MAGNITUDE:g} (N, N*m); larger loads cannot be "
+            "planned reliably in double precision")
+
+    def approx(v: NDArray[np.float64]) -> str:  # a computed wrench, to 6 digits (its inputs are echoed exactly)
+        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+    force, moment = wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))
+    for key, value in (("wrench.force", force), ("wrench.moment", moment)):
+        if np.abs(value).max() > MAX_MAGNITUDE:
+            raise SceneError(f"{source}: {key} = {shorten(value)}: {rule}")
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond the range (or inf): reported below
+        weight = mass * gravity
+        wrench = np.concatenate([force + weight, moment])
+    if not np.abs(weight).max() <= MAX_MAGNITUDE:
+        key, value = ("object.gravity", gravity) if np.abs(gravity).max() > mass else ("object.mass", mass)
+        raise SceneError(f"{source}: {key} = {shorten(value)}: the weight object.mass x object.gravity is "
+                         f"{approx(weight)} N; {rule}")
+    if not np.abs(wrench).max() <= MAX_MAGNITUDE:
+        raise SceneError(f"{source}: wrench.force = {shorten(force)}: with the weight {approx(weight)} N "
+                         f"(object.mass x object.gravity) it is {approx(wrench[:3])} N; {rule}")
+    if sweep is None:
+        return wrench
+    amplitudes, direction = sweep["amplitudes"], sweep["wrench"]
+    with np.errstate(over="ignore", invalid="ignore"):
+        levels = wrench + amplitudes[:, None] * direction
+    bad = ~(np.abs(levels).max(axis=1) <= MAX_MAGNITUDE)
+    if bad.any():
+        i = int(np.argmax(bad))
+        key, value = (("sweep.amplitudes", amplitudes) if abs(amplitudes[i]) > np.abs(direction).max()
+                      else ("sweep.wrench", direction))
+        raise SceneError(f"{source}: {key} = {shorten(value)}: level {i} (amplitude {amplitudes[i]:g}) plans the "
+                         f"wrench {approx(levels[i])} (the scene wrench + amplitude x sweep.wrench); {rule}")
+    return wrench
+
+
 def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
     """Build a :class:`Scene` from a parsed TOML document (checked against :data:`SCHEMA`)."""
     for key in data:
@@ -441,7 +484,11 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
     mass = obj.get("mass", 0.0)
     if mass < 0:
         raise SceneError(f"{source}: object.mass = {shorten(mass)}: must be >= 0 (kg)")
-    origin = obj.get("origin", obj.get("center", np.zeros(3)))
+    origin_key = "object.origin" if "origin" in obj else "object.center"
+    try:  # checked here, where its key is known: the grasp would refuse it without naming the file
+        origin = point3("origin", obj.get("origin", obj.get("center", np.zeros(3))))
+    except ValueError as exc:
+        raise _located(source, exc, lambda k: origin_key if k == "origin" else None, origin_key) from None
     gravity = obj.get("gravity", np.array([0.0, 0.0, -9.81]))
     objective = sections.get("planner", {}).get("objective", "minmax")
 
@@ -493,14 +540,10 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
         grasp = Grasp(contacts, origin=origin)
 
     wrench_spec = sections.get("wrench", {})
-    wrench = np.concatenate([wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))])
-    with np.errstate(over="ignore"):  # an overflowing weight is reported just below
-        wrench[:3] += mass * gravity  # weight acts at the origin (centre of mass)
-    if not np.all(np.isfinite(wrench)):
-        raise SceneError(f"{source}: object.mass x object.gravity: the weight overflows")
     sweep = sections.get("sweep")
     sweep_wrench = sweep["wrench"] if sweep else None
     sweep_amplitudes = sweep["amplitudes"] if sweep else None
+    wrench = _planned_wrench(source, mass, gravity, wrench_spec, sweep)
     if not np.any(wrench) and (sweep_wrench is None or not np.any(sweep_wrench)):
         warnings.append("the wrench is zero (no weight, no [wrench], no [sweep]): only the squeeze is planned")
     return Scene(grasp=grasp, wrench=wrench, objective=objective, names=names, hand=hand, q=q,

@@ -18,7 +18,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
-from graspopt._validate import finite_number, positive, readonly, shown, vector3
+from graspopt._validate import MAX_MAGNITUDE, finite_number, positive, readonly, shown, vector3
 from graspopt.grasp import Grasp
 from graspopt.robot.grasping import fingertip_grasp, place_fingertips
 from graspopt.robot.shapes import Shape, check_shape
@@ -119,6 +119,9 @@ class Hand:
             raise ValueError(
                 f"fingertip_radii={shown(fingertip_radii)}: must be {k} finite radii > 0 (m), one per fingertip"
             )
+        if np.any(radii > MAX_MAGNITUDE):
+            raise ValueError(f"fingertip_radii={shown(fingertip_radii)}: every radius must be <= {MAX_MAGNITUDE:g} m; "
+                             "larger ones cannot be planned in double precision")
         self.fingertip_radii = readonly(radii)
         self.lower = readonly(np.array(model.lowerPositionLimit, dtype=float))
         self.upper = readonly(np.array(model.upperPositionLimit, dtype=float))

@@ -15,11 +15,20 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import direction3, positive, readonly, shown, vector3
+from graspopt._validate import MAX_MAGNITUDE, direction3, point3, positive, readonly, shown, vector3
 
 __all__ = ["Box", "Cylinder", "Shape", "Sphere", "check_shape"]
 
 _EPS = 1e-12
+
+
+def _length(name: str, value: Any) -> float:
+    """A radius or height, m: > 0, and within what can be planned (no larger than MAX_MAGNITUDE)."""
+    out = positive(name, value, "m")
+    if out > MAX_MAGNITUDE:
+        raise ValueError(f"{name}={shown(value)}: must be <= {MAX_MAGNITUDE:g} m; larger ones cannot be "
+                         "planned in double precision")
+    return out
 
 
 class Shape(Protocol):
@@ -81,8 +90,8 @@ class Sphere(_ShapeMethods):
         self.__post_init__()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", readonly(vector3("center", self.center)))
-        object.__setattr__(self, "radius", positive("radius", self.radius, "m"))
+        object.__setattr__(self, "center", readonly(point3("center", self.center)))
+        object.__setattr__(self, "radius", _length("radius", self.radius))
 
     def project(self, point: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """Closest surface point (3,), outward unit normal (3,), signed distance (m)."""
@@ -123,10 +132,10 @@ class Cylinder(_ShapeMethods):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "center", readonly(vector3("center", self.center)))
+        set_(self, "center", readonly(point3("center", self.center)))
         set_(self, "axis", readonly(direction3("axis", self.axis, _EPS)))
-        set_(self, "radius", positive("radius", self.radius, "m"))
-        set_(self, "height", positive("height", self.height, "m"))
+        set_(self, "radius", _length("radius", self.radius))
+        set_(self, "height", _length("height", self.height))
 
     def project(self, point: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """Closest surface point (3,), outward unit normal (3,), signed distance (m)."""
@@ -182,7 +191,7 @@ class Box(_ShapeMethods):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "center", readonly(vector3("center", self.center)))
+        set_(self, "center", readonly(point3("center", self.center)))
         try:
             rot = np.array(self.rotation, dtype=float)
         except (TypeError, ValueError, OverflowError) as exc:
@@ -201,6 +210,9 @@ class Box(_ShapeMethods):
         size = vector3("size", self.size)
         if np.any(size <= 0.0):
             raise ValueError(f"size={shown(self.size)}: every edge length must be > 0 (m)")
+        if np.any(size > MAX_MAGNITUDE):
+            raise ValueError(f"size={shown(self.size)}: every edge length must be <= {MAX_MAGNITUDE:g} m; "
+                             "larger ones cannot be planned in double precision")
         set_(self, "size", readonly(size))
 
     def project(self, point: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
