@@ -295,6 +295,24 @@ def test_capacity_load_factor_is_the_scene_wrench_scale(tmp_path, capsys):
     assert all(b["name"] in data["names"] for b in data["binding"] if b["contact"] is not None)
 
 
+def test_capacity_load_factor_below_one_is_not_held(tmp_path, capsys):
+    """A load factor below 1: only that fraction of the scene wrench can be held, so the scene is
+    NOT HELD (exit 1); it was printed bare with exit 0.  >= 1 says the scene wrench is held."""
+    heavy = write(tmp_path, SCENE.replace("mass = 0.2", "mass = 20.0"), "heavy.toml")
+    assert main(["plan", str(heavy), "--capacity"]) == 1
+    out = capsys.readouterr().out
+    s = float(next(x for x in out.splitlines() if x.startswith("capacity:")).split()[1])
+    assert 0 < s < 1
+    assert (f"meaning: NOT HELD: a load factor below 1: the scene wrench (weight included) cannot be held; "
+            f"only {s:.4g} times it can") in out
+    assert main(["plan", str(heavy), "--capacity", "--json"]) == 1
+    data = _strict_json(capsys.readouterr().out)
+    assert data["held"] is False and data["meaning"].startswith("NOT HELD: a load factor below 1")
+    assert main(["plan", str(write(tmp_path, SCENE)), "--capacity"]) == 0
+    out = capsys.readouterr().out
+    assert "meaning: a load factor >= 1: the scene wrench (weight included) is held, and up to" in out
+
+
 def test_capacity_along_a_direction_text(tmp_path, capsys):
     from test_capacity import bisection_capacity  # the independent reference (world-frame phase one)
 

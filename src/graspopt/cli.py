@@ -9,10 +9,11 @@
 Exit status (:data:`EXIT_STATUS`):
 
 - 0: success (every disturbance level HELD; every benchmark target met; the load
-  capacity computed);
+  capacity computed, a load factor >= 1 with ``--capacity`` alone);
 - 1: the scene is NOT HELD: some level has no plan, or its plan breaks a limit
   (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`); with
-  ``--capacity``: the base wrench cannot be held, so there is no capacity; ``simulate``:
+  ``--capacity``: the scene wrench cannot be held (a load factor below 1; or, with a
+  direction, no capacity on top of it); ``simulate``:
   the object was dropped;
 - 2: bad input: an unreadable or invalid scene file, bad arguments;
 - 3: a benchmark target missed, or an environment problem (an output folder that
@@ -53,7 +54,7 @@ EXIT_OK, EXIT_NOT_HELD, EXIT_BAD_INPUT, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 
 EXIT_STATUS = {
     EXIT_OK: "success",
     EXIT_NOT_HELD: "not held: no plan, or a plan that breaks a limit, at some disturbance level (--capacity: "
-                   "the scene wrench cannot be held)",
+                   "the scene wrench cannot be held, a load factor below 1)",
     EXIT_BAD_INPUT: "bad input (scene file or arguments)",
     EXIT_ENVIRONMENT: "a benchmark target missed, or an environment problem (output folder, memory)",
     EXIT_INTERNAL: "internal error (a bug: please report it)",
@@ -259,8 +260,10 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     ``direction`` ``""``: the load grows along the scene wrench from zero (the capacity is a load
     factor: 1 means the scene wrench is exactly at the limit); else a direction for
     :func:`graspopt.capacity.parse_direction` (``"+x"``, ``"-mz"``, ``"fx,fy,fz,mx,my,mz"``) added
-    on top of the scene wrench.  0: computed; 1: the base wrench cannot be held (or the solver
-    failed); a bad direction raises ValueError (2 in :func:`main`).  The plan at the limit load has
+    on top of the scene wrench.  0: computed (a load factor >= 1: the scene wrench is held); 1: the
+    scene wrench cannot be held (a load factor below 1, or no capacity along a direction because
+    the base wrench cannot be held), or the solver failed; a bad direction raises ValueError (2 in
+    :func:`main`).  The plan at the limit load has
     contacts on their limits (eps = inf there): it is never reported as HELD.
     """
     import numpy as np
@@ -284,6 +287,20 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         _error(f"no load capacity ({reason}): {exc}")
         return EXIT_NOT_HELD
 
+    # alone, the capacity is a load factor: below 1 the scene wrench itself is beyond the grasp
+    held = direction != "" or result.capacity >= 1.0
+    status = EXIT_OK if held else EXIT_NOT_HELD
+    if direction != "":
+        meaning = (f"the scene wrench is held, and {result.capacity:.6g} more along the direction "
+                   "(N per unit force, N*m per unit moment) on top of it")
+    elif held:
+        meaning = (f"a load factor >= 1: the scene wrench (weight included) is held, and up to "
+                   f"{result.capacity:.6g} times it")
+    else:
+        meaning = (f"NOT HELD: a load factor below 1: the scene wrench (weight included) cannot be held; "
+                   f"only {result.capacity:.4g} times it can ({100 * result.capacity:.3g} %; plan the scene to see "
+                   "which limits it breaks)")
+
     def who(b: Any) -> str:
         if b.contact is not None:
             return scene.names[b.contact] if b.contact < len(scene.names) else f"contact {b.contact}"
@@ -297,17 +314,18 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         payload = {"scene": scene.source, "title": title, "mode": "load_factor" if direction == "" else "direction",
                    "names": list(scene.names),
                    "joint_names": None if scene.hand is None else list(scene.hand.dof_names),
-                   **result.as_dict()}
+                   "held": held, "meaning": meaning, **result.as_dict()}
         for entry, b in zip(payload["binding"], result.binding, strict=True):
             entry["name"] = who(b)
         print(json.dumps(json_safe(payload), indent=2, allow_nan=False))
-        return EXIT_OK
+        return status
     print(clean(title))
     print(f"scene: {clean(scene.source)}")
     on_top = "on top of the scene wrench" if direction else "on top of no base wrench"
     unit = "load factor of the scene wrench" if direction == "" else "per unit of the direction (N, N*m)"
     print(f"capacity: {result.capacity:.6g} ({unit}) along {_vec(result.direction)} {on_top} "
           f"{_vec(result.base_wrench)}")
+    print(f"meaning: {meaning}")
     print("limited by:")
     for b in result.binding:
         print(f"  {b.kind:<8} {clean(who(b), 40):<24} sensitivity {b.sensitivity:.4g}")
@@ -318,7 +336,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         print("\njoint torques at the limit load:")
         print(_torque_table(result.plan, scene.hand))
     print(_LEGEND)
-    return EXIT_OK
+    return status
 
 
 def _plan_args(p: argparse.ArgumentParser) -> None:
