@@ -53,6 +53,20 @@ def test_demo_on_hands_prints_joint_torques(hand, capsys):
     assert "joint torques" in out and "tau [N*m]" in out
 
 
+def test_torque_table_shows_whole_joint_names():
+    """The joint column is as wide as the longest name (it was cut at 16: 'finger_base_t...')."""
+    from types import SimpleNamespace
+
+    names = ("finger_base_to_proximal", "j2", "x" * 100)
+    hand = SimpleNamespace(dof_names=names, torque_limits=np.array([1.0, 2.0, 4.0]))
+    plan = SimpleNamespace(joint_torques=np.array([0.5, -1.0, 1.0]))
+    lines = cli._torque_table(plan, hand).splitlines()  # type: ignore[arg-type]
+    assert lines[1].split()[0] == "finger_base_to_proximal" and lines[2].split()[0] == "j2"
+    assert lines[3].split()[0] == "x" * (cli.MAX_JOINT_NAME - 3) + "..."  # a hostile length is still cut
+    assert len({len(line) for line in lines}) == 1  # the numbers line up under their headers
+    assert lines[1].split()[1:] == ["0.5000", "1.000", "50.0%"]
+
+
 def test_scene_round_trip(tmp_path, capsys):
     path = write(tmp_path, SCENE)
     assert main(["plan", str(path), "--json"]) == 0

@@ -149,11 +149,17 @@ def _table(plan: ForcePlan, names: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+#: Longest joint name a torque table prints whole (a URDF's names are not bounded), characters.
+MAX_JOINT_NAME = 64
+
+
 def _torque_table(plan: ForcePlan, hand: Any) -> str:
     tau = plan.joint_torques
-    lines = [f"{'joint':<16} {'tau [N*m]':>10} {'limit [N*m]':>11} {'use':>6}"]
-    for name, t, lim in zip(hand.dof_names, tau, hand.torque_limits, strict=True):  # type: ignore[arg-type]
-        lines.append(f"{clean(name, 16):<16} {t:10.4f} {lim:11.3f} {abs(t) / lim:6.1%}")
+    names = [clean(n, MAX_JOINT_NAME) for n in hand.dof_names]
+    width = max(len("joint"), *(len(n) for n in names)) if names else len("joint")  # as wide as the longest name
+    lines = [f"{'joint':<{width}} {'tau [N*m]':>10} {'limit [N*m]':>11} {'use':>6}"]
+    for name, t, lim in zip(names, tau, hand.torque_limits, strict=True):  # type: ignore[arg-type]
+        lines.append(f"{name:<{width}} {t:10.4f} {lim:11.3f} {abs(t) / lim:6.1%}")
     return "\n".join(lines)
 
 
