@@ -128,6 +128,8 @@ def test_scene_mistakes(tmp_path, capsys, edit, needles):
          ["hand.fingertip_radii", "3 finite radii"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\ntorque_limits = [1.0, 2.0]'),
          ["hand.torque_limits", "nv=9"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\ntorque_limits = -1.0'),
+         ["hand.torque_limits[0]=-1.0: every torque limit must be finite and > 0"]),  # not np.float64(-1.0)
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\nfingertips = ["a"]'),
          ["hand.fingertips: only with a URDF path"]),
         (lambda s: s.replace('name = "salisbury"', f'name = "{salisbury_urdf_path()}"'),
