@@ -53,6 +53,20 @@ def test_demo_on_hands_prints_joint_torques(hand, capsys):
     assert "joint torques" in out and "tau [N*m]" in out
 
 
+def test_torque_table_shows_whole_joint_names():
+    """The joint column is as wide as the longest name (it was cut at 16: 'finger_base_t...')."""
+    from types import SimpleNamespace
+
+    names = ("finger_base_to_proximal", "j2", "x" * 100)
+    hand = SimpleNamespace(dof_names=names, torque_limits=np.array([1.0, 2.0, 4.0]))
+    plan = SimpleNamespace(joint_torques=np.array([0.5, -1.0, 1.0]))
+    lines = cli._torque_table(plan, hand).splitlines()  # type: ignore[arg-type]
+    assert lines[1].split()[0] == "finger_base_to_proximal" and lines[2].split()[0] == "j2"
+    assert lines[3].split()[0] == "x" * (cli.MAX_JOINT_NAME - 3) + "..."  # a hostile length is still cut
+    assert len({len(line) for line in lines}) == 1  # the numbers line up under their headers
+    assert lines[1].split()[1:] == ["0.5000", "1.000", "50.0%"]
+
+
 def test_scene_round_trip(tmp_path, capsys):
     path = write(tmp_path, SCENE)
     assert main(["plan", str(path), "--json"]) == 0
@@ -96,7 +110,12 @@ def test_console_script_help_version_and_bad_args():
 def test_missing_command_is_one_line(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "required" in err
+    # was "graspopt: error: graspopt: the following arguments are required: COMMAND": the name twice
+    assert err == "graspopt: error: a command is required (demo, plan, bench, simulate); see graspopt --help\n"
+    assert main(["--bogus"]) == 2
+    assert capsys.readouterr().err == "graspopt: error: unrecognized arguments: --bogus (see graspopt --help)\n"
+    assert main(["plan"]) == 2  # a subcommand's error says which subcommand
+    assert capsys.readouterr().err.startswith("graspopt: error: plan: the following arguments are required: scene")
 
 
 # --------------------------------------------------------------------------- the verdict
@@ -288,6 +307,24 @@ def test_capacity_load_factor_is_the_scene_wrench_scale(tmp_path, capsys):
     with pytest.raises(graspopt.InfeasibleGraspError):
         plan_forces(scene.grasp, 1.001 * s * scene.wrench)
     assert all(b["name"] in data["names"] for b in data["binding"] if b["contact"] is not None)
+
+
+def test_capacity_load_factor_below_one_is_not_held(tmp_path, capsys):
+    """A load factor below 1: only that fraction of the scene wrench can be held, so the scene is
+    NOT HELD (exit 1); it was printed bare with exit 0.  >= 1 says the scene wrench is held."""
+    heavy = write(tmp_path, SCENE.replace("mass = 0.2", "mass = 20.0"), "heavy.toml")
+    assert main(["plan", str(heavy), "--capacity"]) == 1
+    out = capsys.readouterr().out
+    s = float(next(x for x in out.splitlines() if x.startswith("capacity:")).split()[1])
+    assert 0 < s < 1
+    assert (f"meaning: NOT HELD: a load factor below 1: the scene wrench (weight included) cannot be held; "
+            f"only {s:.4g} times it can") in out
+    assert main(["plan", str(heavy), "--capacity", "--json"]) == 1
+    data = _strict_json(capsys.readouterr().out)
+    assert data["held"] is False and data["meaning"].startswith("NOT HELD: a load factor below 1")
+    assert main(["plan", str(write(tmp_path, SCENE)), "--capacity"]) == 0
+    out = capsys.readouterr().out
+    assert "meaning: a load factor >= 1: the scene wrench (weight included) is held, and up to" in out
 
 
 def test_capacity_along_a_direction_text(tmp_path, capsys):

@@ -330,6 +330,14 @@ def test_with_torque_limits(salisbury: Hand) -> None:
         salisbury.torque_limits[0] = 3.0
 
 
+def test_torque_limit_messages_show_plain_numbers(salisbury: Hand) -> None:
+    # was "torque_limits[0]=np.float64(-1.0)": a numpy repr in a user-facing message
+    with pytest.raises(ValueError) as info:
+        salisbury.with_torque_limits(np.array([-1.0] + [1.0] * 8))
+    assert str(info.value).startswith("torque_limits[0]=-1.0: ")
+    assert "np." not in str(info.value) and "array(" not in str(info.value)
+
+
 def test_q_validation(salisbury: Hand) -> None:
     with pytest.raises(ValueError, match="9 finite numbers"):
         salisbury.fingertip_positions(np.zeros(8))
@@ -348,6 +356,18 @@ def fd_gradient(shape, p: np.ndarray, h: float = 1e-7) -> np.ndarray:
     return np.array(
         [(shape.signed_distance(p + h * e) - shape.signed_distance(p - h * e)) / (2 * h) for e in np.eye(3)]
     )
+
+
+def test_shapes_beyond_the_plannable_range_are_refused() -> None:
+    # they were accepted, and the IK then failed with "q: must be 9 finite numbers" or a 300-digit distance
+    with pytest.raises(ValueError, match=r"center=\[0.0, 0.0, 1e\+300\]: coordinates must be within"):
+        Sphere([0.0, 0.0, 1e300], 0.1)
+    with pytest.raises(ValueError, match=r"radius=1e\+300: must be <= 1e\+12 m"):
+        Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1e300, 0.1)
+    with pytest.raises(ValueError, match=r"height=10000000000000.0: must be <= 1e\+12 m"):
+        Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1, 1e13)
+    with pytest.raises(ValueError, match=r"size=\[1.0, 1e\+300, 1.0\]: every edge length must be <= 1e\+12 m"):
+        Box([0.0, 0.0, 0.0], np.eye(3), [1.0, 1e300, 1.0])
 
 
 def test_sphere_queries() -> None:
@@ -541,6 +561,8 @@ def test_grasp_configuration_out_of_reach(salisbury: Hand) -> None:
     with pytest.raises(GraspConfigurationError, match=r"finger \d \('\w+_tip'\) is \+\d+\.\d+ mm") as err:
         salisbury.grasp_configuration(obj, max_iter=100)
     assert isinstance(err.value, GraspOptError)
+    # the start is the argument q0 or the hand's q_home (a scene's [hand] q_home), not "another q0" alone
+    assert "grasp_configuration(obj, q0=...)" in str(err.value) and "[hand] q_home" in str(err.value)
     assert err.value.residual > 0.1
     assert err.value.frame == salisbury.fingertip_frames[err.value.finger]
     assert np.all(err.value.q <= salisbury.upper) and np.all(err.value.q >= salisbury.lower)

@@ -76,6 +76,23 @@ def one_error_line(err: str) -> str:
         (lambda s: s.replace("mass = 0.2", "mass = inf"), ["object.mass = inf: must be a finite number"]),
         (lambda s: s + "\n[planner]\nobjective = 'best'\n", ["planner.objective = 'best'", "'minmax'"]),
         (lambda s: s.replace("amplitudes = [0.0, 0.5]", "amplitudes = []"), ["sweep.amplitudes = []"]),
+        # each valid alone, beyond the plannable range combined: the file and the key, not "wrench=[...]"
+        (lambda s: s.replace("mass = 0.2", "mass = 1e300"),
+         ["object.mass = 1e+300: the weight object.mass x object.gravity is [0, 0, -9.81e+300] N",
+          "within +-1e+12 (N, N*m)"]),
+        (lambda s: s.replace("mass = 0.2", "mass = 1e200\ngravity = [0.0, 0.0, -1e200]"),
+         ["object.mass = 1e+200: the weight", "-inf] N"]),  # the product overflows
+        (lambda s: s.replace("mass = 0.2", "mass = 1.0\ngravity = [0.0, 0.0, -1e13]"),
+         ["object.gravity = [0.0, 0.0, -10000000000000.0]: the weight"]),
+        (lambda s: s.replace("force = [0.5, 0.0, 0.0]", "force = [1e300, 0.0, 0.0]"),
+         ["wrench.force = [1e+300, 0.0, 0.0]: a planned wrench's entries must be within +-1e+12"]),
+        (lambda s: s.replace("mass = 0.2", "mass = 1e10").replace("force = [0.5, 0.0, 0.0]", "force = [0, 0, -9.5e11]"),
+         ["wrench.force = [0.0, 0.0, -950000000000.0]: with the weight [0, 0, -9.81e+10] N", "-1.0481e+12] N"]),
+        (lambda s: s.replace("amplitudes = [0.0, 0.5]", "amplitudes = [0.0, 1e300]"),
+         ["sweep.amplitudes = [0.0, 1e+300]: level 1 (amplitude 1e+300) plans the wrench [1e+300, 0,"]),
+        (lambda s: s.replace("wrench = [1.0, 0.0", "wrench = [1e300, 0.0"), ["sweep.wrench = [1e+300, 0.0,"]),
+        (lambda s: s.replace("origin = [0.0, 0.0, 0.0]", "origin = [1e300, 0.0, 0.0]"),
+         ["object.origin=[1e+300, 0.0, 0.0]: coordinates must be within +-1e+12 m"]),
         # required fields named as such
         (lambda s: s.replace("position = [0.0, 0.0, -0.04]", ""), ["contacts[2].position: required"]),
         (lambda s: s.replace("f_nom = 1.0", ""), ["contacts[0].f_nom: required", "[defaults]"]),
@@ -111,9 +128,27 @@ def test_scene_mistakes(tmp_path, capsys, edit, needles):
          ["hand.fingertip_radii", "3 finite radii"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\ntorque_limits = [1.0, 2.0]'),
          ["hand.torque_limits", "nv=9"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\ntorque_limits = -1.0'),
+         ["hand.torque_limits[0]=-1.0: every torque limit must be finite and > 0"]),  # not np.float64(-1.0)
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\nfingertips = ["a"]'),
          ["hand.fingertips: only with a URDF path"]),
-        (lambda s: s.replace('name = "salisbury"', 'name = "hand.urdf"'), ["hand.fingertips: required"]),
+        (lambda s: s.replace('name = "salisbury"', f'name = "{salisbury_urdf_path()}"'),
+         ["hand.fingertips: required"]),
+        # an unknown hand: what it may be, and the built-in one meant (was "hand.fingertips: required")
+        (lambda s: s.replace('name = "salisbury"', 'name = "Salisbury"'),
+         ["hand.name = 'Salisbury': must be a built-in hand (salisbury | allegro) or the path of a URDF file",
+          "did you mean 'salisbury'?"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "ALLEGRO"'), ["did you mean 'allegro'?"]),
+        (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 1e300]"),
+         ["object.center=[0.0, 0.0, 1e+300]: coordinates must be within +-1e+12 m"]),  # was "q: must be 9 ..."
+        (lambda s: s.replace("radius = 0.03", "radius = 1e300"), ["object.radius=1e+300: must be <= 1e+12 m"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\nfingertip_radii = 1e300'),
+         ["hand.fingertip_radii=1e+300: every radius must be <= 1e+12 m"]),
+        (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 0.3]"),
+         ["the fingertips cannot all reach the object", "[hand] q_home"]),  # the scene's key, not "q0"
+        (lambda s: s.replace('name = "salisbury"', 'name = "salisbur"'), ["did you mean 'salisbury'?"]),
+        (lambda s: s.replace('name = "salisbury"', 'name = "shadow"\nfingertips = ["a"]'),
+         ["hand.name = 'shadow': must be a built-in hand", "there is no file"]),
         (lambda s: s.replace('shape = "sphere"\n', ""), ["object.shape: required with [hand]"]),
         (lambda s: s.replace("radius = 0.03", ""), ["object.radius: required by shape = 'sphere'"]),
         (lambda s: s.replace("radius = 0.03", "radius = 0.03\nheight = 0.1"), ["object.height: not a parameter"]),
@@ -250,6 +285,18 @@ def test_file_problems(tmp_path, capsys):
     (tmp_path / "bin.toml").write_bytes(b"\xff\xfe mass = 1")
     assert main(["plan", str(tmp_path / "bin.toml")]) == 2
     assert "not UTF-8" in one_error_line(capsys.readouterr().err)
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    """Windows editors start UTF-8 files with a BOM; it was "Invalid statement (at line 1, column 1)"."""
+    plain, bom = tmp_path / "plain.toml", tmp_path / "bom.toml"
+    plain.write_text(SCENE, encoding="utf-8")
+    bom.write_text(SCENE, encoding="utf-8-sig")
+    assert bom.read_bytes().startswith(b"\xef\xbb\xbf")
+    a, b = load_scene(plain), load_scene(bom)
+    np.testing.assert_array_equal(a.wrench, b.wrench)
+    np.testing.assert_array_equal(a.grasp.positions, b.grasp.positions)
+    assert a.names == b.names
 
 
 def test_schema_documents_every_key_of_the_demo_scenes():

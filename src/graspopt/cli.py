@@ -9,10 +9,11 @@
 Exit status (:data:`EXIT_STATUS`):
 
 - 0: success (every disturbance level HELD; every benchmark target met; the load
-  capacity computed);
+  capacity computed, a load factor >= 1 with ``--capacity`` alone);
 - 1: the scene is NOT HELD: some level has no plan, or its plan breaks a limit
   (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`); with
-  ``--capacity``: the base wrench cannot be held, so there is no capacity; ``simulate``:
+  ``--capacity``: the scene wrench cannot be held (a load factor below 1; or, with a
+  direction, no capacity on top of it); ``simulate``:
   the object was dropped;
 - 2: bad input: an unreadable or invalid scene file, bad arguments;
 - 3: a benchmark target missed, or an environment problem (an output folder that
@@ -53,7 +54,7 @@ EXIT_OK, EXIT_NOT_HELD, EXIT_BAD_INPUT, EXIT_ENVIRONMENT, EXIT_INTERNAL = 0, 1, 
 EXIT_STATUS = {
     EXIT_OK: "success",
     EXIT_NOT_HELD: "not held: no plan, or a plan that breaks a limit, at some disturbance level (--capacity: "
-                   "the scene wrench cannot be held)",
+                   "the scene wrench cannot be held, a load factor below 1)",
     EXIT_BAD_INPUT: "bad input (scene file or arguments)",
     EXIT_ENVIRONMENT: "a benchmark target missed, or an environment problem (output folder, memory)",
     EXIT_INTERNAL: "internal error (a bug: please report it)",
@@ -153,11 +154,17 @@ def _table(plan: ForcePlan, names: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+#: Longest joint name a torque table prints whole (a URDF's names are not bounded), characters.
+MAX_JOINT_NAME = 64
+
+
 def _torque_table(plan: ForcePlan, hand: Any) -> str:
     tau = plan.joint_torques
-    lines = [f"{'joint':<16} {'tau [N*m]':>10} {'limit [N*m]':>11} {'use':>6}"]
-    for name, t, lim in zip(hand.dof_names, tau, hand.torque_limits, strict=True):  # type: ignore[arg-type]
-        lines.append(f"{clean(name, 16):<16} {t:10.4f} {lim:11.3f} {abs(t) / lim:6.1%}")
+    names = [clean(n, MAX_JOINT_NAME) for n in hand.dof_names]
+    width = max(len("joint"), *(len(n) for n in names)) if names else len("joint")  # as wide as the longest name
+    lines = [f"{'joint':<{width}} {'tau [N*m]':>10} {'limit [N*m]':>11} {'use':>6}"]
+    for name, t, lim in zip(names, tau, hand.torque_limits, strict=True):  # type: ignore[arg-type]
+        lines.append(f"{name:<{width}} {t:10.4f} {lim:11.3f} {abs(t) / lim:6.1%}")
     return "\n".join(lines)
 
 
@@ -264,8 +271,10 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     ``direction`` ``""``: the load grows along the scene wrench from zero (the capacity is a load
     factor: 1 means the scene wrench is exactly at the limit); else a direction for
     :func:`graspopt.capacity.parse_direction` (``"+x"``, ``"-mz"``, ``"fx,fy,fz,mx,my,mz"``) added
-    on top of the scene wrench.  0: computed; 1: the base wrench cannot be held (or the solver
-    failed); a bad direction raises ValueError (2 in :func:`main`).  The plan at the limit load has
+    on top of the scene wrench.  0: computed (a load factor >= 1: the scene wrench is held); 1: the
+    scene wrench cannot be held (a load factor below 1, or no capacity along a direction because
+    the base wrench cannot be held), or the solver failed; a bad direction raises ValueError (2 in
+    :func:`main`).  The plan at the limit load has
     contacts on their limits (eps = inf there): it is never reported as HELD.
     """
     import numpy as np
@@ -289,6 +298,20 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         _error(f"no load capacity ({reason}): {exc}")
         return EXIT_NOT_HELD
 
+    # alone, the capacity is a load factor: below 1 the scene wrench itself is beyond the grasp
+    held = direction != "" or result.capacity >= 1.0
+    status = EXIT_OK if held else EXIT_NOT_HELD
+    if direction != "":
+        meaning = (f"the scene wrench is held, and {result.capacity:.6g} more along the direction "
+                   "(N per unit force, N*m per unit moment) on top of it")
+    elif held:
+        meaning = (f"a load factor >= 1: the scene wrench (weight included) is held, and up to "
+                   f"{result.capacity:.6g} times it")
+    else:
+        meaning = (f"NOT HELD: a load factor below 1: the scene wrench (weight included) cannot be held; "
+                   f"only {result.capacity:.4g} times it can ({100 * result.capacity:.3g} %; plan the scene to see "
+                   "which limits it breaks)")
+
     def who(b: Any) -> str:
         if b.contact is not None:
             return scene.names[b.contact] if b.contact < len(scene.names) else f"contact {b.contact}"
@@ -302,17 +325,18 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         payload = {"scene": scene.source, "title": title, "mode": "load_factor" if direction == "" else "direction",
                    "names": list(scene.names),
                    "joint_names": None if scene.hand is None else list(scene.hand.dof_names),
-                   **result.as_dict()}
+                   "held": held, "meaning": meaning, **result.as_dict()}
         for entry, b in zip(payload["binding"], result.binding, strict=True):
             entry["name"] = who(b)
         print(json.dumps(json_safe(payload), indent=2, allow_nan=False))
-        return EXIT_OK
+        return status
     print(clean(title))
     print(f"scene: {clean(scene.source)}")
     on_top = "on top of the scene wrench" if direction else "on top of no base wrench"
     unit = "load factor of the scene wrench" if direction == "" else "per unit of the direction (N, N*m)"
     print(f"capacity: {result.capacity:.6g} ({unit}) along {_vec(result.direction)} {on_top} "
           f"{_vec(result.base_wrench)}")
+    print(f"meaning: {meaning}")
     print("limited by:")
     for b in result.binding:
         print(f"  {b.kind:<8} {clean(who(b), 40):<24} sensitivity {b.sensitivity:.4g}")
@@ -323,7 +347,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         print("\njoint torques at the limit load:")
         print(_torque_table(result.plan, scene.hand))
     print(_LEGEND)
-    return EXIT_OK
+    return status
 
 
 def _plan_args(p: argparse.ArgumentParser) -> None:
@@ -547,7 +571,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit status 2) instead of usage + message."""
 
     def error(self, message: str) -> NoReturn:
-        raise CLIError(EXIT_BAD_INPUT, f"{self.prog}: {message} (see {self.prog} --help)")
+        # "graspopt: error: " is the prefix of every error line: a subcommand adds its own name only
+        command = self.prog.removeprefix("graspopt").strip()
+        raise CLIError(EXIT_BAD_INPUT, f"{command + ': ' if command else ''}{message} (see {self.prog} --help)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -557,7 +583,7 @@ def _parser() -> argparse.ArgumentParser:
                     "(Bicchi, Salisbury & Dario, ICRA 1989, generalised).",
         epilog="Exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_STATUS.items()) + ".")
     parser.add_argument("--version", action="version", version=f"graspopt {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")  # none given: main says which there are
     for name, (text, add_args, _) in COMMANDS.items():
         add_args(sub.add_parser(name, help=text, description=text))
     return parser
@@ -567,6 +593,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``graspopt`` console script; returns the exit status (:data:`EXIT_STATUS`)."""
     try:
         args = _parser().parse_args(argv)
+        if args.command is None:
+            raise CLIError(EXIT_BAD_INPUT, f"a command is required ({', '.join(COMMANDS)}); see graspopt --help")
         return COMMANDS[args.command][2](args)
     except CLIError as exc:
         _error(exc)

@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from graspopt._validate import read_bounded
+from graspopt._validate import MAX_MAGNITUDE, point3, read_bounded, shown
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspOptError, SceneError
 from graspopt.grasp import Grasp
@@ -90,14 +90,9 @@ MAX_ECHO = 80
 
 
 def shorten(value: Any, limit: int = MAX_ECHO) -> str:
-    """``repr(value)`` cut to ``limit`` characters: error messages never echo a whole file."""
-    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 256:
-        return f"<an integer of about {int(value.bit_length() * 0.30103)} digits>"  # repr may refuse it
-    if isinstance(value, list) and len(value) > 16:  # don't build the repr of a huge list just to cut it
-        text = repr(value[:8])[:-1] + f", ... ({len(value)} items)]"
-    else:
-        text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    """``value`` as an error message shows it (:func:`graspopt._validate.shown`: plain numbers and
+    lists), cut to ``limit`` characters: error messages never echo a whole file."""
+    return shown(value, limit)
 
 
 class _Bad(Exception):
@@ -243,7 +238,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
 
 
 def _did_you_mean(word: str, options: list[str]) -> str:
-    close = difflib.get_close_matches(word, options, n=1, cutoff=0.6)
+    """``"; did you mean 'x'?"`` for the option ``word`` is closest to (case aside first), else ``""``."""
+    same = [o for o in options if o.lower() == word.lower()]
+    close = same or difflib.get_close_matches(word.lower(), [o.lower() for o in options], n=1, cutoff=0.6)
+    if close and not same:
+        close = [next(o for o in options if o.lower() == close[0])]
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
@@ -328,30 +327,43 @@ def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene file (at most :data:`MAX_SCENE_BYTES`); errors name the file and key."""
     path = Path(path)
     source = shorten(str(path), 200)[1:-1]
+    return parse_scene(_read_toml(path, source), source=source)
+
+
+def _read_toml(path: Path, source: str) -> dict[str, Any]:
+    """The TOML document of a scene file (UTF-8, a byte-order mark allowed); SceneError naming ``source``."""
     try:
         raw = read_bounded(path, MAX_SCENE_BYTES)
     except ValueError as exc:
         raise SceneError(f"{source}: scene file: {exc}") from None
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # -sig: a BOM (Windows editors write one) is not part of the TOML
     except UnicodeDecodeError:
         raise SceneError(f"{source}: not UTF-8 text") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{source}: not valid TOML: {shorten(str(exc), 200)[1:-1]}") from None
     except RecursionError:
         raise SceneError(f"{source}: not a scene: values nested too deeply (at most 2 levels)") from None
     except ValueError as exc:  # e.g. an integer literal beyond Python's int/str digit limit
         raise SceneError(f"{source}: not a scene: {shorten(str(exc), 200)[1:-1]}") from None
-    return parse_scene(data, source=source)
+
+
+#: The hands ``[hand] name`` knows by name (anything else is a URDF path).
+_HANDS = ("salisbury", "allegro")
 
 
 def _hand(source: str, spec: dict[str, Any]) -> Any:
     from graspopt.robot import Hand
 
     name = spec["name"]
-    builtin = name in ("salisbury", "allegro")
+    builtin = name in _HANDS
+    path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
+    if not builtin and not path.is_file():
+        raise SceneError(f"{source}: hand.name = {shorten(name)}: must be a built-in hand ({' | '.join(_HANDS)}) "
+                         f"or the path of a URDF file (relative to the scene file); there is no file "
+                         f"{shorten(str(path), 200)}{_did_you_mean(name, list(_HANDS))}")
     if builtin and "fingertips" in spec:
         raise SceneError(f"{source}: hand.fingertips: only with a URDF path (the {name} hand has its own)")
     if not builtin and "fingertips" not in spec:
@@ -365,7 +377,6 @@ def _hand(source: str, spec: dict[str, Any]) -> Any:
         if builtin:
             hand = Hand.salisbury() if name == "salisbury" else Hand.allegro()
         else:
-            path = Path(name) if Path(name).is_absolute() else Path(source).parent / name
             hand = Hand.from_urdf(path, fingertips=spec["fingertips"], fingertip_radii=spec.get("fingertip_radii"))
         if {"fingertip_radii", "q_home", "torque_limits"} & spec.keys():
             hand = Hand(hand.model, hand.fingertip_frames, spec.get("fingertip_radii", hand.fingertip_radii),
@@ -405,6 +416,49 @@ def _shape(source: str, obj: dict[str, Any]) -> Any:
         raise _located(source, exc, where, "[object]") from None
 
 
+def _planned_wrench(source: str, mass: float, gravity: NDArray[np.float64], wrench_spec: dict[str, Any],
+                    sweep: dict[str, Any] | None) -> NDArray[np.float64]:
+    """The scene wrench, [wrench] plus the weight (at the origin, the centre of mass); SceneError
+    naming the key when it, or a sweep level, leaves the range a wrench can be planned in.
+
+    Each value passes its key's rule alone; a product or sum of them can still be beyond
+    ``MAX_MAGNITUDE`` (or overflow), which the planner would refuse without naming the key.
+    """
+    rule = (f"a planned wrench's entries must be within +-{MAX_MAGNITUDE:g} (N, N*m); larger loads cannot be "
+            "planned reliably in double precision")
+
+    def approx(v: NDArray[np.float64]) -> str:  # a computed wrench, to 6 digits (its inputs are echoed exactly)
+        return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+    force, moment = wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))
+    for key, value in (("wrench.force", force), ("wrench.moment", moment)):
+        if np.abs(value).max() > MAX_MAGNITUDE:
+            raise SceneError(f"{source}: {key} = {shorten(value)}: {rule}")
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond the range (or inf): reported below
+        weight = mass * gravity
+        wrench = np.concatenate([force + weight, moment])
+    if not np.abs(weight).max() <= MAX_MAGNITUDE:
+        key, value = ("object.gravity", gravity) if np.abs(gravity).max() > mass else ("object.mass", mass)
+        raise SceneError(f"{source}: {key} = {shorten(value)}: the weight object.mass x object.gravity is "
+                         f"{approx(weight)} N; {rule}")
+    if not np.abs(wrench).max() <= MAX_MAGNITUDE:
+        raise SceneError(f"{source}: wrench.force = {shorten(force)}: with the weight {approx(weight)} N "
+                         f"(object.mass x object.gravity) it is {approx(wrench[:3])} N; {rule}")
+    if sweep is None:
+        return wrench
+    amplitudes, direction = sweep["amplitudes"], sweep["wrench"]
+    with np.errstate(over="ignore", invalid="ignore"):
+        levels = wrench + amplitudes[:, None] * direction
+    bad = ~(np.abs(levels).max(axis=1) <= MAX_MAGNITUDE)
+    if bad.any():
+        i = int(np.argmax(bad))
+        key, value = (("sweep.amplitudes", amplitudes) if abs(amplitudes[i]) > np.abs(direction).max()
+                      else ("sweep.wrench", direction))
+        raise SceneError(f"{source}: {key} = {shorten(value)}: level {i} (amplitude {amplitudes[i]:g}) plans the "
+                         f"wrench {approx(levels[i])} (the scene wrench + amplitude x sweep.wrench); {rule}")
+    return wrench
+
+
 def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
     """Build a :class:`Scene` from a parsed TOML document (checked against :data:`SCHEMA`)."""
     for key in data:
@@ -430,7 +484,11 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
     mass = obj.get("mass", 0.0)
     if mass < 0:
         raise SceneError(f"{source}: object.mass = {shorten(mass)}: must be >= 0 (kg)")
-    origin = obj.get("origin", obj.get("center", np.zeros(3)))
+    origin_key = "object.origin" if "origin" in obj else "object.center"
+    try:  # checked here, where its key is known: the grasp would refuse it without naming the file
+        origin = point3("origin", obj.get("origin", obj.get("center", np.zeros(3))))
+    except ValueError as exc:
+        raise _located(source, exc, lambda k: origin_key if k == "origin" else None, origin_key) from None
     gravity = obj.get("gravity", np.array([0.0, 0.0, -9.81]))
     objective = sections.get("planner", {}).get("objective", "minmax")
 
@@ -482,14 +540,10 @@ def parse_scene(data: dict[str, Any], source: str = "<scene>") -> Scene:
         grasp = Grasp(contacts, origin=origin)
 
     wrench_spec = sections.get("wrench", {})
-    wrench = np.concatenate([wrench_spec.get("force", np.zeros(3)), wrench_spec.get("moment", np.zeros(3))])
-    with np.errstate(over="ignore"):  # an overflowing weight is reported just below
-        wrench[:3] += mass * gravity  # weight acts at the origin (centre of mass)
-    if not np.all(np.isfinite(wrench)):
-        raise SceneError(f"{source}: object.mass x object.gravity: the weight overflows")
     sweep = sections.get("sweep")
     sweep_wrench = sweep["wrench"] if sweep else None
     sweep_amplitudes = sweep["amplitudes"] if sweep else None
+    wrench = _planned_wrench(source, mass, gravity, wrench_spec, sweep)
     if not np.any(wrench) and (sweep_wrench is None or not np.any(sweep_wrench)):
         warnings.append("the wrench is zero (no weight, no [wrench], no [sweep]): only the squeeze is planned")
     return Scene(grasp=grasp, wrench=wrench, objective=objective, names=names, hand=hand, q=q,

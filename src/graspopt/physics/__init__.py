@@ -14,10 +14,10 @@ Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headl
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
+from graspopt._validate import shown
 from graspopt.exceptions import SceneError
 from graspopt.physics.controllers import (
     CONTROLLERS,
@@ -77,17 +77,17 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     SceneError
         No ``[hand]``, no mass, an unreachable object, a missing mesh (named).
     """
-    from graspopt.scene import _shape, load_scene
+    from graspopt.scene import _read_toml, _shape, load_scene
 
     path = Path(path)
     scene = load_scene(path)
     if scene.hand is None:
         raise SceneError(f"{path}: [hand]: a physics scene needs a hand model (and an [object] shape)")
-    data = tomllib.loads(path.read_text())
+    data = _read_toml(path, str(path))  # as load_scene read it (UTF-8, a BOM allowed)
     obj_table = data.get("object", {})
     mass = obj_table.get("mass", 0.0)
     if not isinstance(mass, int | float) or mass <= 0:
-        raise SceneError(f"{path}: object.mass = {mass!r}: a physics scene needs the object's mass > 0 (kg)")
+        raise SceneError(f"{path}: object.mass = {shown(mass)}: a physics scene needs the object's mass > 0 (kg)")
     hand_name = data["hand"].get("name")
     urdf = None
     if hand_name not in ("salisbury", "allegro"):

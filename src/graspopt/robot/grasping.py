@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.contact import Contact
 from graspopt.exceptions import GraspConfigurationError
 from graspopt.grasp import Grasp
@@ -44,7 +45,7 @@ def fingertip_grasp(
             raise ValueError(f"{key}: set by the hand's kinematics, not a contact parameter")
         if isinstance(value, list | tuple | np.ndarray):
             if len(value) != k:
-                raise ValueError(f"{key}={value!r}: a per-finger list needs {k} values, got {len(value)}")
+                raise ValueError(f"{key}={shown(value)}: a per-finger list needs {k} values, got {len(value)}")
             for i in range(k):
                 per_finger[i][key] = value[i]
         else:
@@ -119,7 +120,8 @@ def place_fingertips(
             f"grasp_configuration: finger {worst} ({hand.fingertip_frames[worst]!r}) is "
             f"{e[worst] * 1e3:+.4f} mm from the object surface after {it} iterations "
             f"(tol {tol * 1e3:.4f} mm): object out of reach or joint limits bind; "
-            "move the object or give another q0",
+            "move the object, or start from another pre-shape: Hand.grasp_configuration(obj, q0=...) "
+            "(default: the hand's q_home; in a scene file, [hand] q_home)",
             finger=worst,
             frame=hand.fingertip_frames[worst],
             residual=float(e[worst]),
