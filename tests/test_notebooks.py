@@ -13,6 +13,9 @@ from pathlib import Path
 
 import pytest
 
+#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
+pytestmark = pytest.mark.long
+
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
@@ -42,9 +45,6 @@ def test_notebook_is_stripped(path):
 # "[-]" for a dimensionless one); categorical axes (fixed tick labels) need a label only.
 LABEL_CHECK = """
 import matplotlib.pyplot as _plt
-
-#: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
-pytestmark = pytest.mark.long
 
 _graspopt_label_problems = []
 

@@ -300,8 +300,8 @@ def test_a_byte_order_mark_is_accepted(tmp_path):
 
 
 def test_schema_documents_every_key_of_the_demo_scenes():
-    """The README's scene table and the schema agree (every schema key is documented there)."""
-    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    """The scene-file page's table and the schema agree (every schema key is documented there)."""
+    readme = (Path(__file__).parents[1] / "docs" / "scenes.md").read_text()
     for section, keys in SCHEMA.items():
         assert f"`[{section}]`" in readme or f"`[[{section}]]`" in readme, section
         for key in keys:
