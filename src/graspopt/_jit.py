@@ -1,11 +1,11 @@
 """numba's ``njit`` and ``prange`` for graspopt's compiled kernels, and a notice while numba compiles them.
 
 The first use of a compiled kernel after an install compiles it (the native solver and
-``plan_batch``: about 75 s on a 2-core machine, ``python benchmarks/compile_time.py --clean``; numba
-caches the result next to the sources, so later processes load it in well under a second).  So that a first call does not sit silent,
-graspopt watches numba's compile events (``numba.core.event``, "numba:compile"; loading from the
-cache fires none) and, the first time numba starts compiling one of graspopt's functions in a
-process:
+``plan_batch``: about 75 s on a 2-core machine, ``python benchmarks/compile_time.py --clean``;
+numba caches the result next to the sources, so later processes load it in well under a second).
+So that a first call does not sit silent, graspopt watches numba's compile events
+(``numba.core.event``, "numba:compile"; loading from the cache fires none) and, the first time
+numba starts compiling one of graspopt's functions in a process:
 
 - logs one ``INFO`` record on the ``graspopt`` logger (:data:`COMPILE_NOTICE`), and
 - prints the same line once on stderr, unless the environment sets ``GRASPOPT_COMPILE_NOTICE=0``.
