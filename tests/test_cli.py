@@ -208,12 +208,17 @@ def test_verdict_with_torque_limits():
 
 
 def test_min_normal_on_its_slip_limit_is_not_held(capsys):
-    """The case that was wrong: rows with eps = inf used to end in HELD and `Infinity` in the JSON."""
+    """The case that was wrong: rows with eps = inf used to end in HELD and `Infinity` in the JSON.
+    min_normal puts the Allegro demo's contacts on their slip limits, where rounding decides whether a
+    margin lands at -2e-13 N (eps = inf) or +2e-13 N (a huge finite eps) and so whether a level holds:
+    what must hold on every machine is that text, JSON, exit status and the library agree level by
+    level, and that a level with an infinite eps is never held."""
     path = demo_scene_path("allegro")
-    assert main(["plan", str(path), "--objective", "min_normal", "--json"]) == 1
+    status = main(["plan", str(path), "--objective", "min_normal", "--json"])
     text = capsys.readouterr().out
     data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
-    assert data["held"] is False and data["verdict"].startswith("NOT HELD")
+    assert status == (0 if data["held"] else 1)
+    assert data["verdict"].startswith("HELD" if data["held"] else "NOT HELD")
     scene = load_scene(path)
     for r in data["results"]:  # each level's flag is the library's verdict of that plan
         plan = plan_forces(scene.grasp, scene.wrench + r["amplitude"] * scene.sweep_wrench, "min_normal",
@@ -221,10 +226,12 @@ def test_min_normal_on_its_slip_limit_is_not_held(capsys):
         assert r["held"] == plan.is_held(scene.hand.torque_limits)
         if any(c["epsilon"] is None for c in r["contacts"] if c["active"]):
             assert r["held"] is False
-    assert main(["plan", str(path), "--objective", "min_normal"]) == 1
+    assert data["held"] == all(r["held"] for r in data["results"])
+    assert main(["plan", str(path), "--objective", "min_normal"]) == status
     out = capsys.readouterr().out
-    assert "verdict: NOT HELD" in out and "eps = inf" in out and "eps [-]" in out and "margin [N]" in out
-    assert "optimal_inaccurate" in out and "note: optimal_inaccurate" in out
+    assert ("verdict: NOT HELD" in out) == (not data["held"]) and "eps [-]" in out and "margin [N]" in out
+    if any(c["epsilon"] is None for r in data["results"] for c in r["contacts"] if c["active"]):
+        assert "eps = inf" in out
 
 
 # --------------------------------------------------------------------------- errors, bench

@@ -192,7 +192,13 @@ def test_log_scale_readable_labels_enough_ticks(lo, hi, expected):
     if expected is not None:
         assert labels == expected
     elif hi / lo > 10.0:
-        assert len(labels) >= 3 and "$10^{-6}$" in labels and "1" in labels
+        # which decades matplotlib labels over many of them (each, or every other) is its own choice
+        # and differs between releases: the labels must be powers of ten spanning the data
+        def value(label: str) -> float:
+            return 10.0 ** int(label[5:-2]) if label.startswith("$10^{") else float(label)
+        values = [value(t) for t in labels]
+        assert len(labels) >= 3 and all(np.isclose(np.log10(v), round(np.log10(v))) for v in values)
+        assert values[0] <= 100 * lo and values[-1] >= hi / 100
     else:
         assert len(labels) >= 3 and all(lo / 1.1 <= float(t) <= hi * 1.1 for t in labels)
     # minor ticks stay unlabelled
