@@ -317,3 +317,37 @@ def test_capacity_with_torque_limits_matches_bisection(salisbury_case) -> None:
                 limits[result.limit.joint], rel=1e-6)
     print(f"with torque limits: worst relative difference {worst:.2e} on 8 directions, binding kinds {kinds}")
     assert "torque" in kinds
+
+
+@pytest.mark.parametrize("tiny", [-1e-320, 5e-324, 1e-300, 9e-13])
+def test_a_direction_too_small_to_normalise_is_refused_by_name(tiny) -> None:
+    """[0, 0, -1e-320, 0, 0, 0] returned status optimal, capacity inf and a NaN limit wrench."""
+    grasp, _d, _base = _feasible_case(np.random.default_rng(9))
+    with pytest.raises(ValueError, match=r"^direction=\[.*\]: must have a norm of at least 1e-12"):
+        load_capacity(grasp, [0, 0, tiny, 0, 0, 0])
+    at_least = load_capacity(grasp, [0, 0, -1e-12, 0, 0, 0])  # the smallest accepted: a finite capacity
+    assert np.isfinite(at_least.capacity) and np.isfinite(at_least.wrench).all()
+
+
+@pytest.mark.parametrize("bad", [np.array([0, 0, -1, 0, 0, 0], dtype=complex), np.array([0, 0, 1, 0, 0, 0], dtype=bool),
+                                 np.array(["0", "0", "-1", "0", "0", "0"])])
+def test_a_direction_of_other_than_real_numbers_is_refused_by_name(bad) -> None:
+    grasp, _d, _base = _feasible_case(np.random.default_rng(9))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"^direction=.*: must be real numbers, not "):
+            load_capacity(grasp, bad)
+
+
+def test_cli_capacity_along_a_subnormal_direction_is_an_input_error(tmp_path, capsys) -> None:
+    from importlib.resources import files
+
+    from graspopt.cli import main
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(files("graspopt").joinpath("data/demo.toml").read_text())
+    assert main(["plan", str(scene), "--capacity=0,0,-1e-320,0,0,0"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" or "capacity: inf" not in out
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "must have a norm of at least" in lines[0], err

@@ -231,3 +231,26 @@ def test_grasp_numbers_beyond_the_computable_range_are_refused_without_warnings(
         assert np.isfinite(far).all() and np.abs(far).max() == pytest.approx(1e12)
         assert np.isfinite(g.local_vector(np.full((2, 3), 1e12), np.zeros((2, 3)))).all()
         assert np.isnan(g.world_wrenches([np.nan, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])[0][0]).any()
+
+
+@pytest.mark.parametrize("field", ["mu", "torsion", "f_nom", "f_crush", "f_min", "alpha", "beta"])
+@pytest.mark.parametrize("bad", [np.complex128(0.5), np.True_, np.array(0.5 + 0j)])
+def test_numpy_complex_and_bool_scalars_are_refused_by_name(field, bad):
+    """np.complex128 was read as its real part (a ComplexWarning) and np.True_ as 1.0."""
+    import warnings
+
+    kw = dict(position=(0, 0, 0), normal=(0, 0, 1), mu=0.5, torsion=0.01, f_nom=1.0, f_crush=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=f"^{field}=.*: must be a finite number"):
+            Contact(**{**kw, field: bad})
+    assert Contact(**{**kw, field: np.array(kw.get(field, 0.5 if field != "f_min" else 0.0))}) is not None  # 0-d real
+
+
+@pytest.mark.parametrize("bad", [[True, False, False], np.array(["0", "0", "1"]), np.array([0, 0, 1 + 1j])])
+def test_vectors_of_other_than_real_numbers_are_refused_by_name(bad):
+    with pytest.raises(ValueError, match=r"^normal=.*: must be real numbers, not "):
+        Contact(position=(0, 0, 0), normal=bad, mu=0.5, f_nom=1.0, f_crush=10.0, model="point")
+    c = Contact(position=(0, 0, 0), normal=(0, 0, 1), mu=0.5, f_nom=1.0, f_crush=10.0, model="point")
+    with pytest.raises(ValueError, match=r"^origin=.*: must be real numbers, not "):
+        Grasp([c], origin=bad)

@@ -326,3 +326,76 @@ def test_cone_backends_refuse_qp_options_instead_of_ignoring_them(backend, optio
     ForcePlanner(grasp, backend=backend)  # the defaults are no option given
     if name != "solver_options":  # (OSQP's own option names differ)
         assert ForcePlanner(grasp, backend="qp", **option).backend_name == "qp:osqp"  # the QP backends take it
+
+
+# --------------------------------------------------------------------------- hostile input
+
+
+def _good_planner(backend: str = "native") -> tuple[ForcePlanner, np.ndarray]:
+    rng = np.random.default_rng(11)
+    planner = ForcePlanner(random_grasp(rng, 3), backend=backend)
+    w = random_wrench(rng)
+    assert planner.solve(w).status == "optimal"
+    return planner, w
+
+
+def test_a_flagged_tick_is_never_held():
+    """After a good tick, a tick with an infinite wrench (or non-finite positions, which keep the last
+    geometry and plan) is bad_input and its fallback plan does not hold: inf <= inf once made it "held"."""
+    planner, w = _good_planner()
+    plan = planner.solve([np.inf, 0, 0, 0, 0, 0])
+    assert plan.status == "bad_input" and not plan.is_held()
+    assert "wrench" in str(plan.verdict())
+    plan = planner.solve(w, positions=np.full((3, 3), np.nan))  # the fallback: the last good plan, same wrench
+    assert plan.status == "bad_input" and plan.info["fallback"] == "last_good"
+    assert not plan.is_held() and "bad_input" in str(plan.verdict())
+
+
+@pytest.mark.parametrize("backend", ["native", "clarabel", "qp:osqp"])
+def test_an_integer_beyond_the_float_range_is_bad_input(backend):
+    planner, _ = _good_planner(backend)
+    plan = planner.solve([10**400, 0, 0, 0, 0, 0])  # raised OverflowError
+    assert plan.status == "bad_input" and not plan.is_held()
+    assert "real numbers" in plan.info["reason"]
+
+
+@pytest.mark.parametrize("kind", [complex, bool, str])
+@pytest.mark.parametrize("field", ["wrench", "positions", "normals"])
+def test_entries_that_are_not_real_numbers_are_bad_input(kind, field):
+    """complex (imaginary part dropped with a ComplexWarning), bool (True read as 1.0) and str ("1.5"
+    parsed) arrays were planned; now a flagged tick naming the field, with no warning."""
+    import warnings
+
+    planner, w = _good_planner()
+    good = {"wrench": w, "positions": planner.grasp.positions, "normals": planner.grasp.normals}
+    args = dict(good, **{field: good[field].astype(kind)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plan = planner.solve(args["wrench"], args["positions"], args["normals"])
+    assert plan.status == "bad_input" and not plan.is_held()
+    assert plan.info["reason"].startswith(f"{field} must be real numbers, not "), plan.info["reason"]
+
+
+def test_qp_osqp_with_a_narrow_force_band_neither_raises_nor_prints(capfd):
+    """f_crush - f_min <= 2e-6 f_crush: the QP's shrunk force bounds crossed, OSQP printed its
+    validation error to stdout and raised OSQPException from the constructor."""
+    grasp = random_grasp(np.random.default_rng(3), 3)
+    narrow = Grasp([c.replace(f_min=c.f_crush * (1 - 1e-7), f_nom=c.f_crush) for c in grasp.contacts], grasp.origin)
+    planner = ForcePlanner(narrow, backend="qp:osqp")
+    plan = planner.solve(np.zeros(6))
+    assert plan.status in ("optimal", "optimal_inaccurate", "infeasible", "solver_error")
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_a_qp_solver_that_fails_its_setup_raises_a_graspopt_error(monkeypatch, capfd):
+    import osqp
+
+    from graspopt import SolverError
+
+    def failing_setup(self, *args, **kwargs):
+        raise osqp.OSQPException(1)
+
+    monkeypatch.setattr(osqp.OSQP, "setup", failing_setup)
+    with pytest.raises(SolverError, match="qp:osqp"):
+        ForcePlanner(random_grasp(np.random.default_rng(4), 3), backend="qp:osqp")

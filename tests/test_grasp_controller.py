@@ -85,6 +85,29 @@ def test_flags_and_never_throws(setup):
     assert heavy.infeasible and heavy.held
 
 
+@pytest.mark.parametrize("kind", [complex, bool, str])
+@pytest.mark.parametrize("field", ["q", "forces", "moments", "wrench"])
+def test_entries_that_are_not_real_numbers_are_a_flagged_tick(setup, kind, field):
+    """complex readings lost their imaginary part with a ComplexWarning, bool ones were read as 0/1 and
+    string ones parsed: now a flagged tick naming the field (last torques held), with no warning."""
+    import warnings
+
+    hand, q, grasp, planner = setup
+    w = np.array([0, 0, -0.981, 0, 0, 0])
+    F, M = readings_for(hand, q, grasp, planner.solve(w, q=q))
+    controller = GraspController(hand, planner)
+    good = controller.tick(q, F, M, wrench=w)
+    assert good.ok
+    args = {"q": q, "forces": F, "moments": M, "wrench": w}
+    args[field] = np.asarray(args[field]).astype(kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cmd = controller.tick(**args)
+    assert cmd.held and not cmd.ok
+    assert cmd.reason.startswith(f"{field} must be real numbers, not "), cmd.reason
+    np.testing.assert_array_equal(cmd.joint_torques, good.joint_torques)
+
+
 def test_constructor_validates(setup):
     hand, q, grasp, planner = setup
     with pytest.raises(ValueError, match="threshold"):

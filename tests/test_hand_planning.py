@@ -150,3 +150,15 @@ def test_plan_forces_rescue_after_a_solver_failure_keeps_the_hand(salisbury, mon
     assert plan.joint_torques is not None
     assert np.allclose(plan.joint_torques, tight.torque_map(q, grasp) @ plan.contact_vector)
     assert np.all(np.abs(plan.joint_torques) <= limits + 1e-9)
+
+
+def test_a_zero_dimensional_array_is_one_value_for_every_finger(salisbury):
+    """Hand.grasp(..., torsion=np.array(0.004)) raised TypeError (len() of a 0-d array): it is a number."""
+    ball = Sphere([0.0, 0.0, 0.105], 0.03)
+    q = salisbury.grasp_configuration(ball)
+    plain = salisbury.grasp(q, ball, **PARAMS)
+    arrays = salisbury.grasp(q, ball, **{key: np.array(v) for key, v in PARAMS.items()})
+    assert [c.k_torsion for c in arrays.contacts] == [c.k_torsion for c in plain.contacts]
+    assert [c.mu for c in arrays.contacts] == [c.mu for c in plain.contacts] == [0.8] * 3
+    with pytest.raises(ValueError, match="torsion=.*real"):
+        salisbury.grasp(q, ball, **dict(PARAMS, torsion=np.complex128(0.004)))

@@ -541,3 +541,20 @@ def test_native_warm_start_that_fails_is_solved_cold() -> None:
     assert heavy.status == "infeasible", heavy.info
     after = planner.solve(w)
     assert after.status == "optimal" and plan_defects(after, grasp, w) == [], after.info
+
+
+@pytest.mark.parametrize("field", ["positions", "normals", "wrenches", "origins"])
+@pytest.mark.parametrize("kind", [complex, bool, str])
+def test_plan_batch_refuses_arrays_of_other_than_real_numbers_by_name(field, kind):
+    """complex arrays lost their imaginary part (a ComplexWarning), bool ones were read as 0/1, str ones parsed."""
+    import warnings
+
+    rng = np.random.default_rng(8)
+    grasp = random_grasp(rng, 3)
+    P, N, W = _batch(rng, grasp, 2)
+    args = {"positions": P, "normals": N, "wrenches": W, "origins": np.zeros((2, 3))}
+    args[field] = args[field].astype(kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^{field}=.*: must be real numbers, not "):
+            plan_batch(args["positions"], args["normals"], args["wrenches"], grasp, origins=args["origins"])

@@ -27,3 +27,27 @@ def test_objective_names_match_the_literal_type():
     from typing import get_args
 
     assert status.OBJECTIVES == get_args(status.Objective) == ("minmax", "sum", "min_normal")
+
+
+def test_a_plan_whose_status_says_no_solution_never_holds():
+    """verdict's rule: a flagged planner's fallback may pass every check on numbers (the last good plan on
+    the last geometry) but is no solution; and a non-finite wrench fails it (inf <= inf passed)."""
+    import numpy as np
+
+    from graspopt import ForcePlan, plan_forces
+    from graspopt.testing import random_grasp, random_wrench
+
+    rng = np.random.default_rng(2)
+    grasp = random_grasp(rng, 3)
+    plan = plan_forces(grasp, random_wrench(rng))
+    assert plan.is_held()
+    assert set(status.NO_SOLUTION) <= set(status.STATUSES)
+    assert not set(status.NO_SOLUTION) & set(status.ACCEPTED) and set(status.FLAGGED) <= set(status.NO_SOLUTION)
+    for flagged in status.NO_SOLUTION:
+        same = ForcePlan.from_contact_vector(grasp, plan.wrench, plan.contact_vector, status=flagged, solve_time=0.0)
+        assert not same.is_held() and flagged in str(same.verdict())
+    for bad in (np.inf, -np.inf, np.nan):
+        w = plan.wrench.copy()
+        w[0] = bad
+        off = ForcePlan.from_contact_vector(grasp, w, plan.contact_vector, status="optimal", solve_time=0.0)
+        assert not off.is_held() and "wrench is not finite" in str(off.verdict())

@@ -11,7 +11,8 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "in_range",
-    "nonnegative", "plannable", "point3", "positive", "read_bounded", "readonly", "shown", "vector3",
+    "load_direction", "nonnegative", "plannable", "point3", "positive", "read_bounded", "readonly", "real_array",
+    "real_or_why", "shown", "vector3",
 ]
 
 #: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
@@ -21,6 +22,64 @@ __all__ = [
 #: mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
 MIN_MAGNITUDE = 1e-12
 MAX_MAGNITUDE = 1e12
+
+
+#: NumPy dtype kinds that are real numbers: signed and unsigned integers, floats.
+_REAL_KINDS = "iuf"
+#: What the other kinds are, for "must be real numbers, not ..." (bools are not numbers here:
+#: numpy would read True as 1.0; complex ones would lose their imaginary part; strings would be parsed).
+_KIND_NAMES = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "objects",
+               "M": "datetimes", "m": "timedeltas", "V": "raw records"}
+_REAL_TYPES = (int, float, np.integer, np.floating)
+
+
+def real_or_why(value: Any) -> tuple[NDArray[Any], str | None]:
+    """``value`` as an array and, when it is not real numbers, why not.
+
+    (a float64 array of ``value``'s shape, None) for integers and floats (``value`` itself when it
+    already is a float64 array: a dtype-kind test, no loop over the entries); (the array as NumPy
+    reads it, what it must be: e.g. ``"real numbers, not booleans"``) for bools, complex numbers,
+    strings, bytes, other objects, and an integer beyond the range of a double (10**400).  An
+    object array is looked at entry by entry (Python ints too large for int64 make one).  The
+    values are not checked (NaN and inf pass).
+    Raises ValueError (a message without the field's name: the caller names it) only for what is
+    no array at all (ragged nesting, an object NumPy cannot read).  The one rule for "real numbers" of every public
+    entry point, the per-tick ones included (which flag what this refuses rather than raise).
+    """
+    if isinstance(value, np.ndarray):
+        raw: NDArray[Any] = value
+    elif isinstance(value, str | bytes):
+        return np.asarray(value), "real numbers, not strings"
+    else:
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError, OverflowError, RecursionError) as exc:
+            raise ValueError("not an array of numbers (ragged nesting, or an object NumPy cannot read)") from exc
+    kind = raw.dtype.kind
+    if kind == "f" and raw.dtype == np.float64:
+        return raw, None
+    if kind == "O":
+        if not all(isinstance(x, _REAL_TYPES) and not isinstance(x, bool) for x in raw.reshape(-1).tolist()):
+            return raw, "real numbers, not other objects"
+    elif kind not in _REAL_KINDS:
+        return raw, f"real numbers, not {_KIND_NAMES.get(kind, str(raw.dtype))}"
+    try:
+        with np.errstate(over="ignore"):  # a long double beyond the float range: inf, found by the finite checks
+            return raw.astype(np.float64), None
+    except (OverflowError, TypeError, ValueError):  # a Python int of 10**400
+        return raw, "real numbers within the range of a double (|x| <= 1.8e308)"
+
+
+def real_array(name: str, value: Any) -> NDArray[np.float64]:
+    """``value`` as a float64 array of its own shape, values unchecked (NaN passes); ValueError
+    "<name>=<value>: must be real numbers, not <what>" unless :func:`real_or_why` accepts it."""
+    try:
+        arr, why = real_or_why(value)
+    except ValueError as exc:
+        raise ValueError(f"{name}={shown(value)}: must be real numbers (an array of them)") from exc.__cause__
+    if why is not None:
+        raise ValueError(f"{name}={shown(value)}: must be {why}")
+    return arr
 
 
 def shown(value: Any, limit: int = 80) -> str:
@@ -82,9 +141,12 @@ def readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def finite_number(name: str, value: Any) -> float:
-    """``value`` as a float; ValueError unless it is one finite real number (bools refused)."""
-    if isinstance(value, bool | str | bytes):
-        raise ValueError(f"{name}={shown(value)}: must be a finite number")
+    """``value`` as a float; ValueError unless it is one finite real number (bools, complex numbers,
+    strings refused; a 0-d array is a number)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, bool | np.bool_ | str | bytes | complex | np.complexfloating):
+        raise ValueError(f"{name}={shown(value)}: must be a finite number (a real one)")
     try:
         out = float(value)
     except (TypeError, ValueError, OverflowError) as exc:
@@ -111,20 +173,15 @@ def nonnegative(name: str, value: Any, unit: str = "") -> float:
 
 
 def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[np.float64]:
-    """``size`` finite numbers as a new flat float array; ValueError "<name>=<value>: must be <rule>"."""
-    if isinstance(value, str | bytes):
-        raise ValueError(f"{name}={shown(value)}: must be {rule}")
+    """``size`` finite numbers as a new flat float array; ValueError "<name>=<value>: must be <rule>"
+    (or "must be real numbers, not ..." for bools, complex numbers, strings: :func:`real_or_why`)."""
     try:
-        raw = np.asarray(value)
-        # numbers only: numpy would turn ["1", "2", "3"] into floats; object arrays hold big ints
-        if raw.dtype.kind not in "iuf" and not (
-            raw.dtype.kind == "O" and all(isinstance(x, int | float | np.integer | np.floating)
-                                          and not isinstance(x, bool) for x in raw.reshape(-1))
-        ):
-            raise ValueError(f"{name}={shown(value)}: must be {rule}")
-        arr = np.array(raw, dtype=float)
-    except (TypeError, ValueError, OverflowError, RecursionError) as exc:  # Overflow: a 10**400 int
-        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
+        raw, why = real_or_why(value)
+    except ValueError as exc:
+        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc.__cause__
+    if why is not None:
+        raise ValueError(f"{name}={shown(value)}: must be {why} ({rule})")
+    arr = np.array(raw, dtype=float)
     # a (6,), (1, 6) or (6, 1) wrench, not a (2, 3) array that happens to hold six numbers
     if arr.size != size or (arr.ndim and max(arr.shape) != size) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}={shown(value)}: must be {rule}")
@@ -193,6 +250,20 @@ def direction3(name: str, value: ArrayLike, min_norm: float = 1e-12) -> NDArray[
     return out
 
 
+def load_direction(name: str, value: ArrayLike, size: int, rule: str,
+                   min_norm: float = MIN_MAGNITUDE) -> tuple[NDArray[np.float64], float]:
+    """``size`` finite numbers (:func:`finite_vector`) and their norm, the largest |entry|, which
+    must be at least ``min_norm``: a direction a caller divides by its norm (a subnormal one,
+    1e-320, would give an infinite result).  ValueError "<name>=<value>: must have a norm of at
+    least ..."."""
+    v = finite_vector(name, value, size, rule)
+    norm = float(np.abs(v).max())
+    if not norm >= min_norm:
+        raise ValueError(f"{name}={shown(value)}: must have a norm of at least {min_norm:g} (its largest |entry|); "
+                         + ("it is zero" if norm == 0.0 else f"it is {norm:.3g}, too small to normalise"))
+    return v, norm
+
+
 def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) -> float:
     """``value`` if its magnitude lies in [MIN_MAGNITUDE, MAX_MAGNITUDE] (or is 0 and
     ``zero_ok``), else ValueError saying it cannot be planned."""
@@ -205,11 +276,12 @@ def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) ->
 
 def float_array(name: str, value: ArrayLike, rule: str = "numbers") -> NDArray[np.float64]:
     """``value`` as a float array of any shape, values unchecked (NaN passes); ValueError naming
-    ``name`` when it is not numbers (strings, bools, objects, 10**400, ragged nesting)."""
-    if isinstance(value, str | bytes | bool | np.bool_):
-        raise ValueError(f"{name}={shown(value)}: must be {rule}")
+    ``name`` when it is not real numbers (strings, bools, complex numbers, objects, 10**400, ragged
+    nesting: :func:`real_or_why`)."""
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError, RecursionError) as exc:
-        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc
+        arr, why = real_or_why(value)
+    except ValueError as exc:
+        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc.__cause__
+    if why is not None:
+        raise ValueError(f"{name}={shown(value)}: must be {why} ({rule})")
     return arr

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt import problem
 from graspopt._jit import njit, prange
-from graspopt._validate import MAX_MAGNITUDE
+from graspopt._validate import MAX_MAGNITUDE, float_array
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
@@ -162,10 +162,7 @@ def _check_shapes(positions: ArrayLike, normals: ArrayLike, wrenches: ArrayLike,
     out = []
     inputs = (("positions", positions, (k, 3)), ("normals", normals, (k, 3)), ("wrenches", wrenches, (6,)))
     for name, value, tail in inputs:
-        try:
-            arr = np.ascontiguousarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: must be numbers of shape (B, {', '.join(map(str, tail))})") from exc
+        arr = np.ascontiguousarray(float_array(name, value, f"numbers of shape (B, {', '.join(map(str, tail))})"))
         if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
             raise ValueError(f"{name}: shape {arr.shape}, expected (B, {', '.join(map(str, tail))})")
         out.append(arr)
@@ -225,7 +222,7 @@ def plan_batch(
     k = len(template)
     P, N, W = _check_shapes(positions, normals, wrenches, k)
     B = P.shape[0]
-    origin_arr = np.broadcast_to(template.origin, (B, 3)) if origins is None else np.asarray(origins, dtype=float)
+    origin_arr = np.broadcast_to(template.origin, (B, 3)) if origins is None else float_array("origins", origins)
     if origin_arr.shape != (B, 3):
         raise ValueError(f"origins: shape {origin_arr.shape}, expected ({B}, 3)")
     origin_arr = np.ascontiguousarray(origin_arr, dtype=float)

@@ -36,7 +36,7 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import shown
+from graspopt._validate import load_direction, shown
 from graspopt.diagnosis import diagnose_infeasibility
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
@@ -261,7 +261,8 @@ def load_capacity(
     Raises
     ------
     ValueError
-        ``direction`` or ``base_wrench`` is not six finite numbers, ``direction`` is zero,
+        ``direction`` or ``base_wrench`` is not six finite real numbers, ``direction`` is zero or
+        has a norm (largest |entry|) below ``MIN_MAGNITUDE`` (1e-12),
         ``grasp`` is not a Grasp, ``hand`` is not a Hand, or ``q`` is missing or malformed.
     InfeasibleGraspError
         The grasp cannot hold ``base_wrench`` itself (``reason`` as :func:`graspopt.plan_forces`
@@ -272,11 +273,9 @@ def load_capacity(
     start = time.perf_counter()
     if not isinstance(grasp, Grasp):
         raise ValueError(f"grasp={grasp!r}: must be a graspopt.Grasp")
-    d = as_wrench(direction, "direction")
+    # a norm of at least MIN_MAGNITUDE: capacity = s / norm stays finite (a subnormal one gave inf)
+    d, d_norm = load_direction("direction", direction, 6, "six finite numbers [fx, fy, fz, mx, my, mz]")
     w0 = np.zeros(6) if base_wrench is None else as_wrench(base_wrench, "base_wrench")
-    d_norm = float(np.abs(d).max())
-    if d_norm == 0.0:
-        raise ValueError("direction=[0, 0, 0, 0, 0, 0]: must be non-zero (the load grows along it)")
     if len(grasp) == 0:
         raise InfeasibleGraspError("grasp has no contacts: it can hold no load", reason="no_contacts",
                                    grasp=grasp, wrench=w0)
@@ -325,6 +324,9 @@ def load_capacity(
     c = scale * np.asarray(x.value, dtype=float)
     capacity = s_unit / d_norm
     wrench = w0 + capacity * d
+    if not (math.isfinite(capacity) and np.isfinite(wrench).all()):  # (load_direction keeps d_norm >= 1e-12)
+        raise SolverError(f"load capacity: a non-finite capacity {capacity!r} along {shown(d)}", status=status,
+                          problem=problem)
     f_n = c[fn_index]
 
     found: list[BindingLimit] = []

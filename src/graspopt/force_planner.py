@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
-from graspopt._validate import MAX_MAGNITUDE, shown
+from graspopt._validate import MAX_MAGNITUDE, real_array, real_or_why, shown
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled, tick_input_figures
@@ -236,23 +236,27 @@ class ForcePlanner:
 
     # -- input ------------------------------------------------------------------------------
     def _check_q(self, q: ArrayLike) -> FloatArray:
-        arr = np.asarray(q, dtype=float).reshape(-1)
+        arr = real_array("q", q).reshape(-1)
         nq = getattr(self._hand, "nq", None)
         if nq is not None and arr.shape != (int(nq),):
             raise ValueError(f"q: shape {arr.shape}, expected ({int(nq)},)")
         return arr
 
     @staticmethod
-    def _shaped(value: ArrayLike, shape: tuple[int, ...], name: str) -> FloatArray:
+    def _shaped(value: ArrayLike, shape: tuple[int, ...], name: str) -> tuple[FloatArray, str | None]:
+        """(``value`` as a float array of ``shape``, None), or (NaNs of ``shape``, why it cannot be
+        planned) for entries that are not real numbers (bools, complex numbers, strings, 10**400:
+        :func:`graspopt._validate.real_or_why`, a dtype-kind test on a float array): a flagged tick,
+        never an exception.  ValueError for a wrong shape."""
         try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}={shown(value)}: must be numbers of shape {shape}") from exc
-        if arr.shape != shape:
-            if arr.size != math.prod(shape):
-                raise ValueError(f"{name}: shape {arr.shape}, expected {shape}")
-            arr = arr.reshape(shape)
-        return arr
+            raw, why = real_or_why(value)
+        except ValueError as exc:
+            raise ValueError(f"{name}={shown(value)}: must be numbers of shape {shape}") from exc.__cause__
+        if raw.shape != shape and raw.size != math.prod(shape):
+            raise ValueError(f"{name}: shape {raw.shape}, expected {shape}")
+        if why is not None:
+            return np.full(shape, np.nan), f"{name} must be {why}"
+        return raw.reshape(shape), None
 
     # -- geometry ---------------------------------------------------------------------------
     def _geometry(self, positions: FloatArray, normals: FloatArray) -> tuple[Grasp, FloatArray, FloatArray]:
@@ -343,16 +347,24 @@ class ForcePlanner:
         """
         start = time.perf_counter()
         k = self.layout.k
-        w = np.array(self._shaped(wrench, (6,), "wrench"))  # a copy: the plan keeps it
-        P = None if positions is None else self._shaped(positions, (k, 3), "positions")
-        N = None if normals is None else self._shaped(normals, (k, 3), "normals")
-        qq = None if q is None else self._shaped(q, (np.asarray(q).size,), "q")
-        if qq is not None and self._hand is None:
-            raise ValueError("q given but the planner was built without a hand")
-        if qq is not None:
+        w, bad = self._shaped(wrench, (6,), "wrench")
+        w = np.array(w)  # a copy: the plan keeps it
+        P = N = qq = None
+        if positions is not None:
+            P, why = self._shaped(positions, (k, 3), "positions")
+            bad = bad or why
+        if normals is not None:
+            N, why = self._shaped(normals, (k, 3), "normals")
+            bad = bad or why
+        if q is not None:
+            if self._hand is None:
+                raise ValueError("q given but the planner was built without a hand")
+            qq, why = self._shaped(q, (np.size(q),), "q")
             qq = self._check_q(qq)
+            bad = bad or why
         grasp, Gs, frames = self._grasp, self._Gs, self._frames
-        bad = None
+        if bad is not None:  # not real numbers: flagged before any of them is looked at
+            return self._fallback(grasp, frames, w, "bad_input", start, {"reason": bad})
         # one finite sum of squares proves every input finite and plannable (the usual tick);
         # else find the culprit.  Magnitudes above _validate.MAX_MAGNITUDE (1e12 N, N*m, m, rad)
         # are refused here: they cannot be planned at LIMIT_TOL (N).  Normals only need to be

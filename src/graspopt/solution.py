@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt.grasp import Grasp, local_to_world
 from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits, outside_torque_limits
+from graspopt.status import NO_SOLUTION
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
            "contact_figures", "verdict"]
@@ -238,7 +239,9 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
 
     A plan holds when all of these are true:
 
-    - every number of the plan is finite;
+    - its status is not one that says it is no solution (:data:`graspopt.status.NO_SOLUTION`:
+      ``"bad_input"``, ``"infeasible"``, ``"solver_error"``...: a flagged tick's fallback);
+    - every number of the plan is finite, its wrench and equilibrium residual included;
     - every contact, active or passive, is inside its slip limit: margin >= -LIMIT_TOL
       (eq. 2 / eq. 10 distances, N);
     - every active contact has a finite error figure eps (eq. 3; eps = inf on the slip
@@ -279,6 +282,10 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
                                                           LIMIT_TOL, G, w)
     if not finite:
         return Verdict(False, ("the plan has non-finite forces or margins",))
+    if not (math.isfinite(scale) and math.isfinite(residual)):  # (c is finite here: the wrench is not)
+        return Verdict(False, ("the plan's wrench is not finite",))
+    if plan.status in NO_SOLUTION:
+        reasons.append(f"its status is {plan.status!r}: no solution (the planner's fallback)")
     if failing:
         slips = margins < -LIMIT_TOL
         on_limit = ~slips & active & ~np.isfinite(epsilon)

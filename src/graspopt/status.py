@@ -13,7 +13,7 @@ from typing import Literal, get_args
 
 __all__ = [
     "ACCEPTED", "BAD_INPUT", "CONVERGED", "FLAGGED", "INFEASIBLE", "INFEASIBLE_INACCURATE", "NOT_CONVERGED",
-    "OBJECTIVES", "OPTIMAL", "OPTIMAL_INACCURATE", "Objective", "SOLVER_ERROR", "STATUSES", "UNBOUNDED",
+    "NO_SOLUTION", "OBJECTIVES", "OPTIMAL", "OPTIMAL_INACCURATE", "Objective", "SOLVER_ERROR", "STATUSES", "UNBOUNDED",
     "UNBOUNDED_INACCURATE", "USER_LIMIT",
 ]
 
@@ -40,6 +40,10 @@ STATUSES: tuple[str, ...] = (OPTIMAL, OPTIMAL_INACCURATE, INFEASIBLE, INFEASIBLE
 ACCEPTED: tuple[str, ...] = (OPTIMAL, OPTIMAL_INACCURATE)
 #: Statuses of a ForcePlanner plan that is not a solution (its contact vector is the fallback).
 FLAGGED: tuple[str, ...] = (BAD_INPUT, INFEASIBLE, SOLVER_ERROR)
+#: Statuses that say a plan is no solution: such a plan never holds (:func:`graspopt.solution.verdict`),
+#: whatever its numbers (a flagged tick's fallback can pass every check on the last geometry).
+NO_SOLUTION: tuple[str, ...] = (BAD_INPUT, INFEASIBLE, INFEASIBLE_INACCURATE, UNBOUNDED, UNBOUNDED_INACCURATE,
+                                USER_LIMIT, SOLVER_ERROR)
 
 #: The planners' objectives: min max_i eps_i, min sum_i eps_i, least total normal force.
 Objective = Literal["minmax", "sum", "min_normal"]

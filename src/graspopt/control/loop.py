@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
 from graspopt._validate import finite_number as _finite
-from graspopt._validate import shown
+from graspopt._validate import real_or_why, shown
 from graspopt.contact import Contact
 from graspopt.layout import Layout
 from graspopt.sensing import CapsuleTip, SphereTip
@@ -190,9 +190,12 @@ class GraspController:
 
     def _tick(self, start: float, q: Any, forces: Any, moments: Any, wrench: Any) -> GraspCommand:
         k = len(self.contacts)
-        q = np.asarray(q, dtype=float).reshape(-1)
-        F = np.asarray(forces, dtype=float).reshape(k, 3)
-        M = np.asarray(moments, dtype=float).reshape(k, 3)
+        # real numbers only (a dtype-kind test per array: _validate.real_or_why); else a flagged tick
+        (q, why_q), (F, why_f), (M, why_m) = real_or_why(q), real_or_why(forces), real_or_why(moments)
+        for name, why in (("q", why_q), ("forces", why_f), ("moments", why_m)):
+            if why is not None:
+                return self._flagged(start, f"{name} must be {why}", k, bad=np.ones(k, dtype=bool))
+        q, F, M = q.reshape(-1), F.reshape(k, 3), M.reshape(k, 3)
         if q.shape != (self.hand.nq,) or not np.isfinite(q).all():
             return self._flagged(start, "bad joint configuration q", k, bad=np.ones(k, dtype=bool))
         # one batch estimate per distinct tip surface (the fingers usually share one), gathered per finger
@@ -221,7 +224,10 @@ class GraspController:
                                      k, bad=bad, no_contact=lost, slip=slip)
             w = -total
         else:
-            w = np.asarray(wrench, dtype=float).reshape(6)
+            w, why = real_or_why(wrench)
+            if why is not None:
+                return self._flagged(start, f"wrench must be {why}", k, bad=bad, no_contact=lost, slip=slip)
+            w = w.reshape(6)
         plan = self.planner.solve(w, self._positions, self._normals, q=q)
         if plan.status not in ACCEPTED:
             reason = str(plan.info.get("reason", plan.status))

@@ -43,7 +43,7 @@ def fingertip_grasp(
     for key, value in contact_params.items():
         if key in ("position", "normal"):
             raise ValueError(f"{key}: set by the hand's kinematics, not a contact parameter")
-        if isinstance(value, list | tuple | np.ndarray):
+        if isinstance(value, list | tuple) or (isinstance(value, np.ndarray) and value.ndim > 0):  # 0-d: a number
             if len(value) != k:
                 raise ValueError(f"{key}={shown(value)}: a per-finger list needs {k} values, got {len(value)}")
             for i in range(k):

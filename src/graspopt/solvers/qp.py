@@ -66,7 +66,12 @@ distance over a reference distance d_ref), s (soft contacts: s >= |m / K'|)].
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import sys
 import warnings
+from collections.abc import Iterator
 from typing import Any, ClassVar
 
 import numpy as np
@@ -77,6 +82,7 @@ from scipy.linalg.lapack import dpotrs as _potrs
 
 from graspopt._validate import shown
 from graspopt.analytic import optimum_offset
+from graspopt.exceptions import SolverError
 from graspopt.layout import Layout
 from graspopt.solvers.base import Backend, BackendResult, slip_slack
 from graspopt.status import INFEASIBLE, OPTIMAL, SOLVER_ERROR
@@ -109,6 +115,28 @@ FALLBACK_SOLVER = "clarabel"
 #: Gs is taken as rank-deficient when the Cholesky factor of Gs Gs' has a diagonal ratio below this
 #: (about cond(Gs) > 1e7; an exactly rank-deficient Gs gives ~1e-8 in floating point).
 RANK_TOL = 1e-7
+
+
+@contextlib.contextmanager
+def c_stdout_silenced() -> Iterator[None]:
+    """File descriptor 1 on the null device meanwhile: a C library's printf (OSQP prints its
+    setup errors to stdout whatever ``verbose`` says) never reaches the console.  Process-wide
+    while it lasts (the construction of a backend, never a tick); a no-op where it cannot be done."""
+    try:
+        libc = ctypes.CDLL(None)
+        sys.stdout.flush()
+        saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    except (OSError, AttributeError, ValueError):
+        yield
+        return
+    try:
+        os.dup2(null, 1)
+        yield
+    finally:
+        libc.fflush(None)  # what the C library buffered goes to the null device too
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
 
 
 class QPBackend(Backend):
@@ -151,7 +179,12 @@ class QPBackend(Backend):
         self._qpsolvers = qpsolvers
         self._has_fallback = solver != FALLBACK_SOLVER and FALLBACK_SOLVER in qpsolvers.available_solvers
         self._build()
-        self._setup(np.zeros((6, layout.n_vars)) if Gs is None else np.asarray(Gs, dtype=float))
+        try:
+            with c_stdout_silenced():  # a C solver's own error printout (OSQP's validate_data) stays off the console
+                self._setup(np.zeros((6, layout.n_vars)) if Gs is None else np.asarray(Gs, dtype=float))
+        except Exception as exc:  # noqa: BLE001 - no third-party exception escapes: graspopt's own
+            raise SolverError(f"backend={self.name!r}: {self.solver} could not set up the QP "
+                              f"({type(exc).__name__}: {exc})", status=SOLVER_ERROR) from exc
 
     # -- what an adapter implements ----------------------------------------------------------
     def _setup(self, Gs0: FloatArray) -> None:
@@ -214,7 +247,8 @@ class QPBackend(Backend):
                 row({j + 3: 1.0, int(i_s[i]): -1.0}, -inf, 0.0)
                 row({j + 3: -1.0, int(i_s[i]): -1.0}, -inf, 0.0)
             # f_min <= f_n <= F_crush, shrunk by BOUND_MARGIN so that the solver's tolerance stays inside
-            pad = BOUND_MARGIN * float(layout.f_crush[i])
+            # (by at most a quarter of the band: f_crush - f_min <= 2e-6 f_crush gave lower > upper)
+            pad = min(BOUND_MARGIN * float(layout.f_crush[i]), 0.25 * float(layout.f_crush[i] - layout.f_min[i]))
             row({int(fn[i]): 1.0}, float(layout.f_min[i]) + pad, float(layout.f_crush[i]) - pad)
             floor = float(layout.floor[i]) * QP_FLOOR_FACTOR / float(self.d_ref[i])
             if required[i]:
