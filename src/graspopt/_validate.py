@@ -31,6 +31,7 @@ _REAL_KINDS = "iuf"
 _KIND_NAMES = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "objects",
                "M": "datetimes", "m": "timedeltas", "V": "raw records"}
 _REAL_TYPES = (int, float, np.integer, np.floating)
+_FLOAT64 = np.dtype(np.float64)
 
 
 def real_or_why(value: Any) -> tuple[NDArray[Any], str | None]:
@@ -47,6 +48,8 @@ def real_or_why(value: Any) -> tuple[NDArray[Any], str | None]:
     entry point, the per-tick ones included (which flag what this refuses rather than raise).
     """
     if isinstance(value, np.ndarray):
+        if value.dtype is _FLOAT64:  # (the usual tick: no further test)
+            return value, None
         raw: NDArray[Any] = value
     elif isinstance(value, str | bytes):
         return np.asarray(value), "real numbers, not strings"

@@ -252,11 +252,13 @@ class ForcePlanner:
             raw, why = real_or_why(value)
         except ValueError as exc:
             raise ValueError(f"{name}={shown(value)}: must be numbers of shape {shape}") from exc.__cause__
-        if raw.shape != shape and raw.size != math.prod(shape):
-            raise ValueError(f"{name}: shape {raw.shape}, expected {shape}")
+        if raw.shape != shape:
+            if raw.size != math.prod(shape):
+                raise ValueError(f"{name}: shape {raw.shape}, expected {shape}")
+            raw = raw.reshape(shape)
         if why is not None:
             return np.full(shape, np.nan), f"{name} must be {why}"
-        return raw.reshape(shape), None
+        return raw, None
 
     # -- geometry ---------------------------------------------------------------------------
     def _geometry(self, positions: FloatArray, normals: FloatArray) -> tuple[Grasp, FloatArray, FloatArray]:
