@@ -164,7 +164,10 @@ class ForcePlanner:
     before the first good plan, ``info["fallback"]`` saying which, and
     ``info["reason"]`` / ``info["solver_status"]`` saying why.  A bad-input plan
     carries the last valid geometry.  :meth:`solve_checked` raises instead.
-    Wrong shapes raise ValueError; bad constructor arguments raise ValueError.
+    Entries that are not real numbers (bools, complex numbers, strings, 10**400) are
+    ``"bad_input"`` too, named in ``info["reason"]``.  Wrong shapes raise ValueError; bad
+    constructor arguments raise ValueError; a QP solver that cannot set up its problem raises
+    :class:`graspopt.SolverError`.
     """
 
     def __init__(
