@@ -56,3 +56,17 @@ def test_every_module_imports_only_from_its_layer_or_above() -> None:
             if target and _layer(target) > own:
                 wrong.append(f"graspopt.{module} (layer {own}) imports graspopt.{target} (layer {_layer(target)})")
     assert not wrong, "\n".join(wrong)
+
+
+def test_every_kernel_module_takes_njit_from_graspopt_jit() -> None:
+    """A kernel compiled with numba's own njit would compile silently on a first use: every module
+    takes njit / prange from graspopt._jit, whose import registers the compile notice."""
+    wrong = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.name == "_jit.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "numba":
+                if {a.name for a in node.names} & {"njit", "jit", "prange", "vectorize", "guvectorize"}:
+                    wrong.append(str(path.relative_to(SRC)))
+    assert not wrong, wrong
