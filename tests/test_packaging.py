@@ -17,7 +17,7 @@ def _name(requirement: str) -> str:
 def test_every_lower_bound_is_the_pinned_lowest_version():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     declared = list(project["dependencies"])
-    for extra in ("test", "sim", "proxqp", "docs"):
+    for extra in ("test", "sim", "proxqp", "docs", "rank"):
         declared += project["optional-dependencies"][extra]
     lowest = {}
     for line in (ROOT / ".ci" / "constraints-lowest.txt").read_text().splitlines():

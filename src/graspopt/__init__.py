@@ -58,11 +58,12 @@ _EXPORTS: dict[str, str] = {
     "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
     "plan_grasps": "graspopt.batch",
+    "rank": "graspopt.ranking",
     "solve_single_finger": "graspopt.single_finger",
     "verdict": "graspopt.solution",
 }
 # submodules reachable as attributes (graspopt.analytic...) without importing them up front
-_SUBMODULES = ("analytic", "control", "experiments", "robot", "sensing", "sim")
+_SUBMODULES = ("analytic", "control", "dataset", "experiments", "robot", "sensing", "sim")
 
 # explicit, for readers and linters; a test checks it equals the two tables above
 __all__ = [
@@ -85,11 +86,13 @@ __all__ = [
     "Verdict",
     "analytic",
     "control",
+    "dataset",
     "experiments",
     "load_capacity",
     "plan_batch",
     "plan_forces",
     "plan_grasps",
+    "rank",
     "robot",
     "sensing",
     "sim",

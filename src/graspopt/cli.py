@@ -4,6 +4,7 @@
     graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--capacity[=DIR]] [--json]
     graspopt bench [--quick] [--out DIR] [--seed N] [--json] [--physics]
     graspopt simulate SCENE.toml [--controller NAME] [--duration S] [--json] [--plot FILE]
+    graspopt rank DATASET --out RESULTS [--scheduler ADDRESS] [--workers N] [--metrics] [--json]
     graspopt --version | --help
 
 Exit status (:data:`EXIT_STATUS`):
@@ -556,14 +557,52 @@ def _simulate_cmd(args: argparse.Namespace) -> int:
     return EXIT_OK if main_result.held else EXIT_NOT_HELD
 
 
+def _rank_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dataset", help="a grasp dataset directory (layouts.parquet, grasps.parquet; docs/dataset.md)")
+    p.add_argument("--out", required=True, help="results directory (one part-NNNNN.parquet a partition; "
+                                                "a re-run skips the partitions already there)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask cluster: tcp://host:port or a scheduler file (default: a local cluster)")
+    p.add_argument("--workers", type=int, help="local cluster: worker processes (default: one a core)")
+    p.add_argument("--objective", default="minmax", choices=("minmax", "sum", "min_normal"))
+    p.add_argument("--metrics", action="store_true", help="also the grasp-quality metrics (graspopt.metrics)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+
+
+def _rank_cmd(args: argparse.Namespace) -> int:
+    """Plan every grasp of a dataset on Dask; exit 0 when every partition's results are written."""
+    import json
+
+    try:
+        from graspopt.ranking import rank
+    except ImportError as exc:
+        raise CLIError(EXIT_ENVIRONMENT, f"rank needs pyarrow and Dask: pip install 'graspopt[rank]' ({exc})") from None
+    try:
+        result = rank(args.dataset, args.out, scheduler=args.scheduler, workers=args.workers,
+                      objective=args.objective, metrics=args.metrics, progress=not args.json)
+    except OSError as exc:  # a results directory that cannot be written, a scheduler that cannot be reached
+        raise CLIError(EXIT_ENVIRONMENT, f"{type(exc).__name__}: {clean(str(exc), 300)}") from None
+    summary = {"dataset": str(args.dataset), "out": str(result.out), "rows": result.rows,
+               "partitions": result.partitions, "skipped": result.skipped, "planned": result.planned,
+               "seconds": result.seconds, "workers": result.workers, "plans_per_second": result.plans_per_second}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"graspopt rank: {result.rows} grasps in {result.partitions} partitions; {result.skipped} "
+              f"partitions had results already; planned {result.planned} grasps in {result.seconds:.1f} s on "
+              f"{result.workers} workers ({result.plans_per_second:.0f} plans/s); results: {result.out}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser, main
 
 #: name -> (help, add its arguments, run it); one entry per subcommand
 COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]] = {
     "demo": ("plan the embedded demo scene (three fingers on a cylinder)", _demo_args, _demo_cmd),
-    "plan": ("plan a scene file (TOML; format in README)", _plan_args, _plan_cmd),
+    "plan": ("plan a scene file (TOML; format in docs/scenes.md)", _plan_args, _plan_cmd),
     "bench": ("run the benchmark (accuracy, speed, quality)", _bench_args, _bench_cmd),
     "simulate": ("closed-loop physics of a hand scene in MuJoCo (graspopt[sim])", _simulate_args, _simulate_cmd),
+    "rank": ("plan every grasp of a dataset on Dask (graspopt[rank])", _rank_args, _rank_cmd),
 }
 
 
