@@ -279,7 +279,11 @@ def candidates(
     if (object_shift > 0.0 or object_tilt > 0.0) and not isinstance(obj, Sphere | Cylinder | Box):
         raise ValueError(f"obj={shown(obj)}: object_shift and object_tilt need a Sphere, Cylinder or Box")
     # the contact parameters, checked once (positions are placeholders: tol=None accepts any gap)
-    template = hand.grasp(hand.q_home, obj, tol=None, **contact_params)
+    try:
+        template = hand.grasp(hand.q_home, obj, tol=None, **contact_params)
+    except TypeError as exc:  # Contact's own: a missing or unknown parameter
+        raise ValueError(f"contact_params={shown(contact_params)}: {exc} (Contact's parameters: mu, f_nom, "
+                         "f_crush, torsion, ...)") from exc
 
     offsets = rng.uniform(-joint_spread, joint_spread, size=(n, hand.nq))
     shifts = rng.uniform(-object_shift, object_shift, size=(n, 3))
