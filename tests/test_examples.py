@@ -46,3 +46,61 @@ def test_every_scene_example_plans_and_is_held(path, capsys):
     assert len(report["results"]) > 1  # every example sweeps a disturbance
     names = [c["name"] for c in report["results"][0]["contacts"]]
     assert all(n and not n.startswith("contact ") for n in names)  # every example names its contacts
+
+
+def test_rank_allegro_box_samples_and_stops_where_a_module_is_missing(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "graspopt.dataset", None)  # as before graspopt.dataset existed
+    summary = load("rank_allegro_box").main(n=6, out=tmp_path, progress=False)
+    assert summary["n_ok"] + summary["n_failed"] == 6 and summary["n_ok"] >= 3
+    assert (tmp_path / "candidates.npz").is_file() and "dataset" not in summary
+    assert "no data set" in capsys.readouterr().err
+
+
+def test_rank_allegro_box_ranks_and_plots(tmp_path, monkeypatch):
+    """The ranking part against stand-ins of graspopt.dataset, graspopt.rank and graspopt.metrics."""
+    import sys
+    import types
+
+    import numpy as np
+
+    import graspopt
+
+    written = {}
+
+    def write_dataset(path, layouts, *, grasp_ids, positions, **kw):
+        written.update(grasp_ids=grasp_ids, positions=positions)
+        return "dataset"
+
+    def rank(dataset, out):  # a plausible objective: the spread of the contacts (a stand-in)
+        assert dataset == "dataset"
+        spread = np.ptp(written["positions"], axis=1).sum(axis=1)
+        status = np.where(np.arange(len(spread)) == 0, "infeasible", "optimal")
+        return {"grasp_id": written["grasp_ids"][::-1], "status": status[::-1], "objective": (1.0 / spread)[::-1]}
+
+    monkeypatch.setitem(sys.modules, "graspopt.dataset", types.SimpleNamespace(write_dataset=write_dataset))
+    monkeypatch.setitem(sys.modules, "graspopt.metrics", types.SimpleNamespace(
+        ferrari_canny=lambda g: float(np.ptp(g.positions, axis=0).sum())))
+    monkeypatch.setattr(graspopt, "metrics", sys.modules["graspopt.metrics"], raising=False)
+    monkeypatch.setattr(graspopt, "rank", rank, raising=False)
+    summary = load("rank_allegro_box").main(n=12, out=tmp_path, progress=False)
+    assert summary["n_planned"] == summary["n_ok"] - 1
+    assert summary["spearman_rho"] == pytest.approx(-1.0)  # the stand-ins agree exactly: no disagreements
+    assert summary["n_disagree"] == 0
+    assert (tmp_path / "objective_vs_ferrari_canny.png").stat().st_size > 10_000
+
+
+def test_rank_allegro_box_marks_disagreements(tmp_path):
+    import numpy as np
+
+    ex = load("rank_allegro_box")
+    rng = np.random.default_rng(0)
+    eps = rng.uniform(0.0, 0.2, 300)
+    obj = 1.0 / (eps + 0.05) + rng.normal(scale=2.0, size=300)
+    obj[:5] = obj.max() + 1.0  # the worst plans
+    eps[:5] = eps.max() + 0.01  # the best epsilons
+    rho, bad = ex.agreement(obj, eps)
+    assert rho < -0.5 and bad[:5].all() and bad.sum() < 60
+    summary = ex.plot_agreement(obj, eps, tmp_path / "fig.png", n_unplanned=3)
+    assert summary["n_disagree"] == int(bad.sum()) and (tmp_path / "fig.png").is_file()
