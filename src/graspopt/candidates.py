@@ -22,13 +22,15 @@ With the defaults (``object_shift = object_tilt = 0``) the object stays where it
 so the candidates differ in the pre-shape only: the damped least-squares IK lands each
 fingertip near the object point closest to where it starts (docs/own_hand.md).
 
-Cost: the IK is the bottleneck (one Pinocchio forward pass and Jacobian per iteration).
-Measured on one core (Allegro, a 5 x 5 x 10 cm box, ``joint_spread = 0.4``): about
-1.5 ms a candidate with 3-5 iterations for a converging one; a failing one runs to
-``max_iter``, hence the default 50 (the converging ones need < 20; the IK's own default,
-300, makes each failure cost ~20 ms).  1e5 Allegro candidates take about 3 minutes.
-A warm start from a neighbour's solution does not pay here: the IK from a perturbed
-pre-shape already converges in a few iterations.
+Cost: the IK is the bottleneck (per iteration one Pinocchio forward pass with the fingertip
+Jacobians, and one ``Shape.project`` per finger, which is Python-level and more than half of
+the IK's time on a Box).  Measured (1000 samples, ``joint_spread = 0.4``, one of two shared
+cores): the Salisbury hand on a 4 x 6 x 4 cm box 1.2 ms CPU (1.6-1.9 ms wall) a sample, 3.1
+iterations on average; the Allegro hand on a 5 x 5 x 10 cm box 1.9 ms CPU (3.4-3.8 ms wall),
+3.6 iterations, 99.6 % converging.  1e5 Allegro samples take about 3-6 minutes.  A failing
+sample runs to ``max_iter``, hence the default 50 (converging ones need < 30; the IK's own
+default, 300, makes a failure cost ~20 ms).  A warm start from a neighbour's solution would
+save little: from a perturbed pre-shape the IK converges in 3-4 iterations.
 """
 
 from __future__ import annotations
