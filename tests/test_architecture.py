@@ -22,7 +22,7 @@ LAYERS: dict[str, int] = {
     "solvers": 4, "kernels": 4,
     "planner": 5, "force_planner": 5, "batch": 5, "capacity": 5, "baseline": 5, "socp": 5, "diagnosis": 5,
     "single_finger": 5,
-    "robot": 6, "candidates": 6,
+    "robot": 6, "sampling": 6,
     "sensing": 7,
     "control": 8,
     "sim": 9, "experiments": 9, "physics": 9,

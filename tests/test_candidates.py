@@ -1,4 +1,4 @@
-"""graspopt.candidates: every candidate really is a grasp, the sampling is seeded, bad input refused."""
+"""graspopt.candidates (graspopt.sampling): every candidate is a grasp, the sampling is seeded, bad input refused."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import graspopt
-from graspopt.candidates import CandidateSet, candidates
 from graspopt.robot import Box, Cylinder, Hand, Sphere
+from graspopt.sampling import CandidateSet, candidates
 
 PARAMS = {"mu": 0.8, "torsion": 0.005, "f_nom": 1.0, "f_crush": 15.0, "beta": 0.02}
 TOL = 1e-6  # the IK's tolerance (candidates' default)
@@ -166,10 +166,9 @@ def test_object_motion_needs_a_primitive(hands):
         candidates(hand, Ball(), 3, 0, object_shift=0.01, **PARAMS)
 
 
-def test_top_level_name_is_the_function_whichever_import_comes_first():
-    code = ("import graspopt.candidates as m, graspopt\n"
-            "from graspopt.candidates import candidates\n"
-            "assert callable(graspopt.candidates) and graspopt.candidates.__module__ == 'graspopt.candidates'\n"
+def test_top_level_name_is_the_function():
+    code = ("import graspopt.sampling, graspopt\n"
+            "assert graspopt.candidates is graspopt.sampling.candidates\n"
             "h = graspopt.Hand.salisbury()\n"
             "cs = graspopt.candidates(h, graspopt.Sphere([0, 0, 0.105], 0.03), 2, 0, mu=0.8, torsion=0.005,"
             " f_nom=1.0, f_crush=15.0)\n"

@@ -19,7 +19,7 @@ Modules, one concept each:
   interior-point solver, or a QP);
 - :mod:`graspopt.batch`: thousands of grasps at once (``plan_batch``), for grasp ranking;
 - :mod:`graspopt.robot`: hands through Pinocchio (Jacobians, joint torques, IK);
-- :mod:`graspopt.candidates`: candidate grasps of a hand on a primitive object (sampled pre-shapes, IK);
+- :mod:`graspopt.sampling`: candidate grasps of a hand on a primitive object (sampled pre-shapes, IK);
 - :mod:`graspopt.sensing`: contact estimation from fingertip F/T readings;
 - :mod:`graspopt.control`, :mod:`graspopt.sim`, :mod:`graspopt.experiments`:
   the adaptive grip loop and the paper's simulations (Figs. 7-9).
@@ -40,7 +40,7 @@ __version__ = "0.1.0"
 _EXPORTS: dict[str, str] = {
     "BatchPlan": "graspopt.batch",
     "Box": "graspopt.robot.shapes",
-    "CandidateSet": "graspopt.candidates",
+    "CandidateSet": "graspopt.sampling",
     "Contact": "graspopt.contact",
     "Cylinder": "graspopt.robot.shapes",
     "ForcePlan": "graspopt.solution",
@@ -56,7 +56,7 @@ _EXPORTS: dict[str, str] = {
     "SolverError": "graspopt.exceptions",
     "Sphere": "graspopt.robot.shapes",
     "Verdict": "graspopt.solution",
-    "candidates": "graspopt.candidates",
+    "candidates": "graspopt.sampling",
     "load_capacity": "graspopt.capacity",
     "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
@@ -108,7 +108,6 @@ __all__ = [
 if TYPE_CHECKING:  # the static view of the same names, for type checkers and IDEs
     from graspopt import analytic, control, experiments, robot, sensing, sim
     from graspopt.batch import BatchPlan, plan_batch, plan_grasps
-    from graspopt.candidates import CandidateSet, candidates
     from graspopt.capacity import load_capacity
     from graspopt.contact import Contact
     from graspopt.control import GraspController
@@ -117,6 +116,7 @@ if TYPE_CHECKING:  # the static view of the same names, for type checkers and ID
     from graspopt.grasp import Grasp
     from graspopt.planner import plan_forces
     from graspopt.robot import Box, Cylinder, GraspConfigurationError, Hand, Sphere
+    from graspopt.sampling import CandidateSet, candidates
     from graspopt.single_finger import solve_single_finger
     from graspopt.solution import ForcePlan, SingleFingerPlan, Verdict, verdict
 

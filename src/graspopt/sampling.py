@@ -35,9 +35,7 @@ save little: from a perturbed pre-shape the IK converges in 3-4 iterations.
 
 from __future__ import annotations
 
-import sys
 import time
-import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,7 +221,7 @@ def candidates(
 ) -> CandidateSet:
     """Sample ``n`` grasps of ``hand`` on ``obj`` and keep those its IK can reach.
 
-    The sampling scheme is in the module's notes (:mod:`graspopt.candidates`).
+    The sampling scheme is in the module's notes (:mod:`graspopt.sampling`).
 
     Parameters
     ----------
@@ -359,20 +357,3 @@ def candidates(
         rotations=readonly(np.array(rots, dtype=float).reshape(n_ok, 3, 3)),
         ik_seconds=ik_seconds,
     )
-
-
-class _CallableModule(types.ModuleType):
-    """This module, callable as :func:`candidates`.
-
-    The function and its module share the name ``graspopt.candidates``: ``import
-    graspopt.candidates`` (or ``from graspopt.candidates import ...``) binds the module to
-    the package's attribute, shadowing the function that ``graspopt.candidates`` exports.
-    Calling the module calls the function, so ``graspopt.candidates(hand, obj, n, seed)``
-    works whichever import came first.
-    """
-
-    def __call__(self, *args: Any, **kwargs: Any) -> CandidateSet:
-        return candidates(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
