@@ -54,3 +54,15 @@ def test_license_and_changelog_exist():
     assert "BSD 3-Clause" in (ROOT / "LICENSE").read_text() or "Redistribution and use" in (
         ROOT / "LICENSE").read_text()
     assert os.path.getsize(ROOT / "CHANGELOG.md") > 0
+
+
+@pytest.mark.long
+def test_dataset_guide_code_runs(tmp_path, monkeypatch):
+    pytest.importorskip("dask.distributed")
+    (code,) = blocks("dataset.md", "python")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(code, namespace)  # noqa: S102 - the guide's own code, as a user would paste it
+    assert namespace["table"].num_rows == 1000 and namespace["best"].num_rows == 10
+    objectives = namespace["best"].column("objective").to_numpy()
+    assert (objectives[:-1] <= objectives[1:]).all()
