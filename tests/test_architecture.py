@@ -21,7 +21,7 @@ LAYERS: dict[str, int] = {
     "solution": 3,
     "solvers": 4, "kernels": 4,
     "planner": 5, "force_planner": 5, "batch": 5, "capacity": 5, "baseline": 5, "socp": 5, "diagnosis": 5,
-    "single_finger": 5,
+    "single_finger": 5, "metrics": 5,
     "robot": 6,
     "sensing": 7,
     "control": 8,

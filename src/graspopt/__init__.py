@@ -18,6 +18,8 @@ Modules, one concept each:
   :mod:`graspopt.solvers` (a registry: Clarabel direct, graspopt's own compiled
   interior-point solver, or a QP);
 - :mod:`graspopt.batch`: thousands of grasps at once (``plan_batch``), for grasp ranking;
+- :mod:`graspopt.metrics`: standard grasp-quality metrics in bulk (force closure, Ferrari-Canny
+  epsilon, grasp-matrix singular values, load capacity along gravity);
 - :mod:`graspopt.robot`: hands through Pinocchio (Jacobians, joint torques, IK);
 - :mod:`graspopt.sensing`: contact estimation from fingertip F/T readings;
 - :mod:`graspopt.control`, :mod:`graspopt.sim`, :mod:`graspopt.experiments`:
@@ -62,7 +64,7 @@ _EXPORTS: dict[str, str] = {
     "verdict": "graspopt.solution",
 }
 # submodules reachable as attributes (graspopt.analytic...) without importing them up front
-_SUBMODULES = ("analytic", "control", "experiments", "robot", "sensing", "sim")
+_SUBMODULES = ("analytic", "control", "experiments", "metrics", "robot", "sensing", "sim")
 
 # explicit, for readers and linters; a test checks it equals the two tables above
 __all__ = [
@@ -87,6 +89,7 @@ __all__ = [
     "control",
     "experiments",
     "load_capacity",
+    "metrics",
     "plan_batch",
     "plan_forces",
     "plan_grasps",
@@ -98,7 +101,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # the static view of the same names, for type checkers and IDEs
-    from graspopt import analytic, control, experiments, robot, sensing, sim
+    from graspopt import analytic, control, experiments, metrics, robot, sensing, sim
     from graspopt.batch import BatchPlan, plan_batch, plan_grasps
     from graspopt.capacity import load_capacity
     from graspopt.contact import Contact
