@@ -12,6 +12,7 @@ nav:
   - Your own hand: own_hand.md
   - Closed loop: closed_loop.md
   - Physics (MuJoCo): physics.md
+  - Grasp metrics: metrics.md
   - Conventions: conventions.md
   - Architecture: architecture.md
   - Theory: theory.md

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -386,3 +388,12 @@ def test_table_refuses_bad_norms_and_gravity():
         M.metrics_table([point()] * 3, p, n, np.zeros((1, 3)), norms="L1")
     with pytest.raises(ValueError, match="gravity=.*not all zero"):
         M.load_capacity_along_gravity([point()] * 3, p, n, np.zeros((1, 3)), gravity=(0, 0, 0))
+
+
+def test_docs_page_snippet_runs():
+    page = (Path(__file__).parents[1] / "docs" / "metrics.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", page, flags=re.S)
+    namespace: dict = {}
+    exec(code.replace("print(", "(lambda *a: None)("), namespace)  # noqa: S102 - the page's own code
+    table = namespace["table"]
+    assert len(table["epsilon_L1"]) == 100 and table["force_closure"].any()
