@@ -13,6 +13,7 @@ nav:
   - Closed loop: closed_loop.md
   - Physics (MuJoCo): physics.md
   - Datasets and ranking: dataset.md
+  - Scaling out: scale.md
   - Grasp metrics: metrics.md
   - Conventions: conventions.md
   - Architecture: architecture.md

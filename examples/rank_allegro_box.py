@@ -6,22 +6,20 @@
 2. ``CandidateSet.to_dataset``: the candidates as a grasp data set (``graspopt.dataset``);
 3. ``graspopt.rank``: the paper's min-max plan of each grasp against the box's weight (per-grasp
    status and objective, the plan's max eps: lower is better);
-4. ``graspopt.metrics.ferrari_canny``: the classic epsilon quality of each grasp (larger is better);
+4. ``graspopt.metrics`` (computed by the same workers): the classic Ferrari-Canny epsilon of each
+   grasp (larger is better);
 5. a PNG: objective against epsilon, the Spearman rank correlation in the title, the grasps the
    two rankings disagree on marked.
 
     python examples/rank_allegro_box.py [--n 100000] [--quick] [--seed 0] [--out rank_allegro_box]
 
-Steps 2-5 need graspopt.dataset, graspopt.rank and graspopt.metrics; where one is missing the
-example says so and stops after what it could do (the candidates are always saved as .npz).
-``--n 100000`` samples for a few minutes (the hand's IK, ~2-4 ms a candidate on one core).
+Needs the ``[rank]`` extra (pyarrow, Dask). ``--n 100000`` samples for a few minutes (the
+hand's IK, ~2-4 ms a candidate on one core).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -86,64 +84,30 @@ def plot_agreement(objective: np.ndarray, epsilon: np.ndarray, path: Path, n_unp
     return {"spearman_rho": rho, "n_disagree": int(bad.sum()), "plot": str(path)}
 
 
-def per_grasp(results: Any) -> dict[str, np.ndarray]:
-    """grasp_id, status, objective of graspopt.rank's results, as arrays sorted by grasp_id.
-
-    Accepts a table with those columns: a pandas DataFrame, something with ``to_pandas()``
-    (a pyarrow Table, a Dask DataFrame's ``compute()``), a mapping, or an object with the attributes.
-    """
-    if hasattr(results, "compute"):
-        results = results.compute()
-    if hasattr(results, "to_pandas"):
-        results = results.to_pandas()
-    get = (lambda k: results[k]) if isinstance(results, Mapping) or hasattr(results, "columns") else \
-        (lambda k: getattr(results, k))
-    try:
-        cols = {k: np.asarray(get(k)) for k in ("grasp_id", "status", "objective")}
-    except (KeyError, AttributeError) as exc:
-        raise SystemExit(f"graspopt.rank's results: expected per-grasp grasp_id, status and objective ({exc!r}); "
-                         "adapt per_grasp() in this example") from exc
-    order = np.argsort(cols["grasp_id"], kind="stable")
-    return {k: v[order] for k, v in cols.items()}
-
-
 def main(n: int = 100_000, seed: int = 0, out: str | Path = "rank_allegro_box",
-         progress: bool = True) -> dict[str, Any]:
+         progress: bool = True, workers: int | None = None) -> dict[str, Any]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cs = sample(n, seed, progress)
     summary: dict[str, Any] = {"n": n, "n_ok": cs.n_ok, "n_failed": cs.n_failed, "failures": cs.failures,
                                "ik_ms_per_candidate": 1e3 * cs.seconds_per_sample}
-    np.savez(out / "candidates.npz", q=cs.q, positions=cs.positions, normals=cs.normals, origins=cs.origins,
-             wrench=cs.wrench, sample=cs.sample)
     print(f"{cs.n_ok} of {n} candidates ({cs.n_failed} failed: {cs.failures}); "
           f"IK {summary['ik_ms_per_candidate']:.2f} ms a candidate")
-    try:
-        dataset = cs.to_dataset(out / "dataset", overwrite=True)
-    except ImportError as exc:
-        print(f"no data set ({exc}): graspopt.dataset (and pyarrow) are needed; candidates saved to "
-              f"{out / 'candidates.npz'} only, no ranking", file=sys.stderr)
-        return summary
-    summary["dataset"] = str(out / "dataset")
-    try:
-        import graspopt.metrics as metrics
-
-        from graspopt import rank
-    except ImportError as exc:
-        print(f"ranking skipped: this graspopt has no graspopt.rank / graspopt.metrics ({exc}); "
-              f"the data set is in {out / 'dataset'}", file=sys.stderr)
-        return summary
-
-    results = per_grasp(rank(dataset, out / "ranked"))
-    if not np.array_equal(results["grasp_id"], cs.sample):
+    dataset = cs.to_dataset(out / "dataset", overwrite=True)
+    # the plans and the metrics of every grasp, on a local Dask cluster
+    ranked = go.rank(dataset, out / "ranked", workers=workers, metrics=True, progress=progress)
+    table = ranked.table()  # sorted by grasp_id, which is the candidate's sample index
+    if not np.array_equal(table.column("grasp_id").to_numpy(), cs.sample):
         raise SystemExit("graspopt.rank returned other grasp ids than the data set's")
-    planned = np.isin(results["status"].astype(str), ACCEPTED) & np.isfinite(results["objective"].astype(float))
-    # assumed signature: ferrari_canny(grasp) -> float (the grasp's own contacts: points, normals, mu)
-    epsilon = np.array([metrics.ferrari_canny(cs.grasp(i)) for i in range(cs.n_ok)], dtype=float)
+    objective = table.column("objective").to_numpy()
+    planned = np.isin(np.array(table.column("status").to_pylist()), ACCEPTED) & np.isfinite(objective)
+    # Ferrari-Canny's epsilon (L1; torques over each grasp's largest contact distance: graspopt.metrics)
+    epsilon = table.column("epsilon_L1").to_numpy()
     keep = planned & np.isfinite(epsilon)
-    summary.update(plot_agreement(results["objective"][keep].astype(float), epsilon[keep],
-                                  out / "objective_vs_ferrari_canny.png", n_unplanned=int((~keep).sum())))
+    summary.update(plot_agreement(objective[keep], epsilon[keep], out / "objective_vs_ferrari_canny.png",
+                                  n_unplanned=int((~keep).sum())))
     summary["n_planned"] = int(planned.sum())
+    summary["n_force_closure"] = int((epsilon > 0).sum())
     print(f"Spearman rho {summary['spearman_rho']:+.3f} over {int(keep.sum())} grasps; "
           f"{summary['n_disagree']} disagreements; figure {summary['plot']}")
     return summary
@@ -155,5 +119,6 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true", help="a small run: 200 candidates")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="rank_allegro_box", help="output folder")
+    parser.add_argument("--workers", type=int, help="local Dask workers (default: one a core)")
     args = parser.parse_args()
-    main(n=200 if args.quick else args.n, seed=args.seed, out=args.out)
+    main(n=200 if args.quick else args.n, seed=args.seed, out=args.out, workers=args.workers)

@@ -48,47 +48,30 @@ def test_every_scene_example_plans_and_is_held(path, capsys):
     assert all(n and not n.startswith("contact ") for n in names)  # every example names its contacts
 
 
-def test_rank_allegro_box_samples_and_stops_where_a_module_is_missing(tmp_path, monkeypatch, capsys):
-    import sys
-
-    monkeypatch.setitem(sys.modules, "graspopt.dataset", None)  # as before graspopt.dataset existed
-    summary = load("rank_allegro_box").main(n=6, out=tmp_path, progress=False)
-    assert summary["n_ok"] + summary["n_failed"] == 6 and summary["n_ok"] >= 3
-    assert (tmp_path / "candidates.npz").is_file() and "dataset" not in summary
-    assert "no data set" in capsys.readouterr().err
-
-
-def test_rank_allegro_box_ranks_and_plots(tmp_path, monkeypatch):
-    """The ranking part against stand-ins of graspopt.dataset, graspopt.rank and graspopt.metrics."""
-    import sys
-    import types
-
+@pytest.mark.long
+def test_rank_allegro_box_samples_ranks_and_plots(tmp_path):
+    """The example end to end on a small dataset (24 candidates, one local Dask worker): every
+    candidate ranked, the objectives those of plan_batch on the same rows, the figure written."""
+    pytest.importorskip("dask.distributed")
     import numpy as np
 
     import graspopt
 
-    written = {}
-
-    def write_dataset(path, layouts, *, grasp_ids, positions, **kw):
-        written.update(grasp_ids=grasp_ids, positions=positions)
-        return "dataset"
-
-    def rank(dataset, out):  # a plausible objective: the spread of the contacts (a stand-in)
-        assert dataset == "dataset"
-        spread = np.ptp(written["positions"], axis=1).sum(axis=1)
-        status = np.where(np.arange(len(spread)) == 0, "infeasible", "optimal")
-        return {"grasp_id": written["grasp_ids"][::-1], "status": status[::-1], "objective": (1.0 / spread)[::-1]}
-
-    monkeypatch.setitem(sys.modules, "graspopt.dataset", types.SimpleNamespace(write_dataset=write_dataset))
-    monkeypatch.setitem(sys.modules, "graspopt.metrics", types.SimpleNamespace(
-        ferrari_canny=lambda g: float(np.ptp(g.positions, axis=0).sum())))
-    monkeypatch.setattr(graspopt, "metrics", sys.modules["graspopt.metrics"], raising=False)
-    monkeypatch.setattr(graspopt, "rank", rank, raising=False)
-    summary = load("rank_allegro_box").main(n=12, out=tmp_path, progress=False)
-    assert summary["n_planned"] == summary["n_ok"] - 1
-    assert summary["spearman_rho"] == pytest.approx(-1.0)  # the stand-ins agree exactly: no disagreements
-    assert summary["n_disagree"] == 0
+    summary = load("rank_allegro_box").main(n=24, out=tmp_path, progress=False, workers=1)
+    assert summary["n_ok"] + summary["n_failed"] == 24 and summary["n_ok"] >= 12
+    assert 0 < summary["n_planned"] <= summary["n_ok"] and np.isfinite(summary["spearman_rho"])
     assert (tmp_path / "objective_vs_ferrari_canny.png").stat().st_size > 10_000
+    from graspopt.dataset import read_dataset, read_results
+
+    ds = read_dataset(tmp_path / "dataset")
+    (part,) = ds.partitions()
+    rows = ds.read_partition(part)
+    batch = graspopt.plan_batch(rows.positions, rows.normals, rows.wrenches, ds.layouts[part.layout_id],
+                                origins=rows.origins)
+    table = read_results(tmp_path / "ranked")
+    order = np.argsort(rows.grasp_id)
+    assert np.array_equal(table.column("grasp_id").to_numpy(), rows.grasp_id[order])
+    assert np.array_equal(table.column("objective").to_numpy(), batch.objective[order])
 
 
 def test_rank_allegro_box_marks_disagreements(tmp_path):

@@ -175,9 +175,21 @@ def test_bad_files_and_arguments_are_refused_by_name(tmp_path):
 
 def test_rank_equals_plan_batch_row_by_row_and_resumes(tmp_path):
     ds = _dataset(tmp_path / "d")
-    first = rank(ds, tmp_path / "out", workers=2, progress=False)
+    first = rank(ds, tmp_path / "out", workers=2, metrics=True, progress=False)
     assert (first.partitions, first.skipped, first.planned, first.workers) == (len(ds.partitions()), 0, ds.n_rows, 2)
     _assert_results_equal_plan_batch(tmp_path / "out", ds)
+    # the metrics columns: what graspopt.metrics gives for the same rows in this process
+    from graspopt import metrics
+
+    table = read_results(tmp_path / "out")
+    by_id = {int(g): i for i, g in enumerate(table.column("grasp_id").to_numpy())}
+    for p in ds.partitions():
+        rows = ds.read_partition(p)
+        local = metrics.metrics_table(ds.layouts[p.layout_id], rows.positions, rows.normals, rows.origins,
+                                      capacity=False)
+        where = [by_id[int(g)] for g in rows.grasp_id]
+        for name in ("epsilon_L1", "force_closure", "sigma_min", "isotropy"):
+            np.testing.assert_array_equal(table.column(name).to_numpy()[where], local[name], err_msg=name)
     again = rank(tmp_path / "d", tmp_path / "out", workers=2, progress=False)  # every partition done: nothing runs
     assert (again.skipped, again.planned) == (len(ds.partitions()), 0)
     result_path(tmp_path / "out", ds.partitions()[1]).unlink()  # an interrupted run: one partition missing

@@ -565,7 +565,9 @@ def _rank_args(p: argparse.ArgumentParser) -> None:
                    help="an existing Dask cluster: tcp://host:port or a scheduler file (default: a local cluster)")
     p.add_argument("--workers", type=int, help="local cluster: worker processes (default: one a core)")
     p.add_argument("--objective", default="minmax", choices=("minmax", "sum", "min_normal"))
-    p.add_argument("--metrics", action="store_true", help="also the grasp-quality metrics (graspopt.metrics)")
+    p.add_argument("--metrics", action="store_true",
+                   help="also the grasp-quality metrics (force closure, Ferrari-Canny, singular values of G)")
+    p.add_argument("--capacity", action="store_true", help="also each grasp's load capacity along gravity (slow)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
 
 
@@ -579,7 +581,8 @@ def _rank_cmd(args: argparse.Namespace) -> int:
         raise CLIError(EXIT_ENVIRONMENT, f"rank needs pyarrow and Dask: pip install 'graspopt[rank]' ({exc})") from None
     try:
         result = rank(args.dataset, args.out, scheduler=args.scheduler, workers=args.workers,
-                      objective=args.objective, metrics=args.metrics, progress=not args.json)
+                      objective=args.objective, metrics=args.metrics, capacity=args.capacity,
+                      progress=not args.json)
     except OSError as exc:  # a results directory that cannot be written, a scheduler that cannot be reached
         raise CLIError(EXIT_ENVIRONMENT, f"{type(exc).__name__}: {clean(str(exc), 300)}") from None
     summary = {"dataset": str(args.dataset), "out": str(result.out), "rows": result.rows,

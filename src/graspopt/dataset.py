@@ -178,9 +178,19 @@ def write_dataset(
     hand : one name for every grasp, or one per grasp (None: no hand).
     q : (B, nq) array or a sequence of B arrays / None: joint configurations, rad.
     rows_per_group : the largest partition (rows of one layout per row group).
+    overwrite : replace a dataset already at ``path``.
 
-    Raises ValueError for a value that breaks the schema (named), FileExistsError for an existing
-    dataset without ``overwrite``.  Values are checked as :func:`read_dataset` checks them.
+    Returns
+    -------
+    GraspDataset
+        The dataset as :func:`read_dataset` reads it back (every value checked as it checks them).
+
+    Raises
+    ------
+    ValueError
+        A value that breaks the schema (named).
+    FileExistsError
+        A dataset at ``path`` without ``overwrite``.
     """
     pa, pq = _pyarrow()
     out = Path(path)

@@ -72,7 +72,7 @@ def _complete(out: Path, partition: Partition) -> bool:
 
 
 def plan_partition(dataset_path: str, partition: Partition, out: str, objective: str = "minmax",
-                   metrics: bool = False) -> int:
+                   metrics: bool = False, capacity: bool = False) -> int:
     """Plan one partition with :func:`graspopt.plan_batch` and write its results; returns its row count.
 
     What each worker runs (a plain function of picklable arguments)."""
@@ -84,10 +84,15 @@ def plan_partition(dataset_path: str, partition: Partition, out: str, objective:
     batch = plan_batch(rows.positions, rows.normals, rows.wrenches, template, origins=rows.origins,
                        objective=objective)
     extra: dict[str, Any] = {}
-    if metrics:
+    if metrics or capacity:
         from graspopt import metrics as quality
 
-        extra = dict(quality.metrics_table(template, rows.positions, rows.normals, rows.origins))
+        geometry = (template, rows.positions, rows.normals, rows.origins)
+        if metrics:
+            extra = dict(quality.metrics_table(*geometry, capacity=capacity))
+        else:
+            extra = dict(zip(("capacity_gravity", "capacity_status", "capacity_limit"),
+                             quality.load_capacity_along_gravity(*geometry), strict=True))
     write_results(out, partition, rows.grasp_id, batch, extra)
     return len(rows.grasp_id)
 
@@ -116,6 +121,7 @@ def rank(
     workers: int | None = None,
     objective: str = "minmax",
     metrics: bool = False,
+    capacity: bool = False,
     progress: bool = True,
 ) -> RankResult:
     """Plan every grasp of ``dataset`` (on Dask) and write the results into the directory ``out``.
@@ -127,7 +133,10 @@ def rank(
     scheduler : address (``tcp://host:port``) or scheduler file (``*.json``) of an existing Dask
         cluster; default: a local cluster of ``workers`` processes (default: one a core).
     objective : as :func:`graspopt.plan_batch`.
-    metrics : also compute :func:`graspopt.metrics.metrics_table` for every grasp.
+    metrics : also the grasp-quality metrics of every grasp (:func:`graspopt.metrics.metrics_table`:
+        force closure, the Ferrari-Canny epsilon (L1), the singular values of G; a few ms a grasp).
+    capacity : also each grasp's load capacity along gravity (:func:`graspopt.load_capacity`, one
+        cone program a grasp: tens of ms each).
     progress : a progress bar on stderr (tqdm), one step a partition.
 
     Returns
@@ -164,7 +173,7 @@ def rank(
         n_workers = len(client.scheduler_info()["workers"])
         start = time.perf_counter()
         futures = [client.submit(plan_partition, str(ds.path.resolve()), p, str(root.resolve()), objective,
-                                 metrics, key=f"graspopt-partition-{p.index}-{time.time_ns()}", pure=False)
+                                 metrics, capacity, key=f"graspopt-partition-{p.index}-{time.time_ns()}", pure=False)
                    for p in todo]
         planned = 0
         with tqdm(total=len(todo), unit="partition", disable=not progress, desc="rank") as bar:
