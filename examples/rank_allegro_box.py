@@ -13,8 +13,9 @@
 
     python examples/rank_allegro_box.py [--n 100000] [--quick] [--seed 0] [--out rank_allegro_box]
 
-Needs the ``[rank]`` extra (pyarrow, Dask). ``--n 100000`` samples for a few minutes (the
-hand's IK, ~2-4 ms a candidate on one core).
+Needs the ``[rank]`` extra (pyarrow, Dask). ``--n 100000 --workers 2`` took 9 min 14 s on a
+2-core machine (the IK 1.6 ms a candidate; the metrics, qhull in 6-D, most of the rest); its
+results are in docs/dataset.md.
 """
 
 from __future__ import annotations
@@ -74,7 +75,11 @@ def plot_agreement(objective: np.ndarray, epsilon: np.ndarray, path: Path, n_unp
                label=f"rankings disagree ({int(bad.sum())}: percentile ranks > {DISAGREE:g} apart)")
     ax.set_xlabel("Ferrari-Canny epsilon [-] (higher is better)")
     ax.set_ylabel("plan objective: max eps [-] (lower is better)")
-    extra = f"; {n_unplanned} grasps without a plan not shown" if n_unplanned else ""
+    if len(objective) and objective.min() > 0 and objective.max() > 10 * objective.min():
+        from graspopt.plotting import log_scale_readable
+
+        log_scale_readable(ax, "y")  # max eps spans decades: near-slip grasps reach 1e4
+    extra = f"\n{n_unplanned} grasps without a plan (infeasible or not certified) not shown" if n_unplanned else ""
     ax.set_title(f"Allegro on a box: {len(objective)} grasps, Spearman rho = {rho:+.3f}{extra}", fontsize=9)
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)

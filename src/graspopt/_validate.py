@@ -76,13 +76,7 @@ def real_or_why(value: Any) -> tuple[NDArray[Any], str | None]:
 def real_array(name: str, value: Any) -> NDArray[np.float64]:
     """``value`` as a float64 array of its own shape, values unchecked (NaN passes); ValueError
     "<name>=<value>: must be real numbers, not <what>" unless :func:`real_or_why` accepts it."""
-    try:
-        arr, why = real_or_why(value)
-    except ValueError as exc:
-        raise ValueError(f"{name}={shown(value)}: must be real numbers (an array of them)") from exc.__cause__
-    if why is not None:
-        raise ValueError(f"{name}={shown(value)}: must be {why}")
-    return arr
+    return float_array(name, value, rule=None)
 
 
 def shown(value: Any, limit: int = 80) -> str:
@@ -277,14 +271,15 @@ def plannable(name: str, value: float, unit: str = "", zero_ok: bool = False) ->
                      f"{' ' + unit if unit else ''}; values outside cannot be computed reliably in double precision")
 
 
-def float_array(name: str, value: ArrayLike, rule: str = "numbers") -> NDArray[np.float64]:
+def float_array(name: str, value: ArrayLike, rule: str | None = "numbers") -> NDArray[np.float64]:
     """``value`` as a float array of any shape, values unchecked (NaN passes); ValueError naming
     ``name`` when it is not real numbers (strings, bools, complex numbers, objects, 10**400, ragged
-    nesting: :func:`real_or_why`)."""
+    nesting: :func:`real_or_why`), with ``rule`` in the message (None: the rule is "real numbers")."""
     try:
         arr, why = real_or_why(value)
     except ValueError as exc:
-        raise ValueError(f"{name}={shown(value)}: must be {rule}") from exc.__cause__
+        raise ValueError(f"{name}={shown(value)}: must be {rule or 'real numbers (an array of them)'}") \
+            from exc.__cause__
     if why is not None:
-        raise ValueError(f"{name}={shown(value)}: must be {why} ({rule})")
+        raise ValueError(f"{name}={shown(value)}: must be {why}" + (f" ({rule})" if rule else ""))
     return arr
