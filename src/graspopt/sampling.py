@@ -27,7 +27,8 @@ Jacobians, and one ``Shape.project`` per finger, which is Python-level and more 
 the IK's time on a Box).  Measured (1000 samples, ``joint_spread = 0.4``, one of two shared
 cores): the Salisbury hand on a 4 x 6 x 4 cm box 1.2 ms CPU (1.6-1.9 ms wall) a sample, 3.1
 iterations on average; the Allegro hand on a 5 x 5 x 10 cm box 1.9 ms CPU (3.4-3.8 ms wall),
-3.6 iterations, 99.6 % converging.  1e5 Allegro samples take about 3-6 minutes.  A failing
+3.6 iterations, 99.6 % converging.  1e5 Allegro samples on that box, shifted up to 1 cm and
+turned up to 0.3 rad: 3 min 9 s, 98.7 % converging (``python examples/rank_allegro_box.py --n 100000``).  A failing
 sample runs to ``max_iter``, hence the default 50 (converging ones need < 30; the IK's own
 default, 300, makes a failure cost ~20 ms).  A warm start from a neighbour's solution would
 save little: from a perturbed pre-shape the IK converges in 3-4 iterations.
