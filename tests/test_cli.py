@@ -111,7 +111,8 @@ def test_missing_command_is_one_line(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err
     # was "graspopt: error: graspopt: the following arguments are required: COMMAND": the name twice
-    assert err == "graspopt: error: a command is required (demo, plan, bench, simulate); see graspopt --help\n"
+    assert err == f"graspopt: error: a command is required ({', '.join(cli.COMMANDS)}); see graspopt --help\n"
+    assert list(cli.COMMANDS) == ["demo", "plan", "bench", "simulate", "rank"]
     assert main(["--bogus"]) == 2
     assert capsys.readouterr().err == "graspopt: error: unrecognized arguments: --bogus (see graspopt --help)\n"
     assert main(["plan"]) == 2  # a subcommand's error says which subcommand
