@@ -190,10 +190,12 @@ def test_rank_equals_plan_batch_row_by_row_and_resumes(tmp_path):
         where = [by_id[int(g)] for g in rows.grasp_id]
         for name in ("epsilon_L1", "force_closure", "sigma_min", "isotropy"):
             np.testing.assert_array_equal(table.column(name).to_numpy()[where], local[name], err_msg=name)
-    again = rank(tmp_path / "d", tmp_path / "out", workers=2, progress=False)  # every partition done: nothing runs
+    again = rank(tmp_path / "d", tmp_path / "out", workers=2, metrics=True, progress=False)  # all done: nothing runs
     assert (again.skipped, again.planned) == (len(ds.partitions()), 0)
+    with pytest.raises(ValueError, match=r"another run \(metrics, objective differ"):  # no mixing of two runs
+        rank(ds, tmp_path / "out", objective="sum", progress=False)
     result_path(tmp_path / "out", ds.partitions()[1]).unlink()  # an interrupted run: one partition missing
-    resumed = rank(ds, tmp_path / "out", workers=1, progress=False)
+    resumed = rank(ds, tmp_path / "out", workers=1, metrics=True, progress=False)
     assert (resumed.skipped, resumed.planned) == (len(ds.partitions()) - 1, ds.partitions()[1].n_rows)
     _assert_results_equal_plan_batch(tmp_path / "out", ds)
 
@@ -217,6 +219,7 @@ def test_a_killed_worker_loses_no_row_and_duplicates_none(tmp_path):
         while not list((tmp_path / "out").glob("part-*.parquet")) and time.monotonic() < deadline:
             time.sleep(0.02)
         victim = next(iter(pids.values()))
+        assert thread.is_alive()  # the kill lands mid-run: partitions are still being planned
         os.kill(victim, signal.SIGKILL)
         thread.join(timeout=300)
         assert done, "rank did not finish"

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import MAX_MAGNITUDE, shown
+from graspopt._validate import MAX_MAGNITUDE, float_array, shown
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 
@@ -119,7 +119,7 @@ class GraspDataset:
         _, pq = _pyarrow()
         table = pq.ParquetFile(self.path / GRASPS_FILE).read_row_group(partition.row_group)
         first_row = sum(p.n_rows for p in self._partitions[: partition.index])
-        return _partition_rows(table, self.layouts, self.path / GRASPS_FILE, first_row)
+        return _partition_rows(table, len(self.layouts[partition.layout_id]), self.path / GRASPS_FILE, first_row)
 
 
 # --------------------------------------------------------------------------- writing
@@ -139,7 +139,7 @@ def _rows_of(name: str, value: Any, n: int, width: int | None) -> list[NDArray[n
             raise ValueError(f"{name}: {len(value)} rows for {n} layout_ids")
         rows = list(np.asarray(value, dtype=float))
     else:
-        rows = [np.asarray(v, dtype=float) for v in value]
+        rows = [float_array(f"{name}[{i}]", v) for i, v in enumerate(value)]
         if len(rows) != n:
             raise ValueError(f"{name}: {len(rows)} rows for {n} layout_ids")
     if width is not None:
@@ -183,7 +183,8 @@ def write_dataset(
     Returns
     -------
     GraspDataset
-        The dataset as :func:`read_dataset` reads it back (every value checked as it checks them).
+        The dataset as :func:`read_dataset` reads it back; every row group was checked, before it
+        was written, as reading a partition checks it.
 
     Raises
     ------
@@ -214,13 +215,17 @@ def write_dataset(
             if r.size != 3 * k_of[int(ids[i])]:
                 raise ValueError(f"{name}[{i}]: {r.size} numbers; layout {int(ids[i])} has "
                                  f"{k_of[int(ids[i])]} contacts (3 each)")
-    w = np.asarray(wrenches, dtype=float).reshape(n, 6) if n else np.zeros((0, 6))
+    w = float_array("wrenches", wrenches)
+    if w.shape != (n, 6):
+        raise ValueError(f"wrenches: shape {w.shape}, expected ({n}, 6)")
     if origins is None:  # plan_batch's default: a layout Grasp's own origin, else 0
         layout_origin = {lid: np.asarray(cs.origin if isinstance(cs, Grasp) else np.zeros(3), dtype=float)
                          for lid, cs in layouts.items()}
         o = np.array([layout_origin[int(i)] for i in ids]).reshape(n, 3)
     else:
-        o = np.asarray(origins, dtype=float).reshape(n, 3)
+        o = float_array("origins", origins)
+        if o.shape != (n, 3):
+            raise ValueError(f"origins: shape {o.shape}, expected ({n}, 3)")
     gid = np.arange(n, dtype=np.int64) if grasp_ids is None else np.asarray(grasp_ids)
     if gid.shape != (n,) or gid.dtype.kind not in "iu":
         raise ValueError(f"grasp_ids={shown(grasp_ids)}: must be {n} ints")
@@ -229,8 +234,11 @@ def write_dataset(
     hands: list[str | None] = [hand] * n if hand is None or isinstance(hand, str) else list(hand)
     if len(hands) != n:
         raise ValueError(f"hand: {len(hands)} names for {n} grasps")
+    for i, h in enumerate(hands):
+        if h is not None and not isinstance(h, str):
+            raise ValueError(f"hand[{i}]={shown(h)}: must be a name (str) or None")
     qs: list[NDArray[np.float64] | None] = [None] * n if q is None else [
-        None if v is None else np.asarray(v, dtype=float).reshape(-1) for v in q]
+        None if v is None else float_array(f"q[{i}]", v).reshape(-1) for i, v in enumerate(q)]
     if len(qs) != n:
         raise ValueError(f"q: {len(qs)} configurations for {n} grasps")
 
@@ -244,32 +252,38 @@ def write_dataset(
                                ("f_nom", c.f_nom), ("f_crush", c.f_crush), ("f_min", c.f_min),
                                ("alpha", c.alpha), ("beta", c.beta), ("active", bool(c.active))):
                 layout_rows[key].append(value)
-    pq.write_table(pa.table(layout_rows, schema=_layout_schema(pa)), out / LAYOUTS_FILE)
-
+    layout_tmp, grasps_tmp = out / f".{LAYOUTS_FILE}.tmp", out / f".{GRASPS_FILE}.tmp"
+    pq.write_table(pa.table(layout_rows, schema=_layout_schema(pa)), layout_tmp)
     schema = _grasp_schema(pa)
-    with pq.ParquetWriter(out / GRASPS_FILE, schema) as writer:
-        start = 0
-        while start < n:
-            lid = ids[order[start]]
-            stop = start
-            while stop < n and ids[order[stop]] == lid and stop - start < rows_per_group:
-                stop += 1
-            sel = order[start:stop]
-            writer.write_table(pa.table({
-                "grasp_id": gid[sel].astype(np.int64),
-                "layout_id": np.full(len(sel), lid, dtype=np.int32),
-                "positions": [pos[i].reshape(-1) for i in sel],
-                "normals": [nrm[i].reshape(-1) for i in sel],
-                "wrench": [w[i] for i in sel],
-                "origin": [o[i] for i in sel],
-                "hand": [hands[i] for i in sel],
-                "q": [qs[i] for i in sel],
-            }, schema=schema), row_group_size=len(sel))
-            start = stop
-    dataset = read_dataset(out)
-    for p in dataset.partitions():  # every value, as a reader would check it
-        dataset.read_partition(p)
-    return dataset
+    try:
+        with pq.ParquetWriter(grasps_tmp, schema) as writer:
+            start = 0
+            while start < n:
+                lid = ids[order[start]]
+                stop = start
+                while stop < n and ids[order[stop]] == lid and stop - start < rows_per_group:
+                    stop += 1
+                sel = order[start:stop]
+                table = pa.table({
+                    "grasp_id": gid[sel].astype(np.int64),
+                    "layout_id": np.full(len(sel), lid, dtype=np.int32),
+                    "positions": [pos[i].reshape(-1) for i in sel],
+                    "normals": [nrm[i].reshape(-1) for i in sel],
+                    "wrench": [w[i] for i in sel],
+                    "origin": [o[i] for i in sel],
+                    "hand": [hands[i] for i in sel],
+                    "q": [qs[i] for i in sel],
+                }, schema=schema)
+                _partition_rows(table, k_of[int(lid)], out / GRASPS_FILE, start)  # read_dataset's checks
+                writer.write_table(table, row_group_size=len(sel))
+                start = stop
+    except BaseException:
+        layout_tmp.unlink(missing_ok=True)
+        grasps_tmp.unlink(missing_ok=True)
+        raise
+    os.replace(layout_tmp, out / LAYOUTS_FILE)  # a dataset is complete or absent
+    os.replace(grasps_tmp, out / GRASPS_FILE)
+    return read_dataset(out)
 
 
 def _layout_schema(pa: Any) -> pa.Schema:
@@ -361,13 +375,13 @@ def _bad(file: Path, row: int, grasp_id: Any, column: str, value: Any, rule: str
     return ValueError(f"{file}: row {row} (grasp_id {grasp_id}), column {column!r} = {shown(value)}: must be {rule}")
 
 
-def _partition_rows(table: pa.Table, layouts: Mapping[int, Grasp], file: Path, first_row: int) -> PartitionRows:
-    """Arrays of one row group, every value checked (vectorised: the first bad row is named)."""
+def _partition_rows(table: pa.Table, k: int, file: Path, first_row: int) -> PartitionRows:
+    """Arrays of one row group (one layout of ``k`` contacts), every value checked (vectorised: the
+    first bad row is named by its row in ``file``, ``first_row`` + its index here)."""
     gid = table.column("grasp_id").to_numpy()
     lids = table.column("layout_id").to_numpy()
     b = len(gid)
     lid = int(lids[0])
-    k = len(layouts[lid])
 
     def rows(column: str, width: int) -> NDArray[np.float64]:
         chunked = table.column(column).combine_chunks()

@@ -7,7 +7,8 @@ worker, and each worker writes that partition's results (``part-NNNNN.parquet``)
   one thread each, with numba's threads set to 1 inside each worker (the cores are used by the
   processes, not by ``plan_batch``'s parallel loop); ``scheduler="tcp://host:8786"`` (or a
   scheduler file) uses an existing cluster instead;
-- a re-run resumes: a partition whose complete results are on disk is skipped;
+- a re-run resumes: a partition whose complete results are on disk is skipped (the results
+  directory records the run's options, ``rank.json``: a re-run with others is refused);
 - a worker that dies mid-run loses nothing: Dask re-runs its partitions on another worker, and
   as a partition's file is written atomically and named by the partition, every grasp appears
   exactly once in the results however often its partition ran.
@@ -147,7 +148,9 @@ def rank(
     Raises
     ------
     ValueError
-        A bad dataset (the file, row and column named), a bad argument.
+        A bad dataset (the file, row and column named), a bad argument, a results directory that
+        holds another run's results (another dataset, objective, metrics or capacity: a resume
+        must be the same run; its options are in ``out/rank.json``).
     OSError
         A results directory that cannot be written, a scheduler that cannot be reached.
     """
@@ -160,6 +163,8 @@ def rank(
     ds = dataset if isinstance(dataset, GraspDataset) else read_dataset(dataset)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
+    _same_run(root, {"dataset": str(ds.path.resolve()), "objective": objective, "metrics": metrics,
+                     "capacity": capacity})
     todo = [p for p in ds.partitions() if not _complete(root, p)]
     skipped = len(ds.partitions()) - len(todo)
     if not todo:
@@ -186,6 +191,31 @@ def rank(
         if cluster is not None:
             cluster.close()
     return RankResult(root, ds.n_rows, len(ds.partitions()), skipped, planned, seconds, n_workers)
+
+
+#: what a results directory records of the run that wrote it: a resume must be the same run
+RUN_FILE = "rank.json"
+
+
+def _same_run(root: Path, options: dict[str, Any]) -> None:
+    """Record ``options`` in ``root`` or, when it holds results already, check they are the same:
+    resuming with another objective, metrics or dataset would mix results of two runs."""
+    import json
+
+    path = root / RUN_FILE
+    if path.is_file():
+        try:
+            before = json.loads(path.read_text())
+        except (OSError, ValueError):
+            before = None
+        if before != options:
+            changed = sorted(k for k in options if not isinstance(before, dict) or before.get(k) != options[k])
+            raise ValueError(f"{root}: holds the results of another run ({', '.join(changed) or RUN_FILE} "
+                             f"differ: {shown(before)}); give another results directory")
+        return
+    if any(root.glob("part-*.parquet")):
+        raise ValueError(f"{root}: holds results without a {RUN_FILE}; give another results directory")
+    path.write_text(json.dumps(options, indent=2))
 
 
 def _compile_here(ds: GraspDataset, partition: Partition) -> None:
