@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from graspopt._validate import nonnegative, positive, readonly, shown
@@ -191,12 +192,6 @@ def moved(obj: Shape, center: FloatArray, rotation: FloatArray) -> Shape:
     raise ValueError(f"obj={shown(obj)}: only a Sphere, Cylinder or Box can be moved (object_shift, object_tilt)")
 
 
-def _rotation(axis: FloatArray, angle: float) -> FloatArray:
-    """Rodrigues: the rotation by ``angle`` rad about the unit ``axis``."""
-    kx = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * kx + (1.0 - np.cos(angle)) * (kx @ kx)
-
-
 def _generator(seed: Any) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
@@ -308,7 +303,7 @@ def candidates(
         if moving:
             norm = float(np.linalg.norm(axes[s]))
             axis = axes[s] / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0])
-            rot = _rotation(axis, float(angles[s]))
+            rot = pin.exp3(float(angles[s]) * axis)  # the rotation by the angle about the unit axis
             shape = moved(obj, obj.center + shifts[s], rot)
         else:
             rot, shape = np.eye(3), obj
