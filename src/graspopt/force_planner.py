@@ -239,7 +239,10 @@ class ForcePlanner:
 
     # -- input ------------------------------------------------------------------------------
     def _check_q(self, q: ArrayLike) -> FloatArray:
-        arr = real_array("q", q).reshape(-1)
+        return self._q_shaped(real_array("q", q).reshape(-1))
+
+    def _q_shaped(self, arr: FloatArray) -> FloatArray:
+        """``arr`` (a flat float array) if it has the hand's nq entries, else ValueError."""
         nq = getattr(self._hand, "nq", None)
         if nq is not None and arr.shape != (int(nq),):
             raise ValueError(f"q: shape {arr.shape}, expected ({int(nq)},)")
@@ -365,7 +368,7 @@ class ForcePlanner:
             if self._hand is None:
                 raise ValueError("q given but the planner was built without a hand")
             qq, why = self._shaped(q, (np.size(q),), "q")
-            qq = self._check_q(qq)
+            qq = self._q_shaped(qq)  # (real numbers already: _shaped checked them)
             bad = bad or why
         grasp, Gs, frames = self._grasp, self._Gs, self._frames
         if bad is not None:  # not real numbers: flagged before any of them is looked at
