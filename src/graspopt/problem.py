@@ -139,6 +139,8 @@ class ConicProgram:
     t_rows: IntArray  # rows of b holding the torque limits (2 nv)
     bal_pos: IntArray  # rotated cones: data positions (u row0, delta row0, u row2, delta row2)
     bal_contacts: IntArray
+    #: what each row says, for people ("equilibrium fx", "f_crush of contact 2", "torque limit of joint 3 (+)")
+    row_labels: tuple[str, ...] = ()
     _limits_cache: list[FloatArray] = field(default_factory=list, repr=False, compare=False)
 
     def fill(self, data: FloatArray, b: FloatArray, Gs: FloatArray, w: FloatArray,
@@ -197,13 +199,15 @@ class _Rows:
         self.indices: list[int] = []
         self.data: list[float] = []
         self.b: list[float] = []
+        self.labels: list[str] = []
 
-    def row(self, entries: list[tuple[int, float]], rhs: float) -> int:
+    def row(self, entries: list[tuple[int, float]], rhs: float, label: str) -> int:
         for col, val in entries:
             self.indices.append(col)
             self.data.append(val)
         self.indptr.append(len(self.indices))
         self.b.append(rhs)
+        self.labels.append(label)
         return len(self.b) - 1
 
     @property
@@ -269,39 +273,39 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
                 g_r.append(r)
                 g_c.append(col)
                 entries.append((col, 0.0))
-        rows.row(entries, 0.0)
+        rows.row(entries, 0.0, f"equilibrium {('fx', 'fy', 'fz', 'mx', 'my', 'mz')[r]}")
     cones: list[tuple[str, int]] = [(ZERO_CONE, 6)]
     first_nonneg = len(rows.b)
     fn = layout.fn_index
     c_delta = layout.slack_over_distance()
     for i in range(k):
-        rows.row([(int(i_delta[i]), -1.0)], -float(layout.floor[i] * c_delta[i]))
-        rows.row([(int(fn[i]), -1.0)], -float(layout.f_min[i]))
-        rows.row([(int(fn[i]), 1.0)], float(layout.f_crush[i]))
+        rows.row([(int(i_delta[i]), -1.0)], -float(layout.floor[i] * c_delta[i]), f"slip-distance floor of contact {i}")
+        rows.row([(int(fn[i]), -1.0)], -float(layout.f_min[i]), f"f_min of contact {i}")
+        rows.row([(int(fn[i]), 1.0)], float(layout.f_crush[i]), f"f_crush of contact {i}")
         if layout.soft[i]:  # |m / K'| <= s_i as two linear rows
             j, si = int(layout.offsets[i]), int(i_s[i])
-            rows.row([(j + 3, 1.0), (si, -1.0)], 0.0)
-            rows.row([(j + 3, -1.0), (si, -1.0)], 0.0)
+            rows.row([(j + 3, 1.0), (si, -1.0)], 0.0, f"torsion bound of contact {i}")
+            rows.row([(j + 3, -1.0), (si, -1.0)], 0.0, f"torsion bound of contact {i}")
     if objective == "minmax":
-        rows.row([(i_t, -1.0)], 0.0)
+        rows.row([(i_t, -1.0)], 0.0, "t >= 0")
         for i in range(k):
             if not layout.active[i]:  # a passive contact: its slip term alone, u_i <= t
                 if i_u[i] >= 0:
-                    rows.row([(int(i_u[i]), 1.0), (i_t, -1.0)], 0.0)
+                    rows.row([(int(i_u[i]), 1.0), (i_t, -1.0)], 0.0, f"eps of contact {i}")
                 continue
             a = float(layout.alpha[i])
             u = [(int(i_u[i]), 1.0)] if i_u[i] >= 0 else []
             if a > 0:
-                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(layout.f_nom[i]))
-                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), a), *u, (i_t, -1.0)], a * float(layout.f_nom[i]), f"eps of contact {i}")
+                rows.row([(int(fn[i]), -a), *u, (i_t, -1.0)], -a * float(layout.f_nom[i]), f"eps of contact {i}")
             else:
-                rows.row([*u, (i_t, -1.0)], 0.0)
+                rows.row([*u, (i_t, -1.0)], 0.0, f"eps of contact {i}")
     elif objective == "sum":
         for i in range(k):
             if i_e[i] >= 0:
                 e = int(i_e[i])
-                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(layout.f_nom[i]))
-                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(layout.f_nom[i]))
+                rows.row([(int(fn[i]), 1.0), (e, -1.0)], float(layout.f_nom[i]), f"eps of contact {i}")
+                rows.row([(int(fn[i]), -1.0), (e, -1.0)], -float(layout.f_nom[i]), f"eps of contact {i}")
     t_idx, t_r, t_c, t_sign, t_rows = [], [], [], [], []
     for sign in (1.0, -1.0):
         for r in range(n_torque):
@@ -312,16 +316,15 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
                 t_c.append(col)
                 t_sign.append(sign)
                 entries.append((col, 0.0))
-            t_rows.append(rows.row(entries, 0.0))
+            t_rows.append(rows.row(entries, 0.0, f"torque limit of joint {r} ({'+' if sign > 0 else '-'})"))
     cones.append((NONNEG_CONE, len(rows.b) - first_nonneg))
     for i in range(k):  # the slip cone: ||f_t|| <= mu f_n - mu s - c delta
         j = int(layout.offsets[i])
         head = [(j + 2, -float(layout.mu[i])), (int(i_delta[i]), 1.0)]
         if layout.soft[i]:
             head.append((int(i_s[i]), float(layout.mu[i])))
-        rows.row(head, 0.0)
-        rows.row([(j, -1.0)], 0.0)
-        rows.row([(j + 1, -1.0)], 0.0)
+        for entries, row in ((head, 0), ([(j, -1.0)], 1), ([(j + 1, -1.0)], 2)):
+            rows.row(entries, 0.0, f"slip cone of contact {i}" + ("" if row == 0 else f" (f_t{row})"))
         cones.append((SOC_CONE, 3))
     bal_idx, bal_contacts = [], []
     for i in range(k):  # u delta >= beta, balanced
@@ -329,9 +332,10 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
             continue
         ui, di = int(i_u[i]), int(i_delta[i])
         e0 = rows.next_entry
-        rows.row([(ui, -1.0), (di, -1.0)], 0.0)
-        rows.row([], 2.0 * float(np.sqrt(layout.beta[i] * c_delta[i])))  # u (c delta) >= beta c
-        rows.row([(ui, -1.0), (di, 1.0)], 0.0)
+        rows.row([(ui, -1.0), (di, -1.0)], 0.0, f"eps of contact {i} (slip term)")
+        # u (c delta) >= beta c
+        rows.row([], 2.0 * float(np.sqrt(layout.beta[i] * c_delta[i])), f"eps of contact {i} (slip term)")
+        rows.row([(ui, -1.0), (di, 1.0)], 0.0, f"eps of contact {i} (slip term)")
         bal_idx.append([e0, e0 + 1, e0 + 2, e0 + 3])
         bal_contacts.append(i)
         cones.append((SOC_CONE, 3))
@@ -345,6 +349,7 @@ def build_program(layout: Layout, objective: str, *, n_torque: int = 0) -> Conic
         t_pos=np.asarray(t_idx, dtype=ints), t_src=(np.asarray(t_r, dtype=ints), np.asarray(t_c, dtype=ints)),
         t_sign=np.asarray(t_sign, dtype=float), t_rows=np.asarray(t_rows, dtype=ints),
         bal_pos=np.asarray(bal_idx, dtype=ints).reshape(-1, 4), bal_contacts=np.asarray(bal_contacts, dtype=ints),
+        row_labels=tuple(rows.labels),
     )
     program.set_balance(program.data, layout.default_balance())
     return program
