@@ -26,10 +26,11 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt import problem
 from graspopt._jit import njit, prange
 from graspopt._validate import MAX_MAGNITUDE, float_array
+from graspopt.certificate import Certificate, Certifier
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import OBJECTIVES, Layout, TieBreakScale, meets_bound, tie_break_terms
+from graspopt.problem import OBJECTIVES, Layout, TieBreakScale, build_program, meets_bound, tie_break_terms
 from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
 from graspopt.solvers.base import polish
@@ -75,6 +76,10 @@ class BatchPlan:
         ||G c + w||_inf, N or N*m.
     iterations : (B,) ndarray
         Interior-point iterations per grasp (both solves of a re-scaled tie-break).
+    lower_bound : (B,) ndarray
+        graspopt's checked lower bound on each grasp's optimum (:mod:`graspopt.certificate`; NaN
+        without a plan): an ``"optimal"`` grasp's objective is within 1e-6 (relative) of it, and
+        a plan whose bound does not prove that is ``"optimal_inaccurate"`` with reason ``"not_certified"``.
     replanned : int
         Grasps re-planned one at a time because the kernel could not certify them.
     """
@@ -92,6 +97,7 @@ class BatchPlan:
     margins: FloatArray
     equilibrium_residual: FloatArray
     iterations: NDArray[np.int64]
+    lower_bound: FloatArray
     replanned: int = 0
     info: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
 
@@ -287,12 +293,22 @@ def plan_batch(
     # a kernel answer that fails a check is not a solution: flagged (and re-planned below)
     status_good = np.where(solved & within & ok_rank, "optimal",
                            np.where(solved, "optimal_inaccurate", kernel_status))
+    # graspopt's own proof of each plan (graspopt.certificate): a checked lower bound on the optimum
+    lower = np.full(nb, np.nan)
+    certifier = Certifier(build_program(layout, objective))
+    for g in np.flatnonzero(status_good == "optimal"):
+        certifier.fill(Gs[g], W[idx[g]])
+        cert = certifier.optimal(c[g])
+        lower[g] = cert.lower_bound
+        if not cert.proven:
+            status_good[g] = "not_certified"
     # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
     out = _empty(B, layout, k)
     out["status"][:] = "bad_input"
     out["reason"][:] = "bad_input"
-    out["status"][idx] = status_good
+    out["status"][idx] = np.where(status_good == "not_certified", "optimal_inaccurate", status_good)
     out["reason"][idx] = np.where(status_good == "optimal", "", status_good)
+    out["lower_bound"][idx] = lower
     out["iterations"][idx] = info[:, 1].astype(np.int64)
     forces = np.einsum("bkij,bkj->bki", frames, np.concatenate([f_t, f_n[:, :, None]], axis=2)) if nb else \
         np.zeros((0, k, 3))
@@ -303,7 +319,8 @@ def plan_batch(
                         ("objective", objective_values)):
         out[name][idx] = value
     # a kernel answer that is not certified (and not a certificate of infeasibility): one at a time
-    replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")]]
+    replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")
+                                  & (status_good != "not_certified")]]
     if replan:
         _replan(out, replan, template, objective, tie_break, P, N, W, origin_arr)
     bad = out["status"] != "optimal"
@@ -312,7 +329,8 @@ def plan_batch(
 
 
 #: BatchPlan.reason's codes (besides "" and the solver statuses of graspopt.status)
-REASONS: tuple[str, ...] = ("at_load_limit", "bound_missed", "checks_failed", "infeasible", "bad_input")
+REASONS: tuple[str, ...] = ("at_load_limit", "bound_missed", "checks_failed", "infeasible", "bad_input",
+                            "not_certified")
 
 
 def flag_reason(status: str, info: dict[str, object]) -> str:
@@ -338,6 +356,7 @@ def _empty(B: int, layout: Layout, k: int) -> dict[str, np.ndarray]:
         "tangential_forces": np.full((B, k, 2), nan), "torsional_moments": np.full((B, k), nan),
         "epsilon": np.full((B, k), nan), "margins": np.full((B, k), nan),
         "equilibrium_residual": np.full(B, nan), "iterations": np.zeros(B, dtype=np.int64),
+        "lower_bound": np.full(B, nan),
     }
 
 
@@ -359,6 +378,8 @@ def _replan(out: dict[str, np.ndarray], which: list[int], template: Grasp, objec
             out[name][i] = getattr(plan, name)
         out["objective"][i] = plan.objective
         out["equilibrium_residual"][i] = plan.equilibrium_residual()
+        if isinstance(plan.certificate, Certificate):
+            out["lower_bound"][i] = plan.certificate.lower_bound
 
 
 def plan_grasps(grasps: Sequence[Grasp], wrenches: ArrayLike, *, objective: str = "minmax",

@@ -13,6 +13,7 @@ never-raise contract of :meth:`ForcePlanner.solve`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from functools import cached_property
@@ -23,14 +24,24 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
 from graspopt._validate import MAX_MAGNITUDE, real_array, real_or_why, shown
+from graspopt.certificate import Certifier
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled, tick_input_figures
 from graspopt.layout import ContactFigures, Layout
+from graspopt.problem import build_program
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
 from graspopt.solvers.qp import DEFAULT_FACETS
-from graspopt.status import ACCEPTED, FLAGGED, OBJECTIVES
+from graspopt.status import (
+    ACCEPTED,
+    FLAGGED,
+    INFEASIBLE,
+    INFEASIBLE_INACCURATE,
+    OBJECTIVES,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+)
 
 __all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
 
@@ -214,6 +225,10 @@ class ForcePlanner:
         )
         self.backend_name = self.backend.name
         self.tie_break = bool(self.backend.tie_break)
+        # graspopt's own proof of each answer, on its own copy of the cone program (the QP backends
+        # solve another problem: their plans carry no certificate)
+        self._certifier = None if self.backend_name.startswith("qp") else \
+            Certifier(build_program(self.layout, objective, n_torque=n_torque))
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
@@ -422,7 +437,8 @@ class ForcePlanner:
         if result.status not in ACCEPTED or result.x is None:
             info["solver_status"] = result.status
             flag = "infeasible" if result.status.startswith("infeasible") else "solver_error"
-            return self._fallback(grasp, frames, w, flag, start, info)
+            plan = self._fallback(grasp, frames, w, flag, start, info)
+            return self._proof_of_infeasibility(plan, Gs, w, Ts) if flag == "infeasible" else plan
         cached, self._figures = self._figures, None
         # the answer's own c and figures were computed by its check (_true_objective): kept
         if cached is not None and same_bits(cached[0], result.x):
@@ -445,7 +461,36 @@ class ForcePlanner:
                     self._at_load_limit(grasp, w, info)
             return self._fallback(grasp, frames, w, "solver_error", start, info)
         self._last_c = c
-        return plan
+        return self._proof_of_optimality(plan, Gs, w, Ts)
+
+    def _proof_of_optimality(self, plan: ForcePlan, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None
+                             ) -> ForcePlan:
+        """The plan with its certificate (graspopt.certificate): "optimal" only when the checked lower bound
+        proves it within CERTIFY_RTOL of the optimum; else "optimal_inaccurate", with the gap in
+        ``info["certificate_gap"]`` and ``info["reason"] = "not_certified"``."""
+        if self._certifier is None:
+            return plan
+        self._certifier.fill(Gs, w, Ts, self._limits)
+        cert = self._certifier.optimal(plan.contact_vector)
+        status = plan.status
+        if status == OPTIMAL and not cert.proven:
+            status = OPTIMAL_INACCURATE
+            plan.info.update(reason="not_certified", certificate_gap=cert.relative_gap)
+        return dataclasses.replace(plan, status=status, certificate=cert)
+
+    def _proof_of_infeasibility(self, plan: ForcePlan, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None
+                                ) -> ForcePlan:
+        """A flagged "infeasible" tick with graspopt's Farkas certificate (from the solver's, ``info["farkas_y"]``,
+        or its own); "infeasible_inaccurate" when none could be proven.  ``info["infeasible_because"]``:
+        the rows that carry it."""
+        if self._certifier is None:
+            return plan
+        self._certifier.fill(Gs, w, Ts, self._limits)
+        y = plan.info.pop("farkas_y", None)
+        cert = self._certifier.infeasible(y if isinstance(y, np.ndarray) else None)
+        plan.info["infeasible_because"] = list(cert.reasons)
+        status = INFEASIBLE if cert.proven else INFEASIBLE_INACCURATE
+        return dataclasses.replace(plan, status=status, certificate=cert)
 
     def solve_checked(
         self,

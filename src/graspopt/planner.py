@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import MAX_MAGNITUDE, float_array, shown
+from graspopt.certificate import Certifier
 from graspopt.diagnosis import diagnosed, explained_failure, note_load_limit
 from graspopt.exceptions import InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
@@ -40,6 +41,7 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
     STAGE2_ATOL,
     TIE_BREAK_WEIGHT,
     Layout,
+    build_program,
     distance_floor,
     eps_scale,
     meets_bound,
@@ -302,6 +304,17 @@ def _checked_plan(
         info["checks"] = list(checked.reasons)
         info.setdefault("reason", "checks_failed")
         plan = replace(plan, status=OPTIMAL_INACCURATE)
+    if checked.held:
+        # graspopt's own proof: "optimal" only with a checked lower bound within CERTIFY_RTOL of the plan
+        layout = Layout.from_grasp(grasp)
+        certifier = Certifier(build_program(layout, objective, n_torque=0 if torque_map is None else len(torque_map)))
+        certifier.fill(grasp.G * layout.scale, w, None if torque_map is None else torque_map * layout.scale,
+                       torque_limits)
+        cert = certifier.optimal(plan.contact_vector)
+        if plan.status == OPTIMAL and not cert.proven:
+            info.update(reason="not_certified", certificate_gap=cert.relative_gap)
+            plan = replace(plan, status=OPTIMAL_INACCURATE)
+        plan = replace(plan, certificate=cert)
     if plan.status != OPTIMAL:
         _explain_flag(grasp, w, info, torque_map is None)
     return plan

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt.certificate import Certificate, FarkasCertificate
 from graspopt.grasp import Grasp, local_to_world
 from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits, outside_torque_limits
 from graspopt.status import NO_SOLUTION
@@ -76,6 +77,12 @@ class ForcePlan:
         The objective that was minimised: ``"minmax"``, ``"sum"`` or ``"min_normal"``.
     joint_torques : (nv,) ndarray or None
         Actuator torques realising the plan when planned with a hand, N*m (or N).
+    certificate : Certificate, FarkasCertificate or None
+        graspopt's own proof (:mod:`graspopt.certificate`): for a plan, a checked lower bound on the
+        optimum (``status == "optimal"`` only when it proves the plan within 1e-6 of it); for a
+        flagged ``"infeasible"`` tick, the Farkas certificate that no plan exists.  ``check()``
+        recomputes it from its stored numbers.  None where nothing was proven (a QP backend's plan,
+        the analytic baselines).
     """
 
     grasp: Grasp
@@ -94,6 +101,7 @@ class ForcePlan:
     objective_name: str = "minmax"
     joint_torques: FloatArray | None = None
     info: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+    certificate: Certificate | FarkasCertificate | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def from_contact_vector(

@@ -39,7 +39,7 @@ STATUSES: tuple[str, ...] = (OPTIMAL, OPTIMAL_INACCURATE, INFEASIBLE, INFEASIBLE
 #: Statuses whose solution is a usable plan (cvxpy's SOLUTION_PRESENT less user_limit).
 ACCEPTED: tuple[str, ...] = (OPTIMAL, OPTIMAL_INACCURATE)
 #: Statuses of a ForcePlanner plan that is not a solution (its contact vector is the fallback).
-FLAGGED: tuple[str, ...] = (BAD_INPUT, INFEASIBLE, SOLVER_ERROR)
+FLAGGED: tuple[str, ...] = (BAD_INPUT, INFEASIBLE, INFEASIBLE_INACCURATE, SOLVER_ERROR)
 #: Statuses that say a plan is no solution: such a plan never holds (:func:`graspopt.solution.verdict`),
 #: whatever its numbers (a flagged tick's fallback can pass every check on the last geometry).
 NO_SOLUTION: tuple[str, ...] = (BAD_INPUT, INFEASIBLE, INFEASIBLE_INACCURATE, UNBOUNDED, UNBOUNDED_INACCURATE,

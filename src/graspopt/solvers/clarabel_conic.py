@@ -124,6 +124,7 @@ class ClarabelBackend(Backend):
         program = build_program(layout, objective, n_torque=n_torque)
         self.program = program
         self.n_z, self.i_t = program.n, program.i_t
+        self.last_farkas: FloatArray | None = None  # the last solve's certificate of infeasibility (Clarabel's z)
         self.q = program.q.copy()
         n_p = layout.n_vars if self.tie_break else 0
         # P's pattern: the diagonal of x with the tie-break (its values written by _set_weight)
@@ -246,6 +247,8 @@ class ClarabelBackend(Backend):
             return SOLVER_ERROR, None
         self.last_iterations = int(sol.iterations)
         status = STATUS_MAP.get(str(sol.status), SOLVER_ERROR)
+        if status == INFEASIBLE:  # Clarabel's certificate, checked by the caller (graspopt.certificate)
+            self.last_farkas = np.asarray(sol.z, dtype=float)
         z = np.asarray(sol.x, dtype=float)
         if status not in ACCEPTED or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
             return (status if status not in ACCEPTED else SOLVER_ERROR), None
@@ -283,6 +286,8 @@ class ClarabelBackend(Backend):
             info.update(tie_break_failed=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
             unique = False
         if z is None:
+            if status == INFEASIBLE and self.last_farkas is not None:
+                info["farkas_y"] = self.last_farkas
             return BackendResult(None, status, info)
         x1 = z[:n].copy()
         polish(x1, Gs, w, layout, z[self.program.i_delta], Ts, torque_limits)

@@ -304,6 +304,8 @@ class NativeBackend(Backend):
                 return BackendResult(x, OPTIMAL, info)
             info["native_status"] = missed
         elif status in (INFEASIBLE, UNBOUNDED):
+            if status == INFEASIBLE:  # the kernel's certificate (A'z = 0, b'z = -1, z in K*), checked by the caller
+                info["farkas_y"] = self._z.copy()
             return BackendResult(None, status, info)  # a certificate: no fallback needed
         else:
             info["native_status"] = status
