@@ -15,7 +15,8 @@ from helpers import TWO_SIDED_SCENE
 
 import graspopt
 from graspopt import Contact, ForcePlan, Grasp, Hand, Sphere, cli, plan_forces, verdict
-from graspopt.cli import main
+from graspopt.cli import main, plan_to_dict
+from graspopt.layout import LIMIT_TOL
 from graspopt.scene import demo_scene_path, load_scene
 
 SCENE = TWO_SIDED_SCENE.split("[sweep]")[0]  # one level: no sweep
@@ -133,10 +134,11 @@ def one_point_contact(f_t: float, f_n: float, beta: float = 0.1):
 def test_verdict_rule_on_the_slip_limit():
     inside = one_point_contact(0.4, 1.0)
     assert inside.is_held() and verdict(inside).reasons == ()
-    # exactly on the cone (|f_t| = mu f_n, margin 0): eps = inf with beta > 0: not held
+    # exactly on the cone (|f_t| = mu f_n, margin 0): on the slip boundary, held, named, eps finite
     edge = one_point_contact(0.5, 1.0)
-    assert edge.margins[0] == 0.0 and edge.epsilon[0] == np.inf and edge.is_slip_safe()
-    assert not edge.is_held() and "on its slip limit" in verdict(edge).reasons[0]
+    assert edge.margins[0] == 0.0 and edge.is_slip_safe() and edge.on_slip_boundary.tolist() == [True]
+    assert edge.is_held() and verdict(edge).on_slip_boundary == ("contact 0",)
+    assert edge.epsilon[0] == pytest.approx(0.1 / LIMIT_TOL, rel=1e-12)  # alpha |1 - 1| + beta / LIMIT_TOL
     # beta = 0 (alpha/beta = inf) admits the boundary itself: eps is finite there, the plan holds
     assert one_point_contact(0.5, 1.0, beta=0.0).is_held()
     # outside the cone, by more than the tolerance (independent check: mu f_n - |f_t| < 0)
@@ -147,6 +149,35 @@ def test_verdict_rule_on_the_slip_limit():
     # the force limits
     assert "f_crush" in verdict(one_point_contact(0.1, 10.5)).reasons[0]
     assert one_point_contact(0.1, 10.0).is_held()
+
+
+def test_verdict_on_the_slip_boundary_is_the_same_on_both_sides_of_zero():
+    """A margin within LIMIT_TOL of the slip limit gets one verdict whatever side it rounds to: at
+    margins -2e-13, 0 and +2e-13 N (f_t = mu f_n - margin sqrt(mu^2 + 1), checked independently) the
+    plan holds, names the contact as on its slip boundary, and has the same finite eps,
+    alpha |f_n - F_nom| + beta / LIMIT_TOL; is_held, the verdict and the CLI's JSON row agree.  Just
+    beyond the band, -2 LIMIT_TOL slips (not held) and +2 LIMIT_TOL is an ordinary inside contact."""
+    mu, f_n, beta = 0.5, 1.2, 0.1
+    plans = {}
+    for d in (-2e-13, 0.0, 2e-13, -2.0 * LIMIT_TOL, 2.0 * LIMIT_TOL):
+        plan = one_point_contact(mu * f_n - d * np.hypot(mu, 1.0), f_n, beta)
+        assert plan.margins[0] == pytest.approx(d, abs=1e-15)
+        plans[d] = plan
+        row = plan_to_dict(plan)["contacts"][0]
+        assert row["on_slip_boundary"] == bool(plan.on_slip_boundary[0]) == (abs(d) <= LIMIT_TOL)
+        assert plan.is_held() == verdict(plan).held == (d >= -LIMIT_TOL)
+    edge = [plans[d] for d in (-2e-13, 0.0, 2e-13)]
+    want = 1.0 * abs(f_n - 1.0) + beta / LIMIT_TOL
+    for plan in edge:
+        v = verdict(plan)
+        assert v.held and v.reasons == () and v.on_slip_boundary == ("contact 0",)
+        assert "on the slip boundary: contact 0" in str(v)
+        assert plan.epsilon[0] == pytest.approx(want, rel=1e-12) and plan.objective == plan.epsilon[0]
+    assert edge[0].epsilon[0] == edge[1].epsilon[0] == edge[2].epsilon[0]
+    assert "slips" in verdict(plans[-2.0 * LIMIT_TOL]).reasons[0] and plans[-2.0 * LIMIT_TOL].epsilon[0] == np.inf
+    inside = plans[2.0 * LIMIT_TOL]
+    assert verdict(inside).on_slip_boundary == () and inside.epsilon[0] == pytest.approx(
+        abs(f_n - 1.0) + beta / inside.margins[0], rel=1e-12)
 
 
 def test_verdict_reads_the_same_limits_from_a_layout():
@@ -208,31 +239,33 @@ def test_verdict_with_torque_limits():
     assert len(reasons) == int(np.sum(np.abs(plan.joint_torques) > tight))
 
 
-def test_min_normal_on_its_slip_limit_is_not_held(capsys):
-    """The case that was wrong: rows with eps = inf used to end in HELD and `Infinity` in the JSON.
-    min_normal puts the Allegro demo's contacts on their slip limits, where rounding decides whether a
-    margin lands at -2e-13 N (eps = inf) or +2e-13 N (a huge finite eps) and so whether a level holds:
-    what must hold on every machine is that text, JSON, exit status and the library agree level by
-    level, and that a level with an infinite eps is never held."""
+def test_min_normal_on_its_slip_boundary_is_held_and_flagged(capsys):
+    """min_normal puts the Allegro demo's contacts on their slip limits, where rounding decides whether a
+    margin lands at -2e-13 N or +2e-13 N.  Both sides are the slip boundary: every level holds, its
+    contacts within LIMIT_TOL of the limit are flagged in the JSON, the text and the library alike, eps
+    is finite everywhere (no inf, no rounding-sized margin's 1e11), and text, JSON, exit status and
+    is_held agree level by level."""
     path = demo_scene_path("allegro")
     status = main(["plan", str(path), "--objective", "min_normal", "--json"])
     text = capsys.readouterr().out
     data = json.loads(text, parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
-    assert status == (0 if data["held"] else 1)
-    assert data["verdict"].startswith("HELD" if data["held"] else "NOT HELD")
+    assert status == 0 and data["held"] and data["verdict"].startswith("HELD")
     scene = load_scene(path)
-    for r in data["results"]:  # each level's flag is the library's verdict of that plan
+    bound = max(c.alpha * c.f_crush + c.beta / LIMIT_TOL for c in scene.grasp.contacts)
+    for r in data["results"]:  # each level's flags are the library's verdict of that plan
         plan = plan_forces(scene.grasp, scene.wrench + r["amplitude"] * scene.sweep_wrench, "min_normal",
                            hand=scene.hand, q=scene.q)
-        assert r["held"] == plan.is_held(scene.hand.torque_limits)
-        if any(c["epsilon"] is None for c in r["contacts"] if c["active"]):
-            assert r["held"] is False
-    assert data["held"] == all(r["held"] for r in data["results"])
+        v = verdict(plan, torque_limits=scene.hand.torque_limits, names=scene.names)
+        assert r["held"] == plan.is_held(scene.hand.torque_limits) == v.held is True
+        flags = [c["on_slip_boundary"] for c in r["contacts"]]
+        assert flags == (np.abs(plan.margins) <= LIMIT_TOL).tolist() and any(flags)
+        assert r["on_slip_boundary"] == [scene.names[i] for i, f in enumerate(flags) if f] == list(v.on_slip_boundary)
+        assert all(c["epsilon"] is not None and c["epsilon"] <= bound for c in r["contacts"])
     assert main(["plan", str(path), "--objective", "min_normal"]) == status
     out = capsys.readouterr().out
-    assert ("verdict: NOT HELD" in out) == (not data["held"]) and "eps [-]" in out and "margin [N]" in out
-    if any(c["epsilon"] is None for r in data["results"] for c in r["contacts"] if c["active"]):
-        assert "eps = inf" in out
+    assert "verdict: HELD" in out and "on their slip boundary" in out and "  boundary" in out
+    table = out.split("eps = ")[0]
+    assert " inf " not in table and " inf\n" not in table
 
 
 # --------------------------------------------------------------------------- errors, bench

@@ -170,9 +170,38 @@ def test_max_eps_tolerance_edges():
         assert (layout.max_eps(fig) == math.inf) is default, outside
         assert (layout.max_eps(fig, tolerance=0.0) == math.inf) is strict, outside
         assert layout.max_eps(fig, tolerance=math.inf) == pytest.approx(active_eps, rel=1e-12)
-    # a counted contact outside its surface has eps = inf whatever the tolerance
-    fig = layout.figures(_at_margins(grasp, [-0.5 * LIMIT_TOL, 0.1]))
+    # a counted contact more than LIMIT_TOL outside its surface has eps = inf whatever the tolerance
+    fig = layout.figures(_at_margins(grasp, [-2.0 * LIMIT_TOL, 0.1]))
     assert layout.max_eps(fig) == layout.max_eps(fig, tolerance=math.inf) == math.inf
+    # within LIMIT_TOL of it, on either side, it is on its slip boundary: slip term beta / LIMIT_TOL
+    for d in (-0.5 * LIMIT_TOL, 0.0, 0.5 * LIMIT_TOL):
+        fig = layout.figures(_at_margins(grasp, [d, 0.1]))
+        assert layout.max_eps(fig, tolerance=math.inf) == pytest.approx(1.0 + 0.1 / LIMIT_TOL, rel=1e-12)
+
+
+def test_eps_on_the_slip_boundary_does_not_depend_on_the_side_of_the_rounding():
+    """A contact's eps across its slip boundary, margins from -2 LIMIT_TOL to 3 LIMIT_TOL (both the
+    compiled one-plan figures and the numpy batch): within the band |margin| <= LIMIT_TOL it is the
+    closed value alpha |f_n - F_nom| + beta / LIMIT_TOL whatever the sign (-2e-13 N and +2e-13 N
+    alike), continuous at the band's edge, beta / margin above it, inf below -LIMIT_TOL; beta = 0
+    contacts are alpha |f_n - F_nom| on the whole band."""
+    from graspopt.layout import on_slip_boundary
+
+    for beta in (0.1, 0.0):
+        grasp = Grasp([_point(True, beta)])
+        layout = Layout.from_grasp(grasp)
+        margins = np.concatenate([np.linspace(-2.0, 3.0, 101) * LIMIT_TOL, [-2e-13, 2e-13, 0.0]])
+        cs = np.stack([_at_margins(grasp, [d]) for d in margins])
+        for fig in (layout.figures(cs), *(layout.figures(c) for c in cs[-3:])):
+            d = np.atleast_1d(fig.margins[..., 0])
+            eps = np.atleast_1d(fig.epsilon[..., 0])
+            band = np.abs(d) <= LIMIT_TOL
+            assert np.array_equal(band, on_slip_boundary(d))
+            want = np.where(d < -LIMIT_TOL, np.inf, 1.0 * abs(2.0 - 1.0) + beta / np.maximum(d, LIMIT_TOL))
+            np.testing.assert_allclose(eps, want, rtol=1e-12)
+            assert np.all(np.isfinite(eps[d >= -LIMIT_TOL]))
+        both = layout.figures(cs[-3:])
+        assert both.epsilon[0, 0] == both.epsilon[1, 0] == both.epsilon[2, 0]  # -2e-13, +2e-13, 0
 
 
 def test_max_eps_counts_passive_contacts_with_beta_by_their_slip_term():

@@ -225,6 +225,8 @@ def test_plan_rule_compiled_matches_the_numpy_rule():
         want = _rule_by_numpy(c, f_n, margins, eps, active, f_min, f_crush, tol, G, w)
         got = plan_rule_compiled(c, f_n, margins, eps, active, f_min, f_crush, tol, G, w)
         assert got[:2] == want[:2], (trial, got, want)
+        # the contacts on their slip boundary (|margin| <= tol), counted in the same pass
+        assert got[4] == (int((np.abs(margins) <= tol).sum()) if want[0] else 0), (trial, got)
         if not want[0]:
             seen["nonfinite"] += 1
             continue

@@ -63,6 +63,7 @@ __all__ = [
     "slip_margin",
     "slip_margin_2d",
     "slip_margin_3d",
+    "slip_ratio",
     "unclipped_normal_force_2d",
     "unclipped_normal_force_3d",
 ]
@@ -230,19 +231,25 @@ def slip_error_3d(
     return _inverse_margin(slip_margin_3d(f_n, f_t, m, mu, torsion))
 
 
-def error_from_margin(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: FloatArray) -> FloatArray:
+def error_from_margin(alpha: FloatArray, beta: FloatArray, e_f: FloatArray, margin: FloatArray,
+                      tolerance: float = 0.0) -> FloatArray:
     """eps = alpha eps_f + beta / margin (eq. 3) from a state's force error and slip margin (arrays).
 
     An evaluation kernel (no checks), for callers that already have the margins
-    (:meth:`graspopt.layout.Layout.figures`).  Strictly outside the slip-safe region
-    eps = inf; on its boundary eps = inf when beta > 0, while beta = 0 (regime a)
-    admits the boundary itself.
+    (:meth:`graspopt.layout.Layout.figures`).  ``tolerance`` (N) is how well the margin is
+    known: a margin within it of zero is *on the slip boundary*, on either side, and its
+    slip term is beta / ``tolerance`` (the distance the margin resolves), so eps is the
+    same for a margin of -2e-13 N and one of +2e-13 N, and continuous where the band ends.
+    Beyond the band, outside the slip-safe region (margin < -tolerance), eps = inf.  With
+    the default ``tolerance=0`` (one exact state, the law functions): eps = inf on the
+    boundary itself when beta > 0, while beta = 0 (regime a) admits it.
     """
-    if np.size(margin) and np.ndim(margin) and margin.min() > 0.0:  # all strictly inside (a planner's usual case)
+    if np.size(margin) and np.ndim(margin) and margin.min() > tolerance:  # all strictly inside (the usual case)
         return alpha * e_f + beta / margin
-    safe = np.where(margin > 0.0, margin, 1.0)
-    beta_term = np.where(margin > 0.0, beta / safe, np.where(beta > 0.0, np.inf, 0.0))
-    beta_term = np.where(margin < 0.0, np.inf, beta_term)
+    distance = np.maximum(margin, tolerance)  # the boundary band's margins read as the tolerance
+    safe = np.where(distance > 0.0, distance, 1.0)
+    beta_term = np.where(distance > 0.0, beta / safe, np.where(beta > 0.0, np.inf, 0.0))
+    beta_term = np.where(margin < -tolerance, np.inf, beta_term)
     return alpha * e_f + beta_term
 
 
@@ -302,6 +309,17 @@ def error_figure(
     return error_figure_3d(f_n, f_t, m, mu=mu, torsion=torsion, f_nom=f_nom, alpha=alpha, beta=beta)
 
 
+def slip_ratio(mu: ArrayLike, torsion: ArrayLike | None = None) -> FloatArray:
+    """How far f_n must rise per N of slip distance: 1 / sin phi, tan phi = mu, for a point contact
+    (eq. 2: d = sin phi (f_n - |f_t|/mu)), N / (K' mu) for a soft one (eq. 10: d = (K' mu / N)
+    (f_n - |f_t|/mu - |m|/K')).  Written without mu^2 or K'^2, which overflow for large values;
+    arguments are not checked."""
+    mu = np.asarray(mu, dtype=float)
+    if torsion is None:
+        return np.asarray(np.sqrt(1.0 + (1.0 / mu) ** 2))  # 1 / sin phi
+    return np.asarray(np.sqrt((1.0 / mu) ** 2 + (1.0 / np.asarray(torsion, dtype=float)) ** 2 + 1.0))  # N / (K' mu)
+
+
 def optimum_offset(alpha: ArrayLike, beta: ArrayLike, mu: ArrayLike, torsion: ArrayLike | None = None) -> FloatArray:
     """How far the single-finger optimum f_n^ lies above the least slip-safe normal force, N.
 
@@ -312,11 +330,7 @@ def optimum_offset(alpha: ArrayLike, beta: ArrayLike, mu: ArrayLike, torsion: Ar
     Written without mu^2 or K'^2, which overflow for large values.  Arguments are not
     checked (the law functions check theirs).
     """
-    mu = np.asarray(mu, dtype=float)
-    if torsion is None:
-        ratio = np.sqrt(1.0 + (1.0 / mu) ** 2)  # 1 / sin phi
-    else:
-        ratio = np.sqrt((1.0 / mu) ** 2 + (1.0 / np.asarray(torsion, dtype=float)) ** 2 + 1.0)  # N / (K' mu)
+    ratio = slip_ratio(mu, torsion)
     return np.asarray(np.sqrt(_beta_over_alpha(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float)) * ratio))
 
 

@@ -111,6 +111,7 @@ def plan_to_dict(plan: ForcePlan, names: Sequence[str] | None = None) -> dict[st
     import numpy as np
 
     labels = plan.contact_labels()
+    boundary = plan.on_slip_boundary
     contacts = []
     for i, c in enumerate(plan.grasp.contacts):
         contacts.append({
@@ -122,6 +123,7 @@ def plan_to_dict(plan: ForcePlan, names: Sequence[str] | None = None) -> dict[st
             "tangential_force": float(np.hypot(*plan.tangential_forces[i])),
             "torsional_moment": float(plan.torsional_moments[i]),
             "epsilon": float(plan.epsilon[i]), "margin": float(plan.margins[i]),
+            "on_slip_boundary": bool(boundary[i]),
         })
     out: dict[str, Any] = {
         "objective_name": plan.objective_name, "objective": plan.objective, "status": plan.status,
@@ -134,8 +136,9 @@ def plan_to_dict(plan: ForcePlan, names: Sequence[str] | None = None) -> dict[st
 
 
 _LEGEND = ("eps = alpha |f_n - F_nom| + beta / margin (eq. 3; dimensionless for alpha in 1/N, beta in N;\n"
-           "  smaller is better, inf on the slip limit); margin = distance from the slip limit (eq. 2 / eq. 10),\n"
-           "  N (soft contacts: in the mixed (f_n, f_t, m) space of eq. 10), >= 0 means no slip.")
+           "  smaller is better); margin = distance from the slip limit (eq. 2 / eq. 10), N (soft contacts:\n"
+           "  in the mixed (f_n, f_t, m) space of eq. 10), >= 0 means no slip.  'boundary': |margin| <= 1e-9 N\n"
+           "  (LIMIT_TOL), on the slip limit: no slip, no reserve; its eps uses margin 1e-9 N; inf beyond it.")
 
 
 def _table(plan: ForcePlan, names: Sequence[str]) -> str:
@@ -146,12 +149,13 @@ def _table(plan: ForcePlan, names: Sequence[str]) -> str:
     head = (f"{'contact':<{width}}  {'f_n [N]':>8} {'|f_t| [N]':>9} {'m [N*m]':>10} "
             f"{'eps [-]':>9} {'margin [N]':>10}")
     lines = [head, "-" * len(head)]
+    boundary = plan.on_slip_boundary
     for i, name in enumerate(shown):
         # a passive contact is not in the objective: its eps means nothing to the plan
         eps = f"{plan.epsilon[i]:9.4g}" if plan.grasp.contacts[i].active else f"{'passive':>9}"
         lines.append(
             f"{name:<{width}}  {plan.normal_forces[i]:8.3f} {np.hypot(*plan.tangential_forces[i]):9.3f} "
-            f"{plan.torsional_moments[i]:10.2e} {eps} {plan.margins[i]:10.3e}")
+            f"{plan.torsional_moments[i]:10.2e} {eps} {plan.margins[i]:10.3e}" + ("  boundary" if boundary[i] else ""))
     return "\n".join(lines)
 
 
@@ -210,12 +214,15 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
         first = first or plan
         worst = plan if worst is None or plan.objective > worst.objective else worst
         results.append({"amplitude": float(a), "feasible": True, "held": v.held, "reasons": list(v.reasons),
-                        **plan_to_dict(plan, scene.names)})
+                        "on_slip_boundary": list(v.on_slip_boundary), **plan_to_dict(plan, scene.names)})
     held = sum(r["held"] for r in results)
+    on_edge = sum(bool(r.get("on_slip_boundary")) for r in results)
     if failure is None:
         verdict_line = (f"HELD: all {held} disturbance levels planned within every limit (slip, F_min/F_crush"
                         + (", joint torques" if scene.hand is not None else "") + ")"
-                        + (f"; worst max eps = {worst.objective:.4g}" if worst else ""))
+                        + (f"; worst max eps = {worst.objective:.4g}" if worst else "")
+                        + (f"; {on_edge} level(s) with contacts on their slip boundary (no reserve)" if on_edge
+                           else ""))
     else:
         verdict_line = (f"NOT HELD from amplitude {failure[0]:g}: {held}/{len(results)} levels hold; "
                         f"first failure: {failure[1]}")
@@ -254,7 +261,8 @@ def run_scene(scene: Scene, *, as_json: bool, title: str) -> int:
             if r["feasible"]:
                 f_n = max(c["normal_force"] for c in r["contacts"])
                 margin = min(c["margin"] for c in r["contacts"])
-                tag = r["status"] + ("" if r["held"] else "; NOT HELD")
+                tag = (r["status"] + ("; on slip boundary" if r["on_slip_boundary"] else "")
+                       + ("" if r["held"] else "; NOT HELD"))
                 print(f"{r['amplitude']:9.3g} {r['objective']:9.4g} {margin:14.3e} {f_n:11.3f}  {tag}")
             else:
                 print(f"{r['amplitude']:9.3g} {'-':>9} {'-':>14} {'-':>11}  no plan ({r['reason']})")
@@ -276,7 +284,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     scene wrench cannot be held (a load factor below 1, or no capacity along a direction because
     the base wrench cannot be held), or the solver failed; a bad direction raises ValueError (2 in
     :func:`main`).  The plan at the limit load has
-    contacts on their limits (eps = inf there): it is never reported as HELD.
+    contacts on their limits (on the slip boundary, eps = beta / LIMIT_TOL there): it is never reported as HELD.
     """
     import numpy as np
 
@@ -342,7 +350,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     for b in result.binding:
         print(f"  {b.kind:<8} {clean(who(b), 40):<24} sensitivity {b.sensitivity:.4g}")
     print(f"\nplan at the limit load {_vec(result.wrench)} (force N, moment N*m; contacts on a limit have "
-          "eps = inf or huge: this is the edge, not a plan to run):")
+          "eps = beta / 1e-9 or huge: this is the edge, not a plan to run):")
     print(_table(result.plan, scene.names))
     if scene.hand is not None and result.plan.joint_torques is not None:
         print("\njoint torques at the limit load:")

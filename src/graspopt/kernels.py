@@ -222,13 +222,14 @@ def _spread(per: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
 def contact_figures_compiled(c: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu: np.ndarray,
                              torsion: np.ndarray, norm: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
                              f_nom: np.ndarray, f_n: np.ndarray, f_t: np.ndarray, m: np.ndarray,
-                             margins: np.ndarray, eps: np.ndarray) -> None:
+                             margins: np.ndarray, eps: np.ndarray, tol: float) -> None:
     """:meth:`graspopt.layout.Layout.figures` of one contact vector c, written into the output arrays.
 
     The same arithmetic in the same order as :func:`graspopt.analytic.slip_margin` (eq. 2 for a
     point contact, eq. 10 for a soft one with K' = ``torsion`` and N = ``norm``) and
-    :func:`graspopt.analytic.error_from_margin` (eq. 3; ``alpha`` 0 for a passive contact), so the
-    figures equal the numpy ones to the bit (a test checks it).
+    :func:`graspopt.analytic.error_from_margin` (eq. 3; ``alpha`` 0 for a passive contact; a margin
+    within ``tol`` N of zero is on the slip boundary, its slip term beta / tol), so the figures
+    equal the numpy ones to the bit (a test checks it).
     """
     for i in range(offsets.shape[0]):
         j = offsets[i]
@@ -251,12 +252,15 @@ def contact_figures_compiled(c: np.ndarray, offsets: np.ndarray, soft: np.ndarra
                 d = (mu[i] / h) * fn - load / h
         m[i] = mi
         margins[i] = d
-        if d > 0.0:
-            slip = beta[i] / d
-        elif d < 0.0 or beta[i] > 0.0:
+        distance = d if (d > tol or d != d) else tol  # np.maximum(d, tol): the boundary band reads as tol
+        if distance > 0.0:
+            slip = beta[i] / distance
+        elif beta[i] > 0.0:
             slip = math.inf
         else:
             slip = 0.0
+        if d < -tol:
+            slip = math.inf
         eps[i] = alpha[i] * abs(fn - f_nom[i]) + slip
 
 
@@ -316,10 +320,11 @@ def _outside_force_limit(f_n: float, f_min: float, f_crush: float, tol: float) -
 @njit(cache=True, error_model="numpy")
 def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps: np.ndarray, active: np.ndarray,
                        f_min: np.ndarray, f_crush: np.ndarray, tol: float, G: np.ndarray,
-                       w: np.ndarray) -> tuple[bool, int, float, float]:
+                       w: np.ndarray) -> tuple[bool, int, float, float, int]:
     """The numbers :func:`graspopt.solution.verdict` decides on, in one pass:
     (every entry of c, f_n, margins finite; how many contacts fail a contact rule; ||G c + w||_inf; the
-    equilibrium scale 1 + max(|w|, |c|)).
+    equilibrium scale 1 + max(|w|, |c|); how many contacts are on their slip boundary, |margin| <= tol:
+    :func:`graspopt.layout.on_slip_boundary`).
 
     A contact fails when it slips (margin < -tol), sits on its slip limit (active, margin >= -tol, eps
     not finite) or has f_n outside [f_min - tol, f_crush + tol]: the verdict's rules (layout's
@@ -327,12 +332,15 @@ def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps:
     """
     for v in c:
         if not math.isfinite(v):
-            return False, 0, math.nan, math.nan
+            return False, 0, math.nan, math.nan, 0
     for i in range(f_n.shape[0]):
         if not (math.isfinite(f_n[i]) and math.isfinite(margins[i])):
-            return False, 0, math.nan, math.nan
+            return False, 0, math.nan, math.nan, 0
     fails = 0
+    boundary = 0
     for i in range(f_n.shape[0]):
+        if abs(margins[i]) <= tol:
+            boundary += 1
         slips = margins[i] < -tol
         on_limit = not slips and active[i] and not math.isfinite(eps[i])
         if slips or on_limit or _outside_force_limit(f_n[i], f_min[i], f_crush[i], tol):
@@ -347,7 +355,7 @@ def plan_rule_compiled(c: np.ndarray, f_n: np.ndarray, margins: np.ndarray, eps:
     for v in c:
         a = abs(v)
         big = a if a > big else big
-    return True, fails, equilibrium_residual_compiled(G, c, w), 1.0 + big
+    return True, fails, equilibrium_residual_compiled(G, c, w), 1.0 + big, boundary
 
 
 @njit(cache=True, error_model="numpy")

@@ -25,13 +25,15 @@ from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 
 __all__ = ["LIMIT_TOL", "MARGIN_FLOOR", "ContactFigures", "Layout", "distance_floor", "nominal_plan",
-           "outside_force_limits", "outside_torque_limits", "torsion_scale"]
+           "on_slip_boundary", "outside_force_limits", "outside_torque_limits", "torsion_scale"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: The one tolerance of "inside a limit": slip margins (N), f_min / f_crush (N) and joint
-#: torques (N*m) may pass their limit by this much and still count as inside.
+#: torques (N*m) may pass their limit by this much and still count as inside.  A slip margin
+#: within it of zero, on either side, is *on the slip boundary* (:func:`on_slip_boundary`):
+#: slip-safe, with eps's slip term beta / LIMIT_TOL (docs/theory.md, "When a plan holds").
 LIMIT_TOL = 1e-9
 
 #: The friction-cone slack is kept at least this fraction of mu F_crush, so that a
@@ -97,6 +99,13 @@ def outside_torque_limits(tau: FloatArray, limits: FloatArray, tolerance: float 
     """Per joint, |tau_j| above its limit by more than ``tolerance`` N*m (NaN counts as outside):
     the joint-torque rule of the verdict and of the solvers' own checks."""
     return ~(np.abs(tau) <= limits + tolerance)
+
+
+def on_slip_boundary(margins: FloatArray, tolerance: float = LIMIT_TOL) -> NDArray[np.bool_]:
+    """Per contact, a slip margin within ``tolerance`` N of zero on either side (|margin| <= tolerance):
+    the contact is on its slip boundary, slip-safe to the verdict's tolerance with no reserve against
+    more load (NaN is not on it).  The verdict's boundary rule."""
+    return np.abs(margins) <= tolerance
 
 
 def outside_force_limits(f_n: FloatArray, f_min: FloatArray, f_crush: FloatArray, tolerance: float = LIMIT_TOL
@@ -208,14 +217,15 @@ class Layout:
             k = self.k
             f_n, f_t, m, margins, eps = np.empty(k), np.empty((k, 2)), np.empty(k), np.empty(k), np.empty(k)
             contact_figures_compiled(c, self.offsets, self.soft, self.mu, self.torsion, self._law_norm,
-                                     self._eps_alpha, self.beta, self.f_nom, f_n, f_t, m, margins, eps)
+                                     self._eps_alpha, self.beta, self.f_nom, f_n, f_t, m, margins, eps, LIMIT_TOL)
             return ContactFigures(f_n, f_t, m, margins, eps)
         f_t = c[..., self.ft_index]
         f_n = c[..., self.fn_index]
         m = np.where(self.soft, c[..., self.m_index], 0.0)
         margins = self.slip_margins(f_n, np.hypot(f_t[..., 0], f_t[..., 1]), m)
         # error_figure's arithmetic without re-validating alpha, beta (checked by Contact)
-        eps = analytic.error_from_margin(self._eps_alpha, self.beta, analytic.force_error(f_n, self.f_nom), margins)
+        eps = analytic.error_from_margin(self._eps_alpha, self.beta, analytic.force_error(f_n, self.f_nom), margins,
+                                         LIMIT_TOL)
         return ContactFigures(f_n, f_t, m, margins, eps)
 
     def slip_margins(self, f_n: FloatArray, load: FloatArray, m: FloatArray) -> FloatArray:
@@ -231,7 +241,7 @@ class Layout:
         their slip term); 0 when there is none.  inf when any contact, passive ones
         included, is more than ``tolerance`` N outside its limit surface (``margins <
         -tolerance``; the default is :data:`LIMIT_TOL`, the verdict's).  A counted contact
-        outside it has eps = inf whatever the tolerance; ``tolerance=0`` makes every
+        more than LIMIT_TOL outside it has eps = inf whatever the tolerance; ``tolerance=0`` makes every
         contact strictly keep its surface (a solver's own check of its answer),
         ``tolerance=inf`` checks nothing (the objective a plan reports).
         """

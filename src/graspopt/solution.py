@@ -10,7 +10,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt.grasp import Grasp, local_to_world
-from graspopt.layout import LIMIT_TOL, ContactFigures, Layout, outside_force_limits, outside_torque_limits
+from graspopt.layout import (
+    LIMIT_TOL,
+    ContactFigures,
+    Layout,
+    on_slip_boundary,
+    outside_force_limits,
+    outside_torque_limits,
+)
 from graspopt.status import NO_SOLUTION
 
 __all__ = ["EQUILIBRIUM_RTOL", "LIMIT_TOL", "ContactArrays", "ForcePlan", "SingleFingerPlan", "Verdict",
@@ -63,7 +70,9 @@ class ForcePlan:
         Signed moment about the inward normal, N*m (0 for point contacts).
     epsilon : (k,) ndarray
         Error figure eps_i of eq. 3 per contact; for a passive contact its slip term
-        beta N / d alone (what the plan keeps small for it: docs/theory.md).
+        beta N / d alone (what the plan keeps small for it: docs/theory.md).  A contact on its
+        slip boundary (:attr:`on_slip_boundary`) has the slip term beta / LIMIT_TOL, whichever
+        side of zero its margin rounded to; inf only beyond LIMIT_TOL outside it.
     margins : (k,) ndarray
         Distance of each contact state from its slip boundary (eq. 2 / eq. 10), >= 0 when safe.
     objective : float
@@ -162,6 +171,13 @@ class ForcePlan:
 
         return float(equilibrium_residual_compiled(*_equilibrium_arrays(self)))
 
+    @property
+    def on_slip_boundary(self) -> NDArray[np.bool_]:
+        """(k,) bool: each contact's margin within LIMIT_TOL of zero, on either side (layout's
+        :func:`~graspopt.layout.on_slip_boundary`): slip-safe, with no reserve against more load.
+        A plan with such contacts holds; :attr:`Verdict.on_slip_boundary` names them."""
+        return on_slip_boundary(np.asarray(self.margins, dtype=float))
+
     def is_slip_safe(self, tol: float = LIMIT_TOL) -> bool:
         """True when every contact (active or passive) is inside its slip limit."""
         return bool(np.all(self.margins >= -tol))
@@ -181,7 +197,8 @@ class ForcePlan:
         return verdict(self, torque_limits=torque_limits)
 
     def is_held(self, torque_limits: ArrayLike | None = None) -> bool:
-        """True when the plan holds: every contact inside its limits, finite eps (:func:`verdict`)."""
+        """True when the plan holds: every contact inside its limits (on its slip boundary included), finite
+        eps (:func:`verdict`)."""
         return verdict(self, torque_limits=torque_limits).held
 
     def table(self) -> str:
@@ -211,13 +228,20 @@ class Verdict:
         True when every check of :func:`verdict` passed.
     reasons : tuple of str
         One sentence per failed check (empty when held), naming the contact or joint.
+    on_slip_boundary : tuple of str
+        The contacts on their slip boundary (|margin| <= LIMIT_TOL), by name (``"contact i"`` for an
+        unnamed one), held or not: slip-safe to the tolerance, with no reserve against more load.
     """
 
     held: bool
     reasons: tuple[str, ...] = ()
+    on_slip_boundary: tuple[str, ...] = ()
 
     def __str__(self) -> str:
-        return "held" if self.held else "not held: " + "; ".join(self.reasons)
+        text = "held" if self.held else "not held: " + "; ".join(self.reasons)
+        if self.on_slip_boundary:
+            text += " (on the slip boundary: " + ", ".join(self.on_slip_boundary) + ")"
+        return text
 
 
 def _equilibrium_arrays(plan: ForcePlan) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -243,9 +267,12 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
       ``"bad_input"``, ``"infeasible"``, ``"solver_error"``...: a flagged tick's fallback);
     - every number of the plan is finite, its wrench and equilibrium residual included;
     - every contact, active or passive, is inside its slip limit: margin >= -LIMIT_TOL
-      (eq. 2 / eq. 10 distances, N);
-    - every active contact has a finite error figure eps (eq. 3; eps = inf on the slip
-      boundary when beta > 0, so a plan that sits on it does not hold);
+      (eq. 2 / eq. 10 distances, N).  A contact within LIMIT_TOL of its slip limit on either
+      side is *on the slip boundary*: it holds (Coulomb friction holds at equality; the
+      boundary belongs to the slip-safe set, as :func:`graspopt.analytic.classify_contact` and
+      regime (a) have it), and the verdict names it in ``on_slip_boundary``;
+    - every active contact has a finite error figure eps (eq. 3; on the slip boundary its
+      slip term is beta / LIMIT_TOL, so this fails only for a hand-made plan);
     - f_min - LIMIT_TOL <= f_n <= f_crush + LIMIT_TOL at every contact (N);
     - equilibrium: ||G c + w||_inf <= EQUILIBRIUM_RTOL (1 + the largest |w| or |c| entry);
     - with ``torque_limits`` (N*m, one per joint) and joint torques in the plan:
@@ -278,27 +305,33 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
     margins, normal, epsilon = per_contact
     G, c, w = _equilibrium_arrays(plan)
     # the rule's numbers in one compiled pass; the reasons are spelled out only for a failing plan
-    finite, failing, residual, scale = plan_rule_compiled(c, normal, margins, epsilon, active, f_min, f_crush,
-                                                          LIMIT_TOL, G, w)
+    finite, failing, residual, scale, boundary = plan_rule_compiled(c, normal, margins, epsilon, active, f_min,
+                                                                    f_crush, LIMIT_TOL, G, w)
     if not finite:
         return Verdict(False, ("the plan has non-finite forces or margins",))
     if not (math.isfinite(scale) and math.isfinite(residual)):  # (c is finite here: the wrench is not)
         return Verdict(False, ("the plan's wrench is not finite",))
     if plan.status in NO_SOLUTION:
         reasons.append(f"its status is {plan.status!r}: no solution (the planner's fallback)")
+    if names is None and (failing or boundary):
+        names = plan.contact_names
+    on_boundary: tuple[str, ...] = ()
+    if boundary:
+        assert names is not None
+        on_boundary = tuple(str(names[i]) if i < len(names) and names[i] is not None else f"contact {i}"
+                            for i in np.flatnonzero(on_slip_boundary(margins)).tolist())
     if failing:
+        assert names is not None
         slips = margins < -LIMIT_TOL
-        on_limit = ~slips & active & ~np.isfinite(epsilon)
+        no_eps = ~slips & active & ~np.isfinite(epsilon)
         low, high = outside_force_limits(normal, f_min, f_crush)
-        if names is None:
-            names = plan.contact_names
-        for i in np.flatnonzero(slips | on_limit | low | high).tolist():
+        for i in np.flatnonzero(slips | no_eps | low | high).tolist():
             label = repr(names[i]) if i < len(names) and names[i] is not None else str(i)
             margin, f_n = float(margins[i]), float(normal[i])
             if slips[i]:
-                reasons.append(f"contact {label} slips (margin {margin:.3g} N < 0)")
-            elif on_limit[i]:
-                reasons.append(f"contact {label} is on its slip limit (margin {margin:.3g} N, eps = inf)")
+                reasons.append(f"contact {label} slips (margin {margin:.3g} N < -{LIMIT_TOL:g} N)")
+            elif no_eps[i]:
+                reasons.append(f"contact {label} has no finite eps (margin {margin:.3g} N, eps = {epsilon[i]:g})")
             if low[i]:
                 reasons.append(f"contact {label}: f_n = {f_n:.6g} N < f_min = {f_min[i]:g} N")
             if high[i]:
@@ -312,7 +345,7 @@ def verdict(plan: ForcePlan, *, torque_limits: ArrayLike | None = None,
             joint = repr(joint_names[j]) if joint_names is not None and j < len(joint_names) else str(j)
             limit = float(np.broadcast_to(limits, tau.shape)[j])
             reasons.append(f"joint {joint}: |tau| = {tau[j]:.4g} N*m > limit {limit:.4g} N*m")
-    return Verdict(not reasons, tuple(reasons))
+    return Verdict(not reasons, tuple(reasons), on_boundary)
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,7 @@ def world_contacts_compiled(status: np.ndarray, point_s: np.ndarray, normal_s: n
     # the margins alone are wanted: no eps terms (alpha = beta = 0)
     zeros = np.zeros(k)
     contact_figures_compiled(c, offsets, soft, mu, k_torsion, norm, zeros, zeros, zeros, np.empty(k),
-                             np.empty((k, 2)), np.empty(k), margins, np.empty(k))
+                             np.empty((k, 2)), np.empty(k), margins, np.empty(k), 0.0)
     flags = 0
     for i in range(k):
         ok = status[i] == OK_STATUS
