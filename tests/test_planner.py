@@ -204,6 +204,55 @@ def test_single_finger_against_closed_form_random_cases():
     print(f"single finger vs closed form: max relative error {worst:.2e}")
 
 
+def _closed_form(c, load, m=0.0):
+    if c.is_soft:
+        return float(analytic.optimal_normal_force_3d(load, m, mu=c.mu, torsion=c.torsion, f_nom=c.f_nom,
+                                                      f_crush=c.f_crush, alpha=c.alpha, beta=c.beta, f_min=c.f_min))
+    return float(analytic.optimal_normal_force_2d(load, mu=c.mu, f_nom=c.f_nom, f_crush=c.f_crush, alpha=c.alpha,
+                                                  beta=c.beta, f_min=c.f_min))
+
+
+def test_single_finger_agrees_with_eq5_at_the_extremes_of_its_ranges():
+    """solve_single_finger against eq. 5 / eq. 11 on a grid of the extremes Contact accepts (alpha, beta,
+    F_crush, mu, K' at 1e-12 and 1e12, loads at rest, mid-cone, 1% inside, on and 1% beyond the slip limit at
+    F_crush):
+    the same f_n to 1e-5 relative, crush_limited where the closed form is F_crush below its unclipped
+    f_n^, slipping exactly where F_crush itself is not inside the limit; the plan's margin is the contact's."""
+    base = dict(position=[0, 0, 0], normal=[0, 0, 1], mu=0.5, f_nom=1.0, f_crush=10.0, alpha=1.0, beta=0.1)
+    changes = [{}, {"alpha": 1e12}, {"alpha": 1e-12}, {"beta": 1e12}, {"beta": 1e-12}, {"beta": 0.0},
+               {"alpha": 0.0}, {"f_crush": 1e12}, {"f_crush": 1e12, "f_nom": 1e12}, {"mu": 1e12}, {"mu": 1e-12},
+               {"alpha": 1e12, "beta": 1e-12}, {"alpha": 1e-12, "beta": 1e12}, {"f_crush": 1e12, "alpha": 1e-12},
+               {"f_crush": 1e12, "beta": 1e12}, {"torsion": 1e12}, {"torsion": 1e-12}]
+    worst, seen = 0.0, {"crush": 0, "slip": 0, "inside": 0}
+    for model in ("point", "soft"):
+        for change in changes:
+            kw = {**base, "model": model, "torsion": 0.005 if model == "soft" else None, **change}
+            if model == "point" and "torsion" in change:
+                continue
+            c = Contact(**kw)
+            for frac in (0.0, 0.5, 0.99, 1.0, 1.01):
+                load = frac * c.mu * c.f_crush * (0.5 if c.is_soft else 1.0)
+                m = 0.5 * frac * c.torsion * c.f_crush if c.is_soft else 0.0
+                if max(load, m) > 1e12:
+                    continue
+                want = _closed_form(c, load, m)
+                got = solve_single_finger(c, load, m)
+                err = abs(got.normal_force - want) / want
+                worst = max(worst, err)
+                assert err <= 1e-5, (kw, load, m, got, want)
+                slips = not float(c.slip_margin(c.f_crush, load, m)) > (0.0 if c.beta > 0 else -1e-300)
+                assert got.slipping == slips, (kw, load, got)
+                if not slips:
+                    unclipped = _closed_form(c.replace(f_crush=1e12, f_nom=min(c.f_nom, 1e12)), load, m) \
+                        if c.f_crush < 1e12 else want
+                    if abs(unclipped - c.f_crush) > 1e-9 * c.f_crush:  # (f_n^ = F_crush: both flags are right)
+                        assert got.crush_limited == (unclipped > c.f_crush), (kw, load, got, unclipped)
+                    assert got.margin == float(c.slip_margin(got.normal_force, load, m)) and got.margin >= 0
+                seen["slip" if slips else "crush" if got.crush_limited else "inside"] += 1
+    assert min(seen.values()) >= 5, seen
+    print(f"single finger vs eq. 5 at the extremes: max relative error {worst:.2e}, {seen}")
+
+
 def test_single_finger_crush_limited_and_slipping():
     c = Contact(position=[0, 0, 0], normal=[0, 0, 1], mu=0.5, torsion=0.01, f_nom=1.0, f_crush=10.0, beta=0.1)
     limited = solve_single_finger(c, 4.8)  # f_n^ above F_crush but F_crush still holds
