@@ -175,9 +175,10 @@ def test_missing_mesh_is_a_scene_error(tmp_path):
     urdf = tmp_path / "robots" / "hand" / "urdf" / "hand.urdf"
     urdf.parent.mkdir(parents=True)
     (tmp_path / "robots" / "hand" / "meshes").mkdir()
+    (tmp_path / "robots" / "hand" / "package.xml").write_text("<package><name>hand</name></package>")
     text = '<robot name="h"><link name="a"><visual><geometry><mesh filename="package://hand/meshes/gone.STL"/>' \
            '</geometry></visual></link></robot>'
-    with pytest.raises(SceneError, match="gone.STL.*does not exist"):
+    with pytest.raises(SceneError, match="gone.STL.*must name an existing regular file inside package 'hand'"):
         resolve_package_uris(text, urdf)
     with pytest.raises(SceneError, match="package 'nowhere' not found"):
         resolve_package_uris(text.replace("package://hand", "package://nowhere"), urdf)

@@ -38,7 +38,16 @@ from graspopt.physics.loop import (
     simulate,
     vertical_sinusoid,
 )
-from graspopt.physics.scene import MujocoContact, PhysicsScene, build_scene, hand_urdf_path, mujoco_available
+from graspopt.physics.scene import (
+    MujocoContact,
+    PhysicsScene,
+    build_scene,
+    check_gravity,
+    check_length,
+    check_mass,
+    hand_urdf_path,
+    mujoco_available,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -70,21 +79,40 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     """A :class:`PhysicsScene` from a scene file with ``[hand]`` and an ``[object]`` shape.
 
     The grasp (IK configuration and contact parameters) is :func:`graspopt.scene.load_scene`'s;
-    ``object.mass`` (kg, > 0) is the free body's mass.  ``kwargs`` go to :func:`build_scene`.
+    ``object.mass`` (kg) is the free body's mass.  The physics fields are checked first, by
+    :func:`build_scene`'s rules, named by their keys: ``object.mass`` within
+    :data:`~graspopt.physics.scene.MASS_RANGE`, ``object.gravity`` of norm at most
+    :data:`~graspopt.physics.scene.MAX_GRAVITY`, the shape's ``radius``, ``height`` and ``size``
+    within :data:`~graspopt.physics.scene.LENGTH_RANGE`.  ``kwargs`` go to :func:`build_scene`.
 
     Raises
     ------
     SceneError
-        No ``[hand]``, no mass, an unreachable object, a missing mesh (named).
+        No ``[hand]``, no mass, a physics field out of its range (``file: key = value: rule``),
+        an unreachable object, a mesh outside the URDF's package (named).
     """
     from graspopt.scene import _read_toml, _shape, load_scene
 
     path = Path(path)
+    source = str(path)
+    data = _read_toml(path, source)  # as load_scene reads it (UTF-8, a BOM allowed)
+    obj_table = data.get("object", {})
+    obj_table = obj_table if isinstance(obj_table, dict) else {}
+    if isinstance(data.get("hand"), dict):  # physics ranges before the IK (which an absurd size fails)
+        if "mass" in obj_table:
+            check_mass("object.mass", obj_table["mass"], source)
+        if "gravity" in obj_table:
+            check_gravity("object.gravity", obj_table["gravity"], source)
+        for key in ("radius", "height"):
+            if key in obj_table:
+                check_length(f"object.{key}", obj_table[key], source)
+        size = obj_table.get("size")
+        if isinstance(size, list) and len(size) == 3:
+            for i, edge in enumerate(size):
+                check_length(f"object.size[{i}]", edge, source)
     scene = load_scene(path)
     if scene.hand is None:
         raise SceneError(f"{path}: [hand]: a physics scene needs a hand model (and an [object] shape)")
-    data = _read_toml(path, str(path))  # as load_scene read it (UTF-8, a BOM allowed)
-    obj_table = data.get("object", {})
     mass = obj_table.get("mass", 0.0)
     if not isinstance(mass, int | float) or mass <= 0:
         raise SceneError(f"{path}: object.mass = {shown(mass)}: a physics scene needs the object's mass > 0 (kg)")
@@ -92,7 +120,7 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     urdf = None
     if hand_name not in ("salisbury", "allegro"):
         urdf = Path(hand_name) if Path(hand_name).is_absolute() else path.parent / hand_name
-    obj = _shape(str(path), obj_table)
+    obj = _shape(source, obj_table)
     gravity = obj_table.get("gravity", [0.0, 0.0, -9.81])
     return build_scene(scene.hand, obj, mass=float(mass), grasp=scene.grasp, q=scene.q, urdf=urdf,
                        gravity=gravity, **kwargs)

@@ -1,7 +1,9 @@
 """What a MuJoCo scene is built from: the hand's URDF with its package:// meshes found, the object's inertia.
 
 - :func:`hand_urdf_path`, :func:`resolve_package_uris`: the URDF text MuJoCo compiles, with
-  ``package://`` URIs resolved to files (example-robot-data's Allegro meshes);
+  its mesh files (``package://`` URIs: example-robot-data's Allegro meshes) resolved inside
+  the URDF's package, none outside it;
+- :func:`mujoco_warnings`: MuJoCo's warnings collected instead of printed and logged to a file;
 - :func:`object_inertia`: the solid's principal inertia and frame (closed forms);
 - :func:`mujoco_available`: whether the ``sim`` extra is installed.
 
@@ -11,9 +13,9 @@ Units: SI (m, kg).
 from __future__ import annotations
 
 import importlib.util
-import os
-import re
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +26,8 @@ from graspopt.contact import tangent_basis
 from graspopt.exceptions import SceneError
 
 __all__ = [
-    "hand_urdf_path", "import_mujoco", "mujoco_available", "object_inertia", "quaternion_of", "resolve_package_uris",
-    "with_compiler_options",
+    "collecting_warnings", "hand_urdf_path", "import_mujoco", "mujoco_available", "mujoco_warnings",
+    "object_inertia", "quaternion_of", "resolve_package_uris", "resolved_meshes", "with_compiler_options",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -67,25 +69,35 @@ def hand_urdf_path(hand: Any) -> Path:
     raise SceneError(f"hand {hand.name!r}: not a built-in hand; pass urdf=PATH to build_scene")
 
 
-def _package_dir(package: str, urdf: Path) -> Path | None:
-    # ROS resolution: a folder named after the package above the URDF, or on ROS_PACKAGE_PATH
-    for parent in urdf.resolve().parents:
-        if parent.name == package:
-            return parent
-        if (parent / package).is_dir():
-            return parent / package
-    for root in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
-        if root and (Path(root) / package).is_dir():
-            return Path(root) / package
-    return None
+def resolved_meshes(root: Any, urdf: str | Path) -> tuple[str, list[Path]]:
+    """The URDF text MuJoCo compiles from a parsed URDF ``root``, every ``<mesh filename>`` an
+    absolute path inside its package (:func:`graspopt.robot.urdf.mesh_file`), and the mesh files.
+
+    ``root`` is changed in place.  SceneError names the URDF and the mesh's ``filename``.
+    """
+    from graspopt.robot.urdf import mesh_file
+
+    urdf = Path(urdf)
+    meshes: list[Path] = []
+    for mesh in root.iter("mesh"):
+        try:
+            path = mesh_file(mesh.get("filename", ""), urdf)
+        except ValueError as exc:
+            raise SceneError(f"{urdf}: {exc}") from None
+        mesh.set("filename", str(path))
+        meshes.append(path)
+    return ET.tostring(root, encoding="unicode"), meshes
 
 
 def resolve_package_uris(text: str, urdf: str | Path) -> tuple[str, list[Path]]:
-    """Replace every mesh ``filename`` of a URDF by an absolute path; check the files exist.
+    """Replace every mesh ``filename`` of a URDF's text by an absolute path inside its package.
 
-    ``package://PKG/rest`` resolves to ``DIR/rest`` with ``DIR`` a folder named ``PKG``
-    above the URDF file (or on ``ROS_PACKAGE_PATH``); a relative path resolves against
-    the URDF's folder.
+    ``package://PKG/rest`` resolves to ``rest`` inside package PKG (a ROS package: a folder
+    named PKG holding a ``package.xml``, above the URDF, beside a folder above it, or on
+    ``ROS_PACKAGE_PATH``); a relative path, an absolute one and a ``file://`` URL must name a
+    file inside the URDF's package folder (the nearest folder at or above the URDF's holding a
+    ``package.xml``, else the URDF's folder).  The text is parsed as :func:`read_urdf` parses a
+    file (no DTD entities).
 
     Returns
     -------
@@ -97,31 +109,51 @@ def resolve_package_uris(text: str, urdf: str | Path) -> tuple[str, list[Path]]:
     Raises
     ------
     SceneError
-        Naming the URDF, the URI and why it does not resolve (unknown package, missing file).
+        Naming the URDF and the mesh: an unknown package, or one message for a file that is
+        missing or outside its folder (the error does not tell which).
     """
-    urdf = Path(urdf)
-    meshes: list[Path] = []
+    import defusedxml.ElementTree as SafeET
 
-    def replace(match: re.Match[str]) -> str:
-        uri = match.group(2)
-        if uri.startswith("package://"):
-            package, _, rest = uri[len("package://"):].partition("/")
-            root = _package_dir(package, urdf)
-            if root is None:
-                raise SceneError(f"{urdf}: mesh {uri!r}: package {package!r} not found above the URDF "
-                                 "or on ROS_PACKAGE_PATH")
-            path = root / rest
-        elif uri.startswith("file://"):
-            path = Path(uri[len("file://"):])
-        else:
-            path = Path(uri) if Path(uri).is_absolute() else urdf.parent / uri
-        if not path.is_file():
-            raise SceneError(f"{urdf}: mesh {uri!r}: file {str(path)!r} does not exist")
-        meshes.append(path.resolve())
-        return f"{match.group(1)}{path.resolve()}{match.group(3)}"
+    try:
+        root = SafeET.fromstring(text)
+    except Exception as exc:  # ParseError and defusedxml's EntitiesForbidden / DTDForbidden...
+        raise SceneError(f"{urdf}: not a well-formed URDF without entity declarations "
+                         f"({type(exc).__name__}: {str(exc)[:120]})") from None
+    return resolved_meshes(root, urdf)
 
-    out = re.sub(r'(<mesh\b[^>]*?\bfilename\s*=\s*")([^"]*)(")', replace, text)
-    return out, meshes
+
+@contextmanager
+def mujoco_warnings() -> Iterator[list[str]]:
+    """MuJoCo's warnings (``mju_warning``: an unstable simulation, a full contact buffer...) while
+    the block runs, collected in the list it yields instead of printed to stderr and appended to
+    ``MUJOCO_LOG.TXT`` in the working directory (what MuJoCo's default handler does).
+
+    The handler is MuJoCo's one process-wide ``mju_user_warning``; the previous one is put back
+    on exit.  A block inside another shares the outer block's list.  MuJoCo reports each kind of
+    warning once until ``mj_resetData``; ``MjData.warning`` counts them.
+    """
+    if _CAPTURES:
+        yield _CAPTURES[-1]
+        return
+    mujoco = import_mujoco()
+    caught: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(caught.append)
+    _CAPTURES.append(caught)
+    try:
+        yield caught
+    finally:
+        _CAPTURES.pop()
+        mujoco.set_mju_user_warning(previous)
+
+
+#: The list of the :func:`mujoco_warnings` block running (at most one).
+_CAPTURES: list[list[str]] = []
+
+
+def collecting_warnings() -> bool:
+    """Whether a :func:`mujoco_warnings` block is running (a new one would share its list)."""
+    return bool(_CAPTURES)
 
 
 # --------------------------------------------------------------------------- object

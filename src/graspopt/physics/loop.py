@@ -35,7 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import shown
+from graspopt._validate import nonnegative, positive, shown
+from graspopt.physics.assets import mujoco_warnings
 from graspopt.sim import BandLimitedNoise, Disturbance, Sinusoid
 
 __all__ = [
@@ -151,6 +152,12 @@ class SimulationResult:
         Requested simulated time, s.
     params : dict
         Rates, delay, disturbance label, wall time.
+    flags : list of str
+        MuJoCo's warnings during the run (``"MuJoCo: ..."``: an unstable simulation, whose state
+        MuJoCo then resets, a full contact buffer, a bad control); the first one stops the run
+        and the run does not count as held.
+    stop_time : float or None
+        When a warning stopped the run, s (negative: during the acquisition).
     """
 
     controller: str
@@ -174,6 +181,8 @@ class SimulationResult:
     drop_time: float | None
     duration: float
     params: dict[str, Any] = field(default_factory=dict)
+    flags: list[str] = field(default_factory=list)
+    stop_time: float | None = None
 
     # ------------------------------------------------------------------ figures
     @property
@@ -198,8 +207,8 @@ class SimulationResult:
 
     @property
     def held(self) -> bool:
-        """Not dropped."""
-        return not self.dropped
+        """Not dropped, and MuJoCo did not warn (an unstable run holds nothing)."""
+        return not self.dropped and not self.flags
 
     def estimate_errors(self) -> dict[str, float]:
         """Median and max of the sensing estimate's error against MuJoCo's contacts."""
@@ -227,6 +236,7 @@ class SimulationResult:
             "tick_time_median_s": float(np.median(self.tick_time)) if len(self.t) else math.nan,
             "tick_time_p99_s": float(np.percentile(self.tick_time, 99)) if len(self.t) else math.nan,
             "estimate_error": self.estimate_errors(),
+            "flags": list(self.flags), "stop_time_s": self.stop_time,
             **{k: v for k, v in self.params.items() if k != "wall_s"},
             "wall_s": self.params.get("wall_s"),
         }
@@ -240,7 +250,10 @@ class SimulationResult:
         return json.dumps(_jsonable(out), indent=indent)
 
     def verdict(self) -> str:
-        """One line: held or dropped, drift, slip, torques."""
+        """One line: held, dropped or unstable, drift, slip, torques."""
+        if self.flags:
+            return (f"UNSTABLE at t = {self.stop_time:.4f} s ({self.controller}): the run stopped at "
+                    f"{self.flags[0]}")
         if self.dropped:
             return (f"DROPPED at t = {self.drop_time:.3f} s ({self.controller}); "
                     f"max slip before {self.max_slip * 1e3:.2f} mm")
@@ -368,12 +381,16 @@ def simulate(
     """
     import mujoco
 
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration={shown(duration)}: must be > 0 (s)")
-    if not (math.isfinite(control_rate) and control_rate > 0):
-        raise ValueError(f"control_rate={shown(control_rate)}: must be > 0 (Hz)")
-    if not (isinstance(delay, int) and delay >= 0):
+    duration = positive("duration", duration, "s")
+    control_rate = positive("control_rate", control_rate, "Hz")
+    if not (isinstance(delay, int) and not isinstance(delay, bool) and delay >= 0):
         raise ValueError(f"delay={shown(delay)}: must be an integer number of ticks >= 0")
+    settle = nonnegative("settle", settle, "s")
+    drop_distance = positive("drop_distance", drop_distance, "m")
+    if not (isinstance(sensing_error_every, int) and not isinstance(sensing_error_every, bool)
+            and sensing_error_every >= 0):
+        raise ValueError(f"sensing_error_every={shown(sensing_error_every)}: must be an integer number of ticks "
+                         ">= 0 (0: never)")
     dt = scene.timestep
     sub = int(round(1.0 / (control_rate * dt)))
     if sub < 1 or abs(sub * dt * control_rate - 1.0) > 1e-6:
@@ -390,105 +407,112 @@ def simulate(
     history = None
     if isinstance(disturbance, ObjectWrench):  # the whole run's wrench at once (one call per step is slow)
         history = disturbance.sample(np.arange(n_ticks * sub) * dt)
-    scene.reset()
-    if gravity_compensation:  # the hand holds its own weight before the grasp starts
-        scene.set_torques(hand.gravity_torques(scene.q0))
-        mujoco.mj_forward(m, d)
-    controller.start(scene)
-    a = scene.object_qpos
-    obj_qpos0 = d.qpos[a:a + 7].copy()
-    dof = scene.object_dof
+    with mujoco_warnings() as caught:  # MuJoCo's warnings become the result's flags, not stderr
+        scene.reset()
+        if gravity_compensation:  # the hand holds its own weight before the grasp starts
+            scene.set_torques(hand.gravity_torques(scene.q0))
+            mujoco.mj_forward(m, d)
+        controller.start(scene)
+        a = scene.object_qpos
+        obj_qpos0 = d.qpos[a:a + 7].copy()
+        dof = scene.object_dof
 
-    rec_t = np.zeros(n_ticks)
-    drift = np.zeros(n_ticks)
-    rotation = np.zeros(n_ticks)
-    slip_rec = np.zeros((n_ticks, k))
-    f_n = np.zeros((n_ticks, k))
-    f_t = np.zeros((n_ticks, k))
-    tors = np.zeros((n_ticks, k))
-    torques = np.zeros((n_ticks, nv))
-    use = np.zeros(n_ticks)
-    pe, fe, te = (np.full((n_ticks, k), np.nan) for _ in range(3))
-    touching = np.zeros((n_ticks, k), dtype=bool)
-    ok = np.ones(n_ticks, dtype=bool)
-    tick_time = np.zeros(n_ticks)
-    slip = np.zeros(k)
-    queue: deque[FloatArray] = deque()
-    jp_o = np.zeros((3, m.nv))
-    jp_f = np.zeros((3, m.nv))
-    dropped, drop_time = False, None
-    p_ref, R_ref = scene.object_pose()
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+        rec_t = np.zeros(n_ticks)
+        drift = np.zeros(n_ticks)
+        rotation = np.zeros(n_ticks)
+        slip_rec = np.zeros((n_ticks, k))
+        f_n = np.zeros((n_ticks, k))
+        f_t = np.zeros((n_ticks, k))
+        tors = np.zeros((n_ticks, k))
+        torques = np.zeros((n_ticks, nv))
+        use = np.zeros(n_ticks)
+        pe, fe, te = (np.full((n_ticks, k), np.nan) for _ in range(3))
+        touching = np.zeros((n_ticks, k), dtype=bool)
+        ok = np.ones(n_ticks, dtype=bool)
+        tick_time = np.zeros(n_ticks)
+        slip = np.zeros(k)
+        queue: deque[FloatArray] = deque()
+        jp_o = np.zeros((3, m.nv))
+        jp_f = np.zeros((3, m.nv))
+        dropped, drop_time = False, None
+        p_ref, R_ref = scene.object_pose()
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
 
-        bar = tqdm(total=n_ticks, desc=f"simulate {controller.name}", unit="tick", leave=False)
-    wall0 = time.perf_counter()
-    n_done = 0
-    for tick in range(-n_settle, n_ticks):
-        acquiring = tick < 0
-        t = tick * period
-        q, v = scene.hand_state()
-        F, M = scene.sensor_readings()
-        start = time.perf_counter()
-        tau_c, tick_ok = controller.tick(q, v, F, M, acquiring)
-        elapsed = time.perf_counter() - start
-        tau = np.asarray(tau_c, dtype=float) + (hand.gravity_torques(q) if gravity_compensation else 0.0)
-        queue.append(tau)
-        applied = queue.popleft() if len(queue) > delay else None
-        if applied is not None:
-            scene.set_torques(applied)
-        for s in range(sub):
-            ts = t + s * dt
+            bar = tqdm(total=n_ticks, desc=f"simulate {controller.name}", unit="tick", leave=False)
+        wall0 = time.perf_counter()
+        n_done = 0
+        stop_time = None if not caught else -n_settle * period  # MuJoCo warned at the initial state
+        for tick in range(-n_settle, n_ticks) if not caught else ():
+            acquiring = tick < 0
+            t = tick * period
+            q, v = scene.hand_state()
+            F, M = scene.sensor_readings()
+            start = time.perf_counter()
+            tau_c, tick_ok = controller.tick(q, v, F, M, acquiring)
+            elapsed = time.perf_counter() - start
+            tau = np.asarray(tau_c, dtype=float) + (hand.gravity_torques(q) if gravity_compensation else 0.0)
+            queue.append(tau)
+            applied = queue.popleft() if len(queue) > delay else None
+            if applied is not None:
+                scene.set_torques(applied)
+            for s in range(sub):
+                ts = t + s * dt
+                if acquiring:
+                    d.qpos[a:a + 7] = obj_qpos0
+                    d.qvel[dof:dof + 6] = 0.0
+                    scene.set_object_wrench(np.zeros(6))
+                else:
+                    scene.set_object_wrench(history[tick * sub + s] if history is not None else dist(ts))
+                mujoco.mj_step(m, d)
+                if caught:  # MuJoCo warned: its state is not the simulation's any more (it resets an unstable one)
+                    break
+                if acquiring:
+                    continue
+                truth = scene.contacts()
+                for i in np.flatnonzero(truth.in_contact):
+                    p = truth.point[i]
+                    mujoco.mj_jac(m, d, jp_o, None, p, scene.object_body)
+                    mujoco.mj_jac(m, d, jp_f, None, p, int(scene.tip_bodies[i]))
+                    rel = (jp_o - jp_f) @ d.qvel
+                    n = truth.normal[i]
+                    slip[i] += float(np.linalg.norm(rel - (rel @ n) * n)) * dt
+            if caught:
+                stop_time = float(ts + dt)
+                break
             if acquiring:
-                d.qpos[a:a + 7] = obj_qpos0
-                d.qvel[dof:dof + 6] = 0.0
-                scene.set_object_wrench(np.zeros(6))
-            else:
-                scene.set_object_wrench(history[tick * sub + s] if history is not None else dist(ts))
-            mujoco.mj_step(m, d)
-            if acquiring:
+                if tick == -1:
+                    p_ref, R_ref = scene.object_pose()
                 continue
+            # record the state at the end of this tick's interval
+            j = tick
+            p_obj, R_obj = scene.object_pose()
             truth = scene.contacts()
-            for i in np.flatnonzero(truth.in_contact):
-                p = truth.point[i]
-                mujoco.mj_jac(m, d, jp_o, None, p, scene.object_body)
-                mujoco.mj_jac(m, d, jp_f, None, p, int(scene.tip_bodies[i]))
-                rel = (jp_o - jp_f) @ d.qvel
-                n = truth.normal[i]
-                slip[i] += float(np.linalg.norm(rel - (rel @ n) * n)) * dt
-        if acquiring:
-            if tick == -1:
-                p_ref, R_ref = scene.object_pose()
-            continue
-        # record the state at the end of this tick's interval
-        j = tick
-        p_obj, R_obj = scene.object_pose()
-        truth = scene.contacts()
-        rec_t[j] = t + period
-        drift[j] = float(np.linalg.norm(p_obj - p_ref))
-        rotation[j] = _rotation_angle(R_ref.T @ R_obj)
-        slip_rec[j] = slip
-        f_n[j] = truth.normal_force
-        nrm = np.nan_to_num(truth.normal)
-        f_t[j] = np.linalg.norm(truth.force - truth.normal_force[:, None] * nrm, axis=1)
-        tors[j] = truth.torsion
-        torques[j] = tau
-        with np.errstate(divide="ignore", invalid="ignore"):
-            use[j] = float(np.max(np.where(np.isfinite(limits), np.abs(tau) / limits, 0.0)))
-        touching[j] = truth.in_contact
-        ok[j] = tick_ok
-        tick_time[j] = elapsed
-        if sensing_error_every and j % sensing_error_every == 0:
-            q_now, _ = scene.hand_state()
-            F_now, M_now = scene.sensor_readings()
-            pe[j], fe[j], te[j] = _sensing_errors(scene, q_now, F_now, M_now, truth)
-        n_done = j + 1
-        if bar is not None:
-            bar.update(1)
-        if drift[j] > drop_distance or truth.in_contact.sum() < 2:
-            dropped, drop_time = True, float(rec_t[j])
-            break
+            rec_t[j] = t + period
+            drift[j] = float(np.linalg.norm(p_obj - p_ref))
+            rotation[j] = _rotation_angle(R_ref.T @ R_obj)
+            slip_rec[j] = slip
+            f_n[j] = truth.normal_force
+            nrm = np.nan_to_num(truth.normal)
+            f_t[j] = np.linalg.norm(truth.force - truth.normal_force[:, None] * nrm, axis=1)
+            tors[j] = truth.torsion
+            torques[j] = tau
+            with np.errstate(divide="ignore", invalid="ignore"):
+                use[j] = float(np.max(np.where(np.isfinite(limits), np.abs(tau) / limits, 0.0)))
+            touching[j] = truth.in_contact
+            ok[j] = tick_ok
+            tick_time[j] = elapsed
+            if sensing_error_every and j % sensing_error_every == 0:
+                q_now, _ = scene.hand_state()
+                F_now, M_now = scene.sensor_readings()
+                pe[j], fe[j], te[j] = _sensing_errors(scene, q_now, F_now, M_now, truth)
+            n_done = j + 1
+            if bar is not None:
+                bar.update(1)
+            if drift[j] > drop_distance or truth.in_contact.sum() < 2:
+                dropped, drop_time = True, float(rec_t[j])
+                break
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
@@ -503,4 +527,5 @@ def simulate(
         dropped=dropped, drop_time=drop_time, duration=float(duration),
         params={"control_rate_hz": float(control_rate), "physics_rate_hz": 1.0 / dt, "delay_ticks": delay,
                 "settle_s": float(settle), "disturbance": dist_label, "wall_s": wall},
+        flags=[f"MuJoCo: {w}" for w in caught], stop_time=stop_time,
     )

@@ -32,16 +32,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import shown
+from graspopt._validate import finite_vector, real_or_why, shown
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
 from graspopt.physics.assets import (
+    collecting_warnings,
     hand_urdf_path,
     import_mujoco,
     mujoco_available,
+    mujoco_warnings,
     object_inertia,
     quaternion_of,
     resolve_package_uris,
+    resolved_meshes,
     with_compiler_options,
 )
 
@@ -49,9 +52,17 @@ __all__ = [
     "DEFAULT_SOLIMP",
     "DEFAULT_SOLREF",
     "DEFAULT_TIMESTEP",
+    "LENGTH_RANGE",
+    "MASS_RANGE",
+    "MAX_GRAVITY",
+    "TIMESTEP_RANGE",
     "MujocoContact",
     "PhysicsScene",
     "build_scene",
+    "check_gravity",
+    "check_length",
+    "check_mass",
+    "check_object",
     "hand_urdf_path",
     "mujoco_available",
     "object_inertia",
@@ -83,6 +94,117 @@ DEFAULT_JOINT_DAMPING = 0.02
 DEFAULT_ARMATURE = 1e-5
 #: Rolling friction of the fingertip pairs (MuJoCo needs 5 numbers; condim 4 ignores these).
 _ROLLING = 1e-4
+
+# Physical ranges of a scene's numbers (SI).  A hand holds milligrams to tonnes and objects of a
+# tenth of a millimetre to metres only in the widest sense; outside these ranges the numbers are
+# a unit mistake or garbage, and MuJoCo simulates them anyway: a 1e5 m sphere "held" with 1e14 mm
+# of slip, a 1e308 kg object overflowing its weight.
+#: Mass of the object, kg (1 mg to 1 t); a hand link's mass may also be 0 (a frame), not above.
+MASS_RANGE = (1e-6, 1e3)
+#: The object's radius, height and edge lengths and the fingertip radii, m (0.1 mm to 10 m).
+LENGTH_RANGE = (1e-4, 10.0)
+#: Largest |gravity|, m/s^2 (about 100 g; 0 is free fall).
+MAX_GRAVITY = 1e3
+#: Physics step, s (1 us to 5 ms: 1 MHz to 200 Hz).
+TIMESTEP_RANGE = (1e-6, 5e-3)
+#: MuJoCo's range of a constraint impedance (mjMINIMP, mjMAXIMP): solimp's d0, d_width and
+#: midpoint outside it are clamped into it without a word.
+_IMPEDANCE_RANGE = (1e-4, 0.9999)
+
+
+def _number(value: Any) -> float | None:
+    """``value`` as a float if it is one finite real number (not a bool, a string...), else None."""
+    raw, why = real_or_why(value) if not isinstance(value, str | bytes) else (None, "a string")
+    if why is not None or raw is None or raw.ndim != 0:
+        return None
+    out = float(raw.reshape(-1)[0])
+    return out if math.isfinite(out) else None
+
+
+def _refused(name: str, value: Any, rule: str, source: str | None) -> SceneError:
+    """The error of a parameter: ``name=value: must be rule`` (a scene file's ``source: key = value: ...``)."""
+    if source is None:
+        return SceneError(f"{name}={shown(value)}: must be {rule}")
+    return SceneError(f"{source}: {name} = {shown(value)}: must be {rule}")
+
+
+def _in_range(name: str, value: Any, lo: float, hi: float, unit: str, what: str,
+              source: str | None = None) -> float:
+    """One finite number within [lo, hi]; SceneError (a ValueError) naming ``name`` otherwise."""
+    x = _number(value)
+    if x is None or not lo <= x <= hi:
+        span = f">= {lo:g}" if math.isinf(hi) else f"within [{lo:g}, {hi:g}]"
+        raise _refused(name, value, f"a finite number {span} {unit} ({what})", source)
+    return x
+
+
+def check_mass(name: str, value: Any, source: str | None = None) -> float:
+    """The object's mass, kg, within :data:`MASS_RANGE`."""
+    return _in_range(name, value, *MASS_RANGE, "kg", "a physical object's mass", source)
+
+
+def check_length(name: str, value: Any, source: str | None = None) -> float:
+    """An object's dimension, m, within :data:`LENGTH_RANGE`."""
+    return _in_range(name, value, *LENGTH_RANGE, "m", "a graspable object's size", source)
+
+
+def check_gravity(name: str, value: Any, source: str | None = None) -> FloatArray:
+    """Gravity, m/s^2: three finite numbers of norm at most :data:`MAX_GRAVITY`."""
+    rule = f"three finite numbers of norm <= {MAX_GRAVITY:g} m/s^2 (physical gravity)"
+    try:
+        g = finite_vector(name, value, 3, rule)
+    except ValueError:
+        raise _refused(name, value, rule, source) from None
+    if not float(np.linalg.norm(g)) <= MAX_GRAVITY:
+        raise _refused(name, value, rule, source)
+    return g
+
+
+def object_lengths(obj: Any) -> list[tuple[str, float]]:
+    """The object's dimensions as (field, m): a sphere's radius, a cylinder's radius and height,
+    a box's edge lengths (``size[i]``)."""
+    kind = type(obj).__name__
+    if kind == "Sphere":
+        return [("radius", float(obj.radius))]
+    if kind == "Cylinder":
+        return [("radius", float(obj.radius)), ("height", float(obj.height))]
+    if kind == "Box":
+        return [(f"size[{i}]", float(x)) for i, x in enumerate(obj.size)]
+    raise SceneError(f"obj={obj!r}: must be a graspopt Sphere, Cylinder or Box")
+
+
+def check_object(prefix: str, obj: Any, source: str | None = None) -> None:
+    """Every dimension of the object within :data:`LENGTH_RANGE` (``prefix``: ``obj`` or ``object``)."""
+    for key, value in object_lengths(obj):
+        check_length(f"{prefix}.{key}", value, source)
+
+
+def _check_contact_softness(timestep: float, solref: Any, solimp: Any, impratio: Any) -> tuple[
+        list[float], list[float], float]:
+    """MuJoCo's solref, solimp and impratio of the fingertip pairs, checked against what MuJoCo
+    would otherwise change without a word (its documentation, "Solver parameters")."""
+    lo_d, hi_d = _IMPEDANCE_RANGE
+    ref_rule = (f"(timeconst, dampratio): a time constant >= 2 physics steps ({2 * timestep:g} s; MuJoCo "
+                "raises a shorter one to that) and a damping ratio > 0, both finite")
+    try:
+        ref = finite_vector("solref", solref, 2, ref_rule)
+    except ValueError:
+        raise _refused("solref", solref, ref_rule, None) from None
+    if not (ref[0] >= 2.0 * timestep and ref[1] > 0.0):
+        raise _refused("solref", solref, ref_rule, None)
+    imp_rule = (f"(d0, d_width, width, midpoint, power): d0, d_width and midpoint within [{lo_d:g}, {hi_d:g}] "
+                "(MuJoCo clamps them into it), width >= 0 (m), power >= 1, all finite")
+    try:
+        imp = finite_vector("solimp", solimp, 5, imp_rule)
+    except ValueError:
+        raise _refused("solimp", solimp, imp_rule, None) from None
+    if not (all(lo_d <= imp[i] <= hi_d for i in (0, 1, 3)) and imp[2] >= 0.0 and imp[4] >= 1.0):
+        raise _refused("solimp", solimp, imp_rule, None)
+    ratio = _number(impratio)
+    if ratio is None or ratio < 1.0:
+        raise _refused("impratio", impratio, "a finite number >= 1 (MuJoCo's ratio of frictional to normal "
+                       "impedance; 1 is its default, below it friction is softer than the normal direction)", None)
+    return ref.tolist(), imp.tolist(), ratio
 
 
 @dataclass(frozen=True)
@@ -201,15 +323,24 @@ class PhysicsScene:
                 f"nq={self.model.nq}, timestep={self.timestep:g} s)")
 
     def reset(self) -> None:
-        """Hand at ``q0``, object at its initial pose, everything at rest; forces cleared."""
+        """Hand at ``q0``, object at its initial pose, everything at rest; forces cleared.
+
+        Raises SceneError with MuJoCo's warning when MuJoCo finds the state unusable (outside
+        :func:`graspopt.physics.simulate`, which flags its run instead).
+        """
         mujoco = import_mujoco()
         d = self.data
-        mujoco.mj_resetData(self.model, d)
-        d.qpos[self.qpos_index] = self.q0
-        a = self.object_qpos
-        d.qpos[a:a + 3] = self.obj.center
-        d.qpos[a + 3:a + 7] = quaternion_of(object_inertia(self.obj, self.mass)[1])
-        mujoco.mj_forward(self.model, d)
+        nested = collecting_warnings()  # simulate's block: its run is flagged, not raised
+        with mujoco_warnings() as caught:
+            n_before = len(caught)
+            mujoco.mj_resetData(self.model, d)
+            d.qpos[self.qpos_index] = self.q0
+            a = self.object_qpos
+            d.qpos[a:a + 3] = self.obj.center
+            d.qpos[a + 3:a + 7] = quaternion_of(object_inertia(self.obj, self.mass)[1])
+            mujoco.mj_forward(self.model, d)
+        if len(caught) > n_before and not nested:
+            raise SceneError(f"{self.urdf}: MuJoCo warns at the scene's initial state: {caught[n_before]}")
 
     def hand_state(self) -> tuple[FloatArray, FloatArray]:
         """(q, v) of the hand in Pinocchio order, rad and rad/s."""
@@ -344,13 +475,18 @@ def build_scene(
 ) -> PhysicsScene:
     """Compile a MuJoCo model of ``hand`` grasping ``obj`` (module docstring).
 
+    The object's dimensions and the fingertip radii must lie within :data:`LENGTH_RANGE`, the
+    URDF's link masses within [0, ``MASS_RANGE[1]``]; the URDF is read as the hand model's
+    (:func:`graspopt.robot.urdf.read_urdf`: bounded, no DTD entities) and its meshes must lie
+    inside its package (:func:`resolve_package_uris`).
+
     Parameters
     ----------
     hand : graspopt.robot.Hand
     obj : Sphere, Cylinder or Box
         The object at its initial pose, world (palm) frame.
     mass : float
-        Object mass, kg, > 0.
+        Object mass, kg, within :data:`MASS_RANGE`.
     grasp : Grasp, optional
         The grasp at ``q`` (its contacts' mu and K' set the MuJoCo friction).  Default:
         ``hand.grasp(q, obj, **contact_params)``.
@@ -359,42 +495,57 @@ def build_scene(
     urdf : path, optional
         The hand's URDF; default :func:`hand_urdf_path` (built-in hands).
     gravity : (3,) array_like
-        m/s^2, world frame.
+        m/s^2, world frame, norm at most :data:`MAX_GRAVITY`.
     timestep : float
-        Physics step, s (default 0.5 ms, 2 kHz).
+        Physics step, s, within :data:`TIMESTEP_RANGE` (default 0.5 ms, 2 kHz).
     solref, solimp, impratio
-        MuJoCo contact softness of the fingertip pairs (see the module constants).
+        MuJoCo contact softness of the fingertip pairs (see the module constants): solref
+        (time constant >= 2 timesteps, damping ratio > 0), solimp (d0, d_width, midpoint
+        within [1e-4, 0.9999], width >= 0 m, power >= 1), impratio >= 1: what MuJoCo would
+        otherwise clamp without a word is refused.
     joint_damping, armature : float
-        Every hand joint's viscous damping (N*m*s/rad) and armature (kg*m^2); the URDF's
-        ``<dynamics>`` damping and friction are replaced.
+        Every hand joint's viscous damping (N*m*s/rad) and armature (kg*m^2), finite, >= 0;
+        the URDF's ``<dynamics>`` damping and friction are replaced.
     **contact_params
         Contact parameters for the default grasp (mu, torsion, f_nom, ...).
 
     Raises
     ------
-    SceneError
-        A mesh that does not resolve, an object out of the fingers' reach, a fingertip
-        frame that is not a URDF link, bad numbers; the message names the culprit.
+    SceneError (a ValueError)
+        A parameter out of its range (``name=value: must be rule``), a mesh that does not
+        resolve inside the URDF's package, an object out of the fingers' reach, a fingertip
+        frame that is not a URDF link, a MuJoCo warning while the scene is compiled; the
+        message names the culprit.
     """
     mujoco = import_mujoco()
     from graspopt.robot import GraspConfigurationError
+    from graspopt.robot.urdf import read_urdf
 
-    if not (isinstance(mass, int | float) and math.isfinite(mass) and mass > 0):
-        raise SceneError(f"mass={shown(mass)}: must be a finite number > 0 (kg)")
-    if not (math.isfinite(timestep) and 0 < timestep <= 5e-3):
-        raise SceneError(f"timestep={shown(timestep)}: must be in (0, 0.005] s")
-    g = np.asarray(gravity, dtype=float).reshape(3)
-    inertia, rot = object_inertia(obj, float(mass))
+    mass = check_mass("mass", mass)
+    timestep = _in_range("timestep", timestep, *TIMESTEP_RANGE, "s", "MuJoCo's physics step")
+    g = check_gravity("gravity", gravity)
+    ref, imp, impratio = _check_contact_softness(timestep, solref, solimp, impratio)
+    joint_damping = _in_range("joint_damping", joint_damping, 0.0, math.inf, "N*m*s/rad", "viscous damping")
+    armature = _in_range("armature", armature, 0.0, math.inf, "kg*m^2", "reflected rotor inertia")
+    check_object("obj", obj)
+    for i, r in enumerate(np.asarray(hand.fingertip_radii, dtype=float)):
+        _in_range(f"hand.fingertip_radii[{i}]", r, *LENGTH_RANGE, "m", "a fingertip's size")
+    inertia, rot = object_inertia(obj, mass)
     path = Path(urdf) if urdf is not None else hand_urdf_path(hand)
-    if not path.is_file():
-        raise SceneError(f"urdf={str(path)!r}: no such file")
+    try:
+        root = read_urdf(path)  # bounded, no DTD entities, as the hand model's own file is read
+    except ValueError as exc:
+        raise SceneError(f"urdf: {exc}") from None
     if q is None:
         try:
             q = hand.grasp_configuration(obj)
         except GraspConfigurationError as exc:
             raise SceneError(f"object at {np.round(obj.center, 4).tolist()} m: out of the hand's reach: {exc}"
                              ) from exc
-    q0 = np.asarray(q, dtype=float).reshape(-1).copy()
+    try:
+        q0 = finite_vector("q", q, hand.nq, f"{hand.nq} finite joint angles (rad), one per configuration entry")
+    except ValueError as exc:
+        raise SceneError(str(exc)) from None
     if grasp is None:
         try:
             grasp = hand.grasp(q0, obj, **contact_params)
@@ -403,23 +554,23 @@ def build_scene(
     if len(grasp) != hand.n_fingers:
         raise SceneError(f"grasp: {len(grasp)} contacts for {hand.n_fingers} fingers")
 
-    text, meshes = resolve_package_uris(path.read_text(), path)
+    text, meshes = resolved_meshes(root, path)
     try:
         spec = mujoco.MjSpec.from_string(with_compiler_options(text))
     except ValueError as exc:
         raise SceneError(f"{path}: MuJoCo cannot load the URDF: {exc}") from exc
-    spec.option.timestep = float(timestep)
+    spec.option.timestep = timestep
     spec.option.gravity = g
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = float(impratio)
+    spec.option.impratio = impratio
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     for geom in spec.geoms:  # only the explicit fingertip pairs collide
         geom.contype = 0
         geom.conaffinity = 0
     for joint in spec.joints:
-        joint.damping = [float(joint_damping), 0.0, 0.0]
+        joint.damping = [joint_damping, 0.0, 0.0]
         joint.frictionloss = 0.0
-        joint.armature = float(armature)
+        joint.armature = armature
 
     # light for rendered frames (the URDF has none; MuJoCo's headlight alone leaves them dark)
     spec.worldbody.add_light(name="graspopt_light", pos=[0.0, 0.0, 0.6], dir=[0.0, 0.0, -1.0],
@@ -428,7 +579,7 @@ def build_scene(
     # object
     body = spec.worldbody.add_body(name="graspopt_object", pos=obj.center, quat=quaternion_of(rot))
     body.add_freejoint(name="graspopt_object_free")
-    body.mass = float(mass)
+    body.mass = mass
     body.inertia = inertia
     body.explicitinertial = True
     kind = type(obj).__name__
@@ -457,7 +608,7 @@ def build_scene(
         torsion = float(c.torsion) if c.is_soft and c.torsion is not None else 0.0
         spec.add_pair(name=f"graspopt_pair{i}", geomname1=f"graspopt_tip{i}", geomname2="graspopt_object_geom",
                       condim=4 if c.is_soft else 3, friction=[c.mu, c.mu, max(torsion, 1e-9), _ROLLING, _ROLLING],
-                      solref=list(solref), solimp=list(solimp))
+                      solref=ref, solimp=imp)
 
     # motors, in Pinocchio's velocity order
     names = [n for n in hand.model.names[1:]]
@@ -470,11 +621,20 @@ def build_scene(
             kw = {"ctrlrange": [-limit, limit], "ctrllimited": mujoco.mjtLimited.mjLIMITED_TRUE}
         spec.add_actuator(name=f"graspopt_motor_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                           gear=[1, 0, 0, 0, 0, 0], **kw)
-    try:
-        model = spec.compile()
-    except ValueError as exc:
-        raise SceneError(f"{path}: MuJoCo cannot compile the scene: {exc}") from exc
+    with mujoco_warnings() as caught:
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise SceneError(f"{path}: MuJoCo cannot compile the scene: {exc}") from exc
+    if caught:
+        raise SceneError(f"{path}: MuJoCo warns while compiling the scene: {caught[0]}")
     data = mujoco.MjData(model)
+    for b in range(1, model.nbody):  # the hand's links (the object's mass is checked above)
+        m_b, i_b = float(model.body_mass[b]), model.body_inertia[b]
+        if not (0.0 <= m_b <= MASS_RANGE[1] and np.all(np.isfinite(i_b))):
+            raise SceneError(f"{path}: link {model.body(b).name!r}: mass = {m_b:g} kg, inertia = "
+                             f"{shown(i_b)} kg*m^2: the mass must be within [0, {MASS_RANGE[1]:g}] kg and the "
+                             "inertia finite (a physical link)")
 
     qpos_index = np.zeros(hand.nq, dtype=np.intp)
     dof_index = np.zeros(hand.nv, dtype=np.intp)

@@ -8,6 +8,8 @@ file is refused with a ValueError instead of expanding in memory.
 from __future__ import annotations
 
 import importlib.resources
+import os
+import urllib.parse
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -20,8 +22,8 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._validate import read_bounded, shown
 
 __all__ = [
-    "ALLEGRO_HOME", "MAX_URDF_BYTES", "allegro_model", "load_hand_model", "read_urdf", "salisbury_urdf_path",
-    "sphere_radii_from_urdf",
+    "ALLEGRO_HOME", "MAX_URDF_BYTES", "allegro_model", "load_hand_model", "mesh_file", "package_folder", "read_urdf",
+    "salisbury_urdf_path", "sphere_radii_from_urdf",
 ]
 
 def salisbury_urdf_path() -> Path:
@@ -50,8 +52,23 @@ def read_urdf(path: Path) -> Any:
                          f"({type(exc).__name__}: {str(exc)[:120]})") from None
 
 
+def _urdf_numbers(link: str, attribute: str, text: str | None, n: int) -> list[float]:
+    """``n`` finite numbers from a URDF attribute, or ValueError naming the link and the attribute."""
+    try:
+        values = [float(x) for x in (text or "").split()]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(np.isfinite(values)):
+        raise ValueError(f"link {link!r}: {attribute}={text!r}: must be {n} finite number{'s' if n > 1 else ''}")
+    return values
+
+
 def sphere_radii_from_urdf(root: Any, links: Sequence[str]) -> list[float | None]:
-    """Radius of a collision sphere centred on each named link's origin, or None."""
+    """Radius of a collision sphere centred on each named link's origin, or None.
+
+    ValueError names the link and the attribute when a sphere's ``radius`` or its origin's
+    ``xyz`` is not finite numbers (the radius's range is the hand's check).
+    """
     out: list[float | None] = []
     for name in links:
         radius: float | None = None
@@ -65,12 +82,98 @@ def sphere_radii_from_urdf(root: Any, links: Sequence[str]) -> list[float | None
                 origin = col.find("origin")
                 xyz = [0.0, 0.0, 0.0]
                 if origin is not None and origin.get("xyz"):
-                    xyz = [float(x) for x in origin.get("xyz", "").split()]
+                    xyz = _urdf_numbers(name, "collision origin xyz", origin.get("xyz"), 3)
                 if np.allclose(xyz, 0.0, atol=1e-9):
-                    radius = float(sphere.get("radius", "nan"))
+                    radius = _urdf_numbers(name, "collision sphere radius", sphere.get("radius"), 1)[0]
                     break
         out.append(radius)
     return out
+
+
+# --------------------------------------------------------------------------- mesh files
+
+
+def _is_package(folder: Path) -> bool:
+    """A ROS package: a folder holding a ``package.xml``."""
+    return (folder / "package.xml").is_file()
+
+
+def package_folder(urdf: str | Path) -> Path:
+    """The URDF's package folder (resolved): the nearest folder at or above the URDF's own that
+    holds a ``package.xml`` (a ROS package), else the URDF's own folder.
+
+    A relative, absolute or ``file://`` mesh path of the URDF must name a file inside it.
+    """
+    here = Path(urdf).resolve().parent
+    for folder in (here, *here.parents):
+        if _is_package(folder):
+            return folder
+    return here
+
+
+def _named_package(package: str, urdf: Path) -> Path | None:
+    """The folder of ``package://PKG``: a ROS package (a folder holding a ``package.xml``) named
+    PKG that is a folder above the URDF, or beside one, or on ``ROS_PACKAGE_PATH``; None if none."""
+    if not package or package in (".", "..") or "/" in package or "\\" in package:
+        return None
+    for parent in urdf.resolve().parents:
+        for folder in (parent, parent / package):
+            if folder.name == package and _is_package(folder):
+                return folder
+    for root in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep):
+        if not root:
+            continue
+        for folder in (Path(root), Path(root) / package):
+            if folder.name == package and _is_package(folder):
+                return folder.resolve()
+    return None
+
+
+def mesh_file(uri: str, urdf: str | Path) -> Path:
+    """The mesh file (resolved) a URDF's ``<mesh filename="uri"/>`` names, confined to its package.
+
+    ``package://PKG/rest`` is ``rest`` inside package PKG's folder (:func:`_named_package`); a
+    relative path is taken from the URDF's folder, an absolute path or a ``file://`` URL as it
+    is; those three must lie inside :func:`package_folder`.  Symbolic links are followed before
+    the check, so a link out of the folder is outside.
+
+    Raises
+    ------
+    ValueError
+        One message for a file that is missing, not a regular file or outside its folder (so
+        that the error does not tell which); another for an unknown package.
+    """
+    urdf = Path(urdf)
+    root: Path | None
+    if uri.startswith("package://"):
+        package, _, rest = uri[len("package://"):].partition("/")
+        root = _named_package(package, urdf)
+        if root is None:
+            raise ValueError(f"mesh filename={uri!r}: package {package!r} not found: package://PKG/... must name a "
+                             "ROS package (a folder named PKG holding a package.xml) above the URDF, beside a "
+                             "folder above it, or on ROS_PACKAGE_PATH")
+        candidate: Path | None = root / rest if rest else None
+        where = f"package {package!r} ({root})"
+    else:
+        root = package_folder(urdf)
+        where = f"the URDF's package folder ({root})"
+        candidate = None
+        if uri.startswith("file://"):
+            url = urllib.parse.urlsplit(uri)
+            if url.netloc in ("", "localhost") and not url.query and not url.fragment:
+                candidate = Path(urllib.parse.unquote(url.path))
+        elif uri and "://" not in uri:
+            candidate = Path(uri) if Path(uri).is_absolute() else urdf.parent / uri
+    rule = (f"mesh filename={uri!r}: must name an existing regular file inside {where}; mesh files outside "
+            "it are not read")
+    try:
+        path = candidate.resolve() if candidate is not None else None
+        inside = path is not None and path.is_relative_to(root) and path.is_file()
+    except (OSError, ValueError):  # an embedded NUL byte, a loop of links, a name too long
+        inside = False
+    if not inside or path is None:
+        raise ValueError(rule)
+    return path
 
 
 
