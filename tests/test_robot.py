@@ -362,11 +362,12 @@ def test_shapes_beyond_the_plannable_range_are_refused() -> None:
     # they were accepted, and the IK then failed with "q: must be 9 finite numbers" or a 300-digit distance
     with pytest.raises(ValueError, match=r"center=\[0.0, 0.0, 1e\+300\]: coordinates must be within"):
         Sphere([0.0, 0.0, 1e300], 0.1)
-    with pytest.raises(ValueError, match=r"radius=1e\+300: must be <= 1e\+12 m"):
+    rule = r"must be within \[0.0001, 10\] m \(the physical range, docs/ranges.md\)"
+    with pytest.raises(ValueError, match=r"radius=1e\+300: " + rule):
         Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 1e300, 0.1)
-    with pytest.raises(ValueError, match=r"height=10000000000000.0: must be <= 1e\+12 m"):
+    with pytest.raises(ValueError, match=r"height=10000000000000.0: " + rule):
         Cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.1, 1e13)
-    with pytest.raises(ValueError, match=r"size=\[1.0, 1e\+300, 1.0\]: every edge length must be <= 1e\+12 m"):
+    with pytest.raises(ValueError, match=r"size\[1\]=1e\+300: " + rule):
         Box([0.0, 0.0, 0.0], np.eye(3), [1.0, 1e300, 1.0])
 
 

@@ -141,9 +141,10 @@ def test_scene_mistakes(tmp_path, capsys, edit, needles):
         (lambda s: s.replace('name = "salisbury"', 'name = "ALLEGRO"'), ["did you mean 'allegro'?"]),
         (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 1e300]"),
          ["object.center=[0.0, 0.0, 1e+300]: coordinates must be within +-1e+12 m"]),  # was "q: must be 9 ..."
-        (lambda s: s.replace("radius = 0.03", "radius = 1e300"), ["object.radius=1e+300: must be <= 1e+12 m"]),
+        (lambda s: s.replace("radius = 0.03", "radius = 1e300"),
+         ["object.radius=1e+300: must be within [0.0001, 10] m"]),
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbury"\nfingertip_radii = 1e300'),
-         ["hand.fingertip_radii=1e+300: every radius must be <= 1e+12 m"]),
+         ["hand.fingertip_radii[0]=1e+300: must be within [0.0001, 0.1] m"]),
         (lambda s: s.replace("center = [0.0, 0.0, 0.105]", "center = [0.0, 0.0, 0.3]"),
          ["the fingertips cannot all reach the object", "[hand] q_home"]),  # the scene's key, not "q0"
         (lambda s: s.replace('name = "salisbury"', 'name = "salisbur"'), ["did you mean 'salisbury'?"]),

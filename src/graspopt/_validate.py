@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
-    "MAX_MAGNITUDE", "MIN_MAGNITUDE", "direction3", "finite_number", "finite_vector", "float_array", "in_range",
-    "load_direction", "nonnegative", "plannable", "point3", "positive", "read_bounded", "readonly", "real_array",
-    "real_or_why", "shown", "vector3",
+    "MAX_MAGNITUDE", "MAX_SLIP_TERM", "MIN_MAGNITUDE", "RANGES", "PhysicalRange",
+    "direction3", "finite_number", "finite_vector", "float_array", "in_range",
+    "load_direction", "nonnegative", "plannable", "point3", "positive", "ranges_table", "read_bounded", "readonly",
+    "real_array",
+    "real_or_why", "shown", "vector3", "within_range",
 ]
 
 #: Magnitudes graspopt accepts for physical parameters (SI units; 0 too where a parameter allows
@@ -22,6 +26,84 @@ __all__ = [
 #: mean anything (mu = 1e155 overflowed, alpha = 1e154 planned garbage).
 MIN_MAGNITUDE = 1e-12
 MAX_MAGNITUDE = 1e12
+
+
+class PhysicalRange(NamedTuple):
+    """The accepted values of one physical parameter: [low, high] in ``unit`` (0 too when ``zero_ok``)."""
+
+    low: float
+    high: float
+    unit: str
+    zero_ok: bool
+    why: str
+
+
+#: The physical range of each parameter (docs/ranges.md is generated from this table and checked
+#: against it).  Inside these ranges every backend's plan matches an independent computation
+#: (tests/test_ranges.py plans the corners); outside them the solvers were measured to return
+#: wrong optima or fail, and no real hand or object needs them.
+RANGES: Mapping[str, PhysicalRange] = MappingProxyType({
+    "mu": PhysicalRange(
+        1e-3, 10.0, "", False,
+        "friction coefficients: lubricated or PTFE contacts (~0.01) to rubber and adhesive pads (a few); "
+        "mu = 1e9 planned 1 % above the optimum, 1e12 45 times above"),
+    "torsion": PhysicalRange(
+        1e-4, 0.1, "m", False,
+        "K' is of the order of the contact patch's radius: 0.1 mm to 10 cm; a smaller patch is a point "
+        "contact (model='point'); at K' = 1e-5 m the solvers failed on grasps holding well"),
+    "f_crush": PhysicalRange(
+        0.1, 1e3, "N", False,
+        "crushing forces of objects and finger strengths from 0.1 N (soft fruit, tissue) to 1 kN (a strong "
+        "hand's finger); at 1e4 N the native plan was 7e-5 above the optimum, at 0.01 N the solvers failed"),
+    "f_nom": PhysicalRange(MIN_MAGNITUDE, 1e3, "N", True, "a normal force between f_min and f_crush; a "
+                            "subnormal one (5e-324) is no number to compute with"),
+    "f_min": PhysicalRange(MIN_MAGNITUDE, 1e3, "N", True, "a force sensor's noise threshold, below f_crush"),
+    "alpha": PhysicalRange(
+        1e-2, 1e2, "1/N", True,
+        "weight of the force error (eq. 1): about 1 / F_nom for forces from 0.01 N to 100 N; 0 leaves the "
+        "slip term alone"),
+    "beta": PhysicalRange(
+        MIN_MAGNITUDE, 1e3, "N", True,
+        "weight of the inverse slip distance: beta / alpha of up to a few F_nom^2 (the paper's regime c); "
+        "with mu, K' and F_crush it must also keep the least slip term below MAX_SLIP_TERM; 0 is total "
+        "confidence in mu"),
+    "torque_limit": PhysicalRange(
+        1e-4, 1e4, "N*m (N for a prismatic joint)", False,
+        "actuator limits from a micro-motor's 0.1 mN*m to an industrial joint's 10 kN*m; limits of 1e-9 "
+        "and below made the infeasibility diagnosis fail"),
+    "fingertip_radius": PhysicalRange(1e-4, 0.1, "m", False, "fingertip spheres from 0.1 mm to 10 cm"),
+    "object_size": PhysicalRange(
+        1e-4, 10.0, "m", False, "radii, heights and edge lengths of grasped objects: 0.1 mm to 10 m"),
+})
+
+
+#: The largest "least slip term" a contact may have: beta N / (K' mu F_crush) (soft) or beta N / (mu
+#: F_crush) (point), eq. 3's slip term at the largest slip distance the contact can reach (F_crush, no
+#: load): every plan's eps is at least this.  Plans were exact up to 1e5 (K' = 1e-4 m, F_crush = 0.1 N,
+#: beta = 1 N); at 1e6 the native solver and Clarabel failed on grasps that hold.
+MAX_SLIP_TERM = 1e5
+
+
+def ranges_table() -> str:
+    """:data:`RANGES` as the Markdown table of docs/ranges.md (one row per parameter)."""
+    rows = ["| parameter | accepted | unit | why |", "|---|---|---|---|"]
+    for name, r in RANGES.items():
+        accepted = f"[{r.low:g}, {r.high:g}]" + (" or 0" if r.zero_ok and r.low > 0 else "")
+        rows.append(f"| `{name}` | {accepted} | {r.unit or '-'} | {r.why} |")
+    return "\n".join(rows)
+
+
+def within_range(name: str, value: float, key: str | None = None) -> float:
+    """``value`` if it lies in the physical range ``RANGES[key or name]`` (or is 0 where that range
+    allows it), else ValueError "name=value: must be within [low, high] unit (the physical range,
+    docs/ranges.md)".  A few comparisons: cheap enough for any entry point."""
+    r = RANGES[key or name]
+    if r.low <= value <= r.high or (value == 0.0 and r.zero_ok):
+        return value
+    unit = f" {r.unit}" if r.unit else ""
+    zero = "0 or " if r.zero_ok and r.low > 0 else ""
+    raise ValueError(f"{name}={shown(value)}: must be {zero}within [{r.low:g}, {r.high:g}]{unit} "
+                     "(the physical range, docs/ranges.md)")
 
 
 #: NumPy dtype kinds that are real numbers: signed and unsigned integers, floats.

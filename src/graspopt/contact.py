@@ -16,8 +16,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import analytic
-from graspopt._validate import MAX_MAGNITUDE, MIN_MAGNITUDE, direction3, finite_number, point3, shown
-from graspopt._validate import plannable as _plannable
+from graspopt._validate import (
+    MAX_MAGNITUDE,
+    MAX_SLIP_TERM,
+    MIN_MAGNITUDE,
+    direction3,
+    finite_number,
+    point3,
+    shown,
+    within_range,
+)
 
 __all__ = [
     "MAX_MAGNITUDE", "MIN_MAGNITUDE", "Contact", "ContactModel", "tangent_basis", "tangent_frames", "unit_frame",
@@ -120,10 +128,10 @@ class Contact:
     ------
     ValueError
         For any field that breaks its rule (the message names field, value and rule),
-        including magnitudes that cannot be planned: mu, K', F_crush (and F_nom, F_min,
-        alpha, beta unless 0) outside [:data:`MIN_MAGNITUDE`, :data:`MAX_MAGNITUDE`] = [1e-12,
-        1e12], position coordinates beyond 1e12 m.  A normal of any finite non-zero length
-        (>= 1e-12) is normalised exactly, huge ones included.
+        including values outside their physical range (:data:`graspopt._validate.RANGES`,
+        docs/ranges.md: mu in [1e-3, 10], K' in [1e-4, 0.1] m, F_crush in [0.1, 1e3] N, ...),
+        inside which every backend plans exactly; position coordinates beyond 1e12 m.  A normal
+        of any finite non-zero length (>= 1e-12) is normalised exactly, huge ones included.
     """
 
     position: NDArray[np.float64]
@@ -164,7 +172,7 @@ class Contact:
         mu_ = finite_number("mu", mu)
         if mu_ <= 0.0:
             raise ValueError(f"mu={shown(mu)}: must be > 0")
-        _plannable("mu", mu_, "", zero_ok=False)
+        within_range("mu", mu_)
         k: float | None = None
         if model == "soft":
             if torsion is None:
@@ -172,21 +180,21 @@ class Contact:
             k = finite_number("torsion", torsion)
             if k <= 0.0:
                 raise ValueError(f"torsion={shown(torsion)}: must be > 0 (m) for a soft contact")
-            _plannable("torsion", k, "m", zero_ok=False)
+            within_range("torsion", k)
         elif torsion is not None:
             k = finite_number("torsion", torsion)
         lo = finite_number("f_min", f_min)
         if lo < 0.0:
             raise ValueError(f"f_min={shown(f_min)}: must be >= 0")
-        _plannable("f_min", lo, "N", zero_ok=True)
+        within_range("f_min", lo)
         hi = finite_number("f_crush", f_crush)
         if hi <= lo:
             raise ValueError(f"f_crush={shown(f_crush)}: must be > f_min={shown(lo)}")
-        _plannable("f_crush", hi, "N", zero_ok=False)
+        within_range("f_crush", hi)
         nom = finite_number("f_nom", f_nom)
         if not lo <= nom <= hi:
             raise ValueError(f"f_nom={shown(f_nom)}: must lie in [f_min, f_crush] = [{lo}, {hi}]")
-        _plannable("f_nom", nom, "N", zero_ok=True)
+        within_range("f_nom", nom)
         a = finite_number("alpha", alpha)
         b = finite_number("beta", beta)
         if a < 0.0:
@@ -195,8 +203,8 @@ class Contact:
             raise ValueError(f"beta={shown(beta)}: must be >= 0 (beta = 0 means alpha/beta = inf)")
         if a == 0.0 and b == 0.0:
             raise ValueError("alpha=0 and beta=0: at least one weight must be positive")
-        _plannable("alpha", a, "", zero_ok=True)
-        _plannable("beta", b, "", zero_ok=True)
+        within_range("alpha", a)
+        within_range("beta", b)
         if not isinstance(active, bool | np.bool_):
             raise ValueError(f"active={shown(active)}: must be True or False")
         if name is not None:
@@ -215,6 +223,14 @@ class Contact:
             ("active", bool(active)), ("name", None if name is None else str(name)), ("frame", frame),
         ):
             set_(self, key, value)
+        if b > 0.0:
+            # eq. 3's slip term at the largest slip distance (F_crush, no load): every plan's eps is above it
+            least = b * self.slip_norm / (mu_ * hi * (k if k is not None and model == "soft" else 1.0))
+            if least > MAX_SLIP_TERM:
+                what = "K' mu F_crush" if model == "soft" else "mu F_crush"
+                raise ValueError(f"beta={shown(beta)}: with mu={shown(mu_)}, torsion={shown(torsion)} and "
+                                 f"f_crush={shown(hi)}, its least slip term beta N / ({what}) is {least:.3g}, above "
+                                 f"{MAX_SLIP_TERM:g} (the physical range, docs/ranges.md)")
 
     @property
     def is_soft(self) -> bool:

@@ -18,7 +18,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
-from graspopt._validate import MAX_MAGNITUDE, finite_number, positive, readonly, shown, vector3
+from graspopt._validate import finite_number, positive, readonly, shown, vector3, within_range
 from graspopt.grasp import Grasp
 from graspopt.robot.grasping import fingertip_grasp, place_fingertips
 from graspopt.robot.shapes import Shape, check_shape
@@ -119,9 +119,8 @@ class Hand:
             raise ValueError(
                 f"fingertip_radii={shown(fingertip_radii)}: must be {k} finite radii > 0 (m), one per fingertip"
             )
-        if np.any(radii > MAX_MAGNITUDE):
-            raise ValueError(f"fingertip_radii={shown(fingertip_radii)}: every radius must be <= {MAX_MAGNITUDE:g} m; "
-                             "larger ones cannot be planned in double precision")
+        for i, radius in enumerate(radii.tolist()):
+            within_range(f"fingertip_radii[{i}]", radius, "fingertip_radius")
         self.fingertip_radii = readonly(radii)
         self.lower = readonly(np.array(model.lowerPositionLimit, dtype=float))
         self.upper = readonly(np.array(model.upperPositionLimit, dtype=float))
@@ -203,7 +202,8 @@ class Hand:
         Parameters
         ----------
         limits : float or (nv,) array_like
-            Positive, finite limits, N*m; a scalar applies to every joint.
+            Positive, finite limits, N*m; a scalar applies to every joint.  Each within the
+            physical range ``RANGES["torque_limit"]`` (docs/ranges.md), else ValueError.
         """
         return Hand(
             self.model,
@@ -295,6 +295,8 @@ class Hand:
             raise ValueError(
                 f"torque_limits[{j}]={shown(arr[j])}: every torque limit must be finite and > 0 (N*m)"
             )
+        for j, limit in enumerate(arr.tolist()):
+            within_range(f"torque_limits[{j}]", limit, "torque_limit")
         return readonly(arr.copy())
 
     def _dofs_of_frame(self, fid: int) -> tuple[int, ...]:

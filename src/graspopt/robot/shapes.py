@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import MAX_MAGNITUDE, direction3, point3, positive, readonly, shown, vector3
+from graspopt._validate import direction3, point3, positive, readonly, shown, vector3, within_range
 
 __all__ = ["Box", "Cylinder", "Shape", "Sphere", "check_shape"]
 
@@ -23,12 +23,8 @@ _EPS = 1e-12
 
 
 def _length(name: str, value: Any) -> float:
-    """A radius or height, m: > 0, and within what can be planned (no larger than MAX_MAGNITUDE)."""
-    out = positive(name, value, "m")
-    if out > MAX_MAGNITUDE:
-        raise ValueError(f"{name}={shown(value)}: must be <= {MAX_MAGNITUDE:g} m; larger ones cannot be "
-                         "planned in double precision")
-    return out
+    """A radius or height, m: > 0, and within the physical range of object sizes (``RANGES["object_size"]``)."""
+    return within_range(name, positive(name, value, "m"), "object_size")
 
 
 class Shape(Protocol):
@@ -210,9 +206,8 @@ class Box(_ShapeMethods):
         size = vector3("size", self.size)
         if np.any(size <= 0.0):
             raise ValueError(f"size={shown(self.size)}: every edge length must be > 0 (m)")
-        if np.any(size > MAX_MAGNITUDE):
-            raise ValueError(f"size={shown(self.size)}: every edge length must be <= {MAX_MAGNITUDE:g} m; "
-                             "larger ones cannot be planned in double precision")
+        for i, edge in enumerate(size.tolist()):
+            within_range(f"size[{i}]", edge, "object_size")
         set_(self, "size", readonly(size))
 
     def project(self, point: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
