@@ -16,6 +16,7 @@ nav:
   - Scaling out: scale.md
   - Grasp metrics: metrics.md
   - Conventions: conventions.md
+  - Physical ranges: ranges.md
   - Architecture: architecture.md
   - Theory: theory.md
   - Decisions: decisions.md
