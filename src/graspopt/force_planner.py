@@ -7,7 +7,7 @@ the contact points and normals), while the number of contacts, their models
 and parameters stay fixed.  ForcePlanner builds the conic data for that layout
 once and, per tick, only overwrites the numbers that change (grip transform,
 wrench, torque map) before calling the solver directly.  See
-:class:`ForcePlanner` for the backends, the tie-break stage and the
+:class:`ForcePlanner` for the backends, the tie-break stage, the deadline and the
 never-raise contract of :meth:`ForcePlanner.solve`.
 """
 
@@ -16,28 +16,44 @@ from __future__ import annotations
 import math
 import time
 from functools import cached_property
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
-from graspopt._validate import MAX_MAGNITUDE, real_array, real_or_why, shown
+from graspopt._validate import MAX_MAGNITUDE, positive, real_array, real_or_why, shown
 from graspopt.contact import Contact
+from graspopt.exceptions import SolverError
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled, tick_input_figures
 from graspopt.layout import ContactFigures, Layout
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
 from graspopt.solvers.qp import DEFAULT_FACETS
-from graspopt.status import ACCEPTED, FLAGGED, OBJECTIVES
+from graspopt.status import ACCEPTED, DEADLINE, FLAGGED, OBJECTIVES
 
-__all__ = ["ForcePlanner", "FLAGGED_STATUSES"]
+__all__ = ["DEADLINE_BASE", "DEADLINE_PER_CONTACT", "DEADLINE_RESERVE", "ForcePlanner", "FLAGGED_STATUSES",
+           "default_deadline"]
 
 FloatArray = NDArray[np.float64]
 
 #: :data:`graspopt.status.FLAGGED` (a plan that is not a solution), under the name callers import.
 FLAGGED_STATUSES = FLAGGED
+
+#: ``deadline="auto"``: DEADLINE_BASE + DEADLINE_PER_CONTACT * k seconds for k contacts
+#: (:func:`default_deadline`; docs/closed_loop.md, "Deadline", has the measurements behind it)
+DEADLINE_BASE = 2e-3
+DEADLINE_PER_CONTACT = 0.75e-3
+#: the fraction of the deadline left for the work after the solver's last run (the polish, the
+#: checks, the plan and its verdict): the solver's runs are budgeted to end by (1 - this) * deadline
+DEADLINE_RESERVE = 0.2
+
+
+def default_deadline(k: int) -> float:
+    """ForcePlanner's default deadline for a grasp of ``k`` contacts, s: DEADLINE_BASE +
+    DEADLINE_PER_CONTACT * k (5 ms for 4 contacts), the cost of an iteration being linear in k."""
+    return DEADLINE_BASE + DEADLINE_PER_CONTACT * k
 
 
 class _TickGrasp(Grasp):
@@ -152,6 +168,22 @@ class ForcePlanner:
         ``default_regularization``).
     solver_options : dict, optional
         QP backend: extra keyword arguments for the qpsolvers solver.
+    deadline : float, "auto" or None, default "auto"
+        "native" and "clarabel": the wall time, s, within which :meth:`solve` returns.  Each
+        solver run gets the time left before ``(1 - DEADLINE_RESERVE) * deadline`` (the rest is for
+        the checks after it): the native kernel as an iteration limit (the time left over its
+        measured cost per iteration; compiled code cannot be interrupted), Clarabel as its
+        ``time_limit``, the native solver's Clarabel fallback also an iteration budget of its own
+        (:data:`graspopt.solvers.native.FALLBACK_ITERATIONS`).  A tick that cannot finish is
+        ``"deadline"``: the last good plan, flagged (never held: :func:`graspopt.solution.verdict`),
+        ``info["reason"]`` saying so; the next tick with time enough solves normally.
+        ``"auto"``: :func:`default_deadline` (5 ms for 4 contacts, 0.75 ms more a contact) for
+        those two backends, None for the QP backends, which take no deadline (their solvers'
+        own iteration limits bound them): a number with a QP backend is a ValueError.  None: no
+        deadline, every solve runs to its end (the cvxpy diagnosis of a tick at the load limit,
+        ``info["reason"] == "at_load_limit"``, 10-50 ms, runs only then).  The bound holds from
+        the first tick: with a deadline the constructor loads the kernel, measures an iteration
+        and builds the fallback solver.
 
     Notes
     -----
@@ -182,6 +214,7 @@ class ForcePlanner:
         facets: int = DEFAULT_FACETS,
         solver_options: dict[str, Any] | None = None,
         regularization: float | None = None,
+        deadline: float | Literal["auto"] | None = "auto",
     ) -> None:
         if not isinstance(grasp, Grasp):
             raise ValueError(f"grasp={grasp!r}: must be a graspopt.Grasp")
@@ -214,6 +247,7 @@ class ForcePlanner:
         )
         self.backend_name = self.backend.name
         self.tie_break = bool(self.backend.tie_break)
+        self._deadline = self._check_deadline(deadline, len(grasp))
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
         # a tick's grasp: the template's attributes but its own G and (lazy) contacts
@@ -226,6 +260,16 @@ class ForcePlanner:
         self._last_c: FloatArray | None = None
         self._figures: tuple[FloatArray, FloatArray, ContactFigures] | None = None
         self._geometry(self._positions, self._normals)  # (loads the compiled grip transform now, not in a tick)
+        if self._deadline is not None:
+            self._prepare_deadline()
+
+    def _prepare_deadline(self) -> None:
+        """What the first tick under a deadline would otherwise pay for, now: the backend's
+        (Backend.prepare_deadline) and the tick's own compiled functions (its input check, a plan, its verdict)."""
+        self.backend.prepare_deadline()
+        tick_input_figures(np.zeros(6), _NO_ROWS, _NO_ROWS, _NO_VALUES)
+        verdict(self._plan(self._grasp, self._frames, np.zeros(6), np.zeros(self.layout.n_vars), "optimal",
+                           time.perf_counter(), {}, None), layout=self.layout)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -233,9 +277,39 @@ class ForcePlanner:
         """The current geometry (the last valid positions and normals given)."""
         return self._grasp
 
+    @property
+    def deadline(self) -> float | None:
+        """The wall time within which :meth:`solve` returns, s (None: no deadline); settable between
+        ticks (a number, "auto" or None, as the constructor's ``deadline``)."""
+        return self._deadline
+
+    @deadline.setter
+    def deadline(self, value: float | Literal["auto"] | None) -> None:
+        had = self._deadline
+        self._deadline = self._check_deadline(value, self.layout.k)
+        if self._deadline is None:
+            self.backend.deadline_at = None
+        elif had is None:
+            self._prepare_deadline()
+
     def __repr__(self) -> str:
         return (f"ForcePlanner({len(self.layout.soft)} contacts, objective={self.objective!r}, "
-                f"backend={self.backend_name!r}, tie_break={self.tie_break})")
+                f"backend={self.backend_name!r}, tie_break={self.tie_break}, deadline={self._deadline!r})")
+
+    def _check_deadline(self, deadline: object, k: int) -> float | None:
+        """The constructor's ``deadline`` as seconds or None; ValueError for anything else."""
+        keeps = self.backend.keeps_deadline
+        if deadline is None:
+            return None
+        if isinstance(deadline, str) and deadline == "auto":
+            return default_deadline(k) if keeps else None
+        if isinstance(deadline, str):
+            raise ValueError(f"deadline={deadline!r}: must be a number of seconds > 0, 'auto' or None")
+        value = positive("deadline", deadline, "s")
+        if not keeps:
+            raise ValueError(f"deadline={shown(deadline)}: backend={self.backend_name!r} keeps no deadline (its "
+                             "solver's own iteration limits bound it); use 'auto' or None")
+        return value
 
     # -- input ------------------------------------------------------------------------------
     def _check_q(self, q: ArrayLike) -> FloatArray:
@@ -314,8 +388,9 @@ class ForcePlanner:
         """A flagged SOCP plan of a wrench within diagnosis.AT_LOAD_LIMIT_RTOL of the grasp's load capacity
         says so: info["reason"] = "at_load_limit" and info["capacity_ratio"] (plan_forces' rule,
         diagnosis.note_load_limit: one load_capacity solve, ~10-25 ms, on flagged ticks only, never on a
-        certificate of infeasibility; bare grasps)."""
-        if self.objective != "minmax" or self._hand is not None or self.backend_name not in ("native", "clarabel"):
+        certificate of infeasibility; bare grasps; without a deadline only)."""
+        if self.objective != "minmax" or self._hand is not None or self.backend_name not in ("native", "clarabel") \
+                or self._deadline is not None:  # (a cvxpy solve, 10-50 ms: no deadline could hold it)
             return
         from graspopt.diagnosis import note_load_limit  # cvxpy: only on this path
 
@@ -414,9 +489,18 @@ class ForcePlanner:
                 return self._fallback(grasp, frames, w, "bad_input", start,
                                       {"reason": f"torque_map failed: {exc}"})
             Ts = T * self.layout.scale
+        deadline = self._deadline
+        if deadline is not None:
+            self.backend.deadline_at = start + (1.0 - DEADLINE_RESERVE) * deadline
         result = self.backend.solve(Gs, w, Ts, self._limits,
                                     true_eps=self._true_objective)
         info = result.info
+        if result.status == DEADLINE and deadline is not None:
+            info["solver_reason"] = info.get("reason")
+            info["reason"] = (f"deadline: no plan within the deadline of {deadline * 1e3:.3g} ms "
+                              f"({time.perf_counter() - start:.3g} s spent)")
+            info["solver_status"] = result.status
+            return self._fallback(grasp, frames, w, DEADLINE, start, info)
         if result.status not in ("optimal", "infeasible"):  # a certificate of infeasibility needs no capacity
             self._at_load_limit(grasp, w, info)
         if result.status not in ACCEPTED or result.x is None:
@@ -460,6 +544,8 @@ class ForcePlanner:
         ------
         ValueError
             Non-finite input or a zero normal ("bad_input").
+        SolverError
+            No plan within the deadline ("deadline").
         InfeasibleGraspError
             No plan (or the solver failed): the reason from
             :func:`graspopt.diagnosis.diagnose_infeasibility` (cvxpy, only on this path).
@@ -469,6 +555,8 @@ class ForcePlanner:
         plan = self.solve(wrench, positions, normals, q)
         if plan.status == "bad_input":
             raise ValueError(f"bad input: {plan.info.get('reason')}")
+        if plan.status == DEADLINE:
+            raise SolverError(str(plan.info.get("reason")))
         if plan.status in FLAGGED:
             T = None
             if self._hand is not None:

@@ -24,7 +24,7 @@ from graspopt.contact import Contact
 from graspopt.layout import Layout
 from graspopt.sensing import CapsuleTip, SphereTip
 from graspopt.sensing.estimation import MAX_FRICTION_RATIO, default_moment_threshold, estimate_rows
-from graspopt.status import ACCEPTED
+from graspopt.status import ACCEPTED, DEADLINE
 
 __all__ = ["GraspCommand", "GraspController"]
 
@@ -46,7 +46,8 @@ class GraspCommand:
     bad_reading : (k,) bool ndarray
         Finger i's reading was refused (non-finite, tangent force, pure moment...).
     infeasible : bool
-        The planner found no plan (``reason`` says why); the last torques are held.
+        The planner found no plan (``reason`` says why); the last torques are held.  False when
+        the planner ran out of its deadline (``deadline_missed``).
     crush_limited : bool
         No plan within F_crush (the planner's reason is ``"crush"``).
     held : bool
@@ -57,6 +58,9 @@ class GraspCommand:
         External wrench used for planning (given, or estimated from the readings), N, N*m.
     tick_time : float
         Wall time of the tick, s.
+    deadline_missed : bool
+        The planner's solve could not finish within its deadline (``ForcePlanner(deadline=...)``, plan
+        status ``"deadline"``): the last good torques are held, ``reason`` saying so.
     """
 
     joint_torques: NDArray[np.float64]
@@ -70,6 +74,7 @@ class GraspCommand:
     reason: str
     wrench: NDArray[np.float64]
     tick_time: float
+    deadline_missed: bool = False
 
     @property
     def ok(self) -> bool:
@@ -95,8 +100,9 @@ class GraspController:
     5. returns the joint torques tau = T(q) c of the plan.
 
     It never raises inside the loop: bad readings, lost contacts, an infeasible
-    plan or anything unexpected give a flagged :class:`GraspCommand` that holds
-    the last good torques (zeros before the first).  The constructor validates.
+    plan, a plan the planner's deadline cut short (``deadline_missed``) or anything unexpected
+    give a flagged :class:`GraspCommand` that holds the last good torques (zeros before the
+    first).  The constructor validates.
 
     The constructor loads the tick's own compiled functions from numba's cache (it runs one tick
     with no finger in contact at the hand's ``q_home``, which plans nothing, then :meth:`reset`);
@@ -169,13 +175,14 @@ class GraspController:
 
     def _flagged(self, start: float, reason: str, k: int, *, bad: Any = None, wrench: Any = None,
                  infeasible: bool = False, crush: bool = False, plan: Any = None,
-                 slip: Any = None, no_contact: Any = None) -> GraspCommand:
+                 slip: Any = None, no_contact: Any = None, deadline_missed: bool = False) -> GraspCommand:
         z = np.zeros(k, dtype=bool)
         return GraspCommand(
             joint_torques=self._tau.copy(), plan=plan, slip=z if slip is None else slip,
             no_contact=z if no_contact is None else no_contact, bad_reading=z if bad is None else bad,
             infeasible=infeasible, crush_limited=crush, held=True, reason=reason,
-            wrench=np.full(6, np.nan) if wrench is None else wrench, tick_time=time.perf_counter() - start)
+            wrench=np.full(6, np.nan) if wrench is None else wrench, tick_time=time.perf_counter() - start,
+            deadline_missed=deadline_missed)
 
     def tick(self, q: ArrayLike, forces: ArrayLike, moments: ArrayLike,
              wrench: ArrayLike | None = None) -> GraspCommand:
@@ -231,8 +238,9 @@ class GraspController:
         plan = self.planner.solve(w, self._positions, self._normals, q=q)
         if plan.status not in ACCEPTED:
             reason = str(plan.info.get("reason", plan.status))
+            late = plan.status == DEADLINE  # (no plan in time: not a statement about the grasp)
             return self._flagged(start, f"no plan: {reason}", k, bad=bad, no_contact=lost, slip=slip, wrench=w,
-                                 infeasible=True, crush="crush" in reason, plan=plan)
+                                 infeasible=not late, crush="crush" in reason, plan=plan, deadline_missed=late)
         tau = plan.joint_torques if plan.joint_torques is not None else self.hand.joint_torques(q, plan)
         self._tau = np.asarray(tau, dtype=float).copy()
         flagged = flags != 0

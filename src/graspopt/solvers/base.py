@@ -12,6 +12,7 @@ A backend is made known to ForcePlanner by :func:`graspopt.solvers.register_back
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,7 +30,7 @@ from graspopt.layout import LIMIT_TOL, Layout, outside_torque_limits
 from graspopt.problem import STAGE2_ACCEPT, meets_bound
 from graspopt.status import ACCEPTED
 
-__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "active_set_optimum", "certified_optimum",
+__all__ = ["ACCEPTED", "Backend", "BackendResult", "Layout", "OutOfTime", "active_set_optimum", "certified_optimum",
            "hold_torque_limits", "polish", "project_equilibrium", "restore_bound", "slack_weights", "slip_slack"]
 
 FloatArray = NDArray[np.float64]
@@ -44,6 +45,12 @@ class BackendResult:
     info: dict[str, object] = field(default_factory=dict)
 
 
+class OutOfTime(Exception):
+    """Raised inside a backend whose deadline (:attr:`Backend.deadline_at`) leaves no time for its next
+    solver run, or whose run the deadline's budget stopped; its ``solve`` catches it and returns
+    :data:`graspopt.status.DEADLINE`.  Never leaves a backend."""
+
+
 class Backend:
     """Interface of a ForcePlanner backend (one per file in :mod:`graspopt.solvers`)."""
 
@@ -53,6 +60,11 @@ class Backend:
     fallbacks: int = 0
     #: True when the backend's plans are unique by the one-solve tie-break (problem.TieBreakScale)
     tie_break: bool = False
+    #: True when ``solve`` keeps :attr:`deadline_at` (budgets its solver runs by it)
+    keeps_deadline: bool = False
+    #: the ``time.perf_counter()`` by which ``solve`` must have finished its solver runs (None: no
+    #: deadline); ForcePlanner writes it before every tick
+    deadline_at: float | None = None
 
     def __init__(self, layout: Layout, objective: str, *, n_torque: int = 0) -> None:
         self.layout = layout
@@ -69,6 +81,19 @@ class Backend:
         backend can check its own answer against the cone program's optimum.
         """
         raise NotImplementedError
+
+    def prepare_deadline(self) -> None:
+        """Make ready now what a tick under a deadline may need, so that no tick pays for it; ForcePlanner
+        calls it once when it has a deadline.  Here: the polish's compiled functions, loaded from numba's
+        cache (~5-20 ms in all the first time in a process, else ~1 ms: they are otherwise loaded by the first
+        tick that needs each); a backend adds its own (a fallback solver, the measured cost of an iteration)."""
+        L = self.layout
+        x, Gs, w = np.ones(L.n_vars), np.ones((6, L.n_vars)), np.zeros(6)
+        slip_slack(L, x)
+        project_equilibrium(x.copy(), Gs, w, slack_weights(L, np.ones(L.k)))
+        polish(x.copy(), Gs, w, L, np.ones(L.k))
+        if self.n_torque:
+            torque_limits_missed(np.ones((self.n_torque, L.n_vars)), x, np.ones(self.n_torque))
 
 
 def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: FloatArray | None = None) -> None:
@@ -345,7 +370,7 @@ def _equilibrated_solve(J: FloatArray, rhs: FloatArray, rcond: float = 1e-14) ->
 
 
 def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
-                       rounds: int = 12) -> tuple[FloatArray, float] | None:
+                       rounds: int = 12, deadline: float | None = None) -> tuple[FloatArray, float] | None:
     """The min-max optimum (x*, t*) near an approximate solution (x, t), certified by its KKT conditions; None if not.
 
     For an interior-point answer that stalled near the load limit (its KKT solves lost their
@@ -369,6 +394,9 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     |sigma| <= mu times its contact's lambdas (||sigma|| <= them for f_t), and every constraint outside the set holds at
     (x*, t*): the KKT conditions of a convex program, so t* is the optimum whatever the solver
     that gave (x, t).  A multiplier of the wrong sign drops its row and the method goes on.
+
+    ``deadline``: a ``time.perf_counter()`` after which no further Newton round or step halving is
+    started (None: no limit); the method then gives up (None).
     """
     L = layout
     n = L.n_vars
@@ -495,6 +523,8 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
         lam = _equilibrated_solve(Hrows.T, e_t)  # multipliers at the start: stationarity in lambda alone
         ok = False
         for _ in range(rounds):
+            if deadline is not None and time.perf_counter() > deadline:
+                return None
             h, Hrows, hess = evaluate(yy)
             if len(hess) != na:
                 return None
@@ -524,6 +554,8 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
             merit = max(float(np.abs(F1).max()) / big, float(np.abs(h).max()) / scale)
             frac = 1.0
             for _half in range(40):
+                if deadline is not None and time.perf_counter() > deadline:
+                    return None
                 y_try = yy + frac * step[: n + 1]
                 lam_try = lam + frac * step[n + 1:]
                 h2, H2, hess2 = evaluate(y_try)
@@ -590,12 +622,13 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
 
 
 
-def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any
-                      ) -> tuple[FloatArray, float] | None:
+def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any,
+                      deadline: float | None = None) -> tuple[FloatArray, float] | None:
     """:func:`active_set_optimum` from (x, t), kept when the plan's true max eps (``true_eps``) meets
-    its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows)."""
+    its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows).
+    ``deadline``: as active_set_optimum's."""
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging start overflows: None, never a warning
-        found = active_set_optimum(x, t, Gs, w, layout)
+        found = active_set_optimum(x, t, Gs, w, layout, deadline=deadline)
     if found is None or not meets_bound(float(true_eps(found[0])), found[1]):
         return None
     return found

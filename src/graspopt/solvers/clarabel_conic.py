@@ -23,6 +23,8 @@ keeps its symbolic factorisation; an interior-point method has no warm start).
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 import clarabel
@@ -44,6 +46,7 @@ from graspopt.problem import (
 from graspopt.solvers.base import (
     Backend,
     BackendResult,
+    OutOfTime,
     certified_optimum,
     polish,
     project_equilibrium,
@@ -52,6 +55,7 @@ from graspopt.solvers.base import (
 from graspopt.solvers.settings import CLARABEL_OPTIONS, PLAN_OPTIONS
 from graspopt.status import (
     ACCEPTED,
+    DEADLINE,
     INFEASIBLE,
     INFEASIBLE_INACCURATE,
     OPTIMAL,
@@ -65,6 +69,9 @@ from graspopt.status import (
 __all__ = ["ClarabelBackend", "STATUS_MAP", "clarabel_cones", "clarabel_settings", "SOLVE_OPTIONS", "REFINED_OPTIONS"]
 
 FloatArray = NDArray[np.float64]
+
+#: Clarabel's own ``max_iter`` (its default), what a solve gets without an iteration budget
+DEFAULT_MAX_ITER = int(clarabel.DefaultSettings().max_iter)
 
 #: Every tick: gaps and feasibility to 1e-9 without iterative refinement of the KKT solves
 #: (docs/decisions.md, "Clarabel backend: 1e-9, no iterative refinement").  A min-max plan
@@ -111,9 +118,17 @@ def clarabel_cones(program: ConicProgram) -> list[object]:
 
 
 class ClarabelBackend(Backend):
-    """Direct Clarabel for objectives "minmax" (with or without the tie-break), "sum", "min_normal"."""
+    """Direct Clarabel for objectives "minmax" (with or without the tie-break), "sum", "min_normal".
+
+    Under a deadline (:attr:`graspopt.solvers.base.Backend.deadline_at`) every Clarabel solve of a
+    tick gets the time left as its ``time_limit``, the active set's Newton steps stop at the deadline,
+    and with ``iteration_budget`` (the native backend's fallback: its FALLBACK_ITERATIONS) the tick's
+    solves together get at most that many iterations (``max_iter``); a solve the limits stopped, or a
+    step that finds no time left, ends the tick with :data:`graspopt.status.DEADLINE`.
+    """
 
     name = "clarabel"
+    keeps_deadline = True
 
     def __init__(
         self, layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = True,
@@ -149,6 +164,10 @@ class ClarabelBackend(Backend):
         self._refined: dict[int, clarabel.DefaultSolver] = {}
         self._answers: list[FloatArray] = []  # this tick's solves (z), for the active set's starts
         self.last_iterations = 0
+        #: Clarabel iterations one tick may spend, all its solves together (None: Clarabel's max_iter each)
+        self.iteration_budget: int | None = None
+        self._spent = 0  # this tick's iterations so far
+        self._limited: set[int] = set()  # the solvers (id) whose settings carry a tick's limits
 
     def _set_weight(self, weight: float) -> None:
         """The tie-break's weight w (problem.TieBreakScale): t + w R(x) in q and P."""
@@ -180,16 +199,12 @@ class ClarabelBackend(Backend):
         z_last = z1
         self._answers = [z1]
         for which, (rebalance, _) in enumerate(REFINE_TRIES):
-            if which not in self._refined:
-                self._refined[which] = clarabel.DefaultSolver(
-                    self.P, self.q, self._matrix(self.A_data), self.b, self.cones,
-                    clarabel_settings(REFINE_TRIES[which][1]),
-                )
+            solver = self._refine_solver(which)
             data = self.A_data
             if rebalance:
                 data = self.A_data.copy()
                 self.program.set_balance(data, self.program.balance_at(z_last))
-            status_r, z = self._run(self._refined[which], data, self.b)
+            status_r, z = self._run(solver, data, self.b)
             iters += self.last_iterations
             if z is None:
                 continue
@@ -210,6 +225,7 @@ class ClarabelBackend(Backend):
         """solvers.base.restore_bound's plan at a solved bound, when it meets it (else None)."""
         if Ts is not None:  # restore_bound knows no torque rows
             return None
+        self._time_left()
         restored = restore_bound(x, Gs, w, self.layout, bound)
         if restored is None or not meets_bound(float(true_eps(restored)), bound):
             return None
@@ -222,20 +238,66 @@ class ClarabelBackend(Backend):
         (lowest true eps) is not always on the optimum's active set (seen at 1 - 1e-4 of capacity:
         the best plan's bound 8.5% below the optimum, the re-solves that found the optimum's bound
         leaving a beta = 0 contact 4e-8 N outside its cone; polished, they no longer converged)."""
-        found = certified_optimum(x, bound, Gs, w, self.layout, true_eps)
+        found = certified_optimum(x, bound, Gs, w, self.layout, true_eps, deadline=self.deadline_at)
         for z in self._answers if found is None else ():
             for project in (False, True):
+                self._time_left()
                 xz = z[: self.layout.n_vars].copy()
                 if project:
                     project_equilibrium(xz, Gs, w)
-                found = certified_optimum(xz, float(z[self.i_t]), Gs, w, self.layout, true_eps)
+                found = certified_optimum(xz, float(z[self.i_t]), Gs, w, self.layout, true_eps,
+                                          deadline=self.deadline_at)
                 if found is not None:
                     return found
+        self._time_left()
         return found
 
     # -- solving -----------------------------------------------------------------------------
+    def prepare_deadline(self) -> None:
+        """Every solver of the re-solve ladder (REFINE_TRIES) built now, not in the tick that first needs it
+        (with the data the backend was built with: Clarabel equilibrates by it; built on first use, each
+        takes that tick's), and the polish's compiled functions loaded (Backend.prepare_deadline)."""
+        super().prepare_deadline()
+        for which in range(len(REFINE_TRIES)):
+            self._refine_solver(which)
+
+    def _refine_solver(self, which: int) -> clarabel.DefaultSolver:
+        """The solver of REFINE_TRIES[which] (built on first use)."""
+        if which not in self._refined:
+            self._refined[which] = clarabel.DefaultSolver(
+                self.P, self.q, self._matrix(self.A_data), self.b, self.cones,
+                clarabel_settings(REFINE_TRIES[which][1]),
+            )
+        return self._refined[which]
+
+    def _limits(self, solver: clarabel.DefaultSolver) -> bool:
+        """Write this tick's time left (``time_limit``) and iterations left (``max_iter``) into ``solver``'s
+        settings; OutOfTime when none are left.  True when a limit was written."""
+        limited = self.deadline_at is not None or self.iteration_budget is not None
+        if not limited and id(solver) not in self._limited:
+            return False
+        settings = solver.get_settings()
+        settings.time_limit, settings.max_iter = math.inf, DEFAULT_MAX_ITER  # (Clarabel's defaults)
+        if self.deadline_at is not None:
+            settings.time_limit = self.deadline_at - time.perf_counter()
+            if not settings.time_limit > 0.0:
+                raise OutOfTime
+        if self.iteration_budget is not None:
+            settings.max_iter = min(DEFAULT_MAX_ITER, self.iteration_budget - self._spent)
+            if settings.max_iter < 1:
+                raise OutOfTime
+        solver.update(settings=settings)
+        (self._limited.add if limited else self._limited.discard)(id(solver))
+        return limited
+
+    def _time_left(self) -> None:
+        """OutOfTime when the deadline has passed (before a step that has no limit of its own)."""
+        if self.deadline_at is not None and time.perf_counter() >= self.deadline_at:
+            raise OutOfTime
+
     def _run(self, solver: clarabel.DefaultSolver, data: FloatArray, b: FloatArray
              ) -> tuple[str, FloatArray | None]:
+        limited = self._limits(solver)
         try:
             if self.tie_break:
                 solver.update(P=self.P.data, q=self.q, A=data[self._csc_order], b=b)
@@ -245,6 +307,9 @@ class ClarabelBackend(Backend):
         except Exception:  # noqa: BLE001 - a solver failure is a status, never an exception
             return SOLVER_ERROR, None
         self.last_iterations = int(sol.iterations)
+        self._spent += self.last_iterations
+        if limited and str(sol.status) in ("MaxTime", "MaxIterations"):  # the tick's limits stopped it
+            raise OutOfTime
         status = STATUS_MAP.get(str(sol.status), SOLVER_ERROR)
         z = np.asarray(sol.x, dtype=float)
         if status not in ACCEPTED or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
@@ -255,6 +320,20 @@ class ClarabelBackend(Backend):
         self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
         torque_limits: FloatArray | None = None, *, true_eps: Any = None,
     ) -> BackendResult:
+        """One tick: Clarabel on the tick's numbers, the polish, and the re-solves of a plan whose true
+        max eps misses the bound (:meth:`_refine`, the active set's Newton steps); never raises."""
+        self._spent = 0
+        try:
+            return self._solve(Gs, w, Ts, torque_limits, true_eps)
+        except OutOfTime:
+            return BackendResult(None, DEADLINE, {
+                "backend": self.name, "iterations": self._spent,
+                "reason": "the deadline came before Clarabel could certify a plan"
+                if self.deadline_at is not None and time.perf_counter() >= self.deadline_at else
+                f"Clarabel's iteration budget ({self.iteration_budget}) ran out before it could certify a plan"})
+
+    def _solve(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
+               true_eps: Any) -> BackendResult:
         layout = self.layout
         n = layout.n_vars
         self.program.fill(self.A_data, self.b, Gs, w, Ts, torque_limits)

@@ -16,10 +16,20 @@ certified is solved again from the cold start before anything else is tried.  On
 control loop's slowly varying ticks it takes ~5 iterations instead of ~15; a tick that is a
 new grasp (Gs or w moved by more than NEW_GRASP_CHANGE) is moved NEW_GRASP_SHIFT in: ~14
 iterations against ~18 cold (docs/decisions.md, "Native solver: warm start from the last tick").
+
+Deadline (:attr:`graspopt.solvers.base.Backend.deadline_at`, written by ForcePlanner every tick):
+the compiled kernel cannot be interrupted and cannot read a clock, so each kernel run gets an
+iteration limit, the time left divided by the measured cost of an iteration (:attr:`NativeBackend.
+iteration_time`: measured by :meth:`NativeBackend.prepare_deadline`, then after every run, the
+largest recent cost, DECAY_PER_RUN); a run that the limit stopped, or a step that finds no time left
+(a second run, the active set's Newton steps, the Clarabel fallback with its own iteration budget
+FALLBACK_ITERATIONS), ends the tick with :data:`graspopt.status.DEADLINE`.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,15 +54,25 @@ from graspopt.solvers import ipm
 from graspopt.solvers.base import (
     Backend,
     BackendResult,
+    OutOfTime,
     certified_optimum,
     polish,
     restore_bound,
     torque_limits_missed,
 )
-from graspopt.status import ACCEPTED, INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLVER_ERROR, UNBOUNDED, USER_LIMIT
+from graspopt.status import (
+    ACCEPTED,
+    DEADLINE,
+    INFEASIBLE,
+    OPTIMAL,
+    OPTIMAL_INACCURATE,
+    SOLVER_ERROR,
+    UNBOUNDED,
+    USER_LIMIT,
+)
 
-__all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "NativeBackend", "KernelProblem", "STATUS_MAP",
-           "calibration_vector", "dual_certified"]
+__all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "DECAY_PER_RUN", "FALLBACK_ITERATIONS", "NativeBackend",
+           "KernelProblem", "STATUS_MAP", "calibration_vector", "dual_certified"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -78,6 +98,14 @@ STATUS_MAP: dict[str, str] = {
 #: an "almost solved" answer counts when its duality gap (relative) and dual residual are below these
 CERTIFY_GAP = 1e-7
 CERTIFY_DUAL = 1e-8
+
+#: under a deadline: the estimate of an iteration's cost is the largest cost measured since, each older
+#: measurement weighted down by this factor per run (a run slowed by the machine shortens the next
+#: ticks' budgets for a few dozen runs, not for ever)
+DECAY_PER_RUN = 0.9
+#: under a deadline: the Clarabel fallback's iterations in one tick, all its solves together (its own
+#: budget, besides the time left; ClarabelBackend's ``iteration_budget``)
+FALLBACK_ITERATIONS = 100
 
 
 
@@ -200,6 +228,7 @@ class NativeBackend(Backend):
     """graspopt's compiled interior-point solver for every objective (``backend="native"``)."""
 
     name = "native"
+    keeps_deadline = True
 
     def __init__(
         self, layout: Layout, objective: str, *, n_torque: int = 0, tie_break: bool = True,
@@ -239,6 +268,11 @@ class NativeBackend(Backend):
         #: ticks handed to Clarabel because the kernel could not certify its answer
         self.fallbacks = 0
         self.last_iterations = 0
+        #: under a deadline: the estimated wall time of one kernel iteration, s (its run's fixed cost
+        #: counted as one more iteration); measured by prepare_deadline and after every run
+        self.iteration_time = 0.0
+        self._max_iter = float(self.settings[ipm.SETTINGS["max_iter"][0]])  # the limit without a deadline
+        self._Gs0 = np.zeros((6, layout.n_vars)) if Gs is None else np.array(Gs, dtype=float)
         # the warm start's test, for both of its argument types, loaded from numba's cache now rather
         # than inside a control loop's second tick (~5 ms each, once a process)
         for shape in ((6, layout.n_vars), (6,)):
@@ -257,13 +291,55 @@ class NativeBackend(Backend):
         (:func:`calibration_vector`; None: the weight already written).
         """
         kp = self.kp
+        capped = False
+        if self.deadline_at is not None:
+            # the iterations the time left pays for (the run's fixed cost: one more); none: the tick is over
+            budget = math.floor((self.deadline_at - time.perf_counter()) / self.iteration_time) - 1
+            if not budget >= 1:
+                raise OutOfTime
+            capped = budget < self._max_iter
+            self.settings[ipm.SETTINGS["max_iter"][0]] = min(float(budget), self._max_iter)
+            begin = time.perf_counter()
         ipm.conic_solve(self.program.indptr, kp.indices, self._data, self._b, self._q, self._p, kp.x_new,
                         self._tb_q, self._tb_p, self._no_calibration if calibration is None else calibration,
                         kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start, kp.row_kind, kp.twin, kp.upos,
                         self.settings, self._x, self._s, self._z, self._info)
         self.last_iterations = int(self._info[1])
         status = STATUS_MAP[ipm.STATUS[int(self._info[0])]]
+        if self.deadline_at is not None:
+            self.settings[ipm.SETTINGS["max_iter"][0]] = self._max_iter
+            cost = (time.perf_counter() - begin) / (self.last_iterations + 1)
+            self.iteration_time = max(cost, DECAY_PER_RUN * self.iteration_time)
+            if capped and status == USER_LIMIT:  # the deadline's budget stopped it
+                raise OutOfTime
         return status, self._x[kp.new_of]
+
+    def prepare_deadline(self) -> None:
+        """The Clarabel fallback built now, with the grip transform the backend was built with (under a
+        deadline it gets FALLBACK_ITERATIONS a tick), and
+        :attr:`iteration_time` measured: two cold kernel runs on the layout's program with the grip
+        transform the backend was built with and no wrench (the first loads the kernel from numba's
+        cache), the second timed; the polish's compiled functions loaded (Backend.prepare_deadline)."""
+        super().prepare_deadline()
+        fallback = self._fallback_backend(self._Gs0)
+        fallback.iteration_budget = FALLBACK_ITERATIONS
+        fallback.prepare_deadline()
+        data, b = self.program.data.copy(), self.program.b.copy()
+        self.program.fill(data, b, self._Gs0, np.zeros(6))
+        settings = self.settings.copy()
+        settings[ipm.SETTINGS["warm_start"][0]] = 0.0
+        settings[ipm.SETTINGS["max_iter"][0]] = self._max_iter
+        kp = self.kp
+        n, m = self.program.n, self.program.m
+        x, s, z, info = np.zeros(n), np.zeros(m), np.zeros(m), np.zeros(ipm.N_INFO)
+        cost = 0.0
+        for _ in range(2):
+            begin = time.perf_counter()
+            ipm.conic_solve(self.program.indptr, kp.indices, data, b, self.kp.q.copy(), self.kp.p_diag.copy(),
+                            kp.x_new, self._tb_q, self._tb_p, self._no_calibration, kp.cone_type, kp.cone_start,
+                            kp.cone_dim, kp.blk_start, kp.row_kind, kp.twin, kp.upos, settings, x, s, z, info)
+            cost = (time.perf_counter() - begin) / (int(info[1]) + 1)
+        self.iteration_time = max(cost, self.iteration_time)
 
     def solve(
         self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
@@ -274,10 +350,21 @@ class NativeBackend(Backend):
         Certified: the kernel reports "solved", the plan (projected onto equilibrium)
         has a true max eps (``true_eps``) within problem.STAGE2_ACCEPT of the bound t.
         Otherwise the same problem goes to :class:`ClarabelBackend` (with its own
-        checks and re-solves) and ``info["fallback_solver"]`` says so.
+        checks and re-solves) and ``info["fallback_solver"]`` says so.  Under a deadline (the module
+        notes) a tick that runs out of time is :data:`graspopt.status.DEADLINE`, ``info["reason"]``
+        saying where.
         """
-        self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         info: dict[str, object] = {"backend": self.name}
+        try:
+            return self._solve(Gs, w, Ts, torque_limits, true_eps, info)
+        except OutOfTime:
+            self._warm_ready = False  # (a tick the deadline ended leaves no answer to start from)
+            info["reason"] = "the deadline came before the native solver could certify a plan"
+            return BackendResult(None, DEADLINE, info)
+
+    def _solve(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
+               true_eps: Any, info: dict[str, object]) -> BackendResult:
+        self.program.fill(self._data, self._b, Gs, w, Ts, torque_limits)
         shift = self._warm_shift(Gs, w) if self.warm_start and self._warm_ready else 0.0
         warm = shift > 0.0
         self._warm_ready = False
@@ -291,6 +378,7 @@ class NativeBackend(Backend):
             if missed is not None and self.objective == "minmax" and Ts is None:
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
                 # which knows no torque rows)
+                self._time_left()
                 restored = restore_bound(x, Gs, w, self.layout, float(z[self.program.i_t]))
                 if restored is not None and self._missed(restored, z, Ts, torque_limits, true_eps) is None:
                     x, missed = restored, None
@@ -310,11 +398,18 @@ class NativeBackend(Backend):
         if x is not None and self.objective == "minmax" and Ts is None and true_eps is not None:
             # the kernel stalled (near the load limit): Newton's method on the optimality conditions
             # of the active set at its answer, certified by them (solvers.base.active_set_optimum)
-            found = certified_optimum(x, float(z[self.program.i_t]), Gs, w, self.layout, true_eps)
+            found = certified_optimum(x, float(z[self.program.i_t]), Gs, w, self.layout, true_eps,
+                                      deadline=self.deadline_at)
             if found is not None:
                 info.update(t=found[1], active_set=True, unique=False, kernel_status=status)
                 return BackendResult(found[0], OPTIMAL, info)
+        self._time_left()
         return self._fallback(Gs, w, Ts, torque_limits, true_eps, info)
+
+    def _time_left(self) -> None:
+        """OutOfTime when the deadline has passed (before a step that has no iteration budget of its own)."""
+        if self.deadline_at is not None and time.perf_counter() >= self.deadline_at:
+            raise OutOfTime
 
     def _warm_shift(self, Gs: FloatArray, w: FloatArray) -> float:
         """How far this tick's warm start moves s and z into their cones: WARM_START_SHIFT after a
@@ -418,14 +513,21 @@ class NativeBackend(Backend):
             return status, z, iterations + self.last_iterations, True
         return status, z, iterations, False
 
-    def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
-                  true_eps: Any, info: dict[str, object]) -> BackendResult:
+    def _fallback_backend(self, Gs: FloatArray) -> Any:
+        """The Clarabel backend the kernel's uncertified answers go to, built on first use with ``Gs`` (Clarabel
+        equilibrates its problem by the data it is built with)."""
         if self._clarabel is None:
             from graspopt.solvers.clarabel_conic import ClarabelBackend
 
             self._clarabel = ClarabelBackend(self.layout, self.objective, n_torque=self.n_torque,
                                              tie_break=self.tie_break, Gs=Gs)
-        result = self._clarabel.solve(Gs, w, Ts, torque_limits, true_eps=true_eps)
+        return self._clarabel
+
+    def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
+                  true_eps: Any, info: dict[str, object]) -> BackendResult:
+        clarabel = self._fallback_backend(Gs)
+        clarabel.deadline_at = self.deadline_at
+        result = clarabel.solve(Gs, w, Ts, torque_limits, true_eps=true_eps)
         self.fallbacks += 1
         result.info.update({key: v for key, v in info.items() if key not in result.info}, backend=self.name,
                            fallback_solver="clarabel")
