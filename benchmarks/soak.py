@@ -1,8 +1,9 @@
 """Soak: ForcePlanner and GraspController under faulty geometry and sensor data.
 
-    python benchmarks/soak.py [--ticks N] [--seed S] [--backend NAME] [--json]   (default 100,000 ticks, ~2 min)
+    python benchmarks/soak.py [--ticks N] [--seed S] [--backend NAME] [--deadline S|auto|none]
+                              [--loops both|planner|controller] [--json]   (default 100,000 ticks, ~2 min)
 
-Two loops share the tick budget (70% / 30%):
+Two loops share the tick budget (70% / 30%; ``--loops planner``: all of it to the first):
 
 - **planner**: ``ForcePlanner`` (default backend) on random grasps of 2-5 contacts
   (:func:`graspopt.testing.random_grasp`), re-planned every tick with new positions, normals and
@@ -18,8 +19,12 @@ Per tick: no exception may escape; every plan flagged ``optimal`` is checked ind
 (tests/helpers.py ``plan_defects``: equilibrium to 1e-9 relative, margins and [f_min, F_crush]
 to 1e-9 N) against the geometry and wrench that were *given* (a planner that silently kept an
 old or zeroed geometry fails), and a controller's torques must be finite and within the hand's
-limits; the tick time is recorded.  :func:`run_soak` returns the counts; tests/test_soak.py runs
-it for ~3 s.
+limits; the tick time is recorded, and against the planner's deadline (``ForcePlanner(deadline=...)``,
+``--deadline``, default "auto": :func:`graspopt.force_planner.default_deadline`): the ticks longer than
+deadline + 1 ms are counted.  Reported
+first: ticks that raised (must be 0), bad plans held (a plan whose verdict says held but which fails the
+independent check, or whose status says it is no solution: must be 0), the longest tick against its
+deadline.  :func:`run_soak` returns the counts; tests/test_soak.py runs it for ~3 s.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from test_grasp_controller import PARAMS, readings_for  # noqa: E402
 
 import graspopt as go  # noqa: E402
 from graspopt.control import GraspController  # noqa: E402
+from graspopt.status import NO_SOLUTION  # noqa: E402
 from graspopt.testing import random_grasp, random_wrench  # noqa: E402
 
 PLANNER_FAULTS = ("nan_wrench", "inf_position", "nan_normal", "zero_normal", "tiny_normal", "huge_normal",
@@ -52,6 +58,8 @@ PLANNER_FAULTS = ("nan_wrench", "inf_position", "nan_normal", "zero_normal", "ti
 SENSOR_FAULTS = ("nan_force", "nan_moment", "nan_q", "q_jump", "flipped_force", "saturated", "zero_reading",
                  "huge_force", "reading_jump", "tangent_only", "huge_wrench_given")
 FAULT_RATE = 0.3  # fraction of ticks with a fault
+#: a tick longer than its planner's deadline by more than this is counted as over it, s
+DEADLINE_SLACK = 1e-3
 
 
 def _unit_rows(n: np.ndarray) -> np.ndarray:
@@ -103,18 +111,31 @@ def _keep(stats: dict[str, Any], case: dict[str, Any], limit: int = 20) -> None:
         stats["repro"].append({k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in case.items()})
 
 
-def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage]
-                 ) -> None:
+def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage],
+                 deadline: float | None = None) -> None:
     stats["ticks"][loop] += 1
     if dt > stats["max_tick_s"][loop]:
         stats["max_tick_s"][loop] = dt
         stats["slowest"][loop] = kind
+    if deadline is not None:
+        excess = dt - deadline
+        if excess > stats["max_over_deadline_s"].get(loop, -np.inf):
+            stats["max_over_deadline_s"][loop] = excess
+        if excess > DEADLINE_SLACK:
+            stats["over_deadline"][loop] += 1
+            if len(stats["late"]) < 20:
+                stats["late"].append(f"{loop} {kind}: {dt * 1e3:.2f} ms, deadline {deadline * 1e3:.2f} ms")
     for w in caught:  # what a tick would print on the console (numpy's overflow warnings...)
         stats["warnings"][f"{Path(w.filename).name}:{w.lineno} {w.category.__name__}: {w.message}"[:160]] += 1
 
 
+def _held_but_bad(plan: Any, defects: list[str]) -> bool:
+    """The plan's verdict says it holds, yet it is no solution or fails the independent check."""
+    return bool(plan.is_held() and (plan.status in NO_SOLUTION or defects))
+
+
 def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None,
-                 backend: dict[str, str] | None = None) -> None:
+                 backend: dict[str, Any] | None = None) -> None:
     """``ticks`` ForcePlanner ticks over a few random grasps (one planner each); ``backend``:
     ForcePlanner keyword arguments (``{}``: its default backend)."""
     per_grasp = max(ticks // 8, 1)
@@ -144,16 +165,21 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
                 stats["exceptions"].append(f"planner {kind}: {type(exc).__name__}: {exc}"[:300])
                 continue
             finally:
-                _record_tick(stats, "planner", f"seed {seed} {kind}", time.perf_counter() - start, caught)
+                _record_tick(stats, "planner", f"seed {seed} {kind}", time.perf_counter() - start, caught,
+                             planner.deadline)
                 done += 1
                 if progress is not None:
                     progress.update(1)
             stats["status"][f"planner:{kind}:{plan.status}"] += 1
-            if plan.status == "optimal":
-                stats["optimal"]["planner"] += 1
+            defects = []
+            if plan.status not in NO_SOLUTION:
                 defects = plan_defects(plan, plan.grasp, w)
                 if not _geometry_matches(plan, P, N):
                     defects.append("the plan is not for the geometry given this tick")
+            if _held_but_bad(plan, defects):
+                stats["bad_held"].append(f"planner seed {seed} {kind} {plan.status}: " + "; ".join(defects)[:300])
+            if plan.status == "optimal":
+                stats["optimal"]["planner"] += 1
                 if defects:
                     stats["unsafe_optimal"].append(f"planner seed {seed} {kind}: " + "; ".join(defects)[:300])
                     _keep(stats, {"loop": "planner", "grasp_seed": 10_000 + seed, "tick": done - 1, "kind": kind,
@@ -192,7 +218,7 @@ def _sensor_fault(kind: str, q: np.ndarray, F: np.ndarray, M: np.ndarray, rng: n
 
 
 def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any], progress: Any = None,
-                    backend: dict[str, str] | None = None) -> None:
+                    backend: dict[str, Any] | None = None) -> None:
     """``ticks`` GraspController ticks (Salisbury hand, a ball) on noisy and faulty readings."""
     hand = go.Hand.salisbury()
     ball = go.Sphere(center=[0.0, 0.0, 0.105], radius=0.03)
@@ -220,7 +246,7 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
             stats["exceptions"].append(f"controller {kind}: {type(exc).__name__}: {exc}"[:300])
             continue
         finally:
-            _record_tick(stats, "controller", kind, time.perf_counter() - start, caught)
+            _record_tick(stats, "controller", kind, time.perf_counter() - start, caught, planner.deadline)
             if progress is not None:
                 progress.update(1)
         stats["status"][f"controller:{kind}:{cmd.reason if cmd.held else 'ok'}"] += 1
@@ -231,6 +257,8 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
                           "wrench": wrench, "held": cmd.held, "reason": cmd.reason,
                           "excess": float(np.max(np.abs(tau) - limits))})
         plan = cmd.plan
+        if plan is not None and plan.is_held(limits) and (cmd.held or plan.status in NO_SOLUTION):
+            stats["bad_held"].append(f"controller {kind} {plan.status}: a plan that is no solution says held")
         if plan is not None and plan.status == "optimal" and not cmd.held:
             stats["optimal"]["controller"] += 1
             defects = plan_defects(plan, plan.grasp, plan.wrench)
@@ -240,26 +268,38 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
                 stats["unsafe_optimal"].append(f"controller {kind}: " + "; ".join(defects)[:300])
 
 
-def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backend: str | None = None
-             ) -> dict[str, Any]:
-    """Run both loops for ``ticks`` ticks in total (ForcePlanner ``backend``, default its own);
-    the counts (JSON-ready)."""
+LOOPS = {"both": 0.7, "planner": 1.0, "controller": 0.0}  # the planner loop's share of the ticks
+
+
+def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backend: str | None = None,
+             deadline: float | str | None = "auto", loops: str = "both") -> dict[str, Any]:
+    """Run the loops (``loops``: "both", "planner" or "controller") for ``ticks`` ticks in total
+    (ForcePlanner ``backend``, default its own; ``deadline`` as ForcePlanner's); the counts (JSON-ready)."""
     from tqdm import tqdm
 
+    if loops not in LOOPS:
+        raise ValueError(f"loops={loops!r}: must be one of {sorted(LOOPS)}")
     rng = np.random.default_rng(seed)
     stats: dict[str, Any] = {"ticks": Counter(), "max_tick_s": {"planner": 0.0, "controller": 0.0},
                              "optimal": Counter(), "status": Counter(), "exceptions": [], "unsafe_optimal": [],
-                             "warnings": Counter(), "slowest": {}, "repro": []}
-    n_planner = int(round(0.7 * ticks))
+                             "warnings": Counter(), "slowest": {}, "repro": [], "bad_held": [],
+                             "over_deadline": Counter(), "max_over_deadline_s": {}, "late": []}
+    n_planner = int(round(LOOPS[loops] * ticks))
     start = time.perf_counter()
-    with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr) as bar:
-        kw = {} if backend is None else {"backend": backend}
+    with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr, mininterval=1.0,
+              unit="tick") as bar:
+        kw: dict[str, Any] = {"deadline": deadline}
+        if backend is not None:
+            kw["backend"] = backend
         soak_planner(n_planner, rng, stats, bar, kw)
         soak_controller(ticks - n_planner, rng, stats, bar, kw)
     wall = time.perf_counter() - start
     return {
-        "backend": backend or "default", "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()),
-        "wall_s": wall,
+        "backend": backend or "default", "deadline": deadline, "loops": loops, "seed": seed,
+        "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()),
+        "wall_s": wall, "ticks_raised": len(stats["exceptions"]), "bad_plans_held": len(stats["bad_held"]),
+        "over_deadline": dict(stats["over_deadline"]), "max_over_deadline_s": stats["max_over_deadline_s"],
+        "late_ticks": stats["late"], "bad_held": stats["bad_held"][:20],
         "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
         "slowest_tick": stats["slowest"],
         "optimal": dict(stats["optimal"]), "exceptions": stats["exceptions"],
@@ -273,19 +313,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ticks", type=int, default=100_000, help="ticks in total (default 100,000)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--backend", help="ForcePlanner backend (default: ForcePlanner's default)")
+    parser.add_argument("--deadline", default="auto",
+                        help="ForcePlanner's deadline: seconds, 'auto' (default: its own) or 'none'")
+    parser.add_argument("--loops", default="both", choices=sorted(LOOPS),
+                        help="which loops run (default both: 70%% planner, 30%% controller)")
     parser.add_argument("--json", action="store_true", help="print the full result as JSON")
     args = parser.parse_args(argv)
-    result = run_soak(args.ticks, args.seed, progress=not args.json, backend=args.backend)
+    deadline: float | str | None = args.deadline
+    if args.deadline == "none":
+        deadline = None
+    elif args.deadline != "auto":
+        deadline = float(args.deadline)
+    result = run_soak(args.ticks, args.seed, progress=not args.json, backend=args.backend, deadline=deadline,
+                      loops=args.loops)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
+        excess = {k: f"{v * 1e3:+.2f} ms" for k, v in result["max_over_deadline_s"].items()}
+        print(f"soak: ticks raised {result['ticks_raised']}; bad plans held {result['bad_plans_held']}; "
+              f"longest tick minus its deadline {excess}, ticks over deadline + {DEADLINE_SLACK * 1e3:g} ms "
+              f"{result['over_deadline']} (deadline {result['deadline']})")
+        for line in result["late_ticks"][:10]:
+            print("  late: " + line)
         print(f"soak: {result['total_ticks']} ticks ({result['ticks']}) in {result['wall_s']:.1f} s, "
               f"{result['ticks_per_s']:.0f} ticks/s; max tick {result['max_tick_s']} ({result['slowest_tick']}); "
               f"optimal plans checked {result['optimal']}; exceptions {len(result['exceptions'])}; unsafe optimal "
               f"{len(result['unsafe_optimal'])}; ticks that warned {sum(result['warnings'].values())}")
-        for line in (result["exceptions"] + result["unsafe_optimal"])[:20]:
+        for line in (result["exceptions"] + result["unsafe_optimal"] + result["bad_held"])[:20]:
             print("  " + line)
-    return 0 if not result["exceptions"] and not result["unsafe_optimal"] else 1
+    return 0 if not result["exceptions"] and not result["unsafe_optimal"] and not result["bad_plans_held"] else 1
 
 
 if __name__ == "__main__":

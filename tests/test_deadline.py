@@ -14,7 +14,7 @@ import pytest
 from helpers import plan_defects
 from test_grasp_controller import PARAMS, readings_for
 
-from graspopt import Hand, Sphere, SolverError
+from graspopt import Hand, SolverError, Sphere
 from graspopt.control import GraspController
 from graspopt.force_planner import ForcePlanner, default_deadline
 from graspopt.solvers.clarabel_conic import ClarabelBackend
@@ -137,13 +137,13 @@ def test_the_clarabel_fallback_keeps_its_own_iteration_budget(ticks, monkeypatch
 
 def test_clarabel_on_positions_scaled_by_1e11_is_bounded_by_the_deadline():
     """Positions 1e11 m off (below MAX_MAGNITUDE: planned, not refused) made every Clarabel tick
-    run its re-solve ladder and the active set's Newton steps (~0.3-1.3 s a tick).  Under the default
+    run its re-solve ladder and the active set's Newton steps (~0.3-1.3 s a tick).  Under the "auto"
     deadline each tick returns within it (generously: + 1 s), flagged, never a held plan; the next
     ordinary tick solves."""
     rng = np.random.default_rng(3)
     grasp = random_grasp(np.random.default_rng(3), 4)
     w = 0.3 * random_wrench(rng)
-    planner = ForcePlanner(grasp, backend="clarabel")
+    planner = ForcePlanner(grasp, backend="clarabel", deadline="auto")
     assert planner.deadline == default_deadline(4)
     assert planner.solve(w).status == "optimal"
     for _ in range(3):
@@ -176,9 +176,9 @@ def test_deadline_is_validated():
             ForcePlanner(grasp, deadline=bad)
     with pytest.raises(ValueError, match="keeps no deadline"):
         ForcePlanner(grasp, backend="qp", deadline=2e-3)
-    assert ForcePlanner(grasp, backend="qp").deadline is None
-    assert ForcePlanner(grasp).deadline == default_deadline(3)
-    assert ForcePlanner(grasp, deadline=None).deadline is None
+    assert ForcePlanner(grasp, backend="qp", deadline="auto").deadline is None
+    assert ForcePlanner(grasp, deadline="auto").deadline == default_deadline(3)
+    assert ForcePlanner(grasp).deadline is None
     planner = ForcePlanner(grasp, deadline=None)
     with pytest.raises(ValueError, match="deadline"):
         planner.deadline = -1.0

@@ -168,8 +168,9 @@ class ForcePlanner:
         ``default_regularization``).
     solver_options : dict, optional
         QP backend: extra keyword arguments for the qpsolvers solver.
-    deadline : float, "auto" or None, default "auto"
-        "native" and "clarabel": the wall time, s, within which :meth:`solve` returns.  Each
+    deadline : float, "auto" or None, default None
+        "native" and "clarabel": the wall time, s, within which :meth:`solve` returns (for a
+        control loop; a deadline makes which ticks are solved depend on the machine's speed).  Each
         solver run gets the time left before ``(1 - DEADLINE_RESERVE) * deadline`` (the rest is for
         the checks after it): the native kernel as an iteration limit (the time left over its
         measured cost per iteration; compiled code cannot be interrupted), Clarabel as its
@@ -179,11 +180,12 @@ class ForcePlanner:
         ``info["reason"]`` saying so; the next tick with time enough solves normally.
         ``"auto"``: :func:`default_deadline` (5 ms for 4 contacts, 0.75 ms more a contact) for
         those two backends, None for the QP backends, which take no deadline (their solvers'
-        own iteration limits bound them): a number with a QP backend is a ValueError.  None: no
-        deadline, every solve runs to its end (the cvxpy diagnosis of a tick at the load limit,
-        ``info["reason"] == "at_load_limit"``, 10-50 ms, runs only then).  The bound holds from
-        the first tick: with a deadline the constructor loads the kernel, measures an iteration
-        and builds the fallback solver.
+        own iteration limits bound them): a number with a QP backend is a ValueError.  None (the
+        default): no deadline, every solve runs to its end, reproducibly (the cvxpy diagnosis of a
+        tick at the load limit, ``info["reason"] == "at_load_limit"``, 10-50 ms, runs only then).
+        With a deadline the constructor loads the kernel, measures an iteration and builds the
+        fallback solver; a process's first ticks may still load a few compiled functions from
+        numba's cache (~10-20 ms, once a process), which no budget bounds.
 
     Notes
     -----
@@ -214,7 +216,7 @@ class ForcePlanner:
         facets: int = DEFAULT_FACETS,
         solver_options: dict[str, Any] | None = None,
         regularization: float | None = None,
-        deadline: float | Literal["auto"] | None = "auto",
+        deadline: float | Literal["auto"] | None = None,
     ) -> None:
         if not isinstance(grasp, Grasp):
             raise ValueError(f"grasp={grasp!r}: must be a graspopt.Grasp")
@@ -265,8 +267,12 @@ class ForcePlanner:
 
     def _prepare_deadline(self) -> None:
         """What the first tick under a deadline would otherwise pay for, now: the backend's
-        (Backend.prepare_deadline) and the tick's own compiled functions (its input check, a plan, its verdict)."""
-        self.backend.prepare_deadline()
+        (Backend.prepare_deadline) and the tick's own compiled functions (its input check, the hand's torque
+        map, a plan, its verdict)."""
+        Ts = None
+        if self._hand is not None:
+            Ts = np.asarray(self._hand.torque_map(self._q, self._grasp)) * self.layout.scale  # type: ignore[attr-defined]
+        self.backend.prepare_deadline(self._Gs, Ts, self._limits)
         tick_input_figures(np.zeros(6), _NO_ROWS, _NO_ROWS, _NO_VALUES)
         verdict(self._plan(self._grasp, self._frames, np.zeros(6), np.zeros(self.layout.n_vars), "optimal",
                            time.perf_counter(), {}, None), layout=self.layout)

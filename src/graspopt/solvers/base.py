@@ -82,18 +82,21 @@ class Backend:
         """
         raise NotImplementedError
 
-    def prepare_deadline(self) -> None:
+    def prepare_deadline(self, Gs: FloatArray, Ts: FloatArray | None = None,
+                         torque_limits: FloatArray | None = None) -> None:
         """Make ready now what a tick under a deadline may need, so that no tick pays for it; ForcePlanner
-        calls it once when it has a deadline.  Here: the polish's compiled functions, loaded from numba's
-        cache (~5-20 ms in all the first time in a process, else ~1 ms: they are otherwise loaded by the first
-        tick that needs each); a backend adds its own (a fallback solver, the measured cost of an iteration)."""
+        calls it once when it has a deadline, with arrays of a tick's types (numba loads a compiled function
+        per argument type).  Here: the polish's compiled functions, loaded from numba's cache (~5-20 ms in all
+        the first time in a process, else ~1 ms: they are otherwise loaded by the first tick that needs each);
+        a backend adds its own (a fallback solver, the measured cost of an iteration)."""
         L = self.layout
-        x, Gs, w = np.ones(L.n_vars), np.ones((6, L.n_vars)), np.zeros(6)
+        x, w = np.ones(L.n_vars), np.zeros(6)
         slip_slack(L, x)
         project_equilibrium(x.copy(), Gs, w, slack_weights(L, np.ones(L.k)))
         polish(x.copy(), Gs, w, L, np.ones(L.k))
-        if self.n_torque:
-            torque_limits_missed(np.ones((self.n_torque, L.n_vars)), x, np.ones(self.n_torque))
+        if Ts is not None and torque_limits is not None:
+            torque_limits_missed(Ts, x, torque_limits)
+            polish(x.copy(), Gs, w, L, np.ones(L.k), Ts, torque_limits)
 
 
 def project_equilibrium(x: FloatArray, Gs: FloatArray, w: FloatArray, weight: FloatArray | None = None) -> None:

@@ -253,11 +253,12 @@ class ClarabelBackend(Backend):
         return found
 
     # -- solving -----------------------------------------------------------------------------
-    def prepare_deadline(self) -> None:
+    def prepare_deadline(self, Gs: FloatArray, Ts: FloatArray | None = None,
+                         torque_limits: FloatArray | None = None) -> None:
         """Every solver of the re-solve ladder (REFINE_TRIES) built now, not in the tick that first needs it
         (with the data the backend was built with: Clarabel equilibrates by it; built on first use, each
         takes that tick's), and the polish's compiled functions loaded (Backend.prepare_deadline)."""
-        super().prepare_deadline()
+        super().prepare_deadline(Gs, Ts, torque_limits)
         for which in range(len(REFINE_TRIES)):
             self._refine_solver(which)
 

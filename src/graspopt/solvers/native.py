@@ -19,9 +19,11 @@ iterations against ~18 cold (docs/decisions.md, "Native solver: warm start from 
 
 Deadline (:attr:`graspopt.solvers.base.Backend.deadline_at`, written by ForcePlanner every tick):
 the compiled kernel cannot be interrupted and cannot read a clock, so each kernel run gets an
-iteration limit, the time left divided by the measured cost of an iteration (:attr:`NativeBackend.
-iteration_time`: measured by :meth:`NativeBackend.prepare_deadline`, then after every run, the
-largest recent cost, DECAY_PER_RUN); a run that the limit stopped, or a step that finds no time left
+iteration limit, the time left divided by COST_MARGIN times the measured cost of an iteration
+(:attr:`NativeBackend.iteration_time`: measured by :meth:`NativeBackend.prepare_deadline`, then a
+running mean over the runs, RUN_WEIGHT, a run slowed by the machine counted at most OUTLIER times the
+estimate: a budget is a count of the kernel's iterations, which the machine's pauses do not change);
+a run that the limit stopped, or a step that finds no time left
 (a second run, the active set's Newton steps, the Clarabel fallback with its own iteration budget
 FALLBACK_ITERATIONS), ends the tick with :data:`graspopt.status.DEADLINE`.
 """
@@ -71,8 +73,8 @@ from graspopt.status import (
     USER_LIMIT,
 )
 
-__all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "DECAY_PER_RUN", "FALLBACK_ITERATIONS", "NativeBackend",
-           "KernelProblem", "STATUS_MAP", "calibration_vector", "dual_certified"]
+__all__ = ["CALIBRATION_TOL", "CERTIFY_DUAL", "CERTIFY_GAP", "COST_MARGIN", "FALLBACK_ITERATIONS", "NativeBackend",
+           "KernelProblem", "OUTLIER", "RUN_WEIGHT", "STATUS_MAP", "calibration_vector", "dual_certified"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -99,10 +101,15 @@ STATUS_MAP: dict[str, str] = {
 CERTIFY_GAP = 1e-7
 CERTIFY_DUAL = 1e-8
 
-#: under a deadline: the estimate of an iteration's cost is the largest cost measured since, each older
-#: measurement weighted down by this factor per run (a run slowed by the machine shortens the next
-#: ticks' budgets for a few dozen runs, not for ever)
-DECAY_PER_RUN = 0.9
+#: under a deadline: the estimate of an iteration's cost follows each run's cost (its wall time over its
+#: iterations + 1) with this weight (a running mean over ~10 runs); a run that the machine paused counts
+#: as at most OUTLIER times the estimate (measured on the shared 2-core machine: a 4-contact iteration
+#: 25-45 us, single runs up to 20x that)
+RUN_WEIGHT = 0.1
+OUTLIER = 4.0
+#: under a deadline: a run gets the iterations that the time left pays for at COST_MARGIN times the
+#: estimated cost (the iterations near the solution refine their solves: up to ~2x the first ones)
+COST_MARGIN = 1.5
 #: under a deadline: the Clarabel fallback's iterations in one tick, all its solves together (its own
 #: budget, besides the time left; ClarabelBackend's ``iteration_budget``)
 FALLBACK_ITERATIONS = 100
@@ -294,7 +301,7 @@ class NativeBackend(Backend):
         capped = False
         if self.deadline_at is not None:
             # the iterations the time left pays for (the run's fixed cost: one more); none: the tick is over
-            budget = math.floor((self.deadline_at - time.perf_counter()) / self.iteration_time) - 1
+            budget = math.floor((self.deadline_at - time.perf_counter()) / (COST_MARGIN * self.iteration_time)) - 1
             if not budget >= 1:
                 raise OutOfTime
             capped = budget < self._max_iter
@@ -309,21 +316,23 @@ class NativeBackend(Backend):
         if self.deadline_at is not None:
             self.settings[ipm.SETTINGS["max_iter"][0]] = self._max_iter
             cost = (time.perf_counter() - begin) / (self.last_iterations + 1)
-            self.iteration_time = max(cost, DECAY_PER_RUN * self.iteration_time)
+            cost = min(cost, OUTLIER * self.iteration_time)
+            self.iteration_time += RUN_WEIGHT * (cost - self.iteration_time)
             if capped and status == USER_LIMIT:  # the deadline's budget stopped it
                 raise OutOfTime
         return status, self._x[kp.new_of]
 
-    def prepare_deadline(self) -> None:
+    def prepare_deadline(self, Gs: FloatArray, Ts: FloatArray | None = None,
+                         torque_limits: FloatArray | None = None) -> None:
         """The Clarabel fallback built now, with the grip transform the backend was built with (under a
         deadline it gets FALLBACK_ITERATIONS a tick), and
-        :attr:`iteration_time` measured: two cold kernel runs on the layout's program with the grip
+        :attr:`iteration_time` measured: cold kernel runs on the layout's program with the grip
         transform the backend was built with and no wrench (the first loads the kernel from numba's
-        cache), the second timed; the polish's compiled functions loaded (Backend.prepare_deadline)."""
-        super().prepare_deadline()
+        cache), the median of three more; the polish's compiled functions loaded (Backend.prepare_deadline)."""
+        super().prepare_deadline(Gs, Ts, torque_limits)
         fallback = self._fallback_backend(self._Gs0)
         fallback.iteration_budget = FALLBACK_ITERATIONS
-        fallback.prepare_deadline()
+        fallback.prepare_deadline(Gs, Ts, torque_limits)
         data, b = self.program.data.copy(), self.program.b.copy()
         self.program.fill(data, b, self._Gs0, np.zeros(6))
         settings = self.settings.copy()
@@ -332,14 +341,14 @@ class NativeBackend(Backend):
         kp = self.kp
         n, m = self.program.n, self.program.m
         x, s, z, info = np.zeros(n), np.zeros(m), np.zeros(m), np.zeros(ipm.N_INFO)
-        cost = 0.0
-        for _ in range(2):
+        costs = []
+        for _ in range(4):
             begin = time.perf_counter()
             ipm.conic_solve(self.program.indptr, kp.indices, data, b, self.kp.q.copy(), self.kp.p_diag.copy(),
                             kp.x_new, self._tb_q, self._tb_p, self._no_calibration, kp.cone_type, kp.cone_start,
                             kp.cone_dim, kp.blk_start, kp.row_kind, kp.twin, kp.upos, settings, x, s, z, info)
-            cost = (time.perf_counter() - begin) / (int(info[1]) + 1)
-        self.iteration_time = max(cost, self.iteration_time)
+            costs.append((time.perf_counter() - begin) / (int(info[1]) + 1))
+        self.iteration_time = float(np.median(costs[1:]))
 
     def solve(
         self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None = None,
