@@ -112,7 +112,7 @@ def _keep(stats: dict[str, Any], case: dict[str, Any], limit: int = 20) -> None:
 
 
 def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage],
-                 deadline: float | None = None) -> None:
+                 deadline: float | None = None, cpu: float = 0.0) -> None:
     stats["ticks"][loop] += 1
     if dt > stats["max_tick_s"][loop]:
         stats["max_tick_s"][loop] = dt
@@ -121,6 +121,11 @@ def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught:
         excess = dt - deadline
         if excess > stats["max_over_deadline_s"].get(loop, -np.inf):
             stats["max_over_deadline_s"][loop] = excess
+        # the tick's CPU time (time.thread_time): what the budgets bound, without the machine's pauses
+        if cpu - deadline > stats["max_cpu_over_deadline_s"].get(loop, -np.inf):
+            stats["max_cpu_over_deadline_s"][loop] = cpu - deadline
+        if cpu - deadline > DEADLINE_SLACK:
+            stats["cpu_over_deadline"][loop] += 1
         if excess > DEADLINE_SLACK:
             stats["over_deadline"][loop] += 1
             if len(stats["late"]) < 20:
@@ -156,7 +161,7 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
             if rng.random() < FAULT_RATE:
                 kind = str(rng.choice(PLANNER_FAULTS))
                 P, N, w = _planner_fault(kind, P, N, w, rng)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.thread_time()
             try:
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
@@ -166,7 +171,7 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
                 continue
             finally:
                 _record_tick(stats, "planner", f"seed {seed} {kind}", time.perf_counter() - start, caught,
-                             planner.deadline)
+                             planner.deadline, time.thread_time() - cpu)
                 done += 1
                 if progress is not None:
                     progress.update(1)
@@ -237,7 +242,7 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
         if rng.random() < FAULT_RATE:
             kind = str(rng.choice(SENSOR_FAULTS))
             q, F, M, wrench = _sensor_fault(kind, q, F, M, rng)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.thread_time()
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -246,7 +251,8 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
             stats["exceptions"].append(f"controller {kind}: {type(exc).__name__}: {exc}"[:300])
             continue
         finally:
-            _record_tick(stats, "controller", kind, time.perf_counter() - start, caught, planner.deadline)
+            _record_tick(stats, "controller", kind, time.perf_counter() - start, caught, planner.deadline,
+                         time.thread_time() - cpu)
             if progress is not None:
                 progress.update(1)
         stats["status"][f"controller:{kind}:{cmd.reason if cmd.held else 'ok'}"] += 1
@@ -283,7 +289,8 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backen
     stats: dict[str, Any] = {"ticks": Counter(), "max_tick_s": {"planner": 0.0, "controller": 0.0},
                              "optimal": Counter(), "status": Counter(), "exceptions": [], "unsafe_optimal": [],
                              "warnings": Counter(), "slowest": {}, "repro": [], "bad_held": [],
-                             "over_deadline": Counter(), "max_over_deadline_s": {}, "late": []}
+                             "over_deadline": Counter(), "max_over_deadline_s": {}, "late": [],
+                             "cpu_over_deadline": Counter(), "max_cpu_over_deadline_s": {}}
     n_planner = int(round(LOOPS[loops] * ticks))
     start = time.perf_counter()
     with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr, mininterval=1.0,
@@ -299,6 +306,8 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backen
         "ticks": dict(stats["ticks"]), "total_ticks": sum(stats["ticks"].values()),
         "wall_s": wall, "ticks_raised": len(stats["exceptions"]), "bad_plans_held": len(stats["bad_held"]),
         "over_deadline": dict(stats["over_deadline"]), "max_over_deadline_s": stats["max_over_deadline_s"],
+        "cpu_over_deadline": dict(stats["cpu_over_deadline"]),
+        "max_cpu_over_deadline_s": stats["max_cpu_over_deadline_s"],
         "late_ticks": stats["late"], "bad_held": stats["bad_held"][:20],
         "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
         "slowest_tick": stats["slowest"],
@@ -332,7 +341,10 @@ def main(argv: list[str] | None = None) -> int:
         excess = {k: f"{v * 1e3:+.2f} ms" for k, v in result["max_over_deadline_s"].items()}
         print(f"soak: ticks raised {result['ticks_raised']}; bad plans held {result['bad_plans_held']}; "
               f"longest tick minus its deadline {excess}, ticks over deadline + {DEADLINE_SLACK * 1e3:g} ms "
-              f"{result['over_deadline']} (deadline {result['deadline']})")
+              f"{result['over_deadline']} (deadline {result['deadline']}); in CPU time (the machine's pauses "
+              f"left out): longest minus deadline "
+              f"{ {k: f'{v * 1e3:+.2f} ms' for k, v in result['max_cpu_over_deadline_s'].items()} }, "
+              f"over deadline + {DEADLINE_SLACK * 1e3:g} ms {result['cpu_over_deadline']}")
         for line in result["late_ticks"][:10]:
             print("  late: " + line)
         print(f"soak: {result['total_ticks']} ticks ({result['ticks']}) in {result['wall_s']:.1f} s, "
