@@ -12,7 +12,8 @@ from graspopt import Contact, Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.testing import random_contact, random_grasp, random_wrench
 
 
-def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] | None:
+def independent_minmax(grasp: Grasp, wrench: np.ndarray, floors: np.ndarray | None = None
+                       ) -> tuple[float, float] | None:
     """The min-max problem written in world coordinates, with cvxpy's own inv_pos.
 
     Shares no code with the planner: forces are world 3-vectors, the normal and
@@ -20,13 +21,15 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     inv_pos(d) is poorly conditioned when d is far from 1, so the problem is
     solved twice, the second time as inv_pos(d / s) / s with s = d from the first.
     Returns the optimum and the objective evaluated at the solution (an upper
-    bound on the optimum), or None when infeasible.
+    bound on the optimum), or None when infeasible.  ``floors`` (per contact, N): the slip
+    distances are kept at least that far from zero (the planner's own floors, which near the
+    load limit move the optimum).
     """
     s = np.ones(len(grasp))
     # the first solve only finds the scales: at 1e-8, since unscaled inv_pos can stop Clarabel
     # short of 1e-10 (a contact 1e-4 N from slip beside one at F_crush)
     for tol in (1e-8, 1e-10):
-        result = _independent_minmax(grasp, wrench, s, tol)
+        result = _independent_minmax(grasp, wrench, s, tol, floors)
         if result is None:
             return None
         value, at_solution, d = result
@@ -34,7 +37,7 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray) -> tuple[float, float] 
     return value, at_solution
 
 
-def _independent_minmax(grasp, wrench, s, tol):
+def _independent_minmax(grasp, wrench, s, tol, floors=None):
     # the reference's own "inaccurate" warnings: its value is checked against ours anyway
     k = len(grasp)
     f = cp.Variable((k, 3))
@@ -59,7 +62,8 @@ def _independent_minmax(grasp, wrench, s, tol):
             d = c.mu * f_n - f_t
             N = np.sqrt(c.mu**2 + 1)
         margins.append(d)
-        cons += [d >= 0, f_n >= c.f_min, f_n <= c.f_crush]
+        floor = 0.0 if floors is None else float(floors[i]) * N  # d is N times the slip distance
+        cons += [d >= floor, f_n >= c.f_min, f_n <= c.f_crush]
         if c.active:
             eps = c.alpha * cp.abs(f_n - c.f_nom)
             if c.beta > 0:

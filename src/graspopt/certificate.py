@@ -284,7 +284,9 @@ class Certificate:
 
     @property
     def proven(self) -> bool:
-        return math.isfinite(self.lower_bound) and _within(self.gap, self.value)
+        """The gap within CERTIFY_RTOL |value| + CERTIFY_ATOL on both sides: a plan more than that below
+        its own lower bound is outside the program (feasible only to looser tolerances) and proves nothing."""
+        return math.isfinite(self.lower_bound) and _within(abs(self.gap), self.value)
 
     def check(self) -> bool:
         """Recompute the bound from the stored numbers: y in K*, the box holds ``value``'s level set,
@@ -296,7 +298,7 @@ class Certificate:
         if not (lo <= hi).all():
             return False
         bound, _ = lower_bound(self.conic, y, lo, hi)
-        return bound == self.lower_bound and self.lower_bound <= self.value + CERTIFY_ATOL and self.proven
+        return bool(bound == self.lower_bound) and self.proven
 
     def as_dict(self) -> dict[str, object]:
         return {"value": self.value, "lower_bound": self.lower_bound, "gap": self.gap,
