@@ -37,8 +37,8 @@ if TYPE_CHECKING:
     from graspopt.capacity import LoadCapacity
 
 __all__ = [
-    "SPHERE_RADIUS", "near_limit_wrench", "opposed_geometry", "random_contact", "random_grasp", "random_unit",
-    "random_wrench",
+    "SPHERE_RADIUS", "near_limit_wrench", "opposed_geometry", "random_contact", "random_grasp", "random_mixed_grasp",
+    "random_unit", "random_wrench",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -185,6 +185,36 @@ def random_grasp(rng: np.random.Generator, k: int, *, model: str | None = None, 
     contacts = [random_contact(rng, p[i], n[i], model=model, active=not (passive and i == len(p) - 1))
                 for i in range(len(p))]
     return Grasp(contacts, origin=rng.normal(scale=0.01, size=3))
+
+
+def random_mixed_grasp(rng: np.random.Generator, k_min: int = 2, k_max: int = 8) -> Grasp:
+    """A :func:`random_grasp` of a random size and mix: k ~ U{k_min..k_max} contacts, each point or soft
+    at random, the last one passive one time in three.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the draws: k, whether a contact is passive, then :func:`random_grasp`'s.
+    k_min, k_max : int, default 2 and 8
+        Fewest and most contacts, 1 <= k_min <= k_max.
+
+    Returns
+    -------
+    Grasp
+        As :func:`random_grasp`.
+
+    Raises
+    ------
+    ValueError
+        ``k_min`` or ``k_max`` is not an integer >= 1, or ``k_min > k_max``.
+    """
+    lo, hi = _check_count(k_min), _check_count(k_max)
+    if lo > hi:
+        raise ValueError(f"k_min={lo}, k_max={hi}: k_min must be <= k_max")
+    _check_rng(rng)
+    k = int(rng.integers(lo, hi + 1))
+    passive = bool(rng.integers(0, 3) == 0)
+    return random_grasp(rng, k, passive=passive)
 
 
 def random_wrench(rng: np.random.Generator, force: float = 3.0, moment: float = 0.03) -> FloatArray:
