@@ -22,6 +22,7 @@ from graspopt.testing import (
     opposed_geometry,
     random_contact,
     random_grasp,
+    random_mixed_grasp,
     random_unit,
     random_wrench,
 )
@@ -144,10 +145,28 @@ def test_near_limit_wrench_is_the_stated_fraction_of_the_capacity():
     (lambda: random_wrench(np.random.default_rng(0), force=-1.0), "force="),
     (lambda: random_wrench(np.random.default_rng(0), moment=float("nan")), "moment="),
     (lambda: near_limit_wrench(1.0, 1e-3), "capacity="),
+    (lambda: random_mixed_grasp(np.random.default_rng(0), k_min=0), "^k_min=0: must be an integer >= 1"),
+    (lambda: random_mixed_grasp(np.random.default_rng(0), k_max=2.5), "^k_max=2.5: must be an integer >= 1"),
+    (lambda: random_mixed_grasp(np.random.default_rng(0), 5, 3), "^k_min=5, k_max=3: k_min must be <= k_max"),
+    (lambda: random_mixed_grasp(np.random.RandomState(0)), "rng="),
 ])
 def test_bad_input_names_the_field(call, field):
     with pytest.raises(ValueError, match=field):
         call()
+
+
+def test_mixed_grasps_cover_the_sizes_and_models_they_say():
+    """random_mixed_grasp: every size in [k_min, k_max], both models, a passive last contact about one time in
+    three (binomial: 300 draws, 100 expected, sd 8.2), and the same grasp from the same seed."""
+    rng = np.random.default_rng(5)
+    grasps = [random_mixed_grasp(rng) for _ in range(300)]
+    assert {len(g) for g in grasps} == set(range(2, 9))
+    assert {c.model for g in grasps for c in g.contacts} == {"point", "soft"}
+    passive = sum(not g.contacts[-1].active for g in grasps)
+    assert abs(passive - 100) <= 4 * 8.2, passive
+    assert all(c.active for g in grasps for c in g.contacts[:-1])
+    assert _fields(random_mixed_grasp(np.random.default_rng(9), 3, 3)) == \
+        _fields(random_mixed_grasp(np.random.default_rng(9), 3, 3))
 
 
 def test_a_gap_above_one_is_refused():

@@ -58,9 +58,9 @@ def _check_rng(rng: Any) -> np.random.Generator:
     return rng
 
 
-def _check_count(k: Any) -> int:
+def _check_count(k: Any, name: str = "k") -> int:
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
-        raise ValueError(f"k={shown(k)}: must be an integer >= 1 (the number of contacts)")
+        raise ValueError(f"{name}={shown(k)}: must be an integer >= 1 (the number of contacts)")
     return int(k)
 
 
@@ -208,7 +208,7 @@ def random_mixed_grasp(rng: np.random.Generator, k_min: int = 2, k_max: int = 8)
     ValueError
         ``k_min`` or ``k_max`` is not an integer >= 1, or ``k_min > k_max``.
     """
-    lo, hi = _check_count(k_min), _check_count(k_max)
+    lo, hi = _check_count(k_min, "k_min"), _check_count(k_max, "k_max")
     if lo > hi:
         raise ValueError(f"k_min={lo}, k_max={hi}: k_min must be <= k_max")
     _check_rng(rng)
