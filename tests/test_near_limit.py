@@ -45,15 +45,27 @@ naming it (KNOWN_BUGS; none now).
 from __future__ import annotations
 
 import os
+import warnings
 from collections import Counter
 
+import cvxpy as cp
 import numpy as np
 import pytest
-from helpers import below_floor, max_eps, plan_defects, regression_case
+from helpers import below_floor, max_eps, plan_defects, regression_case, slip_distances
 from test_capacity import bisection_capacity
+from test_planner import true_objective
 
-from graspopt import ForcePlan, ForcePlanner, InfeasibleGraspError, SolverError, load_capacity, plan_batch, plan_forces
-from graspopt.testing import near_limit_wrench, random_grasp, random_wrench
+from graspopt import (
+    ForcePlan,
+    ForcePlanner,
+    Grasp,
+    InfeasibleGraspError,
+    SolverError,
+    load_capacity,
+    plan_batch,
+    plan_forces,
+)
+from graspopt.testing import near_limit_wrench, random_contact, random_grasp, random_mixed_grasp, random_wrench
 
 #: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
 pytestmark = pytest.mark.long
@@ -354,6 +366,323 @@ def test_a_two_finger_vertex_at_1e4_is_the_exact_optimum() -> None:
     terms = np.abs(c_opt).max() * np.linalg.cond(G) + np.abs(c_opt).sum()
     rtol = 8 * np.finfo(float).eps * terms / float(slip_distances(grasp, c_opt)[1])
     assert rtol < 1e-5  # still far tighter than the 13% the backends missed this vertex by before
+    for backend in SOCP:
+        plan = _plan(backend, grasp, w)
+        assert plan is not None and plan.status == "optimal", (backend, plan and plan.info)
+        assert plan_defects(plan, grasp, w) == [], backend
+        assert abs(max_eps(grasp, plan) - optimum) <= rtol * optimum, (backend, max_eps(grasp, plan), optimum)
+
+
+# ------------------------------------------------------------------ the exactness battery at 1 - 1e-4
+
+#: Random grasps of graspopt.testing.random_mixed_grasp (2-8 contacts, point and soft, the last passive
+#: one time in three), each loaded to 1 - 1e-4 of its own capacity along a random direction;
+#: GRASPOPT_NEAR_LIMIT_BATTERY sets how many seeds are drawn (those with a capacity above 1e-3 are kept).
+BATTERY_SEEDS = tuple(range(10_000, 10_000 + int(os.environ.get("GRASPOPT_NEAR_LIMIT_BATTERY", "240"))))
+#: Salisbury-hand grasps with random contact parameters and one or two joints' torque limits at 0.6-0.9
+#: of what the hand-free capacity plan needs, so that they bind (ForcePlanner and plan_forces; plan_batch
+#: plans bare grasps only).
+HAND_SEEDS = tuple(range(20_000, 20_000 + int(os.environ.get("GRASPOPT_NEAR_LIMIT_HAND_BATTERY", "24"))))
+BATTERY_GAP = 1e-4
+BATTERY_COUNTS: dict[str, Counter[str]] = {}
+#: the best reference found per case (independent_optimum balanced at a plan, when that did better)
+REFERENCES: dict[str, tuple[float, float]] = {}
+
+
+def independent_optimum(grasp, w, jac=None, limits=None, balance=None) -> tuple[float, float]:
+    """The min-max optimum of the program, written in world coordinates (test_planner's model, eq. 3 with
+    eq. 10 / eq. 2 literally) with the program's slip floors (every slip slack, in force units, at least
+    MARGIN_FLOOR mu F_crush: docs/theory.md, "The slip floors") and, with a hand, |tau| <= limits,
+    tau = sum_i J_i' [f_i; m_i n_i].  Solved twice by Clarabel at 1e-10, the second time with each
+    inv_pos scaled by its slack from the first (test_planner.independent_minmax's balancing).
+
+    Returns (t*, the reference's own uncertainty, relative): t* is the solver's objective, and the
+    uncertainty the larger of (a) the relative difference between t* and max eps evaluated literally at
+    the reference's own solution and (b) sum_j |lambda_j| |residual_j| / t*, the first-order move of the
+    optimum that the solution's equilibrium residuals (dual values lambda_j, per N or N*m) account for.
+    ``balance``: the slacks to balance with (e.g. a plan's, helpers.slip_distances times each contact's
+    norm), one solve at 1e-10; a reformulation that leaves the optimum where it is."""
+    from graspopt.layout import MARGIN_FLOOR
+
+    k = len(grasp)
+    scale = np.ones(k) if balance is None else np.maximum(np.asarray(balance, dtype=float), 1e-12)
+    found = (np.nan, np.inf)  # no answer: no reference
+    for tol in (1e-8, 1e-10) if balance is None else (1e-10,):
+        f = cp.Variable((k, 3))
+        m = cp.Variable(k)
+        t = cp.Variable()
+        o = grasp.origin
+        cons, slacks = [], []
+        moment = w[3:]
+        for i, c in enumerate(grasp.contacts):
+            r = c.position - o
+            moment = moment + cp.hstack([r[1] * f[i, 2] - r[2] * f[i, 1], r[2] * f[i, 0] - r[0] * f[i, 2],
+                                         r[0] * f[i, 1] - r[1] * f[i, 0]]) + m[i] * c.normal
+            f_n = f[i] @ c.normal
+            f_t = cp.norm((np.eye(3) - np.outer(c.normal, c.normal)) @ f[i], 2)
+            if c.model == "soft":
+                K = c.torsion
+                d = K * c.mu * f_n - c.mu * cp.abs(m[i]) - K * f_t
+                norm = np.sqrt(K**2 + c.mu**2 + K**2 * c.mu**2)
+                floor = MARGIN_FLOOR * c.mu * c.f_crush * K
+            else:
+                cons.append(m[i] == 0)
+                d = c.mu * f_n - f_t
+                norm = np.sqrt(c.mu**2 + 1)
+                floor = MARGIN_FLOOR * c.mu * c.f_crush
+            slacks.append(d)
+            cons += [d >= floor, f_n >= c.f_min, f_n <= c.f_crush]
+            slip = c.beta * norm / scale[i] * cp.inv_pos(d / scale[i]) if c.beta > 0 else 0.0
+            if c.active:
+                cons.append(c.alpha * cp.abs(f_n - c.f_nom) + slip <= t)
+            elif c.beta > 0:
+                cons.append(slip <= t)
+        equilibrium = [cp.sum(f, axis=0) + w[:3] == 0, moment == 0]
+        cons += equilibrium
+        if jac is not None:
+            tau = sum(jac[i].T @ cp.hstack([f[i], m[i] * grasp.contacts[i].normal]) for i in range(k))
+            rows = np.isfinite(limits)
+            cons.append(cp.abs(tau[rows]) <= limits[rows])
+        problem = cp.Problem(cp.Minimize(t), cons)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)
+        except cp.error.SolverError:
+            continue  # (the balanced solve's failure leaves the first's answer and its uncertainty)
+        assert problem.status in ("optimal", "optimal_inaccurate"), problem.status
+        scale = np.maximum(np.array([float(d.value) for d in slacks]), 1e-12)
+        value = float(problem.value)
+        literal = true_objective(grasp, f.value, m.value)
+        residual = np.concatenate([np.sum(f.value, axis=0) + w[:3], np.atleast_1d(moment.value)])
+        duals = np.concatenate([np.atleast_1d(e.dual_value) for e in equilibrium])
+        moved = float(np.abs(duals) @ np.abs(residual))
+        found = value, max(abs(literal - value), moved) / value
+    return found
+
+
+def _hand_case(seed: int):
+    """(grasp, d, capacity, hand with its torque limits, q): the Salisbury hand on a sphere, random contact
+    parameters per fingertip (graspopt.testing.random_contact's ranges), one or two joints limited."""
+    from graspopt import Hand, Sphere
+
+    rng = np.random.default_rng(seed)
+    hand = _salisbury()
+    obj = Sphere([0.0, 0.0, 0.105], 0.03)
+    q = _salisbury_q()
+    placed = hand.grasp(q, obj, mu=0.5, f_nom=1.0, f_crush=20.0, model="point")  # the geometry; parameters drawn below
+    contacts = [random_contact(rng, c.position, c.normal, active=not (i == 2 and seed % 3 == 0))
+                for i, c in enumerate(placed.contacts)]
+    grasp = Grasp(contacts, origin=placed.origin)
+    d = random_wrench(rng)
+    free = load_capacity(grasp, d)
+    tau = np.abs(hand.torque_map(q, grasp) @ free.plan.contact_vector)
+    limits = np.full(hand.nv, 100.0)
+    for j in rng.choice(np.flatnonzero(tau > 1e-6), size=int(rng.integers(1, 3)), replace=False):
+        limits[j] = rng.uniform(0.6, 0.9) * tau[j]
+    tight = hand.with_torque_limits(limits)
+    assert isinstance(tight, Hand)
+    return grasp, d, load_capacity(grasp, d, hand=tight, q=q), tight, q
+
+
+_HAND: dict[str, object] = {}
+
+
+def _salisbury():
+    from graspopt import Hand
+
+    if "hand" not in _HAND:
+        _HAND["hand"] = Hand.salisbury()
+    return _HAND["hand"]
+
+
+def _salisbury_q():
+    from graspopt import Sphere
+
+    if "q" not in _HAND:
+        _HAND["q"] = _salisbury().grasp_configuration(Sphere([0.0, 0.0, 0.105], 0.03))
+    return _HAND["q"]
+
+
+@pytest.fixture(scope="module")
+def battery():
+    """Per case: (label, grasp, w, hand, q, jac, the independent optimum, its uncertainty)."""
+    out = []
+    for seed in BATTERY_SEEDS:
+        rng = np.random.default_rng(seed)
+        grasp = random_mixed_grasp(rng)
+        d = random_wrench(rng)
+        try:
+            cap = load_capacity(grasp, d)
+        except InfeasibleGraspError:
+            continue
+        if cap.capacity <= 1e-3:
+            continue
+        w = near_limit_wrench(cap, BATTERY_GAP)
+        out.append((f"seed {seed} ({len(grasp)} contacts)", grasp, w, None, None, None,
+                    *independent_optimum(grasp, w)))
+    for seed in HAND_SEEDS:
+        try:
+            grasp, d, cap, hand, q = _hand_case(seed)
+        except InfeasibleGraspError:
+            continue
+        if cap.capacity <= 1e-3:
+            continue
+        w = near_limit_wrench(cap, BATTERY_GAP)
+        jac = hand.contact_jacobians(q, grasp.positions)
+        ref = independent_optimum(grasp, w, jac, np.asarray(hand.torque_limits))
+        out.append((f"hand seed {seed} (limits binding: {[b.name for b in cap.binding if b.kind == 'torque']})",
+                    grasp, w, hand, q, jac, *ref))
+    return out
+
+
+def _battery_plan(backend: str, grasp, w, hand, q) -> tuple[ForcePlan | None, str]:
+    """The backend's plan (None and why when it refused or flagged it)."""
+    if backend == "plan_forces":
+        try:
+            plan = plan_forces(grasp, w, hand=hand, q=q)
+        except (InfeasibleGraspError, SolverError) as exc:
+            return None, f"raised {type(exc).__name__}({getattr(exc, 'reason', None) or exc.status})"
+    elif backend == "plan_batch":
+        b = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
+        if b.status[0] != "optimal":
+            return None, f"flagged {b.status[0]} ({b.reason[0]})"
+        plan = ForcePlan.from_contact_vector(grasp, w, b.contact_vector[0], status="optimal", solve_time=0.0)
+    else:
+        plan = ForcePlanner(grasp, backend=backend, hand=hand, q=q).solve(w)
+    if plan.status != "optimal":
+        return None, f"flagged {plan.status} ({plan.info.get('reason')})"
+    return plan, ""
+
+
+#: Not met yet (strict; measured with the default 240 + 24 seeds, 246 cases): grasps still flagged at
+#: 1 - 1e-4 (bare: seeds 10008, 10052, 10144, 10166 for native, clarabel and plan_batch, 10166 for
+#: plan_forces; with the hand's torque limits, which the active set does not know: 6 of 22 per backend),
+#: and independent_optimum is itself not exact enough there: its uncertainty exceeds 1e-6 on ~60% of the
+#: cases and on ~8 it lies far below plans on which all four backends agree (seed 10048: 1859 against 11889).
+BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: 4 bare and 6 hand grasps flagged per backend, and the independent "
+                   "reference is not reliable there (see BATTERY_NOT_YET's comment)")
+
+
+@pytest.mark.xfail(strict=True, reason=BATTERY_NOT_YET)
+@pytest.mark.parametrize("backend", SOCP)
+def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
+    """At 1 - 1e-4 of its capacity every grasp of the battery gets an optimal plan that holds (plan_defects,
+    the joint torques within their limits) and whose max eps is the independent optimum t* within
+    EPS_RTOL (the plans' promise, problem.STAGE2_ACCEPT) plus the reference's own uncertainty
+    (independent_optimum).  A plan below t* by more than that must have used the checks' 1e-9 (N) slack:
+    counted right (as in the module notes), never below t* (1 - 1e-3)."""
+    counts = BATTERY_COUNTS.setdefault(backend, Counter())
+    counts.clear()
+    wrong = []
+    for label, grasp, w, hand, q, _jac, optimum, uncertainty in battery:
+        if backend == "plan_batch" and hand is not None:
+            continue  # plan_batch plans bare grasps only
+        optimum, uncertainty = REFERENCES.get(label, (optimum, uncertainty))
+        plan, why = _battery_plan(backend, grasp, w, hand, q)
+        if plan is None:
+            counts["not planned"] += 1
+            wrong.append(f"{label}: {why}")
+            continue
+        defects = plan_defects(plan, grasp, w)
+        if hand is not None:
+            tau = hand.torque_map(q, grasp) @ plan.contact_vector
+            over = np.abs(tau) - np.asarray(hand.torque_limits)
+            if over.max() > 1e-9 * np.asarray(hand.torque_limits).max():
+                defects.append(f"a joint torque {over.max():.3g} N*m over its limit")
+        mine = max_eps(grasp, plan)
+        if not uncertainty <= EPS_RTOL:  # the reference balanced at this plan's slacks instead (it may do better)
+            norms = np.array([np.sqrt(c.torsion**2 + c.mu**2 + (c.torsion * c.mu) ** 2) if c.is_soft
+                              else np.hypot(c.mu, 1.0) for c in grasp.contacts])
+            again = independent_optimum(grasp, w, _jac, None if hand is None else np.asarray(hand.torque_limits),
+                                        balance=slip_distances(grasp, plan.contact_vector) * norms)
+            if again[1] < uncertainty:
+                optimum, uncertainty = again
+                REFERENCES[label] = again
+        rtol = EPS_RTOL + uncertainty
+        if not defects and not (optimum * (1 - 1e-3) <= mine <= optimum * (1 + rtol)):
+            defects.append(f"max eps {mine!r} against the independent optimum {optimum!r} "
+                           f"(1 + {rtol:.3g} allowed)")
+        counts["reference uncertainty > 1e-6"] += not uncertainty <= 1e-6
+        if defects:
+            counts["wrong"] += 1
+            wrong.append(f"{label}: " + "; ".join(defects))
+        else:
+            counts["right"] += 1
+    print(f"\nbattery at 1 - {BATTERY_GAP:g}, {backend}: {dict(counts)} of {len(battery)} grasps")
+    assert not wrong, f"{backend}: {len(wrong)} grasps not exact:\n" + "\n".join(wrong)
+
+
+def _mixed_case(seed: int):
+    """graspopt.testing.random_mixed_grasp's grasp of ``seed``, its direction and capacity."""
+    rng = np.random.default_rng(seed)
+    grasp = random_mixed_grasp(rng)
+    d = random_wrench(rng)
+    return grasp, d, load_capacity(grasp, d)
+
+
+def test_a_converged_active_set_is_certified_at_1e4() -> None:
+    """Seed 0 of random_mixed_grasp (7 contacts, five at F_crush, one at f_min, one on its slip floor) at
+    1 - 1e-4: the native and Clarabel backends flagged it ("bound_missed", Clarabel's bound 3e-5 below the
+    optimum) because the active set's certificate held its own converged eps rows to 1e-9 of t, where
+    rounding leaves 5e-9 (eps = t (1 + h / r), slack r ~ 4e-7 N against forces ~30 N).  Now both certify
+    plan_forces' optimum (its stage-one bound and plan agree to 2e-10 here) within EPS_RTOL."""
+    grasp, _d, cap = _mixed_case(0)
+    w = near_limit_wrench(cap, 1e-4)
+    reference = plan_forces(grasp, w)
+    assert reference.status == "optimal" and plan_defects(reference, grasp, w) == []
+    optimum = max_eps(grasp, reference)
+    for backend in ("native", "clarabel"):
+        plan = ForcePlanner(grasp, backend=backend).solve(w)
+        assert plan.status == "optimal", (backend, plan.info)
+        assert plan_defects(plan, grasp, w) == [], backend
+        assert abs(max_eps(grasp, plan) - optimum) <= EPS_RTOL * optimum, (backend, max_eps(grasp, plan), optimum)
+
+
+def test_a_diverging_active_set_step_never_raises() -> None:
+    """Seed 137 of random_mixed_grasp at 1 - 1e-4: the active set's Newton step overflowed and numpy's
+    lstsq raised LinAlgError ("SVD did not converge") out of ForcePlanner.solve and plan_batch, which never
+    raise; a non-finite system is now "no step" and the plan is certified another way."""
+    grasp, _d, cap = _mixed_case(137)
+    w = near_limit_wrench(cap, 1e-4)
+    plan = ForcePlanner(grasp, backend="native").solve(w)
+    batch = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
+    assert plan.status == "optimal" and plan_defects(plan, grasp, w) == [], plan.info
+    assert batch.status[0] == "optimal", batch.reason[0]
+
+
+def test_a_one_internal_force_vertex_far_from_the_solver_is_the_exact_optimum() -> None:
+    """Seed 123 of random_mixed_grasp (a soft contact and a beta = 0 point contact, 1 - 1e-4 of a capacity of
+    5 mN): equilibrium leaves one internal force, and the optimum is where the point contact reaches F_crush.
+    Every SOCP backend flagged it or raised (solver_error): the kernel stopped with f_n 7e-4 below F_crush at a
+    bound 2.5x below the optimum, outside the active set's first guess (1e-4), and Clarabel failed outright
+    (NumericalError), in cvxpy too.  The optimum is found independently as in the seed 7025 test (the null
+    space of G); every backend plans it within that computation's rounding."""
+    import scipy.linalg
+
+    grasp, _d, cap = _mixed_case(123)
+    w = near_limit_wrench(cap, 1e-4)
+    soft, point = grasp.contacts
+    assert soft.is_soft and point.model == "point" and point.beta == 0.0
+    basis = scipy.linalg.null_space(grasp.G)
+    assert basis.shape[1] == 1
+    particular = np.linalg.lstsq(grasp.G, -w, rcond=None)[0]
+    fn = grasp.offsets[1] + 2
+    lam = (point.f_crush - particular[fn]) / basis[fn, 0]
+
+    def soft_eps(shift: float) -> float:
+        c = particular + (lam + shift) * basis[:, 0]
+        return soft.alpha * abs(c[2] - soft.f_nom) + soft.beta / float(slip_distances(grasp, c)[0])
+
+    optimum = soft_eps(0.0)
+    # the vertex is the optimum: away from F_crush the soft contact's eps grows (past it, infeasible)
+    assert soft_eps(-1e-6 * np.sign(basis[fn, 0])) > optimum
+    c_opt = particular + lam * basis[:, 0]
+    assert point.alpha * abs(c_opt[fn] - point.f_nom) < optimum
+    # its own rounding: c is off by ~u cond(G) |c|, carried into eps by the soft slip distance
+    terms = np.abs(c_opt).max() * np.linalg.cond(grasp.G) + np.abs(c_opt).sum()
+    rtol = 8 * np.finfo(float).eps * terms / float(slip_distances(grasp, c_opt)[0])
+    assert rtol < 1e-4  # (1.1e-5 here) far tighter than the factor 2.5 the solvers stopped at
     for backend in SOCP:
         plan = _plan(backend, grasp, w)
         assert plan is not None and plan.status == "optimal", (backend, plan and plan.info)

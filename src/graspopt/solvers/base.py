@@ -327,7 +327,12 @@ def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
 
 def _equilibrated_solve(J: FloatArray, rhs: FloatArray, rcond: float = 1e-14) -> FloatArray:
     """lstsq of J d = rhs after scaling J's rows and columns to max |entry| 1 (Ruiz, 8 passes):
-    the active set's Newton systems mix entries from 1e-9 to 1e9."""
+    the active set's Newton systems mix entries from 1e-9 to 1e9.  NaNs when J or rhs is not finite
+    (a diverging Newton iterate overflows) or LAPACK's SVD does not converge: every caller reads a
+    non-finite step as "no step" (numpy's LinAlgError escaped ForcePlanner.solve, 1 - 1e-4 of capacity)."""
+    nan = np.full(J.shape[1], np.nan)
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(rhs))):
+        return nan
     r = np.ones(J.shape[0])
     c = np.ones(J.shape[1])
     M = J.copy()
@@ -340,12 +345,35 @@ def _equilibrated_solve(J: FloatArray, rhs: FloatArray, rcond: float = 1e-14) ->
         M /= cm[None, :]
         r /= rm
         c /= cm
-    step, *_ = np.linalg.lstsq(M, rhs * r, rcond=rcond)
+    try:
+        step, *_ = np.linalg.lstsq(M, rhs * r, rcond=rcond)
+    except np.linalg.LinAlgError:
+        return nan
     return step * c
+
+
+#: How close (relative to F_crush) f_n must be to F_crush or f_min for active_set_optimum to put that
+#: limit in its first active set, tried in turn: the first as tight as the stalled answers usually are,
+#: the second for a vertex the interior-point answer stopped farther from (seen at 1 - 1e-4 of capacity:
+#: two contacts, one internal force, the kernel's f_n 7e-4 below F_crush at a bound 2.5x below the
+#: optimum, Clarabel failing outright).  A limit in the set that does not bind at the optimum gets a
+#: multiplier of the wrong sign and is dropped, so a wider first guess costs rounds, never the certificate.
+ACTIVE_SET_NEAR: tuple[float, ...] = (1e-4, 1e-2)
 
 
 def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
                        rounds: int = 12) -> tuple[FloatArray, float] | None:
+    """:func:`_active_set_optimum_near` (the method, documented there) from each first active set of
+    ACTIVE_SET_NEAR in turn: the first certified (x*, t*), or None."""
+    for near in ACTIVE_SET_NEAR:
+        found = _active_set_optimum_near(x, t, Gs, w, layout, rounds, near)
+        if found is not None:
+            return found
+    return None
+
+
+def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
+                            rounds: int = 12, near: float = 1e-4) -> tuple[FloatArray, float] | None:
     """The min-max optimum (x*, t*) near an approximate solution (x, t), certified by its KKT conditions; None if not.
 
     For an interior-point answer that stalled near the load limit (its KKT solves lost their
@@ -358,7 +386,8 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     with the rows (every h concave, so the program is convex): equilibrium Gs x + w (lambda free);
     per counted contact with beta > 0 whose eps is within 1e-3 of t, h = r(x) - beta c / (t - alpha
     |f_n - F_nom|) (r the slip cone's slack, eps <= t); with beta = 0 and alpha > 0, h = t - alpha
-    |f_n - F_nom|; a contact on its slip floor, h = r - floor target; f_n at F_crush or f_min.  A
+    |f_n - F_nom|; a contact on its slip floor, h = r - floor target; f_n within ``near`` F_crush of F_crush
+    or f_min, h = f_n - that limit.  A
     soft contact's moment ~0 is held at 0, its |m| term replaced by a free multiplier sigma
     (a supergradient of -mu |m| at 0 is any value in [-mu, mu]); a tangential force ~0 likewise
     (f_t = 0 held, a free 2-vector sigma: a supergradient of -||f_t|| at 0 is any vector of norm
@@ -366,9 +395,10 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
     ~ 1e11 stalled Newton's method).
 
     Certified when the conditions hold to 1e-9 (relative), every inequality's lambda >= 0,
-    |sigma| <= mu times its contact's lambdas (||sigma|| <= them for f_t), and every constraint outside the set holds at
-    (x*, t*): the KKT conditions of a convex program, so t* is the optimum whatever the solver
-    that gave (x, t).  A multiplier of the wrong sign drops its row and the method goes on.
+    |sigma| <= mu times its contact's lambdas (||sigma|| <= them for f_t), and every constraint outside the
+    set holds at (x*, t*) (the set's own rows hold by |h| <= 1e-14 of the force scale): the KKT conditions
+    of a convex program, so t* is the optimum whatever the solver that gave (x, t).  A multiplier of the
+    wrong sign drops its row and the method goes on.
     """
     L = layout
     n = L.n_vars
@@ -421,9 +451,9 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
             lin_rows.append(i)
         if B[i] == 0.0 and r0[i] <= target[i] * 10.0:
             floor_rows.append(i)
-        if fn0[i] >= L.f_crush[i] * (1.0 - 1e-4):
+        if fn0[i] >= L.f_crush[i] * (1.0 - near):
             crush_rows.append(i)
-        elif fn0[i] <= L.f_min[i] + 1e-4 * L.f_crush[i]:
+        elif fn0[i] <= L.f_min[i] + near * L.f_crush[i]:
             fmin_rows.append(i)
     for _attempt in range(6):
         kinds = ([("eq", r) for r in range(6)] + [("eps", i) for i in eps_rows] + [("lin", i) for i in lin_rows]
@@ -573,15 +603,19 @@ def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, l
         if released:
             y = yy
             continue
-        # the constraints outside the set hold at (x*, t*)
+        # the constraints outside the set hold at (x*, t*).  A contact whose eps row is in the set holds
+        # it by |h| <= 1e-14 scale (above), which is all rounding allows: its eps = t (1 + h / r), and
+        # near the load limit r is a difference of terms 1e8 times larger (seen: eps / t - 1 = 5e-9 at
+        # a converged row, 1 - 1e-4 of capacity), so it is not held to 1e-9 again here
         x_opt, t_opt = yy[:n], float(yy[n])
         r = slip_slack(L, x_opt)
         fn = x_opt[fni]
+        in_set = set(eps_rows) | set(lin_rows)
         for i in range(L.k):
             if r[i] < target[i] - 1e-13 * scale or fn[i] > L.f_crush[i] * (1.0 + 1e-12) or \
                     fn[i] < L.f_min[i] - 1e-12 * L.f_crush[i]:
                 return None
-            if counted[i]:
+            if counted[i] and i not in in_set:
                 eps_i = alpha[i] * abs(fn[i] - L.f_nom[i]) + (B[i] / r[i] if B[i] > 0.0 else 0.0)
                 if eps_i > t_opt * (1.0 + 1e-9):
                     return None

@@ -148,6 +148,7 @@ class ClarabelBackend(Backend):
                                              clarabel_settings(SOLVE_OPTIONS))
         self._refined: dict[int, clarabel.DefaultSolver] = {}
         self._answers: list[FloatArray] = []  # this tick's solves (z), for the active set's starts
+        self._failed_iterate: FloatArray | None = None  # the last failed solve's finite iterate (this tick)
         self.last_iterations = 0
 
     def _set_weight(self, weight: float) -> None:
@@ -233,6 +234,25 @@ class ClarabelBackend(Backend):
                     return found
         return found
 
+    def _from_failed_iterate(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, true_eps: Any
+                             ) -> tuple[FloatArray, float] | None:
+        """solvers.base.certified_optimum from the last iterate of this tick's failed solves (as Clarabel left
+        it, then projected onto equilibrium), for a bare min-max tick; (x*, t*) or None.  Near the load limit
+        Clarabel can fail outright ("NumericalError": seen at 1 - 1e-4 of capacity, two contacts and one
+        internal force) where it stopped 2.5e-7 (relative) from the optimum's vertex; the certificate is the
+        active set's KKT conditions, whatever the start."""
+        z, self._failed_iterate = self._failed_iterate, None
+        if z is None or self.objective != "minmax" or Ts is not None or true_eps is None:
+            return None
+        for project in (False, True):
+            xz = z[: self.layout.n_vars].copy()
+            if project:
+                project_equilibrium(xz, Gs, w)
+            found = certified_optimum(xz, float(z[self.i_t]), Gs, w, self.layout, true_eps)
+            if found is not None:
+                return found
+        return None
+
     # -- solving -----------------------------------------------------------------------------
     def _run(self, solver: clarabel.DefaultSolver, data: FloatArray, b: FloatArray
              ) -> tuple[str, FloatArray | None]:
@@ -248,6 +268,8 @@ class ClarabelBackend(Backend):
         status = STATUS_MAP.get(str(sol.status), SOLVER_ERROR)
         z = np.asarray(sol.x, dtype=float)
         if status not in ACCEPTED or z.shape != (self.n_z,) or not np.all(np.isfinite(z)):
+            if z.shape == (self.n_z,) and np.all(np.isfinite(z)):
+                self._failed_iterate = z  # where it stopped: a start for the active set (solve)
             return (status if status not in ACCEPTED else SOLVER_ERROR), None
         return status, z
 
@@ -258,6 +280,7 @@ class ClarabelBackend(Backend):
         layout = self.layout
         n = layout.n_vars
         self.program.fill(self.A_data, self.b, Gs, w, Ts, torque_limits)
+        self._failed_iterate = None
         iterations = 0
         if self.tie_break and not self.scale.calibrated:  # first tick: t* of the pure min-max problem
             self._set_weight(0.0)
@@ -283,7 +306,11 @@ class ClarabelBackend(Backend):
             info.update(tie_break_failed=True, iterations=int(info["iterations"]) + self.last_iterations)  # type: ignore[call-overload]
             unique = False
         if z is None:
-            return BackendResult(None, status, info)
+            found = self._from_failed_iterate(Gs, w, Ts, true_eps)
+            if found is None:
+                return BackendResult(None, status, info)
+            info.update(t=found[1], active_set=True, unique=False, clarabel_status=status)
+            return BackendResult(found[0], OPTIMAL, info)
         x1 = z[:n].copy()
         polish(x1, Gs, w, layout, z[self.program.i_delta], Ts, torque_limits)
         if self.objective == "minmax":
