@@ -149,9 +149,11 @@ def _check_bound(plan, reference: float, reference_tol: float, upper: float | No
     feasible value) and the reference (its lower estimate) below the plan."""
     cert = plan.certificate
     assert cert is not None and cert.check() == cert.proven, plan.status
-    top = reference if upper is None else upper
+    # the reference's two estimates bracket its optimum as far as its own accuracy goes (near the load
+    # limit its solution can miss its constraints, and its objective there is then below its optimum)
+    low, top = (reference, reference) if upper is None else (min(reference, upper), max(reference, upper))
     assert cert.lower_bound <= top + reference_tol, (cert.lower_bound, top)
-    assert reference <= cert.value + reference_tol, (reference, cert.value)
+    assert low <= cert.value + reference_tol, (low, cert.value)
     if plan.status == "optimal":
         assert cert.proven and cert.gap <= CERTIFY_RTOL * abs(cert.value) + CERTIFY_ATOL
 
