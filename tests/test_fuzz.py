@@ -33,6 +33,7 @@ from graspopt import analytic as A
 from graspopt import sensing as S
 from graspopt.control import AdaptiveGrip, NormalForceController
 from graspopt.exceptions import GraspOptError
+from graspopt.status import STATUSES
 
 #: a long battery (`python -m pytest --full`, tests/conftest.py), run with every RuntimeWarning an error
 pytestmark = [pytest.mark.long, pytest.mark.filterwarnings("error::RuntimeWarning")]
@@ -46,6 +47,8 @@ FUZZ = settings(max_examples=_EXPLORE or 80, deadline=None, derandomize=not _EXP
 LAW = settings(max_examples=2 * _EXPLORE or 300, deadline=None, derandomize=not _EXPLORE)
 CALLS: Counter[str] = Counter()
 ESCAPED: list[str] = []
+#: the least number of hostile and plausible calls the whole module makes
+MIN_CALLS = 5000
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -56,6 +59,9 @@ def _report():
     checks = {k: v for k, v in CALLS.items() if k.startswith("check:")}
     print(f"\nfuzz: {calls} calls of {len([k for k in CALLS if ':' not in k])} entry points, {refused} refused "
           f"with a documented exception; independent checks run: {checks}")
+    # the battery's size is part of its promise (measured when the module runs whole, not with -k)
+    if len([k for k in CALLS if ":" not in k]) >= 20:
+        assert calls >= MIN_CALLS, f"the fuzz battery made {calls} calls, fewer than its {MIN_CALLS}"
 
 
 def documented(label: str, fn):
@@ -577,9 +583,44 @@ def test_plan_forces_input(salisbury, _planner_grasps, which, seed, junk, scale,
     if plan is not None and plan.status == "optimal":
         CALLS["check:plan_forces_independent"] += 1
         assert plan_defects(plan, grasp, w) == []
+        assert plan.certificate is not None and plan.certificate.proven and plan.certificate.check()
 
 
-def test_planner_exceptions_of_issue_12() -> None:
+tick_vector = st.one_of(junk_vector, st.lists(st.floats(-1e13, 1e13), min_size=6, max_size=6))
+
+
+@settings(max_examples=_EXPLORE or 400, deadline=None, derandomize=not _EXPLORE,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(which=st.integers(0, 2), seed=st.integers(0, 2**16), scale=st.floats(0.0, 4.0), bad=st.integers(0, 7),
+       junk=tick_vector, move=st.floats(-0.02, 0.02), objective=st.sampled_from(["minmax", "sum", "min_normal"]),
+       backend=st.sampled_from(["native", "native", "clarabel"]))
+def test_force_planner_ticks(_planner_grasps, which, seed, scale, bad, junk, move, objective, backend) -> None:
+    """One tick of hostile or plausible numbers: never raises, a known status, and a plan that says
+    "optimal" carries a certificate that checks (graspopt.certificate) and passes the independent checks."""
+    grasp = _planner_grasps[which]
+    planner = _TICK_PLANNERS.setdefault((which, objective, backend), go.ForcePlanner(grasp, objective, backend))
+    rng = np.random.default_rng(seed)
+    w = random_wrench(rng) * scale
+    P, N = grasp.positions + move * rng.normal(size=grasp.positions.shape), grasp.normals
+    args = {0: (junk, None, None), 1: (w, junk, None), 2: (w, None, junk), 3: (w, P * 1e11, N)}.get(bad, (w, P, N))
+    plan = documented("ForcePlanner.solve", lambda: planner.solve(*args))  # (a wrong shape is a ValueError)
+    if plan is None:
+        assert bad in (0, 1, 2), "a right-shaped tick raised"
+        return
+    assert plan.status in STATUSES
+    if plan.status == "optimal":
+        CALLS["check:optimal_certified"] += 1
+        cert = plan.certificate
+        assert cert is not None and cert.proven and cert.check(), "an optimal plan without a verified certificate"
+        assert plan_defects(plan, plan.grasp, plan.wrench) == []
+    if plan.status.startswith("infeasible") and plan.certificate is not None:
+        assert plan.certificate.check() == (plan.status == "infeasible")
+
+
+_TICK_PLANNERS: dict = {}
+
+
+def test_planner_exceptions_that_used_to_escape() -> None:
     """The exceptions that used to escape are ValueErrors naming the field now."""
     c = go.Contact(position=[0, 0, -0.05], normal=[0, 0, 1], mu=0.5, torsion=0.005, f_nom=1.0, f_crush=20.0)
     for args, field in (((None, 0.5), "contact="), ((c, object()), "f_t="), ((c, [10**400]), "f_t="),
