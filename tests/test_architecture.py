@@ -17,7 +17,7 @@ SRC = Path(graspopt.__file__).parent
 LAYERS: dict[str, int] = {
     "_validate": 0, "_linalg": 0, "_jit": 0, "exceptions": 0, "status": 0,
     "contact": 1, "grasp": 1, "analytic": 1, "layout": 1,
-    "problem": 2, "certificate": 2,
+    "problem": 2, "certificate": 2, "_certificate_kernels": 2,
     "solution": 3,
     "solvers": 4, "kernels": 4,
     "planner": 5, "force_planner": 5, "batch": 5, "capacity": 5, "baseline": 5, "socp": 5, "diagnosis": 5,

@@ -33,11 +33,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
 
+from graspopt._certificate_kernels import CONE_CODES, certify_compiled, lower_bound_compiled, project_dual_compiled
 from graspopt.problem import NONNEG_CONE, SOC_CONE, ZERO_CONE, ConicProgram
 
 __all__ = [
@@ -87,8 +89,9 @@ class _Conic:
         """(A'y, |A|'|y|): the product and the size of its terms (for its rounding bound)."""
         rows = self.rows()
         prod = self.data * y[rows]
-        return (np.bincount(self.indices, weights=prod, minlength=self.n),
-                np.bincount(self.indices, weights=np.abs(prod), minlength=self.n))
+        aty = np.bincount(self.indices, weights=prod, minlength=self.n).astype(float, copy=False)
+        size = np.bincount(self.indices, weights=np.abs(prod), minlength=self.n).astype(float, copy=False)
+        return aty, size
 
     def dense(self) -> FloatArray:
         a = np.zeros((self.m, self.n))
@@ -204,6 +207,8 @@ def box_bounds(program: ConicProgram, value: float, *, forces_only: bool = False
 RAY_ANGLES = (0.0, *(sign * 10.0**e for e in range(-7, 0) for sign in (-1.0, 1.0)))
 #: rays of K* around the circle offered for every cone (a cone at or near its apex)
 CIRCLE_RAYS = 8
+#: added to each column's box width in dual_from_plan's weights (a fixed column still counts a little)
+WIDTH_PAD = 1e-12
 
 
 def candidate_rays(conic: _Conic, s: FloatArray) -> list[tuple[int, FloatArray]]:
@@ -309,26 +314,71 @@ def conic_of(program: ConicProgram, data: FloatArray, b: FloatArray) -> _Conic:
                   program.q.copy(), program.cones)
 
 
+def _plan_and_box(program: ConicProgram, data: FloatArray, b: FloatArray,
+                  c: FloatArray) -> tuple[_Conic, FloatArray, float, FloatArray, FloatArray]:
+    """(conic, z, V, lo, hi) of :func:`optimality_certificate`: the program's copy, the plan's completion,
+    its value and the box of the level V (1 + CERTIFY_RTOL) + CERTIFY_ATOL."""
+    conic = conic_of(program, data, b)
+    z = complete(program, c)
+    value = float(conic.q @ z)
+    top = value * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL
+    lo, hi = box_bounds(program, top if math.isfinite(top) else 0.0)
+    return conic, z, value, lo, hi
+
+
+@lru_cache(maxsize=64)
+def _cone_arrays(cones: tuple[tuple[str, int], ...]) -> tuple[IntArray, IntArray, IntArray, bool]:
+    """(kinds as CONE_CODES, first rows, sizes, whether the compiled path takes them: every
+    second-order cone 3-D) of a program's cones."""
+    kinds = np.array([CONE_CODES[kind] for kind, _ in cones], dtype=np.int64)
+    dims = np.array([d for _, d in cones], dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(dims)[:-1]]).astype(np.int64)
+    return kinds, starts, dims, all(d == 3 for kind, d in cones if kind == SOC_CONE)
+
+
+_RAY_ANGLES = np.array(RAY_ANGLES)
+
+
+def _compiled_dual(conic: _Conic, z: FloatArray, lo: FloatArray, hi: FloatArray,
+                   start: FloatArray | None) -> tuple[FloatArray, float]:
+    """(y, LB): ``start`` projected onto K* or (None) dual_from_plan's point, and lower_bound's bound of it,
+    computed by the compiled kernels (:mod:`graspopt._certificate_kernels`); the reference functions
+    where the kernels do not take the cones."""
+    kinds, starts, dims, compiled = _cone_arrays(conic.cones)
+    if not compiled:
+        point = project_dual(start, conic.cones) if start is not None else dual_from_plan(conic, z, hi - lo + WIDTH_PAD)
+        return point, lower_bound(conic, point, lo, hi)[0]
+    if start is not None:
+        point = np.array(start, dtype=float)
+        project_dual_compiled(kinds, starts, dims, point)
+        return point, lower_bound_compiled(conic.indptr, conic.indices, conic.data, conic.b, conic.q, lo, hi, point)
+    point = np.empty(conic.m)
+    bound = certify_compiled(conic.indptr, conic.indices, conic.data, conic.b, conic.q, kinds, starts, dims,
+                             z, lo, hi, WIDTH_PAD, _RAY_ANGLES, CIRCLE_RAYS, point)
+    return point, bound
+
+
 def optimality_certificate(program: ConicProgram, data: FloatArray, b: FloatArray, c: FloatArray,
                            y: FloatArray | None = None) -> Certificate:
     """The certificate of a plan (contact vector ``c``, N, N*m) of the program filled with ``data`` and ``b``.
 
     The plan's value V is q'z at its completion (:func:`complete`: the true max eps for "minmax").  The
     box is that of the level V (1 + CERTIFY_RTOL) + CERTIFY_ATOL (the optimum lies in it whenever the
-    plan is feasible to within the certificate's own tolerance); the dual point is ``y`` (a solver's)
-    or, when that does not prove the plan, :func:`dual_from_plan`'s.  The better bound is kept.
+    plan is feasible to within the certificate's own tolerance); the dual point is ``y`` (a solver's, of
+    shape (m,); a non-finite one is passed over) or, when that does not prove the plan,
+    :func:`dual_from_plan`'s.  The better bound is kept.  Computed by the compiled kernels
+    (:mod:`graspopt._certificate_kernels`), which compute what the reference functions do.
     """
-    conic = conic_of(program, data, b)
-    z = complete(program, c)
-    value = float(conic.q @ z)
-    top = value * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL
-    lo, hi = box_bounds(program, top if math.isfinite(top) else 0.0)
+    conic, z, value, lo, hi = _plan_and_box(program, data, b, c)
     if not (np.isfinite(z).all() and math.isfinite(value)):
         return Certificate(value, -math.inf, np.zeros(conic.m), lo, hi, conic)
+    if y is not None:
+        y = np.asarray(y, dtype=float)
+        if y.shape != (conic.m,):
+            raise ValueError(f"y: shape {y.shape} must be the program's ({conic.m},): one multiplier a row")
     best: Certificate | None = None
-    for start in ([y] if y is not None else []) + [None]:
-        point = project_dual(start, conic.cones) if start is not None else dual_from_plan(conic, z, hi - lo + 1e-12)
-        bound, _ = lower_bound(conic, point, lo, hi)
+    for start in ([y] if y is not None and np.isfinite(y).all() else []) + [None]:
+        point, bound = _compiled_dual(conic, z, lo, hi, start)
         cert = Certificate(value, bound, point, lo, hi, conic)
         if best is None or cert.lower_bound > best.lower_bound:
             best = cert
