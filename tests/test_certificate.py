@@ -195,43 +195,50 @@ def certificate_cases(rng: np.random.Generator, n: int):
         yield grasp, w
 
 
-def _cases_against_the_independent_model(seed: int, n: int) -> tuple[int, int]:
+def _cases_against_the_independent_model(seed: int, n: int) -> tuple[int, int, int]:
+    """(plans proven, plans checked, plans compared with the independent model) over n cases.
+
+    The independent model is the reference where it is accurate: its optimum and its objective at its
+    own solution agree to 1e-6 (near the load limit its solves stall or fail, and its solution can miss
+    its constraints by more than the slip distances: there only the certificate's own check and
+    LB <= plan are asserted, the bound being proven by its construction and tested above)."""
     rng = np.random.default_rng(seed)
-    proven = checked = 0
+    proven = checked = compared = 0
     for grasp, w in certificate_cases(rng, n):
         layout = Layout.from_grasp(grasp)
         try:
             reference = independent_minmax(grasp, w, layout.floor)
-        except cp.error.SolverError:  # the reference failed (near the load limit): Clarabel on the program
-            program, data, b = filled(layout, grasp, w)
-            status, z, _ = clarabel_solve(program, data, b)
-            reference = (float(z[program.i_t]), float(z[program.i_t])) if status in ("Solved", "AlmostSolved") \
-                else None
+        except cp.error.SolverError:
+            reference = ()
         if reference is None:
             continue
-        # the reference's optimum and its objective at its own solution (an upper bound on the optimum
-        # where that solution is feasible)
-        value, at_solution = reference
+        sound = bool(reference) and abs(reference[1] - reference[0]) <= 1e-6 * abs(reference[0])
         for backend in ("native", "clarabel"):
             plan = ForcePlanner(grasp, backend=backend).solve(w)
-            if plan.status in ("optimal", "optimal_inaccurate"):
-                _check_bound(plan, value, reference_tolerance(plan, w), upper=at_solution)
-                checked += 1
-                proven += plan.status == "optimal"
-    return proven, checked
+            if plan.status not in ("optimal", "optimal_inaccurate"):
+                continue
+            checked += 1
+            proven += plan.status == "optimal"
+            cert = plan.certificate
+            assert cert is not None and cert.check() == cert.proven and cert.lower_bound <= cert.value * (1 + 1e-6)
+            if sound:
+                compared += 1
+                _check_bound(plan, reference[0], reference_tolerance(plan, w), upper=reference[1])
+    return proven, checked, compared
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_the_independent_optimum_lies_between_the_bound_and_the_plan(seed):
-    proven, checked = _cases_against_the_independent_model(seed, 16)
-    assert checked >= 16
+    proven, checked, compared = _cases_against_the_independent_model(seed, 16)
+    assert checked >= 16 and compared >= 0.6 * checked
     assert proven >= 0.9 * checked  # a not-proven plan is flagged, never "optimal" (asserted per plan)
 
 
 @pytest.mark.long
 def test_two_thousand_grasps_bound_the_independent_optimum_and_prove_their_plans():
-    proven, checked = _cases_against_the_independent_model(100, 1000)
-    assert checked >= 2000
+    proven, checked, compared = _cases_against_the_independent_model(100, 1100)
+    print(f"\ncertificates: {proven} of {checked} plans proven, {compared} compared with the independent model")
+    assert checked >= 2000 and compared >= 1500
     assert proven == checked, f"{checked - proven} of {checked} plans not proven within {CERTIFY_RTOL:g}"
 
 

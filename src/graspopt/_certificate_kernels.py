@@ -26,9 +26,9 @@ import math
 
 import numpy as np
 
-from graspopt._jit import njit
+from graspopt._jit import njit, prange
 
-__all__ = ["CONE_CODES", "certify_compiled", "lower_bound_compiled", "project_dual_compiled"]
+__all__ = ["CONE_CODES", "certify_compiled", "certify_many_compiled", "lower_bound_compiled", "project_dual_compiled"]
 
 #: the integer code of each cone kind in the kernels' ``kinds`` array
 CONE_CODES = {"zero": 0, "nonneg": 1, "soc": 2}
@@ -551,3 +551,16 @@ def certify_compiled(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, 
             y[o + t] += lam * c_dir[jj, t]
     project_dual_compiled(kinds, starts, dims, y)
     return lower_bound_compiled(indptr, indices, data, b, q, lo, hi, y)
+
+
+@njit(cache=True, parallel=True)
+def certify_many_compiled(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, b: np.ndarray, q: np.ndarray,
+                          kinds: np.ndarray, starts: np.ndarray, dims: np.ndarray, z: np.ndarray, lo: np.ndarray,
+                          hi: np.ndarray, pad: float, angles: np.ndarray, n_circle: int, y: np.ndarray,
+                          bound: np.ndarray) -> None:
+    """:func:`certify_compiled` of many plans of one layout at once, in parallel over the plans: row p of
+    ``data``, ``b``, ``z``, ``lo``, ``hi`` is plan p's; its dual point goes to ``y[p]`` and its bound to
+    ``bound[p]`` (plan_batch's certificates)."""
+    for p in prange(z.shape[0]):
+        bound[p] = certify_compiled(indptr, indices, data[p], b[p], q, kinds, starts, dims, z[p], lo[p], hi[p],
+                                    pad, angles, n_circle, y[p])

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt import problem
 from graspopt._jit import njit, prange
 from graspopt._validate import MAX_MAGNITUDE, float_array
-from graspopt.certificate import Certificate, Certifier
+from graspopt.certificate import CERTIFY_ATOL, CERTIFY_RTOL, Certificate, Certifier
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
 from graspopt.kernels import grip_transform_compiled
@@ -295,13 +295,11 @@ def plan_batch(
                            np.where(solved, "optimal_inaccurate", kernel_status))
     # graspopt's own proof of each plan (graspopt.certificate): a checked lower bound on the optimum
     lower = np.full(nb, np.nan)
-    certifier = Certifier(build_program(layout, objective))
-    for g in np.flatnonzero(status_good == "optimal"):
-        certifier.fill(Gs[g], W[idx[g]])
-        cert = certifier.optimal(c[g])
-        lower[g] = cert.lower_bound
-        if not cert.proven:
-            status_good[g] = "not_certified"
+    sure = np.flatnonzero(status_good == "optimal")
+    bounds, values = Certifier(build_program(layout, objective)).lower_bounds(Gs[sure], W[idx[sure]], c[sure])
+    lower[sure] = bounds
+    proven = np.abs(values - bounds) <= CERTIFY_RTOL * np.abs(values) + CERTIFY_ATOL  # (a NaN gap: unproven)
+    status_good[sure[~proven]] = "not_certified"
     # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
     out = _empty(B, layout, k)
     out["status"][:] = "bad_input"

@@ -39,11 +39,17 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import nnls
 
-from graspopt._certificate_kernels import CONE_CODES, certify_compiled, lower_bound_compiled, project_dual_compiled
+from graspopt._certificate_kernels import (
+    CONE_CODES,
+    certify_compiled,
+    certify_many_compiled,
+    lower_bound_compiled,
+    project_dual_compiled,
+)
 from graspopt.problem import NONNEG_CONE, SOC_CONE, ZERO_CONE, ConicProgram
 
 __all__ = [
-    "CERTIFY_ATOL", "CERTIFY_RTOL", "Certificate", "FarkasCertificate", "box_bounds", "complete",
+    "CERTIFY_ATOL", "CERTIFY_RTOL", "Certificate", "exact_lower_bound", "FarkasCertificate", "box_bounds", "complete",
     "Certifier", "candidate_rays", "dual_from_plan", "farkas_certificate", "force_rows", "lower_bound",
     "optimality_certificate", "project_dual",
 ]
@@ -138,6 +144,47 @@ def lower_bound(conic: _Conic, y: FloatArray, lo: FloatArray, hi: FloatArray) ->
     value = -float(by.sum()) + float(box.sum())
     terms = float(np.abs(by).sum() + np.abs(box).sum())
     return value - 2.0 * (conic.m + conic.n + 2) * _U * terms, r
+
+
+_SPLIT = 134217729.0  # 2^27 + 1: Dekker's splitting constant for float64
+
+
+def _two_product(a: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(p, e) with p + e == a * b exactly (Dekker's TwoProduct), elementwise; exact unless a product
+    under- or overflows (|a b| below 1e-290 or above 1e290; :func:`exact_lower_bound` allows for the first)."""
+    p = a * b
+    ca, cb = _SPLIT * a, _SPLIT * b
+    ah, bh = ca - (ca - a), cb - (cb - b)
+    al, bl = a - ah, b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return p, e
+
+
+def exact_lower_bound(conic: _Conic, y: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
+    """:func:`lower_bound`'s bound with the sums done exactly: every product split error-free
+    (:func:`_two_product`) and every sum correctly rounded (math.fsum), so the allowance shrinks to the
+    rounding of r itself (u |r_j| max(|lo_j|, |hi_j|) a column) and of the result.  Near the load limit
+    the multipliers reach ~1e8 and lower_bound's worst-case allowance (gamma_n times the terms' sizes)
+    costs more than the 1e-6 the plan must be proven within; this one does not."""
+    rows = conic.rows()
+    p, e = _two_product(conic.data, y[rows])
+    order = np.argsort(conic.indices, kind="stable")
+    cols = conic.indices[order]
+    bounds = np.searchsorted(cols, np.arange(conic.n + 1))
+    pe = np.stack([p[order], e[order]], axis=1)
+    r = np.array([math.fsum([float(conic.q[j]), *pe[bounds[j]:bounds[j + 1]].ravel().tolist()])
+                  for j in range(conic.n)])
+    terms: list[float] = []
+    for values in _two_product(-conic.b, y):
+        terms += values.tolist()
+    lo_p, lo_e = _two_product(r, lo)
+    hi_p, hi_e = _two_product(r, hi)
+    pick_lo = (lo_p + lo_e) <= (hi_p + hi_e)
+    terms += np.where(pick_lo, lo_p, hi_p).tolist() + np.where(pick_lo, lo_e, hi_e).tolist()
+    value = math.fsum(terms)
+    allowance = float(_U * (np.abs(r) * np.maximum(np.abs(lo), np.abs(hi))).sum())  # r's own rounding
+    allowance += 2.0 * _U * abs(value) + 1e-290 * (len(terms) + len(p))  # the result's; underflowed products
+    return value - allowance * (1.0 + 8.0 * _U * (conic.n + 2))  # (the allowance's own sum, rounded up)
 
 
 def complete(program: ConicProgram, c: FloatArray) -> FloatArray:
@@ -302,8 +349,9 @@ class Certificate:
         lo, hi = self.lo, self.hi
         if not (lo <= hi).all():
             return False
-        bound, _ = lower_bound(self.conic, y, lo, hi)
-        return bool(bound == self.lower_bound) and self.proven
+        # the stored bound is no more than what the exact sums prove from the stored numbers (it is either
+        # theirs or the compiled kernel's worst-case one, lower_bound's, which never exceeds them)
+        return bool(self.lower_bound <= exact_lower_bound(self.conic, y, lo, hi)) and self.proven
 
     def as_dict(self) -> dict[str, object]:
         return {"value": self.value, "lower_bound": self.lower_bound, "gap": self.gap,
@@ -382,6 +430,10 @@ def optimality_certificate(program: ConicProgram, data: FloatArray, b: FloatArra
     for start in ([y] if y is not None and np.isfinite(y).all() else []) + [None]:
         point, bound = _compiled_dual(conic, z, lo, hi, start)
         cert = Certificate(value, bound, point, lo, hi, conic)
+        if not cert.proven and np.isfinite(point).all():
+            # the worst-case rounding allowance may be what is missing (multipliers of ~1e8 near the load
+            # limit): the same point's bound with exact sums
+            cert = Certificate(value, max(bound, exact_lower_bound(conic, point, lo, hi)), point, lo, hi, conic)
         if best is None or cert.lower_bound > best.lower_bound:
             best = cert
         if cert.proven:
@@ -541,6 +593,42 @@ class Certifier:
     def optimal(self, c: FloatArray, y: FloatArray | None = None) -> Certificate:
         """:func:`optimality_certificate` of the plan ``c`` on the last filled numbers."""
         return optimality_certificate(self.program, self._data, self._b, c, y)
+
+    def lower_bounds(self, Gs: FloatArray, w: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(lower bounds (B,), plan values (B,)) of B plans of this layout at once (no torque rows): grip
+        transforms ``Gs`` (B, 6, n_vars), wrenches ``w`` (B, 6), contact vectors ``c`` (B, n_vars); the
+        compiled certificate of each, in parallel, and the exact-sum bound of the same point where that
+        does not prove a plan (:func:`optimality_certificate`'s rule, without keeping the certificates)."""
+        program = self.program
+        B = len(c)
+        data = np.repeat(program.data[None], B, axis=0)
+        data[:, program.g_pos] = Gs[:, program.g_src[0], program.g_src[1]]
+        b = np.repeat(program.b[None], B, axis=0)
+        b[:, :6] = -w
+        z = np.array([complete(program, row) for row in c]) if B else np.zeros((0, program.n))
+        values = z @ program.q
+        lo0, hi0 = box_bounds(program, 1.0)
+        per_unit = hi0 - box_bounds(program, 0.0)[1]  # the columns whose upper bound is the level (u, e, t)
+        top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
+        lo = np.repeat(lo0[None], B, axis=0)
+        hi = box_bounds(program, 0.0)[1][None] + top[:, None] * per_unit[None]
+        bounds = np.full(B, -math.inf)
+        kinds, starts, dims, compiled = _cone_arrays(program.cones)
+        good = np.isfinite(z).all(axis=1) & np.isfinite(values)
+        rows = np.flatnonzero(good)
+        y = np.zeros((len(rows), program.m))
+        if compiled and len(rows):
+            out = np.empty(len(rows))
+            certify_many_compiled(program.indptr, program.indices, data[rows], b[rows], program.q, kinds, starts,
+                                  dims, z[rows], lo[rows], hi[rows], WIDTH_PAD, _RAY_ANGLES, CIRCLE_RAYS, y, out)
+            bounds[rows] = out
+        for i, p in enumerate(rows):
+            if compiled and _within(abs(values[p] - bounds[p]), values[p]):
+                continue
+            conic = conic_of(program, data[p], b[p])
+            point = y[i] if compiled else dual_from_plan(conic, z[p], hi[p] - lo[p] + WIDTH_PAD)
+            bounds[p] = max(bounds[p], exact_lower_bound(conic, point, lo[p], hi[p]))
+        return bounds, values
 
     def infeasible(self, y: FloatArray | None = None) -> FarkasCertificate:
         """:func:`farkas_certificate` on the last filled numbers."""

@@ -261,10 +261,9 @@ class ForcePlanner:
         )
         self.backend_name = self.backend.name
         self.tie_break = bool(self.backend.tie_break)
-        # graspopt's own proof of each answer, on its own copy of the cone program (the QP backends
-        # solve another problem: their plans carry no certificate)
-        self._certifier = None if self.backend_name.startswith("qp") else \
-            Certifier(build_program(self.layout, objective, n_torque=n_torque))
+        # graspopt's own proof of each answer, on its own copy of the cone program (a QP backend solves
+        # another problem: its plans carry the cone program's bound, which measures what the facets cost)
+        self._certifier = Certifier(build_program(self.layout, objective, n_torque=n_torque))
         self._deadline = self._check_deadline(deadline, len(grasp))
         self._origin_arr = np.asarray(grasp.origin, dtype=float)
         self._template_dicts = [dict(c.__dict__) for c in grasp.contacts]
@@ -559,12 +558,14 @@ class ForcePlanner:
         """The plan with its certificate (graspopt.certificate): "optimal" only when the checked lower bound
         proves it within CERTIFY_RTOL of the optimum; else "optimal_inaccurate", with the gap in
         ``info["certificate_gap"]`` and ``info["reason"] = "not_certified"``."""
-        if self._certifier is None:
-            return plan
         self._certifier.fill(Gs, w, Ts, self._limits)
         cert = self._certifier.optimal(plan.contact_vector)
         status = plan.status
-        if status == OPTIMAL and not cert.proven:
+        if self.backend_name.startswith("qp"):
+            # the QP solver's status is about its own problem (the limit surface as facets): kept; the
+            # certificate's gap is how far the plan is from the cone program's optimum
+            plan.info["certified"] = "own_problem"
+        elif status == OPTIMAL and not cert.proven:
             status = OPTIMAL_INACCURATE
             plan.info.update(reason="not_certified", certificate_gap=cert.relative_gap)
         return dataclasses.replace(plan, status=status, certificate=cert)
@@ -574,8 +575,6 @@ class ForcePlanner:
         """A flagged "infeasible" tick with graspopt's Farkas certificate (from the solver's, ``info["farkas_y"]``,
         or its own); "infeasible_inaccurate" when none could be proven.  ``info["infeasible_because"]``:
         the rows that carry it."""
-        if self._certifier is None:
-            return plan
         self._certifier.fill(Gs, w, Ts, self._limits)
         y = plan.info.pop("farkas_y", None)
         cert = self._certifier.infeasible(y if isinstance(y, np.ndarray) else None)

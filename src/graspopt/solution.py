@@ -90,8 +90,9 @@ class ForcePlan:
         graspopt's own proof (:mod:`graspopt.certificate`): for a plan, a checked lower bound on the
         optimum (``status == "optimal"`` only when it proves the plan within 1e-6 of it); for a
         flagged ``"infeasible"`` tick, the Farkas certificate that no plan exists.  ``check()``
-        recomputes it from its stored numbers.  None where nothing was proven (a QP backend's plan,
-        the analytic baselines).
+        recomputes it from its stored numbers.  A QP backend's plan carries the cone program's
+        certificate without its status depending on it (its gap: what the facets cost).  None where
+        nothing was computed (flagged ticks other than infeasible, the analytic baselines).
     """
 
     grasp: Grasp
