@@ -11,7 +11,9 @@ Two references, neither sharing code with graspopt's cone program:
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import warnings
 
 import cvxpy as cp
@@ -19,7 +21,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from graspopt import Contact, Grasp, Hand, InfeasibleGraspError, Sphere, load_capacity
+from graspopt import Contact, Grasp, Hand, InfeasibleGraspError, SolverError, Sphere, load_capacity
 from graspopt.capacity import parse_direction
 from graspopt.testing import random_grasp, random_unit
 
@@ -176,6 +178,8 @@ def test_capacity_matches_bisection_and_lp_bracket() -> None:
         assert plan.equilibrium_residual() <= 1e-8 * (1 + np.abs(result.wrench).max())
         assert plan.is_slip_safe(tol=1e-7) and plan.within_force_limits(tol=1e-7)
         assert result.binding and result.binding[0].slack <= 1e-6
+        assert result.status == "optimal" and result.certificate.check() and result.upper_bound_certificate.check()
+        assert result.capacity * (1 - 1e-8) <= ref <= result.upper_bound * (1 + 1e-8)
     print(f"load_capacity vs bisection: worst relative difference {worst:.2e} on {N_RANDOM} grasps")
     assert worst < 2e-6
 
@@ -310,6 +314,8 @@ def test_capacity_with_torque_limits_matches_bisection(salisbury_case) -> None:
         worst = max(worst, abs(result.capacity - ref) / ref)
         assert result.capacity <= free.capacity * (1 + 1e-7)
         assert np.all(np.abs(result.plan.joint_torques) <= limits * (1 + 1e-7))
+        assert result.status == "optimal" and result.certificate.check() and result.upper_bound_certificate.check()
+        assert result.capacity * (1 - 1e-8) <= ref <= result.upper_bound * (1 + 1e-8)
         kinds |= {b.kind for b in result.binding}
         if result.limit.kind == "torque":
             assert result.limit.name == hand.dof_names[result.limit.joint]
@@ -351,3 +357,224 @@ def test_cli_capacity_along_a_subnormal_direction_is_an_input_error(tmp_path, ca
     assert out == "" or "capacity: inf" not in out
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "must have a norm of at least" in lines[0], err
+
+
+# ------------------------------------------------------------------ extreme parameters: closed forms
+
+HALF_GAP = 0.05  # m: the opposed contacts sit at x = -HALF_GAP and x = +HALF_GAP
+
+
+def _opposed(mu: float, f_crush: float, model: str = "point") -> Grasp:
+    """Two opposed point contacts on the x axis, each pushing towards the other (origin between them).
+
+    Contact may refuse a parameter as implausible (the accepted ranges may narrow): then the case is
+    skipped, not failed."""
+    kw = dict(mu=mu, f_nom=0.5 * f_crush, f_crush=f_crush, model=model)
+    if model == "soft":
+        kw["torsion"] = 0.005
+    try:
+        return Grasp([Contact(position=(-HALF_GAP, 0, 0), normal=(1, 0, 0), **kw),
+                      Contact(position=(HALF_GAP, 0, 0), normal=(-1, 0, 0), **kw)])
+    except ValueError as exc:
+        pytest.skip(f"Contact refuses these parameters: {exc}")
+
+
+def opposed_capacity(mu: float, f_crush: float, d) -> float:
+    """s* of two opposed point contacts (f_min = 0) along d = [a, 0, c, 0, 0, b], by hand.
+
+    f_n1 = f_n0 + s a (x balance); my balance splits the z load equally and the mz moment is a
+    couple of tangential forces s b / (2 L) in y: both contacts carry |f_t| = s T, T =
+    sqrt((b / 2L)^2 + (c / 2)^2).  The lighter contact slips first while the heavier one is at F_crush:
+    s T = mu (F_crush - s |a|), so s* = mu F_crush / (T + mu |a|)."""
+    a, _, c, _, _, b = d
+    assert d[1] == d[3] == d[4] == 0
+    t = math.hypot(b / (2 * HALF_GAP), c / 2)
+    return mu * f_crush / (t + mu * abs(a))
+
+
+EXTREMES = [  # (mu, F_crush, direction): the findings first, then extremes a hand can meet
+    (1e12, 1e12, [0, 0, -1, 0, 0, 0]),        # Clarabel said "unbounded": SolverError
+    (0.5, 1e12, [0, 0, 0, 0, 0, 1e-12]),      # 7.1e18 reported, 5e22 by hand
+    (1e-12, 10.0, [0, 0, -1, 0, 0, 0]),       # 3.5e-13 "geometry" reported, 2e-11 by hand
+    (1e-3, 10.0, [0, 0, -1, 0, 0, 0]),
+    (10.0, 1e4, [0, 0, -1, 0, 0, 0]),
+    (1e-3, 1e4, [1, 0, 0, 0, 0, 1e-6]),
+    (0.5, 10.0, [1, 0, 0, 0, 0, 1e-6]),       # a force and a moment 1e6 times smaller
+    (0.5, 10.0, [0, 0, 0, 0, 0, 1e-6]),       # a pure moment of 1e-6 N*m
+    (10.0, 1e-2, [0, 0, -1e3, 0, 0, 1e-6]),
+    (1e-3, 1e4, [-2, 0, -1e-3, 0, 0, 1e-4]),
+]
+
+
+@pytest.mark.parametrize(("mu", "f_crush", "d"), EXTREMES)
+def test_extreme_parameters_match_the_closed_form_and_are_certified(mu, f_crush, d) -> None:
+    grasp = _opposed(mu, f_crush)
+    ref = opposed_capacity(mu, f_crush, d)
+    result = load_capacity(grasp, d)
+    assert result.capacity == pytest.approx(ref, rel=1e-6)
+    kinds = {b.kind for b in result.binding}
+    assert "slip" in kinds and "geometry" not in kinds, result.binding
+    assert np.isfinite(result.wrench).all() and np.isfinite(result.plan.contact_vector).all()
+    # the promise: capacity <= s* < upper_bound = capacity (1 + 1e-6) + 1e-9 load units
+    assert result.status == "optimal" and result.reason is None and result.certified
+    assert result.certificate.check() and result.upper_bound_certificate.check()
+    assert result.capacity <= ref * (1 + 1e-9) and ref < result.upper_bound  # (1e-9: the plan's equilibrium)
+    assert result.upper_bound <= result.capacity * (1 + 1e-6) + 1e-9 * result.load_unit * (1 + 1e-12)
+
+
+def test_soft_contacts_twist_closed_form() -> None:
+    """Two opposed soft contacts resist a moment about their axis by torsion alone: |m| <= K' f_n each, so
+    with f_n at F_crush, s* = 2 K' F_crush (mu > 0 plays no part: the f_t vanish)."""
+    for f_crush in (1e-2, 10.0, 1e4):
+        result = load_capacity(_opposed(0.5, f_crush, "soft"), [0, 0, 0, 1.0, 0, 0])
+        assert result.capacity == pytest.approx(2 * 0.005 * f_crush, rel=1e-6)
+        assert result.certified and result.status == "optimal"
+        assert {("crush", 0), ("crush", 1)} <= {(b.kind, b.contact) for b in result.binding}
+
+
+def test_a_weak_contact_among_strong_ones_is_named_by_its_dual() -> None:
+    """A contact 1e5 times weaker (mu F_crush) than the two others binds: reported by name, not "geometry".
+
+    The strong pair lies on the x axis and cannot produce mx; the weak soft contact at (0, -L, 0) does, by
+    its tangential f_z (mx = L |f_z|), so s* = L mu_w F_crush,w (the strong pair balances its forces)."""
+    strong = dict(mu=1.0, f_nom=100.0, f_crush=1000.0, model="point")
+    weak = dict(mu=0.1, f_nom=0.05, f_crush=0.1, torsion=0.005, model="soft")
+    grasp = Grasp([Contact(position=(-HALF_GAP, 0, 0), normal=(1, 0, 0), **strong),
+                   Contact(position=(HALF_GAP, 0, 0), normal=(-1, 0, 0), **strong),
+                   Contact(position=(0, -HALF_GAP, 0), normal=(0, 1, 0), **weak)])
+    result = load_capacity(grasp, [0, 0, 0, 1.0, 0, 0])
+    assert result.capacity == pytest.approx(HALF_GAP * 0.1 * 0.1, rel=1e-6) and result.certified
+    assert {("slip", 2), ("crush", 2)} <= {(b.kind, b.contact) for b in result.binding}
+
+
+# ------------------------------------------------------------------ the two certificates
+
+
+def _full_rank_case(rng: np.random.Generator, scales):
+    """A holdable random case whose grip transform has full rank (bisection's reference needs every
+    direction to be producible), with a direction of the given (force, moment) scales."""
+    while True:
+        grasp, _d, base = _feasible_case(rng)
+        sv = np.linalg.svd(grasp.G, compute_uv=False)
+        if sv[-1] > 1e-6 * sv[0]:
+            force, moment = scales
+            return grasp, np.concatenate([force * random_unit(rng), moment * random_unit(rng)]), base
+
+
+DIRECTION_SCALES = [(1.0, 0.0), (1.0, 1e-6), (0.0, 1e-6), (1e3, 1e-2), (1.0, 0.03), (1e-3, 1.0)]
+
+
+@pytest.mark.long
+def test_certificates_on_random_grasps_match_bisection() -> None:
+    """On 120 random grasps (graspopt.testing) and directions whose force and moment parts differ by up
+    to 1e6: both certificates proven and re-checked, and the independent bisection lands in the proven
+    bracket [capacity, upper_bound)."""
+    rng = np.random.default_rng(4242)
+    worst = 0.0
+    for trial in range(120):
+        grasp, d, base = _full_rank_case(rng, DIRECTION_SCALES[trial % len(DIRECTION_SCALES)])
+        result = load_capacity(grasp, d, base_wrench=base)
+        assert result.status == "optimal", result.reason
+        assert result.certificate.check() and result.upper_bound_certificate.check()
+        ref = bisection_capacity(grasp, d, base, rtol=1e-10)
+        # the bisection's own accuracy: its phase-one solves (1e-11) and its rtol
+        assert result.capacity * (1 - 1e-8) <= ref <= result.upper_bound * (1 + 1e-8), (trial, result.capacity, ref)
+        worst = max(worst, abs(result.capacity - ref) / ref)
+    print(f"certified capacity vs bisection: worst relative difference {worst:.2e} on 120 grasps")
+
+
+def test_the_checked_plan_holds_the_capacity_strictly() -> None:
+    """The plan of the certificate: equilibrium at base + capacity d, every limit met with no tolerance, and
+    re-checking it from its numbers gives the same; a plan moved outside a limit is not proven."""
+    grasp, d, base = _feasible_case(np.random.default_rng(3))
+    result = load_capacity(grasp, d, base_wrench=base)
+    cert = result.certificate
+    assert cert.proven and cert.check() and cert.slack >= 0.0
+    np.testing.assert_array_equal(result.plan.contact_vector, cert.contact_vector)
+    plan = result.plan
+    f_min = np.array([c.f_min for c in grasp.contacts])
+    f_crush = np.array([c.f_crush for c in grasp.contacts])
+    assert np.all(plan.margins >= 0) and np.all(plan.normal_forces >= f_min) and np.all(plan.normal_forces <= f_crush)
+    assert plan.equilibrium_residual() <= 1e-9 * (1 + np.abs(result.wrench).max())
+    # the binding contact pushed 1e-6 of F_crush harder along its normal: beyond a limit, or unbalanced
+    top = result.limit
+    moved = cert.contact_vector.copy()
+    moved[grasp.offsets[top.contact] + 2] += 1e-6 * grasp.contacts[top.contact].f_crush
+    broken = dataclasses.replace(cert, contact_vector=moved)
+    assert not broken.check()
+
+
+def test_the_farkas_certificate_is_of_the_upper_bound() -> None:
+    """The upper certificate is about the load base + upper_bound d (its b), proven and re-checked, and the
+    upper bound lies at most 1e-6 (+ 1e-9 load units) above the capacity."""
+    grasp, d, base = _feasible_case(np.random.default_rng(11))
+    result = load_capacity(grasp, d, base_wrench=base)
+    farkas = result.upper_bound_certificate
+    assert farkas.proven and farkas.check() and farkas.reasons
+    np.testing.assert_array_equal(-farkas.conic.b[:6], base + result.upper_bound * d)
+    assert result.capacity < result.upper_bound <= result.capacity * (1 + 1e-6) + 1e-9 * result.load_unit * (1 + 1e-12)
+    # the bisection's reference agrees that the upper bound is beyond the grasp and the capacity is not
+    violation = _Violation(grasp)
+    assert violation(base + result.upper_bound * d) > 0 >= violation(base + result.capacity * (1 - 1e-7) * d)
+
+
+# ------------------------------------------------------------------ refusals
+
+
+def _solver_returning(monkeypatch, change):
+    """load_capacity's Clarabel call with its answer changed by ``change(status, z, y)``."""
+    import graspopt.capacity as capacity
+
+    real = capacity._clarabel_solve
+
+    def solve(a, b, cones):
+        return change(*real(a, b, cones))
+
+    monkeypatch.setattr(capacity, "_clarabel_solve", solve)
+
+
+def test_a_capacity_that_is_not_finite_is_refused_without_an_optimal_status(monkeypatch) -> None:
+    """A solver answer whose load scale is inf is refused: SolverError with status "solver_error" (the
+    refusal used to carry the solver's "optimal"), and a message that says what to try."""
+    def infinite(status, z, y):
+        z = z.copy()
+        z[-1] = np.inf
+        return status, z, y
+
+    _solver_returning(monkeypatch, infinite)
+    grasp, d, base = _feasible_case(np.random.default_rng(9))
+    with pytest.raises(SolverError) as info:
+        load_capacity(grasp, d, base_wrench=base)
+    assert info.value.status == "solver_error"
+    assert "bring them closer" in str(info.value) and "report it" in str(info.value)
+
+
+def test_unbounded_is_a_solver_failure_that_says_so(monkeypatch) -> None:
+    """No grasp has an unbounded capacity (every F_crush is finite); a solver that says so has failed."""
+    _solver_returning(monkeypatch, lambda status, z, y: ("unbounded", z, y))
+    grasp, d, base = _feasible_case(np.random.default_rng(9))
+    with pytest.raises(SolverError, match="unbounded, which no grasp is") as info:
+        load_capacity(grasp, d, base_wrench=base)
+    assert info.value.status == "unbounded"
+
+
+def test_an_uncertified_answer_is_optimal_inaccurate_with_its_reason(monkeypatch) -> None:
+    """An exact answer 1e-5 beyond the optimum, and no inner program (its solve fails): no plan holds that
+    load, so the lower certificate fails and the status says so instead of "optimal"."""
+    calls = []
+
+    def second_fails(status, z, y):
+        calls.append(status)
+        if len(calls) == 1:
+            z = z.copy()
+            z[-1] *= 1 + 1e-5
+            return status, z, y
+        return "solver_error", z, y
+
+    _solver_returning(monkeypatch, second_fails)
+    grasp, d, base = _feasible_case(np.random.default_rng(9))
+    result = load_capacity(grasp, d, base_wrench=base)
+    assert result.status == "optimal_inaccurate" and not result.certified
+    assert result.reason.startswith("the plan at the capacity is not strictly inside every limit")
+    assert result.upper_bound_certificate.proven  # the other proof still holds
+    assert np.isfinite(result.capacity) and np.isfinite(result.wrench).all()
