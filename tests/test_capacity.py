@@ -578,3 +578,37 @@ def test_an_uncertified_answer_is_optimal_inaccurate_with_its_reason(monkeypatch
     assert result.reason.startswith("the plan at the capacity is not strictly inside every limit")
     assert result.upper_bound_certificate.proven  # the other proof still holds
     assert np.isfinite(result.capacity) and np.isfinite(result.wrench).all()
+
+
+def _demo_scene(tmp_path):
+    from importlib.resources import files
+
+    scene = tmp_path / "scene.toml"
+    scene.write_text(files("graspopt").joinpath("data/demo.toml").read_text())
+    return scene
+
+
+def test_cli_capacity_prints_its_proof(tmp_path, capsys) -> None:
+    from graspopt.cli import main
+
+    scene = _demo_scene(tmp_path)
+    assert main(["plan", str(scene), "--capacity=-z"]) == 0
+    out = capsys.readouterr().out
+    proof = next(line for line in out.splitlines() if line.startswith("proof:"))
+    assert proof.startswith("proof: optimal, certified: a checked plan holds ")
+    assert main(["plan", str(scene), "--capacity=-z", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["status"] == "optimal" and data["certified"] is True and data["reason"] is None
+    assert data["capacity"] < data["upper_bound"] <= data["capacity"] * (1 + 1e-6) + 1e-9 * data["load_unit"] * 1.01
+    assert data["certificate"]["proven"] and data["upper_bound_certificate"]["proven"]
+    assert data["proof"] == proof.removeprefix("proof: ")
+
+
+def test_cli_capacity_refusal_exits_non_zero(tmp_path, capsys, monkeypatch) -> None:
+    from graspopt.cli import main
+
+    _solver_returning(monkeypatch, lambda status, z, y: ("user_limit", z, y))
+    assert main(["plan", str(_demo_scene(tmp_path)), "--capacity=-z"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1
+    assert "no load capacity (solver_error)" in captured.err and "'user_limit'" in captured.err

@@ -275,8 +275,10 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     on top of the scene wrench.  0: computed (a load factor >= 1: the scene wrench is held); 1: the
     scene wrench cannot be held (a load factor below 1, or no capacity along a direction because
     the base wrench cannot be held), or the solver failed; a bad direction raises ValueError (2 in
-    :func:`main`).  The plan at the limit load has
-    contacts on their limits (eps = inf there): it is never reported as HELD.
+    :func:`main`).  The ``proof:`` line gives the result's status: "optimal" with both
+    certificates (capacity <= s* < upper bound), else "optimal_inaccurate" and why (the numbers are
+    printed all the same, exit status as above).  The plan at the limit load has
+    contacts a hair inside their limits (eps huge there): it is the edge, not a plan to run.
     """
     import numpy as np
 
@@ -313,6 +315,12 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
                    f"only {result.capacity:.4g} times it can ({100 * result.capacity:.3g} %; plan the scene to see "
                    "which limits it breaks)")
 
+    if result.status == "optimal":
+        proof = (f"optimal, certified: a checked plan holds {result.capacity:.9g}, a Farkas certificate shows "
+                 f"{result.upper_bound:.9g} cannot be held")
+    else:
+        proof = f"{result.status}, NOT certified: {clean(result.reason, 400)}"
+
     def who(b: Any) -> str:
         if b.contact is not None:
             return scene.names[b.contact] if b.contact < len(scene.names) else f"contact {b.contact}"
@@ -326,7 +334,7 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
         payload = {"scene": scene.source, "title": title, "mode": "load_factor" if direction == "" else "direction",
                    "names": list(scene.names),
                    "joint_names": None if scene.hand is None else list(scene.hand.dof_names),
-                   "held": held, "meaning": meaning, **result.as_dict()}
+                   "held": held, "meaning": meaning, "proof": proof, **result.as_dict()}
         for entry, b in zip(payload["binding"], result.binding, strict=True):
             entry["name"] = who(b)
         print(json.dumps(json_safe(payload), indent=2, allow_nan=False))
@@ -338,11 +346,12 @@ def run_capacity(scene: Scene, direction: str, *, as_json: bool, title: str) -> 
     print(f"capacity: {result.capacity:.6g} ({unit}) along {_vec(result.direction)} {on_top} "
           f"{_vec(result.base_wrench)}")
     print(f"meaning: {meaning}")
+    print(f"proof: {proof}")
     print("limited by:")
     for b in result.binding:
         print(f"  {b.kind:<8} {clean(who(b), 40):<24} sensitivity {b.sensitivity:.4g}")
-    print(f"\nplan at the limit load {_vec(result.wrench)} (force N, moment N*m; contacts on a limit have "
-          "eps = inf or huge: this is the edge, not a plan to run):")
+    print(f"\nplan at the limit load {_vec(result.wrench)} (force N, moment N*m; contacts at a limit have "
+          "eps huge: this is the edge, not a plan to run):")
     print(_table(result.plan, scene.names))
     if scene.hand is not None and result.plan.joint_torques is not None:
         print("\njoint torques at the limit load:")
