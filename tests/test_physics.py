@@ -143,6 +143,24 @@ def test_non_robust_law_slips_more(salisbury, held):
     assert res.dropped or res.max_slip >= 5 * held.max_slip
 
 
+#: the baselines whose commands respect the torque limits (the least-squares distribution does not
+#: know them; MuJoCo's motors clip it)
+_WITHIN_LIMITS = ("analytic", "beta0", "squeeze", "open_loop")
+
+
+@pytest.mark.parametrize("name", ["analytic", "beta0", "squeeze", "least_squares", "open_loop"])
+def test_each_baseline_runs_in_the_loop(salisbury, name):
+    """Every baseline on scene A (0.5 s, the 3 N sinusoid): no MuJoCo warning, every tick ok, the
+    command plus gravity compensation within the motors' limits where the baseline caps it."""
+    res = simulate(salisbury, make_controller(name), duration=0.5, disturbance=vertical_sinusoid(),
+                   sensing_error_every=0)
+    assert not res.flags and len(res.t) >= 1
+    if name in _WITHIN_LIMITS:
+        assert res.max_torque_use <= 1.0 + 1e-9
+    if name in ("squeeze", "least_squares", "open_loop"):  # docs/physics.md: these hold scene A
+        assert res.held and res.max_drift < 2e-3
+
+
 def test_result_json_and_table(held):
     import json
 
@@ -239,9 +257,9 @@ def test_cli_simulate(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "verdict: HELD (graspopt)" in out and "slip [mm]" in out
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # the open-loop plan drops the object under the 3 N sinusoid: exit status 1, strict JSON
-    assert main(["simulate", scene, "--controller", "open_loop", "--duration", "0.3", "--json"]) == 1
-    result = json.loads(capsys.readouterr().out)["results"]["open_loop"]
+    # beta = 0 drops the object under the 3 N sinusoid: exit status 1, strict JSON
+    assert main(["simulate", scene, "--controller", "beta0", "--duration", "0.3", "--json"]) == 1
+    result = json.loads(capsys.readouterr().out)["results"]["beta0"]
     assert result["held"] is False and result["drop_time_s"] < 0.3
     assert main(["simulate", str(demo_scene_path())]) == 2  # no [hand]: a clear error
     assert "[hand]" in capsys.readouterr().err
@@ -262,9 +280,9 @@ def test_bench_physics_section():
 
     section = physics_section(quick=True, duration=0.3)
     a = section["scenes"]["A"]["controllers"]
-    assert set(a) == {"graspopt", "analytic", "beta0", "squeeze", "open_loop"}
+    assert set(a) == {"graspopt", "analytic", "beta0", "squeeze", "least_squares", "open_loop"}
     assert a["graspopt"]["held"] and a["graspopt"]["max_drift_m"] < 2e-3
-    assert not a["open_loop"]["held"]
+    assert not a["beta0"]["held"]
     assert set(section["scenes"]["B"]["controllers"]) == set(a)
     md = physics_markdown(section)
     assert "## Physics (MuJoCo closed loop)" in md and "| graspopt | yes |" in md

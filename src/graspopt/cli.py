@@ -495,8 +495,8 @@ def _bench_cmd(args: argparse.Namespace) -> int:
 def _simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="path to a scene TOML file with [hand] and an [object] shape and mass")
     p.add_argument("--controller", default="graspopt",
-                   choices=("graspopt", "analytic", "beta0", "squeeze", "open_loop", "all"),
-                   help="controller (default graspopt; squeeze also runs graspopt for its mean force)")
+                   choices=("graspopt", "analytic", "beta0", "squeeze", "least_squares", "open_loop", "all"),
+                   help="controller (default graspopt; the baselines at their tuned gains: docs/physics.md)")
     p.add_argument("--duration", type=float, default=2.0, help="simulated seconds (default 2)")
     p.add_argument("--rate", type=float, default=500.0, help="control rate, Hz (default 500)")
     p.add_argument("--delay", type=int, default=1, help="control delay, ticks (default 1)")

@@ -5,8 +5,10 @@ Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headl
 - :mod:`graspopt.physics.scene`: :func:`build_scene` compiles a hand's URDF with a free
   object, fingertip F/T sensors, soft contacts with torsional friction and torque motors;
   :func:`load_physics_scene` does it from a scene file;
-- :mod:`graspopt.physics.controllers`: the controllers compared (graspopt's loop, the
-  analytic law per finger, beta = 0, a constant squeeze, the open-loop plan);
+- :mod:`graspopt.physics.controllers`: the controllers compared (graspopt's loop; tuned
+  baselines: the analytic law per finger capped at the torque limits, beta = 0, a balanced
+  squeeze and the open-loop plan with joint impedance, F/T feedback with a least-squares
+  distribution);
 - :mod:`graspopt.physics.loop`: :func:`simulate`, the closed loop with its delay and
   disturbances, and its :class:`SimulationResult`;
 - :func:`compare`: every controller on one scene and disturbance.
@@ -22,9 +24,12 @@ from graspopt.exceptions import SceneError
 from graspopt.physics.controllers import (
     CONTROLLERS,
     DEFAULT_IMPEDANCE,
+    TUNED,
+    TUNING_GRID,
     AnalyticLawController,
-    ConstantTorqueController,
+    JointImpedanceController,
     PlannerController,
+    balanced_contact_vector,
     constant_squeeze,
     make_controller,
     open_loop,
@@ -53,14 +58,17 @@ __all__ = [
     "CONTROLLERS",
     "DEFAULT_IMPEDANCE",
     "DROP_DISTANCE",
+    "TUNED",
+    "TUNING_GRID",
     "AnalyticLawController",
-    "ConstantTorqueController",
+    "JointImpedanceController",
     "MujocoContact",
     "ObjectWrench",
     "PhysicsScene",
     "PlannerController",
     "SimulationResult",
     "band_limited_wrench",
+    "balanced_contact_vector",
     "build_scene",
     "compare",
     "constant_squeeze",
@@ -128,20 +136,7 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
 
 def compare(scene: PhysicsScene, *, controllers: Any = CONTROLLERS, progress: bool = False,
             **simulate_kwargs: Any) -> dict[str, SimulationResult]:
-    """Run each controller on ``scene`` with the same disturbance and loop settings.
-
-    ``"squeeze"`` uses the graspopt run's mean normal force per finger (run first); without
-    a ``"graspopt"`` run in ``controllers`` it is run anyway to get that force.
-    """
-    names = list(controllers)
-    results: dict[str, SimulationResult] = {}
-    if "squeeze" in names and "graspopt" not in names:
-        names = ["graspopt", *names]
-    order = sorted(names, key=lambda n: n != "graspopt")
-    for name in order:
-        kw: dict[str, Any] = {}
-        if name == "squeeze":
-            kw["squeeze_force"] = results["graspopt"].mean_normal_force
-        results[name] = simulate(scene, make_controller(name, **kw), progress=progress, **simulate_kwargs)
-    return {n: results[n] for n in controllers if n in results} | {n: results[n] for n in results
-                                                                 if n not in controllers}
+    """Run each controller (:func:`make_controller`, the baselines at their tuned values) on
+    ``scene`` with the same disturbance and loop settings."""
+    return {name: simulate(scene, make_controller(name), progress=progress, **simulate_kwargs)
+            for name in controllers}

@@ -1,56 +1,106 @@
-"""The grasp controllers compared in MuJoCo, all on the same sensing and loop.
+"""The grasp controllers compared in MuJoCo, each with the sensing it would have.
 
 Every controller maps one tick's fingertip F/T readings (graspopt's convention,
 :meth:`PhysicsScene.sensor_readings`) and the joint state to joint torques, N*m,
 for the fingers to exert on the object; :func:`graspopt.physics.simulate` adds the
 fingers' gravity compensation (Pinocchio) and applies them one or more ticks later.
 
-- :class:`PlannerController` (``"graspopt"``): :class:`graspopt.control.GraspController`
-  on a :class:`graspopt.ForcePlanner`: sensed contacts, the external wrench estimated from
-  equilibrium with the readings, plus an object impedance (the object's displacement
-  estimated from the fingertip kinematics) in the wrench it plans for, the min-max plan
-  within the torque limits, tau = T(q) c.
-  ``beta=0`` gives the paper's non-robust law (alpha/beta = infinity, ``"beta0"``).
-- :class:`AnalyticLawController` (``"analytic"``): the same loop with the paper's
-  closed form applied per finger (:func:`graspopt.baseline.analytic_law_plan`)
-  instead of the min-max plan.
-- :class:`ConstantTorqueController`: torques fixed at grasp time:
-  :func:`open_loop` (``"open_loop"``: the min-max plan for the static load, held) and
-  :func:`constant_squeeze` (``"squeeze"``: the static plan's tangential forces with
-  every normal force set to a given squeeze, e.g. the closed loop's mean).
+Two families, one class each:
+
+- :class:`PlannerController`: :class:`graspopt.control.GraspController` on a planner (F/T
+  sensing and joint encoders): sensed contacts, the external wrench estimated from
+  equilibrium with the readings plus an object impedance (the object's displacement
+  estimated from the fingertip kinematics), a contact vector c for that wrench, tau = T(q) c.
+  The planners:
+
+  - ``"graspopt"``: the min-max plan (:class:`graspopt.ForcePlanner`) within the torque limits;
+  - ``"beta0"``: the same with beta = 0 (alpha/beta = infinity) and f_min the loop's sensing
+    threshold, graspopt's own f_min (a contact's f_min is the force sensor's noise threshold);
+  - ``"analytic"``: the paper's closed form per finger (:func:`graspopt.baseline.analytic_law_plan`),
+    its internal squeeze capped so that every joint stays within the torque limits
+    (:class:`LawPlanner`);
+  - ``"least_squares"``: the textbook wrench-feedback controller without the min-max: the
+    least-squares (minimum-norm, torsion-scaled) distribution of the wrench plus a fixed
+    internal squeeze (:class:`LeastSquaresPlanner`).
+
+- :class:`JointImpedanceController`: a contact vector fixed at grasp time (joint encoders only),
+  tau = T(q0) c + Kp (q0 - q) - Kd v, clipped to the motors' range less the gravity
+  compensation:
+
+  - ``"open_loop"``: c the min-max plan for the static load (:func:`open_loop`);
+  - ``"squeeze"``: c a normal-force level projected back onto equilibrium with the static
+    load, G c = -w (:func:`constant_squeeze`, :func:`balanced_contact_vector`).
+
+Each baseline's main gain was tuned once on a small grid (:data:`TUNING_GRID`; the values
+chosen: :data:`TUNED`) by ``python benchmarks/tune_baselines.py``: 1 s runs on both nominal
+scenes (scene A, the Salisbury hand under the 3 N sinusoid; scene B, the Allegro hand under the
+band-limited random wrench), the best over both.  graspopt itself is not tuned.
 
 Controllers never raise inside the loop (GraspController flags and holds instead).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import time
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._validate import shown
 from graspopt.baseline import analytic_law_plan
 from graspopt.grasp import Grasp
+from graspopt.layout import torsion_scale
+from graspopt.solution import ForcePlan
 from graspopt.status import CONVERGED, OPTIMAL, OPTIMAL_INACCURATE
 
 __all__ = [
     "CONTROLLERS",
     "DEFAULT_IMPEDANCE",
+    "TUNED",
+    "TUNING_GRID",
     "AnalyticLawController",
-    "ConstantTorqueController",
     "Controller",
+    "JointImpedanceController",
+    "LawPlanner",
+    "LeastSquaresPlanner",
     "PlannerController",
+    "balanced_contact_vector",
     "constant_squeeze",
     "make_controller",
     "open_loop",
+    "planning_limits",
     "static_wrench",
 ]
 
 FloatArray = NDArray[np.float64]
 
 #: Controller names accepted by :func:`make_controller` (and ``graspopt simulate --controller``).
-CONTROLLERS = ("graspopt", "analytic", "beta0", "squeeze", "open_loop")
+CONTROLLERS = ("graspopt", "analytic", "beta0", "squeeze", "least_squares", "open_loop")
+
+#: Each baseline's main gain and the grid it was tuned on (``python benchmarks/tune_baselines.py``:
+#: 1 s runs, 500 Hz, one tick of delay, on scene A (Salisbury, 3 N vertical sinusoid at 4 Hz) and
+#: scene B (Allegro, band-limited random wrench 2 N / 0.02 N*m rms); the best over both scenes:
+#: most scenes held, then the longest time held, then the least drift + slip).
+TUNING_GRID: dict[str, tuple[str, tuple[float, ...]]] = {
+    "open_loop": ("joint stiffness Kp, N*m/rad (Kd = 0.01 s * Kp)", (0.3, 1.0, 3.0, 10.0)),
+    "squeeze": ("normal-force level, N (joint impedance: open_loop's tuned Kp)", (1.0, 2.0, 4.0, 6.0)),
+    "least_squares": ("internal squeeze, N per finger", (1.0, 2.0, 4.0, 6.0)),
+    "analytic": ("object impedance, times DEFAULT_IMPEDANCE", (0.5, 1.0, 2.0)),
+    "beta0": ("object impedance, times DEFAULT_IMPEDANCE", (0.5, 1.0, 2.0)),
+}
+
+#: The value of :data:`TUNING_GRID` each baseline runs with (the tuning's choice).
+TUNED: dict[str, float] = {
+    "open_loop": 1.0,
+    "squeeze": 6.0,
+    "least_squares": 6.0,
+    "analytic": 0.5,
+    "beta0": 0.5,
+}
+
+#: Kd / Kp of the joint impedance, s.
+JOINT_DAMPING_RATIO = 0.01
 
 
 class Controller(Protocol):
@@ -74,50 +124,150 @@ def static_wrench(scene: Any) -> FloatArray:
     return w
 
 
-def _planning_hand(scene: Any) -> Any:
-    """The hand with its torque limits less the fingers' gravity torques at q0 (N*m).
+def planning_limits(scene: Any) -> FloatArray:
+    """The torque limits the controllers plan within, N*m: the hand's less the fingers' gravity
+    torques at q0 (at least 5% of each limit; the hand's own where they are infinite).
 
     The loop adds gravity compensation to the plan's torques; planning within the reduced
     limits keeps the sum within the motors' range (the gravity torques change little over
     the small motions of a held grasp).
     """
-    hand = scene.hand
-    limits = np.asarray(hand.torque_limits, dtype=float)
+    limits = np.asarray(scene.hand.torque_limits, dtype=float)
     if not np.all(np.isfinite(limits)):
+        return limits
+    spare = limits - np.abs(scene.hand.gravity_torques(scene.q0))
+    return np.maximum(spare, 0.05 * limits)
+
+
+def _planning_hand(scene: Any) -> Any:
+    """The hand with :func:`planning_limits`."""
+    hand = scene.hand
+    if not np.all(np.isfinite(np.asarray(hand.torque_limits, dtype=float))):
         return hand
-    spare = limits - np.abs(hand.gravity_torques(scene.q0))
-    return hand.with_torque_limits(np.maximum(spare, 0.05 * limits))
+    return hand.with_torque_limits(planning_limits(scene))
 
 
-def _with_beta(grasp: Grasp, beta: float | None) -> Grasp:
-    if beta is None:
+def _with_parameters(grasp: Grasp, beta: float | None, f_min: float | None) -> Grasp:
+    if beta is None and f_min is None:
         return grasp
-    return Grasp([c.replace(beta=float(beta)) for c in grasp.contacts], grasp.origin)
+    changes: dict[str, float] = {}
+    if beta is not None:
+        changes["beta"] = float(beta)
+    if f_min is not None:
+        changes["f_min"] = float(f_min)
+    return Grasp([c.replace(**changes) for c in grasp.contacts], grasp.origin)
 
 
-class _LawPlanner:
-    """ForcePlanner's ``solve`` interface around the analytic-law baseline (for GraspController).
+def _normal_index(grasp: Grasp) -> NDArray[np.intp]:
+    return np.asarray(grasp.offsets, dtype=np.intp) + 2
 
-    GraspController accepts a plan whose status is "optimal" or "optimal_inaccurate":
-    a converged law plan is passed as the first, a not-converged one (still in
-    equilibrium) as the second; ``info["law_status"]`` keeps the baseline's own status.
-    The law does not know the torque limits (MuJoCo's motors clip what exceeds them).
+
+def balanced_contact_vector(grasp: Grasp, wrench: ArrayLike, c: ArrayLike | None = None) -> FloatArray:
+    """The contact vector nearest ``c`` that balances ``wrench``: G c' = -w.
+
+    c' = c - S G_S^+ (G c + w), the orthogonal projection onto equilibrium in the
+    torsion-scaled coordinates x = c / S (:func:`graspopt.layout.torsion_scale`; every
+    coordinate a force, N), as the analytic-law baseline projects: the change lies in the
+    row space of G_S, orthogonal to every internal force.  ``c`` None: the minimum-norm
+    (least-squares) distribution of the wrench.
+    """
+    w = np.asarray(wrench, dtype=float).reshape(6)
+    G = grasp.G
+    c0 = np.zeros(grasp.n_vars) if c is None else np.asarray(c, dtype=float)
+    scale = torsion_scale(grasp)
+    return np.asarray(c0 - scale * np.linalg.lstsq(G * scale, G @ c0 + w, rcond=None)[0])
+
+
+def _squeezed(grasp: Grasp, wrench: ArrayLike, level: float) -> FloatArray:
+    """Every normal force at ``level`` (N), projected back onto equilibrium with ``wrench``."""
+    target = np.zeros(grasp.n_vars)
+    target[_normal_index(grasp)] = level
+    return balanced_contact_vector(grasp, wrench, target)
+
+
+_Planned = tuple[FloatArray, bool, dict[str, Any]]
+
+
+class _ClosedFormPlanner:
+    """ForcePlanner's ``solve`` interface around a baseline computed in closed form (for GraspController).
+
+    Each tick it builds the sensed grasp, its torque map T(q) (the planning hand's kinematics)
+    and calls :meth:`contact_vector`; the plan carries tau = T c.  A plan is passed as
+    "optimal" (or "optimal_inaccurate", still in equilibrium, when the baseline says so).
     """
 
-    def __init__(self, grasp: Grasp, hand: Any, q: ArrayLike, max_iter: int) -> None:
+    objective_name = "baseline"
+
+    def __init__(self, grasp: Grasp, hand: Any) -> None:
         self.grasp = grasp
-        self.max_iter = max_iter
         self._template = grasp.contacts
         self._hand = hand
+        self.limits = np.asarray(hand.torque_limits, dtype=float)
 
-    def solve(self, wrench: ArrayLike, positions: ArrayLike, normals: ArrayLike, q: ArrayLike) -> Any:
+    def contact_vector(self, grasp: Grasp, wrench: FloatArray, T: FloatArray) -> _Planned:
+        """(c, exact, info) for the sensed grasp, the wrench and the torque map."""
+        raise NotImplementedError
+
+    def solve(self, wrench: ArrayLike, positions: ArrayLike, normals: ArrayLike, q: ArrayLike) -> ForcePlan:
+        start = time.perf_counter()
         grasp = Grasp.from_arrays(positions, normals, self._template, self.grasp.origin)
-        plan = analytic_law_plan(grasp, wrench, max_iter=self.max_iter)
-        info = dict(plan.info)
-        info["law_status"] = plan.status
-        status = OPTIMAL if plan.status == CONVERGED else OPTIMAL_INACCURATE
-        return dataclasses.replace(plan, status=status, info=info,
-                                   joint_torques=self._hand.joint_torques(q, plan))
+        w = np.asarray(wrench, dtype=float).reshape(6)
+        T = self._hand.torque_map(q, grasp)
+        c, exact, info = self.contact_vector(grasp, w, T)
+        return ForcePlan.from_contact_vector(grasp, w, c, status=OPTIMAL if exact else OPTIMAL_INACCURATE,
+                                             solve_time=time.perf_counter() - start,
+                                             objective_name=self.objective_name, joint_torques=T @ c, info=info)
+
+
+class LawPlanner(_ClosedFormPlanner):
+    """The paper's law per finger (:func:`graspopt.baseline.analytic_law_plan`), capped at the torque limits.
+
+    The law's plan c_law and the least-squares distribution c_ls (:func:`balanced_contact_vector`)
+    both balance the wrench, so every c = c_ls + lam (c_law - c_ls) does: the cap takes the
+    largest lam in [0, 1] with |T c| <= limits at every joint (closed form: tau is affine in
+    lam), lam = 0 when even c_ls exceeds them.  ``info``: ``law_status`` (the baseline's own
+    status), ``cap`` (lam).  "optimal" when the law converged and the cap did not bind.
+    """
+
+    objective_name = "analytic_law_capped"
+
+    def __init__(self, grasp: Grasp, hand: Any, max_iter: int) -> None:
+        super().__init__(grasp, hand)
+        self.max_iter = max_iter
+
+    def contact_vector(self, grasp: Grasp, wrench: FloatArray, T: FloatArray) -> _Planned:
+        law = analytic_law_plan(grasp, wrench, max_iter=self.max_iter)
+        c_ls = balanced_contact_vector(grasp, wrench)
+        d = np.asarray(law.contact_vector, dtype=float) - c_ls
+        a, b, lim = T @ c_ls, T @ d, self.limits
+        lam = 1.0
+        if np.any(np.abs(a) > lim):
+            lam = 0.0
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(b > 0, (lim - a) / b, np.where(b < 0, (lim + a) / -b, np.inf))
+            lam = float(min(1.0, max(0.0, room.min())))
+        info = {"law_status": law.status, "cap": lam, **law.info}
+        return c_ls + lam * d, law.status == CONVERGED and lam == 1.0, info
+
+
+class LeastSquaresPlanner(_ClosedFormPlanner):
+    """F/T wrench feedback's textbook distribution: least squares plus a fixed internal squeeze.
+
+    c = c_ls(w) + squeeze P e_n (:func:`balanced_contact_vector` of every normal force at
+    ``squeeze``): the minimum-norm torsion-scaled solution of G c = -w plus the internal force
+    nearest a uniform ``squeeze`` N per finger, the same every tick.  No torque limits (MuJoCo's
+    motors clip what exceeds them).
+    """
+
+    objective_name = "least_squares"
+
+    def __init__(self, grasp: Grasp, hand: Any, squeeze: float) -> None:
+        super().__init__(grasp, hand)
+        self.squeeze = squeeze
+
+    def contact_vector(self, grasp: Grasp, wrench: FloatArray, T: FloatArray) -> _Planned:
+        return _squeezed(grasp, wrench, self.squeeze), True, {"squeeze": self.squeeze}
 
 
 #: Object impedance of the closed-loop controllers: translational stiffness (N/m) and damping
@@ -138,6 +288,9 @@ def _kabsch(p0: FloatArray, p: FloatArray) -> FloatArray:
     return axis * (angle / s) if s > 1e-12 else 0.5 * axis
 
 
+_PLANNERS = ("minmax", "law", "least_squares")
+
+
 class PlannerController:
     """graspopt's closed loop: :class:`graspopt.control.GraspController` on a planner.
 
@@ -151,8 +304,9 @@ class PlannerController:
        centres (Pinocchio FK; rigid fit: translation of the centroid, rotation by Kabsch) and
        its velocity from the fingertips' (Jacobians times joint velocities); an impedance
        wrench w_imp = -(K x + D v, K_r theta + D_r omega) is what the fingers add;
-    3. GraspController plans for w = w_obs - w_imp (sensed contacts, the min-max plan within
-       the torque limits) and returns tau = T(q) c.
+    3. GraspController plans for w = w_obs - w_imp (sensed contacts; ``planner``: the min-max
+       plan within the torque limits, the capped law per finger or the least-squares
+       distribution plus a squeeze) and returns tau = T(q) c.
 
     While ``acquiring`` (the object held at its initial pose) it plans for the known static
     load (the scene's weight).
@@ -163,15 +317,20 @@ class PlannerController:
         Label in the results.
     beta : float, optional
         Replace every contact's beta (0: the paper's non-robust law, alpha/beta = inf).
+    f_min : float, optional
+        Replace every contact's f_min, N.
     backend : str, optional
         ForcePlanner backend (default: ForcePlanner's default).
-    law : bool
-        Use the analytic-law baseline instead of the min-max ForcePlanner.
+    planner : {"minmax", "law", "least_squares"}
+        The min-max ForcePlanner, :class:`LawPlanner` (the analytic law per finger, capped at
+        the torque limits) or :class:`LeastSquaresPlanner`.
     threshold : float
         GraspController's contact threshold, N.
     law_max_iter : int
         ``max_iter`` of the analytic-law baseline (1000, as ``graspopt bench`` uses; its
         default of 50 leaves it unconverged on the demo grasps).
+    squeeze : float
+        :class:`LeastSquaresPlanner`'s internal squeeze, N per finger.
     impedance : (4,) tuple of float or None
         (K N/m, D N*s/m, K_r N*m/rad, D_r N*m*s/rad), default :data:`DEFAULT_IMPEDANCE`;
         None: GraspController's own wrench estimate only (pure force control).
@@ -179,33 +338,44 @@ class PlannerController:
         Ticks between a command and its effect (the loop's delay), for step 1.
     """
 
-    def __init__(self, name: str = "graspopt", *, beta: float | None = None, backend: str | None = None,
-                 law: bool = False, threshold: float = 0.05, law_max_iter: int = 1000,
+    def __init__(self, name: str = "graspopt", *, beta: float | None = None, f_min: float | None = None,
+                 backend: str | None = None, planner: str = "minmax", threshold: float = 0.05,
+                 law_max_iter: int = 1000, squeeze: float = 0.0,
                  impedance: tuple[float, float, float, float] | None = DEFAULT_IMPEDANCE,
                  latency: int = 1) -> None:
+        if planner not in _PLANNERS:
+            raise ValueError(f"planner={planner!r}: must be one of {', '.join(_PLANNERS)}")
         self.name = name
         self.beta = beta
+        self.f_min = f_min
         self.backend = backend
-        self.law = law
+        self.kind = planner
         self.threshold = threshold
         self.law_max_iter = law_max_iter
+        self.squeeze = squeeze
         self.impedance = impedance
         self.latency = latency
         self._ctrl: Any = None
         self._w0 = np.zeros(6)
         self.last: Any = None
+        #: The planner GraspController calls (set by :meth:`start`).
+        self.planner: Any = None
 
     def start(self, scene: Any) -> None:
         from graspopt.control import GraspController
         from graspopt.force_planner import ForcePlanner
 
-        grasp = _with_beta(scene.grasp, self.beta)
+        grasp = _with_parameters(scene.grasp, self.beta, self.f_min)
         hand = _planning_hand(scene)
-        if self.law:
-            planner: Any = _LawPlanner(grasp, scene.hand, scene.q0, self.law_max_iter)
+        planner: Any
+        if self.kind == "law":
+            planner = LawPlanner(grasp, hand, self.law_max_iter)
+        elif self.kind == "least_squares":
+            planner = LeastSquaresPlanner(grasp, hand, self.squeeze)
         else:
             kw: dict[str, Any] = {} if self.backend is None else {"backend": self.backend}
             planner = ForcePlanner(grasp, hand=hand, q=scene.q0, **kw)
+        self.planner = planner
         self._hand = scene.hand
         self._ctrl = GraspController(scene.hand, planner, threshold=self.threshold)
         self._w0 = static_wrench(scene)
@@ -255,23 +425,34 @@ class PlannerController:
 
 
 def AnalyticLawController(name: str = "analytic", **kwargs: Any) -> PlannerController:  # noqa: N802
-    """The paper's closed form per finger in graspopt's loop (:class:`PlannerController` with ``law=True``)."""
-    return PlannerController(name, law=True, **kwargs)
+    """The paper's closed form per finger, capped at the torque limits, in graspopt's loop
+    (:class:`PlannerController` with ``planner="law"``)."""
+    return PlannerController(name, planner="law", **kwargs)
 
 
-class ConstantTorqueController:
-    """Joint torques computed once at grasp time and held (no sensing).
+class JointImpedanceController:
+    """A contact vector fixed at grasp time plus a joint PD to q0 (joint encoders only, no F/T).
+
+    tau = T(q0) c + Kp (q0 - q) - Kd v, each joint clipped to [-L - g(q), L - g(q)] (L the
+    hand's torque limits, g(q) the gravity compensation the loop adds), so that the motors
+    receive at most their limits.
 
     Parameters
     ----------
     name : str
     contact_vector : callable
-        ``contact_vector(scene) -> c``, the stacked local contact vector (Grasp layout)
-        at the grasp configuration; the torques are ``hand.torque_map(q0, grasp) @ c``.
+        ``contact_vector(scene) -> c``, the stacked local contact vector (Grasp layout) at the
+        grasp configuration.
+    gains : (Kp N*m/rad, Kd N*m*s/rad)
+        The joint impedance, the same for every joint; (0, 0): constant torques.
     """
 
-    def __init__(self, name: str, contact_vector: Any) -> None:
+    def __init__(self, name: str, contact_vector: Any, gains: tuple[float, float]) -> None:
+        kp, kd = (float(x) for x in gains)
+        if not (np.isfinite(kp) and np.isfinite(kd) and kp >= 0 and kd >= 0):
+            raise ValueError(f"gains={shown(gains)}: must be (Kp N*m/rad, Kd N*m*s/rad), finite and >= 0")
         self.name = name
+        self.gains = (kp, kd)
         self._contact_vector_of = contact_vector
         self.tau = np.zeros(0)
         self.contact_vector_: FloatArray = np.zeros(0)
@@ -279,10 +460,24 @@ class ConstantTorqueController:
     def start(self, scene: Any) -> None:
         self.contact_vector_ = np.asarray(self._contact_vector_of(scene), dtype=float)
         self.tau = scene.hand.torque_map(scene.q0, scene.grasp) @ self.contact_vector_
+        self._q0 = np.asarray(scene.q0, dtype=float).copy()
+        self._hand = scene.hand
+        self._limits = np.asarray(scene.hand.torque_limits, dtype=float)
+
+    def limits_at(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The range (lo, hi) of this controller's command at q, N*m: the limits less g(q)."""
+        g = self._hand.gravity_torques(q)
+        return -self._limits - g, self._limits - g
 
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,
              acquiring: bool) -> tuple[FloatArray, bool]:
-        return self.tau.copy(), True
+        kp, kd = self.gains
+        tau = self.tau + kp * (self._q0 - q) - kd * v
+        try:
+            lo, hi = self.limits_at(q)
+        except Exception:  # noqa: BLE001 - never raise in the loop: the hand's own limits
+            lo, hi = -self._limits, self._limits
+        return np.clip(tau, lo, hi), True
 
 
 def _static_plan(scene: Any) -> Any:
@@ -292,41 +487,52 @@ def _static_plan(scene: Any) -> Any:
     return planner.solve_checked(static_wrench(scene))
 
 
-def open_loop() -> ConstantTorqueController:
-    """The min-max plan for the static load (the object's weight) at grasp time, held."""
-    return ConstantTorqueController("open_loop", lambda scene: _static_plan(scene).contact_vector)
+def _joint_gains(kp: float) -> tuple[float, float]:
+    return (kp, JOINT_DAMPING_RATIO * kp)
 
 
-def constant_squeeze(normal_force: float | ArrayLike) -> ConstantTorqueController:
-    """Constant torques: the static plan's tangential forces, every normal force set to ``normal_force``.
+def open_loop(kp: float | None = None) -> JointImpedanceController:
+    """The min-max plan for the static load (the object's weight) at grasp time, plus a joint PD to q0.
 
-    ``normal_force`` (N, scalar or one per finger) is typically the closed loop's mean normal
-    force (the comparison's rule: the same mean normal force as the min-max run).  The torsional moments
-    are the static plan's.
+    ``kp`` N*m/rad (Kd = 0.01 s * Kp; default :data:`TUNED`'s).
     """
-    def vector(scene: Any) -> FloatArray:
-        c = np.array(_static_plan(scene).contact_vector, dtype=float)
-        f = np.broadcast_to(np.asarray(normal_force, dtype=float), (len(scene.grasp),))
-        for i, off in enumerate(scene.grasp.offsets):
-            c[off + 2] = f[i]
-        return c
-
-    return ConstantTorqueController("squeeze", vector)
+    gains = _joint_gains(TUNED["open_loop"] if kp is None else kp)
+    return JointImpedanceController("open_loop", lambda scene: _static_plan(scene).contact_vector, gains)
 
 
-def make_controller(name: str, *, squeeze_force: float | ArrayLike | None = None,
-                    backend: str | None = None) -> Any:
-    """A controller by name (:data:`CONTROLLERS`); ``squeeze`` needs ``squeeze_force`` (N)."""
+def constant_squeeze(level: float | None = None, kp: float | None = None) -> JointImpedanceController:
+    """A balanced squeeze with joint impedance: every normal force at ``level`` N, projected back
+    onto equilibrium with the static load (:func:`balanced_contact_vector`), fixed at grasp time.
+
+    ``level`` default :data:`TUNED`'s; ``kp`` as :func:`open_loop`'s (default its tuned value).
+    """
+    level = TUNED["squeeze"] if level is None else level
+    if not (isinstance(level, int | float) and np.isfinite(level) and level > 0):
+        raise ValueError(f"value={shown(level)}: the squeeze's normal-force level must be a finite number > 0 (N)")
+    gains = _joint_gains(TUNED["open_loop"] if kp is None else kp)
+    return JointImpedanceController("squeeze", lambda scene: _squeezed(scene.grasp, static_wrench(scene),
+                                                                       float(level)), gains)
+
+
+def make_controller(name: str, *, value: float | None = None, backend: str | None = None) -> Any:
+    """A controller by name (:data:`CONTROLLERS`); ``value``: a baseline's main gain
+    (:data:`TUNING_GRID`), default its tuned value (:data:`TUNED`)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller={name!r}: must be one of {', '.join(CONTROLLERS)}")
     if name == "graspopt":
         return PlannerController("graspopt", backend=backend)
+    x = float(TUNED[name] if value is None else value)
+    if not (np.isfinite(x) and x > 0):
+        raise ValueError(f"value={shown(value)}: {name}'s {TUNING_GRID[name][0]} must be a finite number > 0")
+    impedance = tuple(x * k for k in DEFAULT_IMPEDANCE)
     if name == "beta0":
-        return PlannerController("beta0", beta=0.0, backend=backend)
+        threshold = PlannerController().threshold
+        return PlannerController("beta0", beta=0.0, f_min=threshold, backend=backend,
+                                 impedance=impedance)  # type: ignore[arg-type]
     if name == "analytic":
-        return AnalyticLawController()
+        return AnalyticLawController(impedance=impedance)
+    if name == "least_squares":
+        return PlannerController("least_squares", planner="least_squares", squeeze=x)
     if name == "open_loop":
-        return open_loop()
-    if name == "squeeze":
-        if squeeze_force is None:
-            raise ValueError("controller 'squeeze': needs squeeze_force (N), e.g. the graspopt run's mean")
-        return constant_squeeze(squeeze_force)
-    raise ValueError(f"controller={name!r}: must be one of {', '.join(CONTROLLERS)}")
+        return open_loop(x)
+    return constant_squeeze(x)
