@@ -100,16 +100,16 @@ def test_the_ranges_are_the_documented_ones():
 
 @pytest.mark.parametrize("radius", [1e5, 50.0, 5e-5])
 def test_object_size_must_be_physical(demo, radius):
-    with pytest.raises(ValueError, match=rf"^obj\.radius={radius!r}: must be a finite number within"):
+    # refused where the object is made (the shapes' physical range), before any scene is built
+    with pytest.raises(ValueError, match=rf"^radius={radius!r}: must be within \[0.0001, 10\] m"):
         _build(demo, obj=Sphere(demo.obj.center, radius))
 
 
 def test_fingertip_radius_must_be_physical(demo):
     hand = demo.hand
-    big = Hand(hand.model, hand.fingertip_frames, [0.01, 20.0, 0.01], torque_limits=hand.torque_limits,
-               q_home=hand.q_home, name=hand.name)
-    with pytest.raises(ValueError, match=r"^hand\.fingertip_radii\[1\]=20\.0: must be"):
-        _build(demo, hand=big)
+    with pytest.raises(ValueError, match=r"^fingertip_radii\[1\]=20\.0: must be within \[0.0001, 0.1\] m"):
+        Hand(hand.model, hand.fingertip_frames, [0.01, 20.0, 0.01], torque_limits=hand.torque_limits,
+             q_home=hand.q_home, name=hand.name)
 
 
 def test_q_must_be_finite_joint_angles(demo):

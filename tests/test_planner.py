@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from types import SimpleNamespace
 
 import cvxpy as cp
 import numpy as np
@@ -218,22 +219,34 @@ def _closed_form(c, load, m=0.0):
 
 def test_single_finger_agrees_with_eq5_at_the_extremes_of_its_ranges():
     """solve_single_finger against eq. 5 / eq. 11 on a grid of the extremes Contact accepts (alpha, beta,
-    F_crush, mu, K' at 1e-12 and 1e12, loads at rest, mid-cone, 1% inside, on and 1% beyond the slip limit at
-    F_crush):
+    F_crush, mu, K' at both ends of their physical ranges, _validate.RANGES; loads at rest, mid-cone, 1%
+    inside, on and 1% beyond the slip limit at F_crush; combinations the slip-term rule refuses are left out):
     the same f_n to 1e-5 relative, crush_limited where the closed form is F_crush below its unclipped
     f_n^, slipping exactly where F_crush itself is not inside the limit; the plan's margin is the contact's."""
     base = dict(position=[0, 0, 0], normal=[0, 0, 1], mu=0.5, f_nom=1.0, f_crush=10.0, alpha=1.0, beta=0.1)
-    changes = [{}, {"alpha": 1e12}, {"alpha": 1e-12}, {"beta": 1e12}, {"beta": 1e-12}, {"beta": 0.0},
-               {"alpha": 0.0}, {"f_crush": 1e12}, {"f_crush": 1e12, "f_nom": 1e12}, {"mu": 1e12}, {"mu": 1e-12},
-               {"alpha": 1e12, "beta": 1e-12}, {"alpha": 1e-12, "beta": 1e12}, {"f_crush": 1e12, "alpha": 1e-12},
-               {"f_crush": 1e12, "beta": 1e12}, {"torsion": 1e12}, {"torsion": 1e-12}]
+    from graspopt._validate import RANGES
+
+    lo, hi = {k: r.low for k, r in RANGES.items()}, {k: r.high for k, r in RANGES.items()}
+    changes = [{}, {"alpha": hi["alpha"]}, {"alpha": lo["alpha"]}, {"beta": hi["beta"]}, {"beta": lo["beta"]},
+               {"beta": 0.0}, {"alpha": 0.0}, {"f_crush": hi["f_crush"]},
+               {"f_crush": hi["f_crush"], "f_nom": hi["f_nom"]},
+               {"f_crush": lo["f_crush"], "f_nom": 0.05}, {"mu": hi["mu"]}, {"mu": lo["mu"]},
+               {"alpha": hi["alpha"], "beta": lo["beta"]}, {"alpha": lo["alpha"], "beta": hi["beta"]},
+               {"f_crush": hi["f_crush"], "alpha": lo["alpha"]}, {"f_crush": hi["f_crush"], "beta": hi["beta"]},
+               {"torsion": hi["torsion"]}, {"torsion": lo["torsion"]}]
     worst, seen = 0.0, {"crush": 0, "slip": 0, "inside": 0}
+    refused = 0
     for model in ("point", "soft"):
         for change in changes:
             kw = {**base, "model": model, "torsion": 0.005 if model == "soft" else None, **change}
             if model == "point" and "torsion" in change:
                 continue
-            c = Contact(**kw)
+            try:
+                c = Contact(**kw)
+            except ValueError as exc:  # only the slip-term rule may refuse a grid point
+                assert "slip term" in str(exc), exc
+                refused += 1
+                continue
             for frac in (0.0, 0.5, 0.99, 1.0, 1.01):
                 load = frac * c.mu * c.f_crush * (0.5 if c.is_soft else 1.0)
                 m = 0.5 * frac * c.torsion * c.f_crush if c.is_soft else 0.0
@@ -247,14 +260,16 @@ def test_single_finger_agrees_with_eq5_at_the_extremes_of_its_ranges():
                 slips = not float(c.slip_margin(c.f_crush, load, m)) > (0.0 if c.beta > 0 else -1e-300)
                 assert got.slipping == slips, (kw, load, got)
                 if not slips:
-                    unclipped = _closed_form(c.replace(f_crush=1e12, f_nom=min(c.f_nom, 1e12)), load, m) \
-                        if c.f_crush < 1e12 else want
+                    # the law without the crush limit (analytic takes an F_crush beyond Contact's range)
+                    free = SimpleNamespace(is_soft=c.is_soft, mu=c.mu, torsion=c.torsion, f_nom=c.f_nom, f_crush=1e12,
+                                           alpha=c.alpha, beta=c.beta, f_min=c.f_min)
+                    unclipped = _closed_form(free, load, m)
                     if abs(unclipped - c.f_crush) > 1e-9 * c.f_crush:  # (f_n^ = F_crush: both flags are right)
                         assert got.crush_limited == (unclipped > c.f_crush), (kw, load, got, unclipped)
                     assert got.margin == float(c.slip_margin(got.normal_force, load, m)) and got.margin >= 0
                 seen["slip" if slips else "crush" if got.crush_limited else "inside"] += 1
-    assert min(seen.values()) >= 5, seen
-    print(f"single finger vs eq. 5 at the extremes: max relative error {worst:.2e}, {seen}")
+    assert min(seen.values()) >= 5 and refused <= 6, (seen, refused)
+    print(f"single finger vs eq. 5 at the extremes: max relative error {worst:.2e}, {seen}, {refused} refused")
 
 
 def test_single_finger_crush_limited_and_slipping():

@@ -84,9 +84,13 @@ def test_tie_break_pulls_towards_nominal(monkeypatch, backend):
     plan = ForcePlanner(grasp, backend=backend).solve(w)
     monkeypatch.setattr(problem, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
     heavy = ForcePlanner(grasp, backend=backend).solve(w)
-    assert heavy.is_optimal() and heavy.is_slip_safe()
+    assert heavy.is_held() and heavy.is_slip_safe()
     assert _distance(grasp, heavy) < 0.9 * _distance(grasp, plan)
     assert heavy.objective > (1.0 + 1e-4) * plan.objective  # the price: max eps rises with the weight
+    # ...which the certificate sees: the heavy plan is no longer the optimum within 1e-6
+    assert plan.is_optimal() and heavy.status == "optimal_inaccurate" and heavy.info["reason"] == "not_certified"
+    assert heavy.certificate.lower_bound <= plan.objective * (1 + 1e-9)
+    assert heavy.certificate.relative_gap > 1e-4
 
 
 @pytest.mark.parametrize("backend", [

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import finite_vector, real_or_why, shown
+from graspopt._validate import RANGES, finite_vector, real_or_why, shown
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
 from graspopt.physics.assets import (
@@ -101,8 +101,8 @@ _ROLLING = 1e-4
 # of slip, a 1e308 kg object overflowing its weight.
 #: Mass of the object, kg (1 mg to 1 t); a hand link's mass may also be 0 (a frame), not above.
 MASS_RANGE = (1e-6, 1e3)
-#: The object's radius, height and edge lengths and the fingertip radii, m (0.1 mm to 10 m).
-LENGTH_RANGE = (1e-4, 10.0)
+#: The object's radius, height and edge lengths, m (0.1 mm to 10 m); the fingertip radii: RANGES["fingertip_radius"].
+LENGTH_RANGE = (RANGES["object_size"].low, RANGES["object_size"].high)  # the shapes' own range
 #: Largest |gravity|, m/s^2 (about 100 g; 0 is free fall).
 MAX_GRAVITY = 1e3
 #: Physics step, s (1 us to 5 ms: 1 MHz to 200 Hz).
@@ -529,7 +529,8 @@ def build_scene(
     armature = _in_range("armature", armature, 0.0, math.inf, "kg*m^2", "reflected rotor inertia")
     check_object("obj", obj)
     for i, r in enumerate(np.asarray(hand.fingertip_radii, dtype=float)):
-        _in_range(f"hand.fingertip_radii[{i}]", r, *LENGTH_RANGE, "m", "a fingertip's size")
+        _in_range(f"hand.fingertip_radii[{i}]", r, RANGES["fingertip_radius"].low, RANGES["fingertip_radius"].high,
+                  "m", "a fingertip's size")
     inertia, rot = object_inertia(obj, mass)
     path = Path(urdf) if urdf is not None else hand_urdf_path(hand)
     try:
