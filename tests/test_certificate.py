@@ -381,6 +381,12 @@ def test_a_load_beyond_capacity_is_proven_infeasible_with_its_reasons():
                     assert all(r.split(" of ")[0] in ("slip limit", "f_crush", "f_min", "torque limit")
                                for r in cert.reasons), cert.reasons
             assert not plan.is_held()
+        if tried <= 10:  # plan_forces raises, with the same certificate in its details
+            with pytest.raises(graspopt.InfeasibleGraspError) as raised:
+                plan_forces(grasp, w)
+            cert = raised.value.details["certificate"]
+            assert cert.check() == cert.proven == raised.value.details["certified"]
+            assert raised.value.details["infeasible_because"] == list(cert.reasons)
     assert tried >= 30 and proven >= 0.9 * tried
 
 

@@ -558,7 +558,7 @@ def farkas_certificate(program: ConicProgram, data: FloatArray, b: FloatArray,
     return best
 
 
-def _carriers(program: ConicProgram, y: FloatArray, share: float = 1e-6) -> tuple[str, ...]:
+def _carriers(program: ConicProgram, y: FloatArray, share: float = 1e-3) -> tuple[str, ...]:
     """The labels of the rows (other than equilibrium) whose |y_r| is at least ``share`` of the largest,
     largest first, each label once."""
     size = np.abs(y)

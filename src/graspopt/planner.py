@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from graspopt._validate import MAX_MAGNITUDE, float_array, shown
 from graspopt.certificate import Certifier
 from graspopt.diagnosis import diagnosed, explained_failure, note_load_limit
-from graspopt.exceptions import InfeasibleGraspError, SolverError
+from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SolverError
 from graspopt.grasp import Grasp, as_wrench
 from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's constants
     MARGIN_FLOOR,
@@ -258,7 +258,8 @@ def plan_forces(
                              {"stage_one_status": "solver_error", "certified": "direct", **rescue_info},
                              objective, torque_map, torque_limits, start)
     if status not in ACCEPTED:
-        raise diagnosed(grasp, w, status, torque_map, torque_limits, names)
+        raise _with_farkas(diagnosed(grasp, w, status, torque_map, torque_limits, names), grasp, w, torque_map,
+                           torque_limits)
     c_value = c_first = model.c_value()
     info: dict[str, object] = {"stage_one": float(problem.value)}
     if objective == "minmax":
@@ -284,6 +285,21 @@ def plan_forces(
         project_equilibrium(x_first, Gs, w, slack_weights(layout, slip_slack(layout, x_first)))
         x, status = _certified(x, x_first, Gs, w, layout, status, info, torque_map, torque_limits)
     return _checked_plan(grasp, w, layout.scale * x, status, info, objective, torque_map, torque_limits, start)
+
+
+def _with_farkas(error: GraspOptError, grasp: Grasp, w: NDArray[np.float64], torque_map: NDArray[np.float64] | None,
+                 torque_limits: NDArray[np.float64] | None) -> GraspOptError:
+    """An InfeasibleGraspError with graspopt's checked Farkas certificate of the cone program
+    (``details["certificate"]``, a :class:`graspopt.certificate.FarkasCertificate`; ``details["certified"]``
+    whether it proves the wrench unholdable, ``details["infeasible_because"]`` the rows that carry it)."""
+    if isinstance(error, InfeasibleGraspError):
+        layout = Layout.from_grasp(grasp)
+        certifier = Certifier(build_program(layout, "minmax", n_torque=0 if torque_map is None else len(torque_map)))
+        certifier.fill(grasp.G * layout.scale, w, None if torque_map is None else torque_map * layout.scale,
+                       torque_limits)
+        cert = certifier.infeasible()
+        error.details.update(certificate=cert, certified=cert.proven, infeasible_because=list(cert.reasons))
+    return error
 
 
 def _checked_plan(
