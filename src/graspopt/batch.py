@@ -296,9 +296,11 @@ def plan_batch(
     # graspopt's own proof of each plan (graspopt.certificate): a checked lower bound on the optimum
     lower = np.full(nb, np.nan)
     sure = np.flatnonzero(status_good == "optimal")
-    bounds, values = Certifier(build_program(layout, objective)).lower_bounds(Gs[sure], W[idx[sure]], c[sure])
+    bounds, values, resolution = Certifier(build_program(layout, objective)).lower_bounds(Gs[sure], W[idx[sure]],
+                                                                                         c[sure])
     lower[sure] = bounds
-    proven = np.abs(values - bounds) <= CERTIFY_RTOL * np.abs(values) + CERTIFY_ATOL  # (a NaN gap: unproven)
+    # (the rule of Certificate.proven; a NaN gap: unproven)
+    proven = np.abs(values - bounds) - resolution <= CERTIFY_RTOL * np.abs(values) + CERTIFY_ATOL
     status_good[sure[~proven]] = "not_certified"
     # assemble (B, ...) outputs; grasps without a kernel solve keep NaN
     out = _empty(B, layout, k)

@@ -31,6 +31,7 @@ objective's epigraph rows can always be met, and without them every column is bo
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -46,12 +47,12 @@ from graspopt._certificate_kernels import (
     lower_bound_compiled,
     project_dual_compiled,
 )
-from graspopt.problem import NONNEG_CONE, SOC_CONE, ZERO_CONE, ConicProgram
+from graspopt.problem import NONNEG_CONE, SOC_CONE, ZERO_CONE, ConicProgram, eps_scale_of
 
 __all__ = [
-    "CERTIFY_ATOL", "CERTIFY_RTOL", "Certificate", "exact_lower_bound", "FarkasCertificate", "box_bounds", "complete",
-    "Certifier", "candidate_rays", "dual_from_plan", "farkas_certificate", "force_rows", "lower_bound",
-    "optimality_certificate", "project_dual",
+    "CERTIFY_ATOL", "CERTIFY_RTOL", "Certificate", "Certifier", "FarkasCertificate", "box_bounds",
+    "candidate_rays", "complete", "dual_from_plan", "exact_lower_bound", "farkas_certificate", "force_rows",
+    "lower_bound", "optimality_certificate", "project_dual", "value_resolution",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -60,6 +61,9 @@ IntArray = NDArray[np.int64]
 #: A plan is proven optimal when V - LB <= CERTIFY_RTOL |V| + CERTIFY_ATOL (its objective's units).
 CERTIFY_RTOL = 1e-6
 CERTIFY_ATOL = 1e-9
+#: how finely a plan's forces are known, relative (equilibrium projected in double precision): enters
+#: value_resolution through the objective's size
+FORCE_RTOL = 1e-12
 #: unit round-off of float64
 _U = np.finfo(float).eps / 2.0
 
@@ -78,6 +82,13 @@ class _Conic:
     b: FloatArray
     q: FloatArray
     cones: tuple[tuple[str, int], ...]
+    #: per contact with a slip term u >= beta c / (c delta): (its u column, its c delta column, the first row
+    #: of its slip cone); (0, 3) without any ("min_normal")
+    slip_terms: IntArray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
+    #: how the plan's value combines the slip terms: "max" (minmax), "sum" or "none"
+    combine: str = "none"
+    #: the objective's a-priori size (problem.eps_scale_of; min_normal: the sum of F_crush), objective units
+    objective_scale: float = 0.0
 
     @property
     def m(self) -> int:
@@ -324,6 +335,13 @@ class Certificate:
     lo: FloatArray = field(repr=False)
     hi: FloatArray = field(repr=False)
     conic: _Conic = field(repr=False)
+    #: the plan's completion (:func:`complete`), from which ``value`` and ``resolution`` are recomputed
+    z: FloatArray | None = field(default=None, repr=False)
+
+    @property
+    def resolution(self) -> float:
+        """:func:`value_resolution` of the plan: how finely its value is known in double precision."""
+        return 0.0 if self.z is None else value_resolution(self.conic, self.z)
 
     @property
     def gap(self) -> float:
@@ -336,9 +354,10 @@ class Certificate:
 
     @property
     def proven(self) -> bool:
-        """The gap within CERTIFY_RTOL |value| + CERTIFY_ATOL on both sides: a plan more than that below
-        its own lower bound is outside the program (feasible only to looser tolerances) and proves nothing."""
-        return math.isfinite(self.lower_bound) and _within(abs(self.gap), self.value)
+        """The gap within CERTIFY_RTOL |value| + CERTIFY_ATOL + :attr:`resolution` on both sides: a plan more
+        than that below its own lower bound is outside the program (feasible only to looser tolerances) and
+        proves nothing."""
+        return math.isfinite(self.lower_bound) and _within(abs(self.gap) - self.resolution, self.value)
 
     def check(self) -> bool:
         """Recompute the bound from the stored numbers: y in K*, the box holds ``value``'s level set,
@@ -350,26 +369,88 @@ class Certificate:
         if not (lo <= hi).all():
             return False
         # the stored bound is no more than what the exact sums prove from the stored numbers (it is either
-        # theirs or the compiled kernel's worst-case one, lower_bound's, which never exceeds them)
+        # theirs or the compiled kernel's worst-case one, lower_bound's, which never exceeds them); the value
+        # is the plan's completion's
+        if self.z is not None and float(self.conic.q @ self.z) != self.value:
+            return False
         return bool(self.lower_bound <= exact_lower_bound(self.conic, y, lo, hi)) and self.proven
 
     def as_dict(self) -> dict[str, object]:
         return {"value": self.value, "lower_bound": self.lower_bound, "gap": self.gap,
-                "relative_gap": self.relative_gap, "proven": self.proven}
+                "relative_gap": self.relative_gap, "resolution": self.resolution, "proven": self.proven}
 
 
 def conic_of(program: ConicProgram, data: FloatArray, b: FloatArray) -> _Conic:
     """The certificate's copy of one filled program (its A values ``data`` and ``b``), q of the pure problem."""
+    lay = program.layout
+    scale = float(lay.f_crush.sum()) if program.objective == "min_normal" else eps_scale_of(lay)
     return _Conic(program.indptr, program.indices, np.array(data, dtype=float), np.array(b, dtype=float),
-                  program.q.copy(), program.cones)
+                  program.q.copy(), program.cones, _slip_terms(program),
+                  {"minmax": "max", "sum": "sum"}.get(program.objective, "none"), scale)
+
+
+@lru_cache(maxsize=64)
+def _slip_cone_rows(cones: tuple[tuple[str, int], ...]) -> IntArray:
+    """The first row of every second-order cone, in order (the slip cones come first, one a contact)."""
+    rows, o = [], 0
+    for kind, d in cones:
+        if kind == SOC_CONE:
+            rows.append(o)
+        o += d
+    return np.array(rows, dtype=np.int64)
+
+
+def _slip_terms(program: ConicProgram) -> IntArray:
+    """(u column, c delta column, slip cone's first row) of each contact with a slip term."""
+    heads = _slip_cone_rows(program.cones)[: program.layout.k]
+    has_u = program.i_u >= 0
+    return np.stack([program.i_u[has_u], program.i_delta[has_u], heads[has_u]], axis=1).astype(np.int64)
+
+
+def value_resolution(conic: _Conic, z: FloatArray) -> float:
+    """How finely double precision resolves the plan's value at its completion z, objective units.
+
+    A slip term u = beta c / (c delta) divides by the slip cone's slack c delta = mu f_n - mu s - |f_t|,
+    a difference of forces of the order of the cone row's terms: it is known to ~4u (the sum of
+    |A_rj z_j| over that row), and u to u times that over c delta.  Near the load limit (slacks of
+    1e-10 N beside forces of newtons) this exceeds 1e-6 of the value: no plan computed in double
+    precision can be proven closer.  "max" takes the largest over the contacts, "sum" the sum.
+
+    Plus FORCE_RTOL times the objective's a-priori size (``conic.objective_scale``): a plan's forces come
+    out of an equilibrium projection known to ~1e-12 of themselves, which alpha |f_n - F_nom| carries
+    into the value (1.3e-8 at alpha = 100 / N with forces of 900 N: far above CERTIFY_ATOL, far below any
+    sensor).
+    """
+    terms = conic.slip_terms
+    base = FORCE_RTOL * conic.objective_scale
+    if conic.combine == "none" or not len(terms):
+        return base
+    rows = conic.rows()
+    size = np.bincount(rows, weights=np.abs(conic.data * z[conic.indices]), minlength=conic.m)
+    u, slack = z[terms[:, 0]], z[terms[:, 1]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        each = np.where(slack > 0, np.abs(u) * 4.0 * _U * size[terms[:, 2]] / slack, math.inf)
+    return base + float(each.max() if conic.combine == "max" else each.sum())
+
+
+def _balanced_at(program: ConicProgram, data: FloatArray, z: FloatArray) -> FloatArray:
+    """A's values with each rotated cone balanced at the plan (b u = c delta / b there:
+    ConicProgram.balance_at): the same feasible set, rows of the plan's own size.  With the default
+    balance a slip term of 1e5 (beta at the top of its range) made the cone's rows ~7e7 where their
+    difference is ~1e2, and the products s_i y_i of 3e16 cancelled to rounding noise of ~70."""
+    if not len(program.bal_contacts) or not np.isfinite(z).all():
+        return data
+    out = np.array(data, dtype=float)
+    program.set_balance(out, program.balance_at(z))
+    return out
 
 
 def _plan_and_box(program: ConicProgram, data: FloatArray, b: FloatArray,
                   c: FloatArray) -> tuple[_Conic, FloatArray, float, FloatArray, FloatArray]:
     """(conic, z, V, lo, hi) of :func:`optimality_certificate`: the program's copy, the plan's completion,
     its value and the box of the level V (1 + CERTIFY_RTOL) + CERTIFY_ATOL."""
-    conic = conic_of(program, data, b)
     z = complete(program, c)
+    conic = conic_of(program, _balanced_at(program, data, z), b)
     value = float(conic.q @ z)
     top = value * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL
     lo, hi = box_bounds(program, top if math.isfinite(top) else 0.0)
@@ -421,7 +502,7 @@ def optimality_certificate(program: ConicProgram, data: FloatArray, b: FloatArra
     """
     conic, z, value, lo, hi = _plan_and_box(program, data, b, c)
     if not (np.isfinite(z).all() and math.isfinite(value)):
-        return Certificate(value, -math.inf, np.zeros(conic.m), lo, hi, conic)
+        return Certificate(value, -math.inf, np.zeros(conic.m), lo, hi, conic, z)
     if y is not None:
         y = np.asarray(y, dtype=float)
         if y.shape != (conic.m,):
@@ -429,11 +510,11 @@ def optimality_certificate(program: ConicProgram, data: FloatArray, b: FloatArra
     best: Certificate | None = None
     for start in ([y] if y is not None and np.isfinite(y).all() else []) + [None]:
         point, bound = _compiled_dual(conic, z, lo, hi, start)
-        cert = Certificate(value, bound, point, lo, hi, conic)
+        cert = Certificate(value, bound, point, lo, hi, conic, z)
         if not cert.proven and np.isfinite(point).all():
             # the worst-case rounding allowance may be what is missing (multipliers of ~1e8 near the load
             # limit): the same point's bound with exact sums
-            cert = Certificate(value, max(bound, exact_lower_bound(conic, point, lo, hi)), point, lo, hi, conic)
+            cert = Certificate(value, max(bound, exact_lower_bound(conic, point, lo, hi)), point, lo, hi, conic, z)
         if best is None or cert.lower_bound > best.lower_bound:
             best = cert
         if cert.proven:
@@ -499,7 +580,7 @@ class FarkasCertificate:
 
 def _farkas_margin(conic: _Conic, y: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
     """min over the box of (A'y)'z - b'y, less its rounding: lower_bound of the program with q = 0."""
-    zero_q = _Conic(conic.indptr, conic.indices, conic.data, conic.b, np.zeros(conic.n), conic.cones)
+    zero_q = dataclasses.replace(conic, q=np.zeros(conic.n))
     return lower_bound(zero_q, y, lo, hi)[0]
 
 
@@ -594,8 +675,10 @@ class Certifier:
         """:func:`optimality_certificate` of the plan ``c`` on the last filled numbers."""
         return optimality_certificate(self.program, self._data, self._b, c, y)
 
-    def lower_bounds(self, Gs: FloatArray, w: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(lower bounds (B,), plan values (B,)) of B plans of this layout at once (no torque rows): grip
+    def lower_bounds(self, Gs: FloatArray, w: FloatArray, c: FloatArray
+                     ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(lower bounds, plan values, their resolutions; each (B,)) of B plans of this layout at once
+        (no torque rows; :func:`value_resolution`): grip
         transforms ``Gs`` (B, 6, n_vars), wrenches ``w`` (B, 6), contact vectors ``c`` (B, n_vars); the
         compiled certificate of each, in parallel, and the exact-sum bound of the same point where that
         does not prove a plan (:func:`optimality_certificate`'s rule, without keeping the certificates)."""
@@ -606,6 +689,8 @@ class Certifier:
         b = np.repeat(program.b[None], B, axis=0)
         b[:, :6] = -w
         z = np.array([complete(program, row) for row in c]) if B else np.zeros((0, program.n))
+        for row in range(B):  # each plan's rotated cones balanced at the plan (_balanced_at)
+            data[row] = _balanced_at(program, data[row], z[row])
         values = z @ program.q
         lo0, hi0 = box_bounds(program, 1.0)
         per_unit = hi0 - box_bounds(program, 0.0)[1]  # the columns whose upper bound is the level (u, e, t)
@@ -622,13 +707,15 @@ class Certifier:
             certify_many_compiled(program.indptr, program.indices, data[rows], b[rows], program.q, kinds, starts,
                                   dims, z[rows], lo[rows], hi[rows], WIDTH_PAD, _RAY_ANGLES, CIRCLE_RAYS, y, out)
             bounds[rows] = out
+        resolution = np.full(B, math.inf)
         for i, p in enumerate(rows):
-            if compiled and _within(abs(values[p] - bounds[p]), values[p]):
-                continue
             conic = conic_of(program, data[p], b[p])
+            resolution[p] = value_resolution(conic, z[p])
+            if compiled and _within(abs(values[p] - bounds[p]) - resolution[p], values[p]):
+                continue
             point = y[i] if compiled else dual_from_plan(conic, z[p], hi[p] - lo[p] + WIDTH_PAD)
             bounds[p] = max(bounds[p], exact_lower_bound(conic, point, lo[p], hi[p]))
-        return bounds, values
+        return bounds, values, resolution
 
     def infeasible(self, y: FloatArray | None = None) -> FarkasCertificate:
         """:func:`farkas_certificate` on the last filled numbers."""

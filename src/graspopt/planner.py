@@ -305,9 +305,12 @@ def _with_farkas(error: GraspOptError, grasp: Grasp, w: NDArray[np.float64], tor
 def _checked_plan(
     grasp: Grasp, w: NDArray[np.float64], c_value: NDArray[np.float64], status: str, info: dict[str, object],
     objective: str, torque_map: NDArray[np.float64] | None, torque_limits: NDArray[np.float64] | None,
-    start: float,
+    start: float, rescue: bool = True,
 ) -> ForcePlan:
-    """plan_forces' plan of the contact vector c, "optimal" only when it passes solution.verdict."""
+    """plan_forces' plan of the contact vector c, "optimal" only when it passes solution.verdict and its
+    certificate proves it; a min-max plan the certificate does not prove (stage two accepts max eps up to
+    STAGE2_ACCEPT above its bound, which near the load limit can be a little above the optimum's 1e-6)
+    is replaced by the direct-Clarabel backend's when that one is proven (``rescue``)."""
     tau = torque_map @ c_value if torque_map is not None else None
     plan = ForcePlan.from_contact_vector(
         grasp, w, c_value, status=status, solve_time=time.perf_counter() - start,
@@ -327,6 +330,14 @@ def _checked_plan(
         certifier.fill(grasp.G * layout.scale, w, None if torque_map is None else torque_map * layout.scale,
                        torque_limits)
         cert = certifier.optimal(plan.contact_vector)
+        if plan.status == OPTIMAL and not cert.proven and rescue and objective == "minmax":
+            rescued = _direct_plan(layout, grasp.G * layout.scale, w, torque_map, torque_limits)
+            if rescued is not None:
+                rescue_info = {**info, **rescued[1], "certified": "direct", "not_certified_gap": cert.relative_gap}
+                direct = _checked_plan(grasp, w, layout.scale * rescued[0], OPTIMAL, rescue_info, objective,
+                                       torque_map, torque_limits, start, rescue=False)
+                if direct.status == OPTIMAL:
+                    return direct
         if plan.status == OPTIMAL and not cert.proven:
             info.update(reason="not_certified", certificate_gap=cert.relative_gap)
             plan = replace(plan, status=OPTIMAL_INACCURATE)
