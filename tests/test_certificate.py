@@ -236,7 +236,7 @@ def test_the_independent_optimum_lies_between_the_bound_and_the_plan(seed):
 
 @pytest.mark.long
 def test_two_thousand_grasps_bound_the_independent_optimum_and_prove_their_plans():
-    proven, checked, compared = _cases_against_the_independent_model(100, 1100)
+    proven, checked, compared = _cases_against_the_independent_model(100, 1250)
     print(f"\ncertificates: {proven} of {checked} plans proven, {compared} compared with the independent model")
     assert checked >= 2000 and compared >= 1500
     assert proven == checked, f"{checked - proven} of {checked} plans not proven within {CERTIFY_RTOL:g}"
