@@ -412,7 +412,8 @@ def load_capacity_along_gravity(grasp_template: Grasp | Sequence[Contact], posit
                                 gravity: ArrayLike = (0.0, 0.0, -1.0)) -> GravityCapacity:
     """:func:`graspopt.load_capacity` along gravity for each grasp: how heavy an object each holds.
 
-    A plain loop over the grasps (one cone program each, cvxpy + Clarabel, some 10-50 ms each):
+    A plain loop over the grasps (one scaled cone program each, solved by Clarabel directly and certified:
+    :func:`graspopt.load_capacity`, about 4 ms each for 4 contacts):
     the load is the pure force ``gravity`` (moments about each origin, the centre of mass: none),
     with every contact's limits from the template (slip, F_crush, F_min; no hand torque limits).
     A grasp that cannot be computed (:class:`graspopt.InfeasibleGraspError`,
