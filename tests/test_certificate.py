@@ -253,7 +253,7 @@ def test_two_thousand_grasps_bound_the_independent_optimum():
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "not yet: 9 of 2,100 plans stay unproven, all near the load limit with slip margins on their floors "
     "(~2e-10 N): gaps of 1.4e-6 to 4e-6, beyond the value's resolution; their plans are optimal_inaccurate"))
 def test_every_one_of_two_thousand_plans_is_proven_within_1e6():

@@ -53,7 +53,7 @@ import numpy as np
 import pytest
 from helpers import below_floor, max_eps, plan_defects, regression_case, slip_distances
 from test_capacity import bisection_capacity
-from test_planner import true_objective
+from test_planner import true_objective, world_minmax_model
 
 from graspopt import (
     ForcePlan,
@@ -65,6 +65,7 @@ from graspopt import (
     plan_batch,
     plan_forces,
 )
+from graspopt.layout import Layout
 from graspopt.testing import near_limit_wrench, random_contact, random_grasp, random_mixed_grasp, random_wrench
 
 #: a long battery: runs with `python -m pytest --full` (tests/conftest.py)
@@ -402,48 +403,12 @@ def independent_optimum(grasp, w, jac=None, limits=None, balance=None) -> tuple[
     optimum that the solution's equilibrium residuals (dual values lambda_j, per N or N*m) account for.
     ``balance``: the slacks to balance with (e.g. a plan's, helpers.slip_distances times each contact's
     norm), one solve at 1e-10; a reformulation that leaves the optimum where it is."""
-    from graspopt.layout import MARGIN_FLOOR
-
     k = len(grasp)
     scale = np.ones(k) if balance is None else np.maximum(np.asarray(balance, dtype=float), 1e-12)
+    floors = Layout.from_grasp(grasp).floor  # the program's slip floors (MARGIN_FLOOR mu F_crush, in distances)
     found = (np.nan, np.inf)  # no answer: no reference
     for tol in (1e-8, 1e-10) if balance is None else (1e-10,):
-        f = cp.Variable((k, 3))
-        m = cp.Variable(k)
-        t = cp.Variable()
-        o = grasp.origin
-        cons, slacks = [], []
-        moment = w[3:]
-        for i, c in enumerate(grasp.contacts):
-            r = c.position - o
-            moment = moment + cp.hstack([r[1] * f[i, 2] - r[2] * f[i, 1], r[2] * f[i, 0] - r[0] * f[i, 2],
-                                         r[0] * f[i, 1] - r[1] * f[i, 0]]) + m[i] * c.normal
-            f_n = f[i] @ c.normal
-            f_t = cp.norm((np.eye(3) - np.outer(c.normal, c.normal)) @ f[i], 2)
-            if c.model == "soft":
-                K = c.torsion
-                d = K * c.mu * f_n - c.mu * cp.abs(m[i]) - K * f_t
-                norm = np.sqrt(K**2 + c.mu**2 + K**2 * c.mu**2)
-                floor = MARGIN_FLOOR * c.mu * c.f_crush * K
-            else:
-                cons.append(m[i] == 0)
-                d = c.mu * f_n - f_t
-                norm = np.sqrt(c.mu**2 + 1)
-                floor = MARGIN_FLOOR * c.mu * c.f_crush
-            slacks.append(d)
-            cons += [d >= floor, f_n >= c.f_min, f_n <= c.f_crush]
-            slip = c.beta * norm / scale[i] * cp.inv_pos(d / scale[i]) if c.beta > 0 else 0.0
-            if c.active:
-                cons.append(c.alpha * cp.abs(f_n - c.f_nom) + slip <= t)
-            elif c.beta > 0:
-                cons.append(slip <= t)
-        equilibrium = [cp.sum(f, axis=0) + w[:3] == 0, moment == 0]
-        cons += equilibrium
-        if jac is not None:
-            tau = sum(jac[i].T @ cp.hstack([f[i], m[i] * grasp.contacts[i].normal]) for i in range(k))
-            rows = np.isfinite(limits)
-            cons.append(cp.abs(tau[rows]) <= limits[rows])
-        problem = cp.Problem(cp.Minimize(t), cons)
+        problem, f, m, slacks, equilibrium, moment = world_minmax_model(grasp, w, scale, floors, jac, limits)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
@@ -564,7 +529,7 @@ BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: 4 bare and 6 hand grasps flagged 
                    "reference is not reliable there (see BATTERY_NOT_YET's comment)")
 
 
-@pytest.mark.xfail(strict=True, reason=BATTERY_NOT_YET)
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=BATTERY_NOT_YET)
 @pytest.mark.parametrize("backend", SOCP)
 def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
     """At 1 - 1e-4 of its capacity every grasp of the battery gets an optimal plan that holds (plan_defects,

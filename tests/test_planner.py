@@ -38,13 +38,18 @@ def independent_minmax(grasp: Grasp, wrench: np.ndarray, floors: np.ndarray | No
     return value, at_solution
 
 
-def _independent_minmax(grasp, wrench, s, tol, floors=None):
-    # the reference's own "inaccurate" warnings: its value is checked against ours anyway
+def world_minmax_model(grasp: Grasp, wrench: np.ndarray, s: np.ndarray, floors: np.ndarray | None = None,
+                       jac: list[np.ndarray] | None = None, limits: np.ndarray | None = None):
+    """The min-max problem in world coordinates (eq. 3 with eq. 10 / eq. 2 written out literally), each
+    inv_pos scaled by its slack ``s``; ``floors`` (per contact, slip distances); with ``jac`` (per contact,
+    the fingertip Jacobian) |tau| <= ``limits``, tau = sum_i J_i' [f_i; m_i n_i].
+
+    Returns (problem, f, m, the slacks d_i, the equilibrium constraints, the moment expression)."""
     k = len(grasp)
     f = cp.Variable((k, 3))
     m = cp.Variable(k)
     o = grasp.origin
-    cons = [cp.sum(f, axis=0) + wrench[:3] == 0]
+    cons = []
     moment = wrench[3:]
     t = cp.Variable()
     margins = []
@@ -65,15 +70,23 @@ def _independent_minmax(grasp, wrench, s, tol, floors=None):
         margins.append(d)
         floor = 0.0 if floors is None else float(floors[i]) * N  # d is N times the slip distance
         cons += [d >= floor, f_n >= c.f_min, f_n <= c.f_crush]
+        slip = c.beta * N / s[i] * cp.inv_pos(d / s[i]) if c.beta > 0 else 0.0
         if c.active:
-            eps = c.alpha * cp.abs(f_n - c.f_nom)
-            if c.beta > 0:
-                eps = eps + c.beta * N / s[i] * cp.inv_pos(d / s[i])
-            cons.append(eps <= t)
+            cons.append(c.alpha * cp.abs(f_n - c.f_nom) + slip <= t)
         elif c.beta > 0:  # a passive contact: its slip term alone
-            cons.append(c.beta * N / s[i] * cp.inv_pos(d / s[i]) <= t)
-    cons.append(moment == 0)
-    prob = cp.Problem(cp.Minimize(t), cons)
+            cons.append(slip <= t)
+    equilibrium = [cp.sum(f, axis=0) + wrench[:3] == 0, moment == 0]
+    cons += equilibrium
+    if jac is not None:
+        tau = sum(jac[i].T @ cp.hstack([f[i], m[i] * grasp.contacts[i].normal]) for i in range(k))
+        rows = np.isfinite(limits)
+        cons.append(cp.abs(tau[rows]) <= limits[rows])
+    return cp.Problem(cp.Minimize(t), cons), f, m, margins, equilibrium, moment
+
+
+def _independent_minmax(grasp, wrench, s, tol, floors=None):
+    # the reference's own "inaccurate" warnings: its value is checked against ours anyway
+    prob, f, m, margins, _equilibrium, _moment = world_minmax_model(grasp, wrench, s, floors)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         prob.solve(solver=cp.CLARABEL, tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=500)

@@ -25,6 +25,7 @@ Units: SI (m, kg, s, N, N*m).  World frame = the hand's base (palm) frame.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -128,6 +129,18 @@ def _refused(name: str, value: Any, rule: str, source: str | None) -> SceneError
     return SceneError(f"{source}: {name} = {shown(value)}: must be {rule}")
 
 
+def _rule_vector(name: str, value: Any, size: int, rule: str, ok: Callable[[NDArray[np.float64]], bool]
+                 ) -> NDArray[np.float64]:
+    """``value`` as ``size`` finite numbers that meet ``ok``, else the error naming ``rule``."""
+    try:
+        vec = finite_vector(name, value, size, rule)
+    except ValueError:
+        raise _refused(name, value, rule, None) from None
+    if not ok(vec):
+        raise _refused(name, value, rule, None)
+    return vec
+
+
 def _in_range(name: str, value: Any, lo: float, hi: float, unit: str, what: str,
               source: str | None = None) -> float:
     """One finite number within [lo, hi]; SceneError (a ValueError) naming ``name`` otherwise."""
@@ -186,20 +199,11 @@ def _check_contact_softness(timestep: float, solref: Any, solimp: Any, impratio:
     lo_d, hi_d = _IMPEDANCE_RANGE
     ref_rule = (f"(timeconst, dampratio): a time constant >= 2 physics steps ({2 * timestep:g} s; MuJoCo "
                 "raises a shorter one to that) and a damping ratio > 0, both finite")
-    try:
-        ref = finite_vector("solref", solref, 2, ref_rule)
-    except ValueError:
-        raise _refused("solref", solref, ref_rule, None) from None
-    if not (ref[0] >= 2.0 * timestep and ref[1] > 0.0):
-        raise _refused("solref", solref, ref_rule, None)
+    ref = _rule_vector("solref", solref, 2, ref_rule, lambda v: v[0] >= 2.0 * timestep and v[1] > 0.0)
     imp_rule = (f"(d0, d_width, width, midpoint, power): d0, d_width and midpoint within [{lo_d:g}, {hi_d:g}] "
                 "(MuJoCo clamps them into it), width >= 0 (m), power >= 1, all finite")
-    try:
-        imp = finite_vector("solimp", solimp, 5, imp_rule)
-    except ValueError:
-        raise _refused("solimp", solimp, imp_rule, None) from None
-    if not (all(lo_d <= imp[i] <= hi_d for i in (0, 1, 3)) and imp[2] >= 0.0 and imp[4] >= 1.0):
-        raise _refused("solimp", solimp, imp_rule, None)
+    imp = _rule_vector("solimp", solimp, 5, imp_rule,
+                       lambda v: all(lo_d <= v[i] <= hi_d for i in (0, 1, 3)) and v[2] >= 0.0 and v[4] >= 1.0)
     ratio = _number(impratio)
     if ratio is None or ratio < 1.0:
         raise _refused("impratio", impratio, "a finite number >= 1 (MuJoCo's ratio of frictional to normal "
