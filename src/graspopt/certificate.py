@@ -34,7 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -338,7 +338,7 @@ class Certificate:
     #: the plan's completion (:func:`complete`), from which ``value`` and ``resolution`` are recomputed
     z: FloatArray | None = field(default=None, repr=False)
 
-    @property
+    @cached_property
     def resolution(self) -> float:
         """:func:`value_resolution` of the plan: how finely its value is known in double precision."""
         return 0.0 if self.z is None else value_resolution(self.conic, self.z)
@@ -692,11 +692,11 @@ class Certifier:
         for row in range(B):  # each plan's rotated cones balanced at the plan (_balanced_at)
             data[row] = _balanced_at(program, data[row], z[row])
         values = z @ program.q
-        lo0, hi0 = box_bounds(program, 1.0)
-        per_unit = hi0 - box_bounds(program, 0.0)[1]  # the columns whose upper bound is the level (u, e, t)
+        lo0, hi0 = box_bounds(program, 0.0)
+        per_unit = box_bounds(program, 1.0)[1] - hi0  # the columns whose upper bound is the level (u, e, t)
         top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
         lo = np.repeat(lo0[None], B, axis=0)
-        hi = box_bounds(program, 0.0)[1][None] + top[:, None] * per_unit[None]
+        hi = hi0[None] + top[:, None] * per_unit[None]
         bounds = np.full(B, -math.inf)
         kinds, starts, dims, compiled = _cone_arrays(program.cones)
         good = np.isfinite(z).all(axis=1) & np.isfinite(values)
