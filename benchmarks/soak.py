@@ -30,6 +30,7 @@ deadline.  :func:`run_soak` returns the counts; tests/test_soak.py runs it for ~
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -60,6 +61,31 @@ SENSOR_FAULTS = ("nan_force", "nan_moment", "nan_q", "q_jump", "flipped_force", 
 FAULT_RATE = 0.3  # fraction of ticks with a fault
 #: a tick longer than its planner's deadline by more than this is counted as over it, s
 DEADLINE_SLACK = 1e-3
+
+
+class GarbageCollectorClock:
+    """The time Python's cyclic garbage collector ran, s (``gc.callbacks``): a collection that
+    starts inside a tick is paid by that tick, whatever code the tick runs."""
+
+    def __init__(self) -> None:
+        self.total = 0.0
+        self._started = 0.0
+
+    def __call__(self, phase: str, info: dict[str, Any]) -> None:
+        if phase == "start":
+            self._started = time.thread_time()
+        else:
+            self.total += time.thread_time() - self._started
+
+    def __enter__(self) -> GarbageCollectorClock:
+        gc.callbacks.append(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        gc.callbacks.remove(self)
+
+
+GC_CLOCK = GarbageCollectorClock()
 
 
 def _unit_rows(n: np.ndarray) -> np.ndarray:
@@ -112,7 +138,7 @@ def _keep(stats: dict[str, Any], case: dict[str, Any], limit: int = 20) -> None:
 
 
 def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught: list[warnings.WarningMessage],
-                 deadline: float | None = None, cpu: float = 0.0) -> None:
+                 deadline: float | None = None, cpu: float = 0.0, gc_s: float = 0.0) -> None:
     stats["ticks"][loop] += 1
     if dt > stats["max_tick_s"][loop]:
         stats["max_tick_s"][loop] = dt
@@ -126,6 +152,10 @@ def _record_tick(stats: dict[str, Any], loop: str, kind: str, dt: float, caught:
             stats["max_cpu_over_deadline_s"][loop] = cpu - deadline
         if cpu - deadline > DEADLINE_SLACK:
             stats["cpu_over_deadline"][loop] += 1
+            stats["gc_over_deadline"][loop] += cpu - gc_s - deadline <= DEADLINE_SLACK
+            if len(stats["cpu_late"]) < 50:
+                stats["cpu_late"].append(f"{loop} {kind}: CPU {cpu * 1e3:.2f} ms (garbage collector "
+                                         f"{gc_s * 1e3:.2f} ms), deadline {deadline * 1e3:.2f} ms")
         if excess > DEADLINE_SLACK:
             stats["over_deadline"][loop] += 1
             if len(stats["late"]) < 20:
@@ -161,7 +191,7 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
             if rng.random() < FAULT_RATE:
                 kind = str(rng.choice(PLANNER_FAULTS))
                 P, N, w = _planner_fault(kind, P, N, w, rng)
-            start, cpu = time.perf_counter(), time.thread_time()
+            start, cpu, collected = time.perf_counter(), time.thread_time(), GC_CLOCK.total
             try:
                 with warnings.catch_warnings(record=True) as caught:
                     warnings.simplefilter("always")
@@ -171,11 +201,18 @@ def soak_planner(ticks: int, rng: np.random.Generator, stats: dict[str, Any], pr
                 continue
             finally:
                 _record_tick(stats, "planner", f"seed {seed} {kind}", time.perf_counter() - start, caught,
-                             planner.deadline, time.thread_time() - cpu)
+                             planner.deadline, time.thread_time() - cpu, GC_CLOCK.total - collected)
                 done += 1
                 if progress is not None:
                     progress.update(1)
             stats["status"][f"planner:{kind}:{plan.status}"] += 1
+            if stats["cpu_late"] and stats["cpu_late"][-1].startswith(f"planner seed {seed} {kind}:") \
+                    and "path" not in stats["cpu_late"][-1]:
+                # which of the solver's paths the late tick took
+                stats["cpu_late"][-1] += f"; tick {done - 1}, {plan.status}, path " + ", ".join(
+                    f"{key}={plan.info[key]}" for key in ("iterations", "fallback_solver", "active_set", "restored",
+                                                          "refined", "warm_start_failed", "native_status",
+                                                          "kernel_status", "reason") if key in plan.info)
             defects = []
             if plan.status not in NO_SOLUTION:
                 defects = plan_defects(plan, plan.grasp, w)
@@ -242,7 +279,7 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
         if rng.random() < FAULT_RATE:
             kind = str(rng.choice(SENSOR_FAULTS))
             q, F, M, wrench = _sensor_fault(kind, q, F, M, rng)
-        start, cpu = time.perf_counter(), time.thread_time()
+        start, cpu, collected = time.perf_counter(), time.thread_time(), GC_CLOCK.total
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -252,7 +289,7 @@ def soak_controller(ticks: int, rng: np.random.Generator, stats: dict[str, Any],
             continue
         finally:
             _record_tick(stats, "controller", kind, time.perf_counter() - start, caught, planner.deadline,
-                         time.thread_time() - cpu)
+                         time.thread_time() - cpu, GC_CLOCK.total - collected)
             if progress is not None:
                 progress.update(1)
         stats["status"][f"controller:{kind}:{cmd.reason if cmd.held else 'ok'}"] += 1
@@ -290,7 +327,8 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backen
                              "optimal": Counter(), "status": Counter(), "exceptions": [], "unsafe_optimal": [],
                              "warnings": Counter(), "slowest": {}, "repro": [], "bad_held": [],
                              "over_deadline": Counter(), "max_over_deadline_s": {}, "late": [],
-                             "cpu_over_deadline": Counter(), "max_cpu_over_deadline_s": {}}
+                             "cpu_over_deadline": Counter(), "max_cpu_over_deadline_s": {},
+                             "gc_over_deadline": Counter(), "cpu_late": []}
     n_planner = int(round(LOOPS[loops] * ticks))
     start = time.perf_counter()
     with tqdm(total=ticks, desc="soak", disable=not progress, leave=False, file=sys.stderr, mininterval=1.0,
@@ -298,8 +336,9 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backen
         kw: dict[str, Any] = {"deadline": deadline}
         if backend is not None:
             kw["backend"] = backend
-        soak_planner(n_planner, rng, stats, bar, kw)
-        soak_controller(ticks - n_planner, rng, stats, bar, kw)
+        with GC_CLOCK:
+            soak_planner(n_planner, rng, stats, bar, kw)
+            soak_controller(ticks - n_planner, rng, stats, bar, kw)
     wall = time.perf_counter() - start
     return {
         "backend": backend or "default", "deadline": deadline, "loops": loops, "seed": seed,
@@ -308,6 +347,8 @@ def run_soak(ticks: int = 100_000, seed: int = 0, progress: bool = False, backen
         "over_deadline": dict(stats["over_deadline"]), "max_over_deadline_s": stats["max_over_deadline_s"],
         "cpu_over_deadline": dict(stats["cpu_over_deadline"]),
         "max_cpu_over_deadline_s": stats["max_cpu_over_deadline_s"],
+        "gc_over_deadline": dict(stats["gc_over_deadline"]), "cpu_late_ticks": stats["cpu_late"],
+        "gc_s": GC_CLOCK.total,
         "late_ticks": stats["late"], "bad_held": stats["bad_held"][:20],
         "ticks_per_s": sum(stats["ticks"].values()) / wall, "max_tick_s": stats["max_tick_s"],
         "slowest_tick": stats["slowest"],
@@ -347,6 +388,10 @@ def main(argv: list[str] | None = None) -> int:
               f"over deadline + {DEADLINE_SLACK * 1e3:g} ms {result['cpu_over_deadline']}")
         for line in result["late_ticks"][:10]:
             print("  late: " + line)
+        print(f"soak: garbage collector {result['gc_s']:.2f} s in all; ticks over deadline + "
+              f"{DEADLINE_SLACK * 1e3:g} ms in CPU time only because of it {result['gc_over_deadline']}")
+        for line in result["cpu_late_ticks"][:10]:
+            print("  late in CPU time: " + line)
         print(f"soak: {result['total_ticks']} ticks ({result['ticks']}) in {result['wall_s']:.1f} s, "
               f"{result['ticks_per_s']:.0f} ticks/s; max tick {result['max_tick_s']} ({result['slowest_tick']}); "
               f"optimal plans checked {result['optimal']}; exceptions {len(result['exceptions'])}; unsafe optimal "

@@ -14,7 +14,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from helpers import tightened_torque_limits
+from helpers import plan_defects, regression_case, tightened_torque_limits
 from test_planner import independent_minmax
 
 import graspopt
@@ -232,6 +232,36 @@ def test_the_independent_optimum_lies_between_the_bound_and_the_plan(seed):
     proven, checked, compared = _cases_against_the_independent_model(seed, 16)
     assert checked >= 16 and compared >= 0.6 * checked
     assert proven >= 0.9 * checked  # a not-proven plan is flagged, never "optimal" (asserted per plan)
+
+
+#: Plans of the 2,000-plan battery (below) that the certificate could not prove (pinned in
+#: tests/data/regression_grasps.json as certificate_battery_<case>), and the second opinion that proves them:
+SECOND_OPINIONS = [
+    # 14 contacts at 1 - 1e-3 of capacity: the tie-break's solves 1.6e-4 above the optimum; the pure min-max
+    # program's active set is proven
+    ("certificate_battery_23", "native"), ("certificate_battery_23", "clarabel"),
+    # the native kernel's bound t 2.6e-6 (450) and 2.5e-7 (871) above the optimum, met by its plan: Clarabel's
+    ("certificate_battery_450", "native"), ("certificate_battery_871", "native"),
+    # a contact at F_crush with 9e-7 N of slip slack (eps 3.4e5): the active set's optimum breaks a second
+    # contact's F_crush by 9%; that limit joins the set (and Newton's method ends at |h| ~ 1e-15 only with a
+    # least-norm feasibility step, free of the multipliers ~1e9)
+    ("certificate_battery_945", "native"), ("certificate_battery_945", "clarabel"),
+]
+
+
+@pytest.mark.parametrize("name, backend", SECOND_OPINIONS)
+def test_an_unproven_answer_gets_a_second_opinion(name: str, backend: str) -> None:
+    """These plans were "optimal_inaccurate" (gaps 1.3e-6 to 1.9e-3): now each is proven, holds, and
+    brackets the independent world-frame optimum with its bound."""
+    grasp, vectors = regression_case(name)
+    w = vectors["w"]
+    plan = ForcePlanner(grasp, backend=backend).solve(w)
+    assert plan.status == "optimal", plan.info
+    assert plan.info["first_opinion"]["certificate_gap"] > CERTIFY_RTOL  # the first answer was not proven
+    assert plan_defects(plan, grasp, w) == []
+    reference = independent_minmax(grasp, w, Layout.from_grasp(grasp).floor)
+    assert reference is not None
+    _check_bound(plan, reference[0], reference_tolerance(plan, w), upper=reference[1])
 
 
 _BATTERY: dict[str, tuple[int, int, int]] = {}

@@ -7,7 +7,7 @@ import pytest
 from helpers import regression_case
 
 import graspopt.problem as problem
-from graspopt import Grasp, InfeasibleGraspError, analytic, plan_forces
+from graspopt import ForcePlan, Grasp, InfeasibleGraspError, analytic, plan_forces
 from graspopt.force_planner import ForcePlanner
 from graspopt.problem import TIE_BREAK_WEIGHT, TieBreakScale, eps_scale, nominal_plan, tie_break_weight, torsion_scale
 from graspopt.testing import random_grasp, random_wrench
@@ -83,14 +83,21 @@ def test_tie_break_pulls_towards_nominal(monkeypatch, backend):
     w = random_wrench(rng, force=1.0, moment=0.01)
     plan = ForcePlanner(grasp, backend=backend).solve(w)
     monkeypatch.setattr(problem, "TIE_BREAK_WEIGHT", TIE_BREAK_WEIGHT * 1e3)
-    heavy = ForcePlanner(grasp, backend=backend).solve(w)
-    assert heavy.is_held() and heavy.is_slip_safe()
-    assert _distance(grasp, heavy) < 0.9 * _distance(grasp, plan)
-    assert heavy.objective > (1.0 + 1e-4) * plan.objective  # the price: max eps rises with the weight
-    # ...which the certificate sees: the heavy plan is no longer the optimum within 1e-6
-    assert plan.is_optimal() and heavy.status == "optimal_inaccurate" and heavy.info["reason"] == "not_certified"
-    assert heavy.certificate.lower_bound <= plan.objective * (1 + 1e-9)
-    assert heavy.certificate.relative_gap > 1e-4
+    planner = ForcePlanner(grasp, backend=backend)
+    # the backend's own answer: the tie-break's plan, before the planner checks it
+    answer = planner.backend.solve(grasp.G * planner.layout.scale, np.asarray(w, dtype=float))
+    assert answer.x is not None
+    tie_broken = ForcePlan.from_contact_vector(grasp, w, planner.layout.scale * answer.x, status=answer.status,
+                                               solve_time=0.0)
+    assert tie_broken.is_held() and tie_broken.is_slip_safe()
+    assert _distance(grasp, tie_broken) < 0.9 * _distance(grasp, plan)
+    assert tie_broken.objective > (1.0 + 1e-4) * plan.objective  # the price: max eps rises with the weight
+    # ...which the certificate sees: the heavy plan is no longer the optimum within 1e-6, and the planner
+    # returns a second opinion's proven optimum instead
+    heavy = planner.solve(w)
+    assert plan.is_optimal() and heavy.is_optimal(), heavy.info
+    assert heavy.info["first_opinion"]["certificate_gap"] > 1e-4
+    assert heavy.objective == pytest.approx(plan.objective, rel=2e-6)
 
 
 @pytest.mark.parametrize("backend", [

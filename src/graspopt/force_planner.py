@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from graspopt._linalg import same_bits
 from graspopt._validate import MAX_MAGNITUDE, positive, real_array, real_or_why, shown
-from graspopt.certificate import Certifier
+from graspopt.certificate import Certificate, Certifier
 from graspopt.contact import Contact
 from graspopt.exceptions import SolverError
 from graspopt.grasp import Grasp
@@ -33,6 +33,7 @@ from graspopt.layout import ContactFigures, Layout
 from graspopt.problem import build_program
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
+from graspopt.solvers.base import certified_optimum
 from graspopt.solvers.qp import DEFAULT_FACETS
 from graspopt.status import (
     ACCEPTED,
@@ -60,6 +61,10 @@ DEADLINE_PER_CONTACT = 0.75e-3
 #: the fraction of the deadline left for the work after the solver's last run (the polish, the
 #: checks, the plan and its verdict): the solver's runs are budgeted to end by (1 - this) * deadline
 DEADLINE_RESERVE = 0.2
+
+
+#: Newton rounds an active set for the second opinion's active-set step (ForcePlanner._second_opinion)
+SECOND_OPINION_ROUNDS = 40
 
 
 def default_deadline(k: int) -> float:
@@ -281,16 +286,24 @@ class ForcePlanner:
             self._prepare_deadline()
 
     def _prepare_deadline(self) -> None:
-        """What the first tick under a deadline would otherwise pay for, now: the backend's
-        (Backend.prepare_deadline) and the tick's own compiled functions (its input check, the hand's torque
-        map, a plan, its verdict)."""
+        """What the first tick under a deadline would otherwise pay for, now: the backend's and its second
+        opinions' (Backend.prepare_deadline) and the tick's own compiled functions (its input check, the hand's
+        torque map, a plan, its verdict, its certificate)."""
         Ts = None
         if self._hand is not None:
             Ts = np.asarray(self._hand.torque_map(self._q, self._grasp)) * self.layout.scale  # type: ignore[attr-defined]
         self.backend.prepare_deadline(self._Gs, Ts, self._limits)
+        for backend in self.backend.second_opinions({}):
+            backend.prepare_deadline(self._Gs, Ts, self._limits)
         tick_input_figures(np.zeros(6), _NO_ROWS, _NO_ROWS, _NO_VALUES)
-        verdict(self._plan(self._grasp, self._frames, np.zeros(6), np.zeros(self.layout.n_vars), "optimal",
-                           time.perf_counter(), {}, None), layout=self.layout)
+        plan = self._plan(self._grasp, self._frames, np.zeros(6), np.zeros(self.layout.n_vars), "optimal",
+                          time.perf_counter(), {}, None)
+        verdict(plan, layout=self.layout)
+        # the certificate's compiled functions (seen: the first tick under a deadline 21 ms over it, loading them)
+        nominal = np.zeros(self.layout.n_vars)
+        nominal[self.layout.fn_index] = self.layout.f_nom  # (every contact at F_nom: finite figures)
+        self._certifier.fill(self._Gs, np.zeros(6), Ts, self._limits)
+        self._certifier.optimal(nominal)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -529,17 +542,7 @@ class ForcePlanner:
             flag = "infeasible" if result.status.startswith("infeasible") else "solver_error"
             plan = self._fallback(grasp, frames, w, flag, start, info)
             return self._proof_of_infeasibility(plan, Gs, w, Ts) if flag == "infeasible" else plan
-        cached, self._figures = self._figures, None
-        # the answer's own c and figures were computed by its check (_true_objective): kept
-        if cached is not None and same_bits(cached[0], result.x):
-            _x, c, figures = cached
-        else:
-            c, figures = self.layout.scale * result.x, None
-        tau = T @ c if T is not None else None
-        plan = self._plan(grasp, frames, w, c, result.status, start, info, tau, figures)
-        # a plan is returned only when it passes the one rule (solution.verdict): every limit,
-        # equilibrium (EQUILIBRIUM_RTOL relative: backends project onto it), finite eps
-        checked = verdict(plan, torque_limits=self._limits, layout=self.layout)
+        plan, checked = self._checked_plan(result.x, result.status, info, grasp, frames, w, T, start)
         if not checked.held:
             info["solver_status"] = result.status
             checks = "solver returned a plan that fails its checks: " + "; ".join(checked.reasons)
@@ -550,8 +553,79 @@ class ForcePlanner:
                 if result.status == "optimal":
                     self._at_load_limit(grasp, w, info)
             return self._fallback(grasp, frames, w, "solver_error", start, info)
-        self._last_c = c
-        return self._proof_of_optimality(plan, Gs, w, Ts)
+        self._last_c = plan.contact_vector
+        plan = self._proof_of_optimality(plan, Gs, w, Ts)
+        if plan.status == OPTIMAL or plan.certificate is None or self.backend_name.startswith("qp"):
+            return plan
+        return self._second_opinion(plan, grasp, frames, Gs, w, T, Ts, start)
+
+    def _checked_plan(self, x: FloatArray, status: str, info: dict[str, object], grasp: Grasp, frames: FloatArray,
+                      w: FloatArray, T: FloatArray | None, start: float) -> tuple[ForcePlan, Any]:
+        """The plan of a backend's answer ``x`` (scaled) and its verdict: a plan is returned only when it passes
+        the one rule (solution.verdict: every limit, equilibrium to EQUILIBRIUM_RTOL, finite eps)."""
+        cached, self._figures = self._figures, None
+        # the answer's own c and figures were computed by its check (_true_objective): kept
+        if cached is not None and same_bits(cached[0], x):
+            _x, c, figures = cached
+        else:
+            c, figures = self.layout.scale * x, None
+        tau = T @ c if T is not None else None
+        plan = self._plan(grasp, frames, w, c, status, start, info, tau, figures)
+        return plan, verdict(plan, torque_limits=self._limits, layout=self.layout)
+
+    def _second_opinion(self, plan: ForcePlan, grasp: Grasp, frames: FloatArray, Gs: FloatArray, w: FloatArray,
+                        T: FloatArray | None, Ts: FloatArray | None, start: float) -> ForcePlan:
+        """A plan the certificate could not prove optimal, given the other ways to the optimum in turn, each
+        answer checked by the same verdict and certificate: the active set's Newton steps from the plan
+        itself (solvers.base.certified_optimum; bare min-max grasps), then the backend's second opinions
+        (Backend.second_opinions: the native backend's Clarabel fallback, the pure min-max program without
+        the tie-break).  The first proven plan is returned (``info["second_opinion"]`` names it,
+        ``info["first_opinion"]`` keeps the first answer's status and gap), else the first plan, flagged as it
+        was.  Near the load limit only: a solver's bound t above the optimum, or the tie-break's thin level
+        set, leaves a plan that meets its own bound but not the optimum.  Within the deadline, if any."""
+        cert = plan.certificate
+        first = {"status": plan.info.get("kernel_status", plan.info.get("native_status", plan.status)),
+                 "certificate_gap": cert.relative_gap if isinstance(cert, Certificate) else None}
+        tried: list[str] = []
+
+        def accepted(x: FloatArray | None, info: dict[str, object], name: str) -> ForcePlan | None:
+            tried.append(name)
+            if x is None:
+                return None
+            info.update(backend=self.backend_name, second_opinion=name, first_opinion=first)
+            candidate, checked = self._checked_plan(x, OPTIMAL, info, grasp, frames, w, T, start)
+            if not checked.held:
+                return None
+            candidate = self._proof_of_optimality(candidate, Gs, w, Ts)
+            return candidate if candidate.status == OPTIMAL else None
+
+        deadline_at = self.backend.deadline_at
+        if self.objective == "minmax" and Ts is None:
+            x0 = plan.contact_vector / self.layout.scale
+            # (more Newton rounds than a tick's first try: a limit the set's optimum breaks joins the set, and
+            # Newton's method starts again from that infeasible point)
+            found = certified_optimum(x0, plan.objective, Gs, w, self.layout, self._true_objective,
+                                      deadline=deadline_at, rounds=SECOND_OPINION_ROUNDS)
+            if found is None:
+                tried.append("active_set")
+            elif proven := accepted(found[0], {"t": found[1], "active_set": True, "unique": False}, "active_set"):
+                self._last_c = proven.contact_vector
+                return proven
+        for backend in self.backend.second_opinions(plan.info):
+            if deadline_at is not None and time.perf_counter() >= deadline_at:
+                break
+            backend.deadline_at = deadline_at
+            result = backend.solve(Gs, w, Ts, self._limits, true_eps=self._true_objective)
+            name = backend.name if backend.tie_break or not self.tie_break else f"{backend.name} (pure min-max)"
+            if result.status not in ACCEPTED:
+                tried.append(name)
+                if result.status == DEADLINE:
+                    break
+            elif proven := accepted(result.x, result.info, name):
+                self._last_c = proven.contact_vector
+                return proven
+        plan.info["second_opinions"] = tried
+        return plan
 
     def _proof_of_optimality(self, plan: ForcePlan, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None
                              ) -> ForcePlan:

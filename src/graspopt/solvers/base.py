@@ -82,6 +82,11 @@ class Backend:
         """
         raise NotImplementedError
 
+    def second_opinions(self, info: dict[str, object]) -> list[Backend]:
+        """Other backends on the same program, in the order to try, for an answer of this one (its ``info``) that
+        graspopt's certificate could not prove optimal (ForcePlanner's second opinion); none here."""
+        return []
+
     def prepare_deadline(self, Gs: FloatArray, Ts: FloatArray | None = None,
                          torque_limits: FloatArray | None = None) -> None:
         """Make ready now what a tick under a deadline may need, so that no tick pays for it; ForcePlanner
@@ -198,7 +203,7 @@ RESTORE_RCOND = (1e-10, 1e-14, 0.0)
 
 
 def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float,
-                  rounds: int = 12) -> FloatArray | None:
+                  rounds: int = 12, deadline: float | None = None) -> FloatArray | None:
     """A plan near x with equilibrium exact and every eps_i <= t, by Newton steps on the active set; None if none.
 
     Near the load limit the slip distances r_i are tiny (1e-5 ... 1e-10 N) and eps_i ~ beta c / r_i
@@ -229,10 +234,13 @@ def restore_bound(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
     at or below a contact's force term, NaN) or when every plan found leaves equilibrium (1e-10
     relative), a slip cone or a normal-force limit.  The caller's checks (the limits, meets_bound)
     decide whether the result is accepted.
+
+    ``deadline``: a ``time.perf_counter()`` after which no further round is started (None: no limit);
+    the method then gives up (None).  (Seen without it: 9 ms of rounds in a tick whose deadline was 4.25 ms.)
     """
     best, best_excess = None, np.inf
     for rcond in RESTORE_RCOND:
-        out, _worst = _restore_once(x, Gs, w, layout, t, rounds, rcond)
+        out, _worst = _restore_once(x, Gs, w, layout, t, rounds, rcond, deadline)
         if out is None:
             return None
         excess = _bound_excess(out, Gs, w, layout, t)
@@ -262,7 +270,7 @@ def _bound_excess(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
 
 
 def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, t: float, rounds: int,
-                  rcond: float) -> tuple[FloatArray | None, float]:
+                  rcond: float, deadline: float | None = None) -> tuple[FloatArray | None, float]:
     """:func:`restore_bound` with one rcond: (x, the largest row residual / force scale at x)."""
     L = layout
     c = L.slack_over_distance()
@@ -285,6 +293,8 @@ def _restore_once(x: FloatArray, Gs: FloatArray, w: FloatArray, layout: Layout, 
     pinned = np.zeros(L.k, dtype=bool)
     zero_m = np.zeros(L.k, dtype=bool)
     for round_ in range(rounds + 1):
+        if deadline is not None and time.perf_counter() > deadline:
+            return None, np.inf
         r = slip_slack(L, xx)
         fn = xx[fn_i]
         rows: list[FloatArray] = [Gs[i] for i in range(6)]
@@ -564,9 +574,20 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
                 return None
             F1 = e_t - Hrows.T @ lam
             big = 1.0 + float(np.abs(lam[:, None] * Hrows).max())
-            if float(np.abs(F1).max()) <= 1e-10 * big and float(np.abs(h).max()) <= 1e-14 * scale:
+            stationary = float(np.abs(F1).max()) <= 1e-10 * big
+            if stationary and float(np.abs(h).max()) <= 1e-14 * scale:
                 ok = True
                 break
+            if stationary:
+                # feasibility alone is left: a least-norm Gauss-Newton step on h, free of the multipliers (seen:
+                # lambda ~ 1e9 next to H ~ 1 stalled the full step at |h| ~ 1e-12 on a contact at F_crush whose
+                # slack is 9e-7 N, where |h| = 1e-12 is 1e-6 of its eps)
+                dy = _equilibrated_solve(Hrows, -h)
+                h2, H2, hess2 = evaluate(yy + dy) if np.all(np.isfinite(dy)) else (h, Hrows, [])
+                if len(hess2) == na and float(np.abs(h2).max()) < float(np.abs(h).max()):
+                    yy = yy + dy
+                    lam = _equilibrated_solve(H2.T, e_t)
+                    continue
             if na == n + 1:
                 # a vertex: the active set alone fixes (x, t), so Newton's step is H dy = -h and the
                 # multipliers follow from H' lambda = e_t (seen: near the load limit the full system's
@@ -647,26 +668,40 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
         r = slip_slack(L, x_opt)
         fn = x_opt[fni]
         in_set = set(eps_rows) | set(lin_rows)
+        violated = False
         for i in range(L.k):
-            if r[i] < target[i] - 1e-13 * scale or fn[i] > L.f_crush[i] * (1.0 + 1e-12) or \
-                    fn[i] < L.f_min[i] - 1e-12 * L.f_crush[i]:
+            # a limit outside the set that the set's optimum breaks joins it, and the method starts again (seen:
+            # the set at a stalled answer optimal with a second contact's f_n 9% over its F_crush)
+            for broken, rows in ((r[i] < target[i] - 1e-13 * scale and B[i] == 0.0, floor_rows),
+                                 (fn[i] > L.f_crush[i] * (1.0 + 1e-12), crush_rows),
+                                 (fn[i] < L.f_min[i] - 1e-12 * L.f_crush[i], fmin_rows)):
+                if broken and i not in rows:
+                    rows.append(i)
+                    violated = True
+                elif broken:
+                    return None
+            if r[i] < target[i] - 1e-13 * scale and B[i] > 0.0:
                 return None
             if counted[i] and i not in in_set:
                 eps_i = alpha[i] * abs(fn[i] - L.f_nom[i]) + (B[i] / r[i] if B[i] > 0.0 else 0.0)
                 if eps_i > t_opt * (1.0 + 1e-9):
-                    return None
+                    (eps_rows if B[i] > 0.0 else lin_rows).append(i)
+                    violated = True
+        if violated:  # from the set's optimum: the new row's limit is where Newton's step takes it
+            y = yy
+            continue
         return x_opt, t_opt
     return None
 
 
 
 def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any,
-                      deadline: float | None = None) -> tuple[FloatArray, float] | None:
+                      deadline: float | None = None, rounds: int = 12) -> tuple[FloatArray, float] | None:
     """:func:`active_set_optimum` from (x, t), kept when the plan's true max eps (``true_eps``) meets
     its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows).
-    ``deadline``: as active_set_optimum's."""
+    ``deadline`` and ``rounds`` (Newton rounds an active set): as active_set_optimum's."""
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging start overflows: None, never a warning
-        found = active_set_optimum(x, t, Gs, w, layout, deadline=deadline)
+        found = active_set_optimum(x, t, Gs, w, layout, rounds=rounds, deadline=deadline)
     if found is None or not meets_bound(float(true_eps(found[0])), found[1]):
         return None
     return found

@@ -170,6 +170,20 @@ class ClarabelBackend(Backend):
         self.iteration_budget: int | None = None
         self._spent = 0  # this tick's iterations so far
         self._limited: set[int] = set()  # the solvers (id) whose settings carry a tick's limits
+        self._Gs0 = Gs
+        self._pure: ClarabelBackend | None = None  # the pure min-max program (second_opinions)
+
+    def second_opinions(self, info: dict[str, object]) -> list[Backend]:
+        """With the tie-break: the pure min-max program (no tie-break; its plan is not unique), built on first
+        use.  Near the load limit the tie-break's thin level set can hold the solves above the optimum (seen:
+        1.6e-4 above it on 14 contacts at 1 - 1e-3 of capacity, where the pure program's active set is proven)."""
+        if not self.tie_break:
+            return []
+        if self._pure is None:
+            self._pure = ClarabelBackend(self.layout, self.objective, n_torque=self.n_torque, tie_break=False,
+                                         Gs=self._Gs0)
+            self._pure.iteration_budget = self.iteration_budget
+        return [self._pure]
 
     def _set_weight(self, weight: float) -> None:
         """The tie-break's weight w (problem.TieBreakScale): t + w R(x) in q and P."""
@@ -228,7 +242,7 @@ class ClarabelBackend(Backend):
         if Ts is not None:  # restore_bound knows no torque rows
             return None
         self._time_left()
-        restored = restore_bound(x, Gs, w, self.layout, bound)
+        restored = restore_bound(x, Gs, w, self.layout, bound, deadline=self.deadline_at)
         if restored is None or not meets_bound(float(true_eps(restored)), bound):
             return None
         return restored

@@ -330,7 +330,8 @@ class NativeBackend(Backend):
         transform the backend was built with and no wrench (the first loads the kernel from numba's
         cache), the median of three more; the polish's compiled functions loaded (Backend.prepare_deadline)."""
         super().prepare_deadline(Gs, Ts, torque_limits)
-        fallback = self._fallback_backend(self._Gs0)
+        self._limits_missed(np.ones(self.layout.n_vars), Ts, torque_limits)  # (its compiled check)
+        fallback = self.fallback_backend(self._Gs0)
         fallback.iteration_budget = FALLBACK_ITERATIONS
         fallback.prepare_deadline(Gs, Ts, torque_limits)
         data, b = self.program.data.copy(), self.program.b.copy()
@@ -388,7 +389,8 @@ class NativeBackend(Backend):
                 # near the load limit: the active set's Newton steps (solvers.base.restore_bound,
                 # which knows no torque rows)
                 self._time_left()
-                restored = restore_bound(x, Gs, w, self.layout, float(z[self.program.i_t]))
+                restored = restore_bound(x, Gs, w, self.layout, float(z[self.program.i_t]),
+                                         deadline=self.deadline_at)
                 if restored is not None and self._missed(restored, z, Ts, torque_limits, true_eps) is None:
                     x, missed = restored, None
                     info["restored"] = True
@@ -524,7 +526,7 @@ class NativeBackend(Backend):
             return status, z, iterations + self.last_iterations, True
         return status, z, iterations, False
 
-    def _fallback_backend(self, Gs: FloatArray) -> Any:
+    def fallback_backend(self, Gs: FloatArray) -> Any:
         """The Clarabel backend the kernel's uncertified answers go to, built on first use with ``Gs`` (Clarabel
         equilibrates its problem by the data it is built with)."""
         if self._clarabel is None:
@@ -534,9 +536,15 @@ class NativeBackend(Backend):
                                              tie_break=self.tie_break, Gs=Gs)
         return self._clarabel
 
+    def second_opinions(self, info: dict[str, object]) -> list[Backend]:
+        """The Clarabel fallback (unless it gave this answer), then its own second opinions: the kernel's bound t
+        can sit above the optimum (near the load limit, where a plan that meets it is then not optimal)."""
+        clarabel = self.fallback_backend(self._Gs0)
+        return ([] if info.get("fallback_solver") == "clarabel" else [clarabel]) + clarabel.second_opinions({})
+
     def _fallback(self, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None, torque_limits: FloatArray | None,
                   true_eps: Any, info: dict[str, object]) -> BackendResult:
-        clarabel = self._fallback_backend(Gs)
+        clarabel = self.fallback_backend(Gs)
         clarabel.deadline_at = self.deadline_at
         result = clarabel.solve(Gs, w, Ts, torque_limits, true_eps=true_eps)
         self.fallbacks += 1
