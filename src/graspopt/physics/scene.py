@@ -50,12 +50,15 @@ from graspopt.physics.assets import (
 )
 
 __all__ = [
+    "CONDIMS",
+    "CONES",
     "DEFAULT_SOLIMP",
     "DEFAULT_SOLREF",
     "DEFAULT_TIMESTEP",
     "LENGTH_RANGE",
     "MASS_RANGE",
     "MAX_GRAVITY",
+    "MODEL_ERROR_RANGES",
     "TIMESTEP_RANGE",
     "MujocoContact",
     "PhysicsScene",
@@ -93,7 +96,7 @@ DEFAULT_JOINT_DAMPING = 0.02
 #: Armature (reflected rotor inertia) of every hand joint, kg*m^2: keeps light distal links
 #: stable at the 2 kHz step.
 DEFAULT_ARMATURE = 1e-5
-#: Rolling friction of the fingertip pairs (MuJoCo needs 5 numbers; condim 4 ignores these).
+#: Rolling friction of the fingertip pairs, m (MuJoCo needs 5 numbers; condim 4 ignores these, 6 uses them).
 _ROLLING = 1e-4
 
 # Physical ranges of a scene's numbers (SI).  A hand holds milligrams to tonnes and objects of a
@@ -111,6 +114,18 @@ TIMESTEP_RANGE = (1e-6, 5e-3)
 #: MuJoCo's range of a constraint impedance (mjMINIMP, mjMAXIMP): solimp's d0, d_width and
 #: midpoint outside it are clamped into it without a word.
 _IMPEDANCE_RANGE = (1e-4, 0.9999)
+#: MuJoCo's friction cones the scene can use (``option.cone``): elliptic (the default; it contains
+#: the paper's limit surface, module docstring) or pyramidal (MuJoCo's pyramid approximation).
+CONES = ("elliptic", "pyramidal")
+#: Contact dimensions of a soft fingertip pair: 4 (sliding and torsional friction) or 6 (also
+#: rolling friction, coefficient 1e-4 m); a point contact's pair is always 3 (sliding friction).
+CONDIMS = (4, 6)
+#: Ranges of the controllers' model errors (:func:`build_scene`): ``planner_mu_scale`` (the
+#: planner's mu over MuJoCo's), ``link_length_error`` (m, added to every finger link of the
+#: planner's kinematic model) and ``tip_mass_error`` (MuJoCo's fingertip mass over the model's,
+#: less 1): model errors, not another hand.
+MODEL_ERROR_RANGES = {"planner_mu_scale": (0.5, 2.0), "link_length_error": (-5e-3, 5e-3),
+                      "tip_mass_error": (-0.5, 0.5)}
 
 
 def _number(value: Any) -> float | None:
@@ -147,7 +162,7 @@ def _in_range(name: str, value: Any, lo: float, hi: float, unit: str, what: str,
     x = _number(value)
     if x is None or not lo <= x <= hi:
         span = f">= {lo:g}" if math.isinf(hi) else f"within [{lo:g}, {hi:g}]"
-        raise _refused(name, value, f"a finite number {span} {unit} ({what})", source)
+        raise _refused(name, value, f"a finite number {span}{' ' + unit if unit else ''} ({what})", source)
     return x
 
 
@@ -211,6 +226,87 @@ def _check_contact_softness(timestep: float, solref: Any, solimp: Any, impratio:
     return ref.tolist(), imp.tolist(), ratio
 
 
+def _one_of(name: str, value: Any, options: tuple[Any, ...], what: str) -> Any:
+    """``value`` if it is one of ``options`` (no bool for an int), else the error naming them."""
+    if isinstance(value, bool) or value not in options or type(value) not in {type(o) for o in options}:
+        raise _refused(name, value, f"one of {', '.join(repr(o) for o in options)} ({what})", None)
+    return value
+
+
+def check_model_errors(planner_mu_scale: Any, link_length_error: Any, tip_mass_error: Any) -> tuple[
+        float, float, float]:
+    """The controllers' model errors, each within :data:`MODEL_ERROR_RANGES` (SceneError naming it)."""
+    units = {"planner_mu_scale": ("", "the planner's mu over MuJoCo's"),
+             "link_length_error": ("m", "added to each finger link of the planner's model"),
+             "tip_mass_error": ("", "MuJoCo's fingertip mass over the planner model's, less 1")}
+    values = {"planner_mu_scale": planner_mu_scale, "link_length_error": link_length_error,
+              "tip_mass_error": tip_mass_error}
+    out = [_in_range(key, values[key], *MODEL_ERROR_RANGES[key], *units[key]) for key in values]
+    return out[0], out[1], out[2]
+
+
+def planner_hand(hand: Any, link_length_error: float) -> Any:
+    """The hand the controllers believe in: ``hand`` with every finger link ``link_length_error`` m longer.
+
+    A finger link is the offset from a joint to the next joint of its finger (Pinocchio's joint
+    placement, for every joint but a finger's first, whose offset is the palm's) and from the last
+    joint to the fingertip frame; each offset of non-zero length is lengthened along itself, the
+    joint axes and the inertias unchanged.  0: ``hand`` itself.
+
+    Raises
+    ------
+    SceneError
+        When the error would leave an offset of length <= 0 (the message names the link).
+    """
+    if link_length_error == 0.0:
+        return hand
+    import pinocchio as pin
+
+    from graspopt.robot import Hand
+
+    model = pin.Model(hand.model)
+
+    def longer(name: str, M: Any) -> Any:
+        t = np.array(M.translation, dtype=float)
+        n = float(np.linalg.norm(t))
+        if n == 0.0:
+            return M
+        if n + link_length_error <= 0.0:
+            raise _refused("link_length_error", link_length_error,
+                           f"> -{n:g} m (the length of {name}; a link cannot be shortened to nothing)", None)
+        out = M.copy()
+        out.translation = t * ((n + link_length_error) / n)
+        return out
+
+    for j in range(1, model.njoints):
+        if model.parents[j] != 0:
+            model.jointPlacements[j] = longer(f"the link to joint {model.names[j]!r}", model.jointPlacements[j])
+    for fid in hand.fingertip_frame_ids:
+        frame = model.frames[fid]
+        frame.placement = longer(f"the link to fingertip frame {frame.name!r}", frame.placement)
+        model.frames[fid] = frame
+    return Hand(model, hand.fingertip_frames, hand.fingertip_radii, torque_limits=hand.torque_limits,
+                q_home=hand.q_home, name=hand.name)
+
+
+def planner_grasp(hand: Any, q: ArrayLike, obj: Any, grasp: Grasp, planner_mu_scale: float) -> Grasp:
+    """The grasp the controllers believe in: the contacts of ``hand``'s fingertips (the planner's
+    model) at ``q`` on ``obj``, each with ``grasp``'s parameters and mu times ``planner_mu_scale``.
+
+    The same contact points and normals as ``grasp`` when ``hand`` is the hand ``grasp`` was made by.
+    """
+    centres = hand.fingertip_positions(q)
+    contacts = []
+    for i, c in enumerate(grasp.contacts):
+        point, outward, _ = obj.project(centres[i])  # the object's point nearest the believed fingertip
+        try:
+            contacts.append(c.replace(position=point, normal=-outward, mu=c.mu * planner_mu_scale))
+        except ValueError as exc:
+            raise _refused("planner_mu_scale", planner_mu_scale,
+                           f"a scale that keeps contact {i}'s mu ({c.mu:g}) a valid mu: {exc}", None) from None
+    return Grasp(contacts, grasp.origin)
+
+
 @dataclass(frozen=True)
 class MujocoContact:
     """MuJoCo's own contact between fingertip i and the object (its ground truth).
@@ -254,12 +350,15 @@ class PhysicsScene:
     Attributes
     ----------
     hand : graspopt.robot.Hand
+        The controllers' model of the hand (Pinocchio: kinematics, gravity compensation); MuJoCo's
+        differs from it by ``model_errors``.
     obj : Sphere, Cylinder or Box
         The object at its initial pose.
     mass : float
         Object mass, kg.
     grasp : Grasp
-        The grasp at ``q0`` (contact parameters for the planners and the MuJoCo pairs).
+        The grasp at ``q0`` as the controllers see it: the contacts of ``hand`` (their model), the
+        planner's mu; without model errors also MuJoCo's pairs' contact parameters.
     q0 : (nq,) ndarray
         The grasp configuration (Pinocchio order).
     model, data : mujoco.MjModel, mujoco.MjData
@@ -278,13 +377,20 @@ class PhysicsScene:
     force_adr, torque_adr : (k,) int ndarrays
         Addresses of the fingertip sensors in ``data.sensordata``.
     tip_mass : (k,) ndarray
-        Mass of each fingertip body, kg (its weight is tared off the sensor readings).
+        Mass of each fingertip body in the controllers' model, kg (its weight is tared off the
+        sensor readings; MuJoCo's is ``1 + tip_mass_error`` times as much).
     tip_com : (k, 3) ndarray
         Its centre of mass in the sensor frame, m.
     gravity : (3,) ndarray
         m/s^2.
     meshes : list of Path
         The mesh files the model loaded.
+    mujoco_mu : (k,) ndarray
+        MuJoCo's friction coefficient of each fingertip pair (``grasp``'s mu over
+        ``model_errors["planner_mu_scale"]``).
+    model_errors : dict
+        :func:`build_scene`'s ``planner_mu_scale``, ``link_length_error`` (m) and ``tip_mass_error``:
+        how the controllers' model (``hand``, ``grasp``, ``tip_mass``) differs from MuJoCo's.
     """
 
     hand: Any
@@ -311,6 +417,8 @@ class PhysicsScene:
     tip_com: FloatArray
     gravity: FloatArray
     meshes: list[Path] = field(default_factory=list)
+    mujoco_mu: FloatArray = field(default_factory=lambda: np.zeros(0))
+    model_errors: dict[str, float] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -475,6 +583,11 @@ def build_scene(
     impratio: float = DEFAULT_IMPRATIO,
     joint_damping: float = DEFAULT_JOINT_DAMPING,
     armature: float = DEFAULT_ARMATURE,
+    cone: str = "elliptic",
+    condim: int = 4,
+    planner_mu_scale: float = 1.0,
+    link_length_error: float = 0.0,
+    tip_mass_error: float = 0.0,
     **contact_params: Any,
 ) -> PhysicsScene:
     """Compile a MuJoCo model of ``hand`` grasping ``obj`` (module docstring).
@@ -510,6 +623,20 @@ def build_scene(
     joint_damping, armature : float
         Every hand joint's viscous damping (N*m*s/rad) and armature (kg*m^2), finite, >= 0;
         the URDF's ``<dynamics>`` damping and friction are replaced.
+    cone : {"elliptic", "pyramidal"}
+        MuJoCo's friction cone (:data:`CONES`).
+    condim : {4, 6}
+        Contact dimension of the soft fingertip pairs (:data:`CONDIMS`; 6 adds rolling friction);
+        point contacts get 3.
+    planner_mu_scale, link_length_error, tip_mass_error : float
+        How the controllers' model differs from MuJoCo's, each within :data:`MODEL_ERROR_RANGES`
+        (the defaults 1, 0, 0: none): the scene's ``grasp`` has mu times
+        ``planner_mu_scale`` (MuJoCo's pairs keep ``grasp``'s / the contact parameters' mu); its
+        ``hand`` has every finger link ``link_length_error`` m longer (:func:`planner_hand`; ``q``,
+        the IK and MuJoCo use the hand given), its ``grasp`` that hand's contacts at ``q``
+        (:func:`planner_grasp`); MuJoCo's fingertip bodies weigh ``1 + tip_mass_error`` times the
+        URDF's (mass and inertia), the model's (the gravity compensation, the sensors' tare) the
+        URDF's.
     **contact_params
         Contact parameters for the default grasp (mu, torsion, f_nom, ...).
 
@@ -531,6 +658,9 @@ def build_scene(
     ref, imp, impratio = _check_contact_softness(timestep, solref, solimp, impratio)
     joint_damping = _in_range("joint_damping", joint_damping, 0.0, math.inf, "N*m*s/rad", "viscous damping")
     armature = _in_range("armature", armature, 0.0, math.inf, "kg*m^2", "reflected rotor inertia")
+    cone = _one_of("cone", cone, CONES, "MuJoCo's friction cone")
+    condim = _one_of("condim", condim, CONDIMS, "a soft fingertip pair's contact dimension")
+    mu_scale, length_error, mass_error = check_model_errors(planner_mu_scale, link_length_error, tip_mass_error)
     check_object("obj", obj)
     for i, r in enumerate(np.asarray(hand.fingertip_radii, dtype=float)):
         _in_range(f"hand.fingertip_radii[{i}]", r, RANGES["fingertip_radius"].low, RANGES["fingertip_radius"].high,
@@ -566,7 +696,7 @@ def build_scene(
         raise SceneError(f"{path}: MuJoCo cannot load the URDF: {exc}") from exc
     spec.option.timestep = timestep
     spec.option.gravity = g
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     spec.option.impratio = impratio
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     for geom in spec.geoms:  # only the explicit fingertip pairs collide
@@ -602,6 +732,10 @@ def build_scene(
         tip = spec.body(frame)
         if tip is None:
             raise SceneError(f"{path}: fingertip frame {frame!r} is not a link of the URDF")
+        if mass_error != 0.0:  # MuJoCo's fingertip heavier or lighter than the model's
+            tip.mass = tip.mass * (1.0 + mass_error)
+            tip.inertia = np.asarray(tip.inertia) * (1.0 + mass_error)
+            tip.fullinertia = np.asarray(tip.fullinertia) * (1.0 + mass_error)
         geom = _find_tip_geom(tip, float(hand.fingertip_radii[i]))
         geom.name = f"graspopt_tip{i}"
         tip.add_site(name=f"graspopt_ft{i}", pos=[0, 0, 0])
@@ -612,7 +746,7 @@ def build_scene(
         c = grasp.contacts[i]
         torsion = float(c.torsion) if c.is_soft and c.torsion is not None else 0.0
         spec.add_pair(name=f"graspopt_pair{i}", geomname1=f"graspopt_tip{i}", geomname2="graspopt_object_geom",
-                      condim=4 if c.is_soft else 3, friction=[c.mu, c.mu, max(torsion, 1e-9), _ROLLING, _ROLLING],
+                      condim=condim if c.is_soft else 3, friction=[c.mu, c.mu, max(torsion, 1e-9), _ROLLING, _ROLLING],
                       solref=ref, solimp=imp)
 
     # motors, in Pinocchio's velocity order
@@ -666,9 +800,14 @@ def build_scene(
         tip_sites=np.array([model.site(f"graspopt_ft{i}").id for i in range(k)], dtype=np.intp),
         force_adr=np.array([model.sensor(f"graspopt_force{i}").adr[0] for i in range(k)], dtype=np.intp),
         torque_adr=np.array([model.sensor(f"graspopt_torque{i}").adr[0] for i in range(k)], dtype=np.intp),
-        tip_mass=np.array([model.body_mass[b] for b in tip_bodies]),
+        tip_mass=np.array([model.body_mass[b] for b in tip_bodies]) / (1.0 + mass_error),
         tip_com=np.array([model.body_ipos[b] for b in tip_bodies]),
-        gravity=g, meshes=meshes,
+        gravity=g, meshes=meshes, mujoco_mu=np.array([c.mu for c in grasp.contacts]),
+        model_errors={"planner_mu_scale": mu_scale, "link_length_error": length_error,
+                      "tip_mass_error": mass_error},
     )
+    if mu_scale != 1.0 or length_error != 0.0:  # the controllers' model: its hand, its grasp
+        scene.hand = planner_hand(hand, length_error)
+        scene.grasp = planner_grasp(scene.hand, q0, obj, grasp, mu_scale)
     scene.reset()
     return scene
