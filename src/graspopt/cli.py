@@ -4,6 +4,7 @@
     graspopt plan SCENE.toml [--objective minmax|sum|min_normal] [--capacity[=DIR]] [--json]
     graspopt bench [--quick] [--out DIR] [--seed N] [--json] [--physics]
     graspopt simulate SCENE.toml [--controller NAME] [--duration S] [--json] [--plot FILE]
+    graspopt simulate --sweep SWEEP.toml [--out FILE] [--workers N] [--json] [--plot FILE]
     graspopt rank DATASET --out RESULTS [--scheduler ADDRESS] [--workers N] [--metrics] [--json]
     graspopt --version | --help
 
@@ -15,8 +16,9 @@ Exit status (:data:`EXIT_STATUS`):
   (slip, F_min/F_crush, joint torques; :func:`graspopt.solution.verdict`); with
   ``--capacity``: the scene wrench cannot be held (a load factor below 1; or, with a
   direction, no capacity on top of it); ``simulate``:
-  the object was dropped;
-- 2: bad input: an unreadable or invalid scene file, bad arguments;
+  the object was dropped (``simulate --sweep``: 0 when every cell ran, held or not);
+- 2: bad input: an unreadable or invalid scene file, bad arguments (``--sweep``: also a cell
+  whose parameters could not be simulated);
 - 3: a benchmark target missed, or an environment problem (an output folder that
   cannot be written, out of memory, ``simulate`` without MuJoCo);
 - 4: an internal error (a bug in graspopt: please report it);
@@ -502,7 +504,7 @@ def _bench_cmd(args: argparse.Namespace) -> int:
 
 
 def _simulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", help="path to a scene TOML file with [hand] and an [object] shape and mass")
+    p.add_argument("scene", nargs="?", help="path to a scene TOML file with [hand] and an [object] shape and mass")
     p.add_argument("--controller", default="graspopt",
                    choices=("graspopt", "analytic", "beta0", "squeeze", "least_squares", "open_loop", "all"),
                    help="controller (default graspopt; the baselines at their tuned gains: docs/physics.md)")
@@ -519,7 +521,66 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--moment-rms", type=float, default=0.02, help="random moment vector rms, N*m (default 0.02)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
-    p.add_argument("--plot", metavar="FILE", help="write drift / slip / torque plots (PNG)")
+    p.add_argument("--plot", metavar="FILE", help="write drift / slip / torque plots (PNG); with --sweep the "
+                                                  "heat map of the success rates")
+    p.add_argument("--sweep", metavar="SWEEP.toml",
+                   help="run a validation matrix instead of one scene (docs/physics.md, 'The validation matrix'): "
+                        "the cells not yet in --out, then the table of success rates; the other options above "
+                        "are the sweep file's")
+    p.add_argument("--out", metavar="FILE",
+                   help="with --sweep: the results, JSON lines, resumed when it exists (default: SWEEP.jsonl "
+                        "in the current folder)")
+    p.add_argument("--workers", type=int, default=1, help="with --sweep: worker processes (default 1)")
+
+
+def _sweep_cmd(args: argparse.Namespace) -> int:
+    """A validation matrix: exit 0 when every cell ran, 2 when a cell's parameters failed, 4 on a bug."""
+    import json
+    from pathlib import Path
+
+    from graspopt import physics
+
+    if args.scene is not None:
+        raise CLIError(EXIT_BAD_INPUT, f"simulate: a scene ({clean(args.scene, 200)}) and --sweep: give one of them")
+    if args.workers < 1:
+        raise CLIError(EXIT_BAD_INPUT, f"simulate: --workers {args.workers}: must be >= 1")
+    spec = physics.load_sweep(args.sweep)
+    out = Path(args.out) if args.out else Path(Path(args.sweep).stem + ".jsonl")
+    try:
+        outcome = physics.sweep(spec, out, workers=args.workers, progress=not args.json)
+    except OSError as exc:
+        raise CLIError(EXIT_ENVIRONMENT, f"--out {clean(out, 200)}: {exc.strerror or exc}") from None
+    summary = physics.summarize(outcome.records)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        rows = len({(r["scene"], r["axis"], r["label"]) for r in summary["rates"]
+                    if r["design"] == "one_at_a_time"}) or 1
+        fig, ax = plt.subplots(figsize=(7, 1.5 + 0.25 * rows))
+        physics.plot_success_rates(ax, summary)
+        fig.tight_layout()
+        try:
+            fig.savefig(args.plot, dpi=110)
+        except OSError as exc:
+            raise CLIError(EXIT_ENVIRONMENT, f"--plot {clean(args.plot, 200)}: {exc.strerror or exc}") from None
+    run = {"sweep": str(args.sweep), "out": str(outcome.out), "cells": outcome.cells, "skipped": outcome.skipped,
+           "ran": outcome.ran, "failed": outcome.failed, "seconds": outcome.seconds}
+    if args.json:
+        print(json.dumps({**run, "summary": summary}, indent=2, allow_nan=False))
+    else:
+        print(f"graspopt simulate --sweep {clean(args.sweep, 200)}: {outcome.cells} cells, {outcome.skipped} in "
+              f"{clean(outcome.out, 200)} already, {outcome.ran} run now ({outcome.seconds:.1f} s), "
+              f"{outcome.failed} failed")
+        for line in physics.summary_table(summary).splitlines():
+            print(clean(line))
+    failed = [r for r in outcome.records if r.get("error") is not None]
+    if failed:
+        _error(f"{len(failed)} cell(s) failed (their records in {out} say why), the first: {failed[0]['error']}")
+        return EXIT_INTERNAL if any(r["error_kind"] == "internal" for r in failed) else EXIT_BAD_INPUT
+    return EXIT_OK
 
 
 def _simulate_cmd(args: argparse.Namespace) -> int:
@@ -530,6 +591,11 @@ def _simulate_cmd(args: argparse.Namespace) -> int:
 
     if not physics.mujoco_available():
         raise CLIError(EXIT_ENVIRONMENT, "simulate needs MuJoCo: pip install 'graspopt[sim]'")
+    if args.sweep is not None:
+        return _sweep_cmd(args)
+    if args.scene is None:
+        raise CLIError(EXIT_BAD_INPUT, "simulate: a scene file or --sweep SWEEP.toml is required "
+                                       "(see graspopt simulate --help)")
     scene = physics.load_physics_scene(args.scene)
     dist: physics.ObjectWrench | None = None
     if args.disturbance == "sinusoid":

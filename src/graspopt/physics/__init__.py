@@ -11,6 +11,8 @@ Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headl
   distribution);
 - :mod:`graspopt.physics.loop`: :func:`simulate`, the closed loop with its delay and
   disturbances, and its :class:`SimulationResult`;
+- :mod:`graspopt.physics.sweep`: the validation matrix, :func:`sweep` over a :class:`Sweep`
+  (:func:`load_sweep` from TOML) into JSON lines, :func:`summarize` and its table and heat map;
 - :func:`compare`: every controller on one scene and disturbance.
 """
 
@@ -53,6 +55,16 @@ from graspopt.physics.scene import (
     hand_urdf_path,
     mujoco_available,
 )
+from graspopt.physics.sweep import (
+    Sweep,
+    load_sweep,
+    plot_success_rates,
+    read_results,
+    summarize,
+    summary_table,
+    sweep,
+    wilson_interval,
+)
 
 __all__ = [
     "CONTROLLERS",
@@ -67,6 +79,7 @@ __all__ = [
     "PhysicsScene",
     "PlannerController",
     "SimulationResult",
+    "Sweep",
     "band_limited_wrench",
     "balanced_contact_vector",
     "build_scene",
@@ -74,24 +87,41 @@ __all__ = [
     "constant_squeeze",
     "hand_urdf_path",
     "load_physics_scene",
+    "load_sweep",
     "make_controller",
     "mujoco_available",
     "open_loop",
+    "physics_scene_inputs",
+    "plot_success_rates",
+    "read_results",
     "simulate",
     "static_wrench",
+    "summarize",
+    "summary_table",
+    "sweep",
     "vertical_sinusoid",
+    "wilson_interval",
 ]
 
 
 def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
     """A :class:`PhysicsScene` from a scene file with ``[hand]`` and an ``[object]`` shape.
 
+    ``build_scene(**physics_scene_inputs(path), **kwargs)``.
+    """
+    return build_scene(**physics_scene_inputs(path), **kwargs)
+
+
+def physics_scene_inputs(path: str | Path) -> dict[str, Any]:
+    """:func:`build_scene`'s arguments from a scene file with ``[hand]`` and an ``[object]`` shape:
+    ``hand``, ``obj``, ``mass``, ``grasp``, ``q``, ``urdf``, ``gravity``.
+
     The grasp (IK configuration and contact parameters) is :func:`graspopt.scene.load_scene`'s;
     ``object.mass`` (kg) is the free body's mass.  The physics fields are checked first, by
     :func:`build_scene`'s rules, named by their keys: ``object.mass`` within
     :data:`~graspopt.physics.scene.MASS_RANGE`, ``object.gravity`` of norm at most
     :data:`~graspopt.physics.scene.MAX_GRAVITY`, the shape's ``radius``, ``height`` and ``size``
-    within :data:`~graspopt.physics.scene.LENGTH_RANGE`.  ``kwargs`` go to :func:`build_scene`.
+    within :data:`~graspopt.physics.scene.LENGTH_RANGE`.
 
     Raises
     ------
@@ -130,8 +160,8 @@ def load_physics_scene(path: str | Path, **kwargs: Any) -> PhysicsScene:
         urdf = Path(hand_name) if Path(hand_name).is_absolute() else path.parent / hand_name
     obj = _shape(source, obj_table)
     gravity = obj_table.get("gravity", [0.0, 0.0, -9.81])
-    return build_scene(scene.hand, obj, mass=float(mass), grasp=scene.grasp, q=scene.q, urdf=urdf,
-                       gravity=gravity, **kwargs)
+    return {"hand": scene.hand, "obj": obj, "mass": float(mass), "grasp": scene.grasp, "q": scene.q,
+            "urdf": urdf, "gravity": gravity}
 
 
 def compare(scene: PhysicsScene, *, controllers: Any = CONTROLLERS, progress: bool = False,
