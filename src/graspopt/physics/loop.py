@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt._validate import nonnegative, positive, shown
+from graspopt.physics._contacts import ContactReader
 from graspopt.physics.assets import mujoco_warnings
 from graspopt.sim import BandLimitedNoise, Disturbance, Sinusoid
 
@@ -110,8 +111,9 @@ def band_limited_wrench(force_rms: float = 2.0, moment_rms: float = 0.02, *, dur
                                   f"({kind}), {cutoff:g} Hz")
 
 
-def _rotation_angle(R: FloatArray) -> float:
-    return float(np.arccos(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)))
+def _rotation_angle(R: FloatArray) -> FloatArray:
+    """The angle of each rotation matrix R (..., 3, 3), rad."""
+    return np.arccos(np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0))
 
 
 @dataclass
@@ -310,25 +312,31 @@ def _jsonable(x: Any) -> Any:
 
 def _sensing_errors(scene: Any, q: FloatArray, forces: FloatArray, moments: FloatArray, truth: Any
                     ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The sensing estimate's error against MuJoCo's contacts ``truth`` (a MujocoContact or the loop's
+    ContactReader): point distance (m), force difference norm (N), torsion difference (N*m) per
+    fingertip; NaN where either has no contact.  One estimate_contacts call per fingertip radius."""
     from graspopt import sensing
 
     k = scene.n_fingers
     pe, fe, te = (np.full(k, np.nan) for _ in range(3))
-    placements = scene.hand.fingertip_placements(q)
-    for i in range(k):
-        if not truth.in_contact[i]:
-            continue
-        tip = sensing.SphereTip(radius=float(scene.hand.fingertip_radii[i]))
-        est = sensing.estimate_contacts(tip, forces[i:i + 1], moments[i:i + 1], threshold=0.05)
-        if not (est.valid[0] and est.in_contact[0]):
-            continue
-        R, p = placements[i].rotation, placements[i].translation
-        point = p + R @ est.point[0]
-        normal = R @ est.normal[0]
-        force = R @ (est.normal_force[0] * est.normal[0] + est.tangential_force[0])
-        pe[i] = float(np.linalg.norm(point - truth.point[i]))
-        fe[i] = float(np.linalg.norm(force - truth.force[i]))
-        te[i] = float(est.torsion[0] * (normal @ truth.normal[i]) - truth.torsion[i])
+    touching = np.flatnonzero(truth.in_contact)
+    if not touching.size:
+        return pe, fe, te
+    state = scene.hand.state(q)
+    radii = np.asarray(scene.hand.fingertip_radii, dtype=float)[touching]
+    for r in np.unique(radii):
+        rows = touching[radii == r]
+        est = sensing.estimate_contacts(sensing.SphereTip(radius=float(r)), forces[rows], moments[rows],
+                                        threshold=0.05)
+        seen = est.valid & est.in_contact
+        rows, R, p = rows[seen], state.fingertip_rotations[rows[seen]], state.fingertip_positions[rows[seen]]
+        point = p + np.einsum("kij,kj->ki", R, est.point[seen])
+        normal = np.einsum("kij,kj->ki", R, est.normal[seen])
+        force = np.einsum("kij,kj->ki", R, est.normal_force[seen, None] * est.normal[seen]
+                          + est.tangential_force[seen])
+        pe[rows] = np.linalg.norm(point - truth.point[rows], axis=1)
+        fe[rows] = np.linalg.norm(force - truth.force[rows], axis=1)
+        te[rows] = est.torsion[seen] * np.einsum("ki,ki->k", normal, truth.normal[rows]) - truth.torsion[rows]
     return pe, fe, te
 
 
@@ -416,24 +424,27 @@ def simulate(
         a = scene.object_qpos
         obj_qpos0 = d.qpos[a:a + 7].copy()
         dof = scene.object_dof
+        # views into MuJoCo's data, taken once: the object's free joint, its applied wrench, its pose
+        obj_qpos, obj_qvel = d.qpos[a:a + 7], d.qvel[dof:dof + 6]
+        obj_wrench = d.xfrc_applied[scene.object_body]
+        obj_xpos, obj_xmat = d.xpos[scene.object_body], d.xmat[scene.object_body]
+        contacts = ContactReader(scene)  # every step's contacts, read into its arrays
 
         rec_t = np.zeros(n_ticks)
         drift = np.zeros(n_ticks)
-        rotation = np.zeros(n_ticks)
+        R_obj = np.zeros((n_ticks, 9))
         slip_rec = np.zeros((n_ticks, k))
         f_n = np.zeros((n_ticks, k))
-        f_t = np.zeros((n_ticks, k))
+        force = np.zeros((n_ticks, k, 3))
+        normal = np.zeros((n_ticks, k, 3))
         tors = np.zeros((n_ticks, k))
         torques = np.zeros((n_ticks, nv))
-        use = np.zeros(n_ticks)
         pe, fe, te = (np.full((n_ticks, k), np.nan) for _ in range(3))
         touching = np.zeros((n_ticks, k), dtype=bool)
         ok = np.ones(n_ticks, dtype=bool)
         tick_time = np.zeros(n_ticks)
         slip = np.zeros(k)
         queue: deque[FloatArray] = deque()
-        jp_o = np.zeros((3, m.nv))
-        jp_f = np.zeros((3, m.nv))
         dropped, drop_time = False, None
         p_ref, R_ref = scene.object_pose()
         bar = None
@@ -460,24 +471,20 @@ def simulate(
             for s in range(sub):
                 ts = t + s * dt
                 if acquiring:
-                    d.qpos[a:a + 7] = obj_qpos0
-                    d.qvel[dof:dof + 6] = 0.0
-                    scene.set_object_wrench(np.zeros(6))
+                    obj_qpos[:] = obj_qpos0
+                    obj_qvel[:] = 0.0
+                    obj_wrench[:] = 0.0
+                elif history is not None:
+                    obj_wrench[:] = history[tick * sub + s]
                 else:
-                    scene.set_object_wrench(history[tick * sub + s] if history is not None else dist(ts))
+                    obj_wrench[:] = np.asarray(dist(ts), dtype=float)
                 mujoco.mj_step(m, d)
                 if caught:  # MuJoCo warned: its state is not the simulation's any more (it resets an unstable one)
                     break
                 if acquiring:
                     continue
-                truth = scene.contacts()
-                for i in np.flatnonzero(truth.in_contact):
-                    p = truth.point[i]
-                    mujoco.mj_jac(m, d, jp_o, None, p, scene.object_body)
-                    mujoco.mj_jac(m, d, jp_f, None, p, int(scene.tip_bodies[i]))
-                    rel = (jp_o - jp_f) @ d.qvel
-                    n = truth.normal[i]
-                    slip[i] += float(np.linalg.norm(rel - (rel @ n) * n)) * dt
+                contacts.read()
+                contacts.add_slip(slip, dt)
             if caught:
                 stop_time = float(ts + dt)
                 break
@@ -485,44 +492,45 @@ def simulate(
                 if tick == -1:
                     p_ref, R_ref = scene.object_pose()
                 continue
-            # record the state at the end of this tick's interval
+            # record the state at the end of this tick's interval (the contacts: the last step's)
             j = tick
-            p_obj, R_obj = scene.object_pose()
-            truth = scene.contacts()
             rec_t[j] = t + period
-            drift[j] = float(np.linalg.norm(p_obj - p_ref))
-            rotation[j] = _rotation_angle(R_ref.T @ R_obj)
+            drift[j] = float(np.linalg.norm(obj_xpos - p_ref))
+            R_obj[j] = obj_xmat
             slip_rec[j] = slip
-            f_n[j] = truth.normal_force
-            nrm = np.nan_to_num(truth.normal)
-            f_t[j] = np.linalg.norm(truth.force - truth.normal_force[:, None] * nrm, axis=1)
-            tors[j] = truth.torsion
+            f_n[j] = contacts.normal_force
+            force[j] = contacts.force
+            normal[j] = contacts.normal
+            tors[j] = contacts.torsion
             torques[j] = tau
-            with np.errstate(divide="ignore", invalid="ignore"):
-                use[j] = float(np.max(np.where(np.isfinite(limits), np.abs(tau) / limits, 0.0)))
-            touching[j] = truth.in_contact
+            touching[j] = contacts.in_contact
             ok[j] = tick_ok
             tick_time[j] = elapsed
             if sensing_error_every and j % sensing_error_every == 0:
                 q_now, _ = scene.hand_state()
                 F_now, M_now = scene.sensor_readings()
-                pe[j], fe[j], te[j] = _sensing_errors(scene, q_now, F_now, M_now, truth)
+                pe[j], fe[j], te[j] = _sensing_errors(scene, q_now, F_now, M_now, contacts)
             n_done = j + 1
             if bar is not None:
                 bar.update(1)
-            if drift[j] > drop_distance or truth.in_contact.sum() < 2:
+            if drift[j] > drop_distance or np.count_nonzero(touching[j]) < 2:
                 dropped, drop_time = True, float(rec_t[j])
                 break
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - wall0
     sl = slice(0, n_done)
+    # the figures of each recorded tick, at once: rotation since release, tangential force, torque use
+    rotation = _rotation_angle(np.matmul(R_ref.T, R_obj[sl].reshape(-1, 3, 3)))
+    f_t = np.linalg.norm(force[sl] - f_n[sl, :, None] * np.nan_to_num(normal[sl]), axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        use = np.max(np.where(np.isfinite(limits), np.abs(torques[sl]) / limits, 0.0), axis=1)
     label = label or f"{hand.name}, {type(scene.obj).__name__.lower()} {scene.mass * 1e3:g} g"
     dist_label = getattr(disturbance, "label", "" if disturbance is None else "custom")
     return SimulationResult(
-        controller=controller.name, scene=label, t=rec_t[sl], drift=drift[sl], rotation=rotation[sl],
-        slip=slip_rec[sl], normal_force=f_n[sl], tangential_force=f_t[sl], torsion=tors[sl],
-        torques=torques[sl], torque_use=use[sl], estimate_point_error=pe[sl], estimate_force_error=fe[sl],
+        controller=controller.name, scene=label, t=rec_t[sl], drift=drift[sl], rotation=rotation,
+        slip=slip_rec[sl], normal_force=f_n[sl], tangential_force=f_t, torsion=tors[sl],
+        torques=torques[sl], torque_use=use, estimate_point_error=pe[sl], estimate_force_error=fe[sl],
         estimate_torsion_error=te[sl], in_contact=touching[sl], ok=ok[sl], tick_time=tick_time[sl],
         dropped=dropped, drop_time=drop_time, duration=float(duration),
         params={"control_rate_hz": float(control_rate), "physics_rate_hz": 1.0 / dt, "delay_ticks": delay,

@@ -33,9 +33,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import RANGES, finite_vector, real_or_why, shown
 from graspopt.exceptions import SceneError
 from graspopt.grasp import Grasp
+from graspopt.physics._contacts import ContactReader
 from graspopt.physics.assets import (
     collecting_warnings,
     hand_urdf_path,
@@ -71,6 +73,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+_XYZ = np.arange(3)  # a 3-vector's offsets in MuJoCo's sensordata
 
 #: Physics step, s (2 kHz).
 DEFAULT_TIMESTEP = 5e-4
@@ -380,60 +384,22 @@ class PhysicsScene:
             N and N*m.
         """
         s = self.data.sensordata
-        F = -np.array([s[a:a + 3] for a in self.force_adr])
-        M = -np.array([s[a:a + 3] for a in self.torque_adr])
+        F = -s[self.force_adr[:, None] + _XYZ]
+        M = -s[self.torque_adr[:, None] + _XYZ]
         if tare:
             R = self.data.site_xmat[self.tip_sites].reshape(-1, 3, 3)
             g = np.einsum("kji,j->ki", R, self.gravity) * self.tip_mass[:, None]
             F -= g
-            M -= np.cross(self.tip_com, g)
+            M -= cross(self.tip_com, g)
         return F, M
 
     def contacts(self) -> MujocoContact:
         """MuJoCo's own fingertip-object contacts (what the sensors should recover)."""
-        mujoco = import_mujoco()
-        k = self.n_fingers
-        d = self.data
-        force = np.zeros((k, 3))
-        torsion = np.zeros(k)
-        weighted = np.zeros((k, 3))
-        fn = np.zeros(k)
-        normal = np.zeros((k, 3))
-        depth = np.zeros(k)
-        hits = np.zeros(k, dtype=bool)
-        local = np.zeros(6)
-        tips = {int(g): i for i, g in enumerate(self.tip_geoms)}
-        for j in range(d.ncon):
-            c = d.contact[j]
-            if c.efc_address < 0:
-                continue
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if g2 == self.object_geom and g1 in tips:
-                i, sign = tips[g1], 1.0
-            elif g1 == self.object_geom and g2 in tips:
-                i, sign = tips[g2], -1.0
-            else:
-                continue
-            mujoco.mj_contactForce(self.model, d, j, local)
-            frame = c.frame.reshape(3, 3)
-            # MuJoCo: the force geom1 applies on geom2, in the contact frame (normal first)
-            f_world = sign * (frame.T @ local[:3])
-            n_in = sign * frame[0]
-            force[i] += f_world
-            torsion[i] += local[3]  # along frame[0] on geom2; with sign the object's normal (same sign)
-            weighted[i] += local[0] * c.pos
-            fn[i] += local[0]
-            normal[i] += local[0] * n_in
-            depth[i] = max(depth[i], -float(c.dist))
-            hits[i] = True
-        point = np.full((k, 3), np.nan)
-        nrm = np.full((k, 3), np.nan)
-        ok = hits & (fn > 0.0)
-        point[ok] = weighted[ok] / fn[ok, None]
-        nrm[ok] = normal[ok] / np.linalg.norm(normal[ok], axis=1)[:, None]
-        return MujocoContact(in_contact=ok, point=point, normal=nrm, force=force, torsion=torsion,
-                             normal_force=np.where(ok, np.einsum("ki,ki->k", force, np.nan_to_num(nrm)), 0.0),
-                             penetration=depth)
+        reader = ContactReader(self)  # (the loop keeps one and reads it every physics step)
+        reader.read()
+        return MujocoContact(in_contact=reader.in_contact.copy(), point=reader.point.copy(),
+                             normal=reader.normal.copy(), force=reader.force.copy(), torsion=reader.torsion.copy(),
+                             normal_force=reader.normal_force.copy(), penetration=reader.penetration.copy())
 
     # ------------------------------------------------------------------ dynamics
     def gravity_torques(self, q: ArrayLike | None = None) -> FloatArray:
