@@ -41,12 +41,14 @@ Controllers never raise inside the loop (GraspController flags and holds instead
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import shown
 from graspopt.baseline import analytic_law_plan
 from graspopt.grasp import Grasp
@@ -280,12 +282,28 @@ def _kabsch(p0: FloatArray, p: FloatArray) -> FloatArray:
     """Rotation vector (3,) of the best rigid rotation taking points p0 to p (both centred)."""
     H = p0.T @ p
     U, _, Vt = np.linalg.svd(H)
-    D = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(Vt.T @ U.T)))])
-    R = Vt.T @ D @ U.T
-    angle = float(np.arccos(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)))
+    V, UT = Vt.T, U.T
+    # R = V diag(1, 1, d) U', d the sign of det(V U') = +-1 (a triple product: the same sign as an LU's)
+    M = V @ UT
+    d = float(np.sign(M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                      - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                      + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])))
+    VD = V.copy()
+    VD[:, 2] *= d
+    R = VD @ UT
+    angle = float(np.arccos(np.minimum(np.maximum(0.5 * ((R[0, 0] + R[1, 1] + R[2, 2]) - 1.0), -1.0), 1.0)))
     axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = float(np.linalg.norm(axis))
+    s = math.sqrt(axis.dot(axis))
     return axis * (angle / s) if s > 1e-12 else 0.5 * axis
+
+
+def _skew_rows(r: FloatArray) -> FloatArray:
+    """(3k, 3): the matrices [r_i]x (:func:`graspopt.grasp.skew`) of the rows of r (k, 3), stacked."""
+    S = np.zeros((len(r), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -r[:, 2], r[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = r[:, 2], -r[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -r[:, 1], r[:, 0]
+    return S.reshape(-1, 3)
 
 
 _PLANNERS = ("minmax", "law", "least_squares")
@@ -376,34 +394,41 @@ class PlannerController:
             kw: dict[str, Any] = {} if self.backend is None else {"backend": self.backend}
             planner = ForcePlanner(grasp, hand=hand, q=scene.q0, **kw)
         self.planner = planner
-        self._hand = scene.hand
-        self._ctrl = GraspController(scene.hand, planner, threshold=self.threshold)
+        # the planning hand (the scene's kinematics, other limits) throughout: every tick's kinematics,
+        # the planner's torque map and GraspController's, come from its one forward pass at q
+        self._hand = hand
+        self._ctrl = GraspController(hand, planner, threshold=self.threshold)
         self._w0 = static_wrench(scene)
         self._origin = np.array(grasp.origin)
         self._tips0 = scene.hand.fingertip_positions(scene.q0)
+        self._c0 = self._tips0.mean(axis=0)
+        self._p0 = self._tips0 - self._c0
         self._imp: list[FloatArray] = [np.zeros(6)] * (self.latency + 1)
 
     def _observed(self, q: FloatArray, forces: FloatArray, moments: FloatArray) -> FloatArray:
+        state = self._hand.state(q)  # the tick's one forward-kinematics pass (GraspController's too)
+        # each fingertip rotation R times its reading (the object's force and moment on fingertip i, world),
+        # R column-major as Pinocchio's SE3 hands it: the products numpy gives for pl.rotation @ f
+        R = state.fingertip_rotations.transpose(0, 2, 1).copy().transpose(0, 2, 1)
+        f = np.matmul(R, np.asarray(forces, dtype=float)[:, :, None])[:, :, 0]
+        m = np.matmul(R, np.asarray(moments, dtype=float)[:, :, None])[:, :, 0]
         w = np.zeros(6)
-        for i, pl in enumerate(self._hand.fingertip_placements(q)):
-            f = pl.rotation @ forces[i]  # the object's force on fingertip i, world
-            w[:3] += f
-            w[3:] += pl.rotation @ moments[i] + np.cross(pl.translation - self._origin, f)
+        w[:3] = f.sum(axis=0)
+        w[3:] = (m + cross(state.fingertip_positions - self._origin, f)).sum(axis=0)
         return w
 
     def _impedance(self, q: FloatArray, v: FloatArray) -> FloatArray:
         assert self.impedance is not None
         K, D, Kr, Dr = self.impedance
-        tips = self._hand.fingertip_positions(q)
-        J = self._hand.fingertip_jacobians(q)
-        vel = J[:, :3] @ v
-        c0, c = self._tips0.mean(axis=0), tips.mean(axis=0)
-        x, xd = c - c0, vel.mean(axis=0)
-        theta = _kabsch(self._tips0 - c0, tips - c)
-        r = tips - c
+        state = self._hand.state(q)
+        tips = state.fingertip_positions
+        vel = state.fingertip_jacobians[:, :3] @ v
+        k = len(tips)
+        c = tips.sum(axis=0) / k  # (the numbers of tips.mean(axis=0))
+        x, xd = c - self._c0, vel.sum(axis=0) / k
+        theta = _kabsch(self._p0, tips - c)
         # omega: least squares of v_i - v_c = omega x r_i
-        A = np.vstack([-np.array([[0, -ri[2], ri[1]], [ri[2], 0, -ri[0]], [-ri[1], ri[0], 0]]) for ri in r])
-        omega = np.linalg.lstsq(A, (vel - xd).reshape(-1), rcond=None)[0]
+        omega = np.linalg.lstsq(-_skew_rows(tips - c), (vel - xd).reshape(-1), rcond=None)[0]
         return np.concatenate([-(K * x + D * xd), -(Kr * theta + Dr * omega)])
 
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,
