@@ -6,7 +6,7 @@ MuJoCo's contact list through one :class:`ContactReader`: ``data.contact``'s fie
 elliptic cones, the scenes' cones), combined per fingertip by one compiled call, instead of a
 Python loop over the contacts with one ``mj_contactForce`` and its matrix products each.  The
 slip rate uses the Jacobians ``mj_jac`` would give, from ``cdof`` and ``subtree_com``.
-``tests/test_physics_speed.py`` checks both against the Python loops they replaced.
+``tests/test_physics_fast_path.py`` checks both against the Python loops they replaced.
 """
 
 from __future__ import annotations
