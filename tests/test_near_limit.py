@@ -653,3 +653,22 @@ def test_a_one_internal_force_vertex_far_from_the_solver_is_the_exact_optimum() 
         assert plan is not None and plan.status == "optimal", (backend, plan and plan.info)
         assert plan_defects(plan, grasp, w) == [], backend
         assert abs(max_eps(grasp, plan) - optimum) <= rtol * optimum, (backend, max_eps(grasp, plan), optimum)
+
+
+@pytest.mark.parametrize("seed", [20004, 20009])
+def test_a_hand_grasp_near_its_torque_limits_gets_a_proven_second_opinion(seed: int) -> None:
+    """Hand grasps of the battery (random mixed contacts on the Salisbury hand, one or two joint limits at
+    0.6-0.9 of the free plan's torque) at 1 - 1e-4 of capacity: both SOCP backends' first answers were not
+    proven (gaps -5e-6 and 1.1e-6: the active set's Newton steps knew no torque rows); the active set with its
+    binding joint torques is.  The plan holds every limit and agrees with the independent optimum."""
+    grasp, _d, cap, hand, q = _hand_case(seed)
+    w = near_limit_wrench(cap, BATTERY_GAP)
+    jac = hand.contact_jacobians(q, grasp.positions)
+    limits = np.asarray(hand.torque_limits)
+    optimum, uncertainty = independent_optimum(grasp, w, jac, limits)
+    for backend in ("native", "clarabel"):
+        plan = ForcePlanner(grasp, backend=backend, hand=hand, q=q).solve(w)
+        assert plan.status == "optimal" and plan.info["second_opinion"] == "active_set", plan.info
+        assert plan_defects(plan, grasp, w) == []
+        assert np.all(np.abs(hand.torque_map(q, grasp) @ plan.contact_vector) <= limits * (1 + 1e-9))
+        assert abs(max_eps(grasp, plan) - optimum) <= (EPS_RTOL + uncertainty) * optimum

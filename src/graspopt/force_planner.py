@@ -577,9 +577,9 @@ class ForcePlanner:
                         T: FloatArray | None, Ts: FloatArray | None, start: float) -> ForcePlan:
         """A plan the certificate could not prove optimal, given the other ways to the optimum in turn, each
         answer checked by the same verdict and certificate: the active set's Newton steps from the plan
-        itself (solvers.base.certified_optimum; bare min-max grasps), then the backend's second opinions
-        (Backend.second_opinions: the native backend's Clarabel fallback, the pure min-max program without
-        the tie-break).  The first proven plan is returned (``info["second_opinion"]`` names it,
+        itself (solvers.base.certified_optimum, with the hand's torque rows; min-max), then the backend's
+        second opinions (Backend.second_opinions: the native backend's Clarabel fallback, the pure min-max
+        program without the tie-break).  The first proven plan is returned (``info["second_opinion"]`` names it,
         ``info["first_opinion"]`` keeps the first answer's status and gap), else the first plan, flagged as it
         was.  Near the load limit only: a solver's bound t above the optimum, or the tie-break's thin level
         set, leaves a plan that meets its own bound but not the optimum.  Within the deadline, if any."""
@@ -600,12 +600,13 @@ class ForcePlanner:
             return candidate if candidate.status == OPTIMAL else None
 
         deadline_at = self.backend.deadline_at
-        if self.objective == "minmax" and Ts is None:
+        if self.objective == "minmax":
             x0 = plan.contact_vector / self.layout.scale
             # (more Newton rounds than a tick's first try: a limit the set's optimum breaks joins the set, and
             # Newton's method starts again from that infeasible point)
             found = certified_optimum(x0, plan.objective, Gs, w, self.layout, self._true_objective,
-                                      deadline=deadline_at, rounds=SECOND_OPINION_ROUNDS)
+                                      deadline=deadline_at, rounds=SECOND_OPINION_ROUNDS, Ts=Ts,
+                                      torque_limits=self._limits)
             if found is None:
                 tried.append("active_set")
             elif proven := accepted(found[0], {"t": found[1], "active_set": True, "unique": False}, "active_set"):

@@ -400,18 +400,20 @@ ACTIVE_SET_NEAR: tuple[float, ...] = (1e-4, 1e-2)
 
 
 def active_set_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
-                       rounds: int = 12, deadline: float | None = None) -> tuple[FloatArray, float] | None:
+                       rounds: int = 12, deadline: float | None = None, Ts: FloatArray | None = None,
+                       torque_limits: FloatArray | None = None) -> tuple[FloatArray, float] | None:
     """:func:`_active_set_optimum_near` (the method, documented there) from each first active set of
     ACTIVE_SET_NEAR in turn: the first certified (x*, t*), or None."""
     for near in ACTIVE_SET_NEAR:
-        found = _active_set_optimum_near(x, t, Gs, w, layout, rounds, near, deadline)
+        found = _active_set_optimum_near(x, t, Gs, w, layout, rounds, near, deadline, Ts, torque_limits)
         if found is not None:
             return found
     return None
 
 
 def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout,
-                             rounds: int = 12, near: float = 1e-4, deadline: float | None = None
+                             rounds: int = 12, near: float = 1e-4, deadline: float | None = None,
+                             Ts: FloatArray | None = None, torque_limits: FloatArray | None = None
                              ) -> tuple[FloatArray, float] | None:
     """The min-max optimum (x*, t*) near an approximate solution (x, t), certified by its KKT conditions; None if not.
 
@@ -426,7 +428,8 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
     per counted contact with beta > 0 whose eps is within 1e-3 of t, h = r(x) - beta c / (t - alpha
     |f_n - F_nom|) (r the slip cone's slack, eps <= t); with beta = 0 and alpha > 0, h = t - alpha
     |f_n - F_nom|; a contact on its slip floor, h = r - floor target; f_n within ``near`` F_crush of F_crush
-    or f_min, h = f_n - that limit.  A
+    or f_min, h = f_n - that limit; with a hand (the scaled torque map ``Ts`` and ``torque_limits``, N*m), a
+    joint torque within ``near`` of its limit, h = limit -+ Ts_j x.  A
     soft contact's moment ~0 is held at 0, its |m| term replaced by a free multiplier sigma
     (a supergradient of -mu |m| at 0 is any value in [-mu, mu]); a tangential force ~0 likewise
     (f_t = 0 held, a free 2-vector sigma: a supergradient of -||f_t|| at 0 is any vector of norm
@@ -476,6 +479,15 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
 
     # the active set at (x, t)
     eps_rows, lin_rows, floor_rows, crush_rows, fmin_rows, m_rows, ft_rows = [], [], [], [], [], [], []
+    # joint torque rows: +1 for Ts_j x <= limit_j, -1 for -Ts_j x <= limit_j (a hand's torque limits)
+    tau_rows: list[int] = []
+    tau_sign = np.zeros(0 if Ts is None else Ts.shape[0])
+    if Ts is not None and torque_limits is not None:
+        tau0 = Ts @ y[:n]
+        for j in range(Ts.shape[0]):
+            if abs(tau0[j]) >= torque_limits[j] * (1.0 - near):
+                tau_rows.append(j)
+                tau_sign[j] = 1.0 if tau0[j] > 0.0 else -1.0
     r0 = slip_slack(L, y[:n])
     fn0 = y[fni]
     sign = np.where(fn0 >= L.f_nom, 1.0, -1.0)
@@ -500,7 +512,7 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
     for _attempt in range(6):
         kinds = ([("eq", r) for r in range(6)] + [("eps", i) for i in eps_rows] + [("lin", i) for i in lin_rows]
                  + [("floor", i) for i in floor_rows] + [("crush", i) for i in crush_rows]
-                 + [("fmin", i) for i in fmin_rows] + [("m0", i) for i in m_rows]
+                 + [("fmin", i) for i in fmin_rows] + [("tau", j) for j in tau_rows] + [("m0", i) for i in m_rows]
                  + [(kind, i) for i in ft_rows for kind in ("ft1", "ft2")])
         na = len(kinds)
         lam = np.zeros(na)
@@ -547,6 +559,10 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
                 elif kind == "fmin":
                     h[a] = yy[fni[i]] - L.f_min[i]
                     g[fni[i]] = 1.0
+                elif kind == "tau":  # limit_j - sign Ts_j x >= 0
+                    assert Ts is not None and torque_limits is not None
+                    h[a] = torque_limits[i] - tau_sign[i] * float(Ts[i] @ yy[:n])
+                    g[:n] = -tau_sign[i] * Ts[i]
                 elif kind == "m0":
                     h[a] = yy[int(off[i]) + 3]
                     g[int(off[i]) + 3] = 1.0
@@ -633,8 +649,8 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
         if wrong:
             a = min(wrong, key=lambda q: lam[q])
             kind, i = kinds[a]
-            {"eps": eps_rows, "lin": lin_rows, "floor": floor_rows, "crush": crush_rows, "fmin": fmin_rows}[
-                kind].remove(i)
+            {"eps": eps_rows, "lin": lin_rows, "floor": floor_rows, "crush": crush_rows, "fmin": fmin_rows,
+             "tau": tau_rows}[kind].remove(i)
             y = yy
             continue
         released = False
@@ -687,6 +703,14 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
                 if eps_i > t_opt * (1.0 + 1e-9):
                     (eps_rows if B[i] > 0.0 else lin_rows).append(i)
                     violated = True
+        if Ts is not None and torque_limits is not None:
+            tau = Ts @ x_opt
+            for over in np.flatnonzero(np.abs(tau) > torque_limits * (1.0 + 1e-12)).tolist():
+                if over in tau_rows:
+                    return None
+                tau_rows.append(over)
+                tau_sign[over] = 1.0 if tau[over] > 0.0 else -1.0
+                violated = True
         if violated:  # from the set's optimum: the new row's limit is where Newton's step takes it
             y = yy
             continue
@@ -696,12 +720,14 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
 
 
 def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any,
-                      deadline: float | None = None, rounds: int = 12) -> tuple[FloatArray, float] | None:
+                      deadline: float | None = None, rounds: int = 12, Ts: FloatArray | None = None,
+                      torque_limits: FloatArray | None = None) -> tuple[FloatArray, float] | None:
     """:func:`active_set_optimum` from (x, t), kept when the plan's true max eps (``true_eps``) meets
-    its certified t* (problem.meets_bound); (x*, t*) or None.  Bare grasps only (no torque rows).
-    ``deadline`` and ``rounds`` (Newton rounds an active set): as active_set_optimum's."""
+    its certified t* (problem.meets_bound); (x*, t*) or None.  ``deadline``, ``rounds`` (Newton rounds an
+    active set), ``Ts`` and ``torque_limits`` (a hand's): as active_set_optimum's."""
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging start overflows: None, never a warning
-        found = active_set_optimum(x, t, Gs, w, layout, rounds=rounds, deadline=deadline)
+        found = active_set_optimum(x, t, Gs, w, layout, rounds=rounds, deadline=deadline, Ts=Ts,
+                                   torque_limits=torque_limits)
     if found is None or not meets_bound(float(true_eps(found[0])), found[1]):
         return None
     return found
