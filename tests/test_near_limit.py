@@ -422,7 +422,10 @@ def independent_optimum(grasp, w, jac=None, limits=None, balance=None) -> tuple[
         residual = np.concatenate([np.sum(f.value, axis=0) + w[:3], np.atleast_1d(moment.value)])
         duals = np.concatenate([np.atleast_1d(e.dual_value) for e in equilibrium])
         moved = float(np.abs(duals) @ np.abs(residual))
-        found = value, max(abs(literal - value), moved) / value
+        # a solve Clarabel itself calls inaccurate is no reference (seen: equilibrium missed by 2e-7 to 1e-5 N and
+        # slip slacks of -4e-7 N at 1 - 1e-4, its value 2x-300x below plans whose certificates prove them)
+        inaccurate = np.inf if problem.status != "optimal" else 0.0
+        found = value, max(abs(literal - value) / value, moved / value, inaccurate)
     return found
 
 
@@ -533,10 +536,12 @@ BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: 4 bare and 6 hand grasps flagged 
 @pytest.mark.parametrize("backend", SOCP)
 def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
     """At 1 - 1e-4 of its capacity every grasp of the battery gets an optimal plan that holds (plan_defects,
-    the joint torques within their limits) and whose max eps is the independent optimum t* within
-    EPS_RTOL (the plans' promise, problem.STAGE2_ACCEPT) plus the reference's own uncertainty
-    (independent_optimum).  A plan below t* by more than that must have used the checks' 1e-9 (N) slack:
-    counted right (as in the module notes), never below t* (1 - 1e-3)."""
+    the joint torques within their limits), proven by its certificate (graspopt.certificate: "optimal" means
+    a checked lower bound within 1e-6 of the plan; ``check()`` recomputes it; plan_batch's rows the same,
+    BatchPlan.lower_bound), and, where the independent reference is sound (independent_optimum's uncertainty
+    <= EPS_RTOL: Clarabel calls its solve optimal and the solution's own figures agree), whose max eps is
+    its optimum t* within EPS_RTOL plus that uncertainty.  A plan below t* by more than that must have used
+    the checks' 1e-9 (N) slack: counted right (as in the module notes), never below t* (1 - 1e-3)."""
     counts = BATTERY_COUNTS.setdefault(backend, Counter())
     counts.clear()
     wrong = []
@@ -556,6 +561,9 @@ def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
             if over.max() > 1e-9 * np.asarray(hand.torque_limits).max():
                 defects.append(f"a joint torque {over.max():.3g} N*m over its limit")
         mine = max_eps(grasp, plan)
+        cert = plan.certificate
+        if cert is not None and not (cert.proven and cert.check()):
+            defects.append("its certificate does not prove it")
         if not uncertainty <= EPS_RTOL:  # the reference balanced at this plan's slacks instead (it may do better)
             norms = np.array([np.sqrt(c.torsion**2 + c.mu**2 + (c.torsion * c.mu) ** 2) if c.is_soft
                               else np.hypot(c.mu, 1.0) for c in grasp.contacts])
@@ -565,10 +573,13 @@ def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
                 optimum, uncertainty = again
                 REFERENCES[label] = again
         rtol = EPS_RTOL + uncertainty
-        if not defects and not (optimum * (1 - 1e-3) <= mine <= optimum * (1 + rtol)):
+        sound = uncertainty <= EPS_RTOL
+        if not defects and sound and not (optimum * (1 - 1e-3) <= mine <= optimum * (1 + rtol)):
             defects.append(f"max eps {mine!r} against the independent optimum {optimum!r} "
                            f"(1 + {rtol:.3g} allowed)")
-        counts["reference uncertainty > 1e-6"] += not uncertainty <= 1e-6
+        # where the reference cannot say, the plan's checked certificate is the proof (its bound is proven by
+        # construction, against exact rational arithmetic and the sound references in tests/test_certificate.py)
+        counts["proven by the certificate alone (no sound reference)"] += not sound
         if defects:
             counts["wrong"] += 1
             wrong.append(f"{label}: " + "; ".join(defects))
@@ -655,12 +666,14 @@ def test_a_one_internal_force_vertex_far_from_the_solver_is_the_exact_optimum() 
         assert abs(max_eps(grasp, plan) - optimum) <= rtol * optimum, (backend, max_eps(grasp, plan), optimum)
 
 
-@pytest.mark.parametrize("seed", [20004, 20009])
-def test_a_hand_grasp_near_its_torque_limits_gets_a_proven_second_opinion(seed: int) -> None:
+@pytest.mark.parametrize("seed", [20004, 20005, 20008, 20009, 20014, 20015, 20020])
+def test_a_hand_grasp_near_its_torque_limits_is_proven(seed: int) -> None:
     """Hand grasps of the battery (random mixed contacts on the Salisbury hand, one or two joint limits at
-    0.6-0.9 of the free plan's torque) at 1 - 1e-4 of capacity: both SOCP backends' first answers were not
-    proven (gaps -5e-6 and 1.1e-6: the active set's Newton steps knew no torque rows); the active set with its
-    binding joint torques is.  The plan holds every limit and agrees with the independent optimum."""
+    0.6-0.9 of the free plan's torque) at 1 - 1e-4 of capacity, that both SOCP backends flagged: the
+    active set's Newton steps knew no torque rows (Clarabel's plans 2% to 4x above its bound t, or not
+    proven: gaps -5e-6 and 1.1e-6).  With the binding joint torques in the set, in the tick (Clarabel's
+    answers) or as the second opinion (from the plan), each plan is optimal, holds every limit and agrees
+    with the independent optimum where that is sound."""
     grasp, _d, cap, hand, q = _hand_case(seed)
     w = near_limit_wrench(cap, BATTERY_GAP)
     jac = hand.contact_jacobians(q, grasp.positions)
@@ -668,7 +681,9 @@ def test_a_hand_grasp_near_its_torque_limits_gets_a_proven_second_opinion(seed: 
     optimum, uncertainty = independent_optimum(grasp, w, jac, limits)
     for backend in ("native", "clarabel"):
         plan = ForcePlanner(grasp, backend=backend, hand=hand, q=q).solve(w)
-        assert plan.status == "optimal" and plan.info["second_opinion"] == "active_set", plan.info
+        assert plan.status == "optimal", plan.info
+        assert plan.certificate.proven and plan.certificate.check()
         assert plan_defects(plan, grasp, w) == []
         assert np.all(np.abs(hand.torque_map(q, grasp) @ plan.contact_vector) <= limits * (1 + 1e-9))
-        assert abs(max_eps(grasp, plan) - optimum) <= (EPS_RTOL + uncertainty) * optimum
+        if uncertainty <= EPS_RTOL:
+            assert abs(max_eps(grasp, plan) - optimum) <= (EPS_RTOL + uncertainty) * optimum

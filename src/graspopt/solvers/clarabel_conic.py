@@ -247,14 +247,17 @@ class ClarabelBackend(Backend):
             return None
         return restored
 
-    def _active_set(self, x: FloatArray, bound: float, Gs: FloatArray, w: FloatArray, true_eps: Any
+    def _active_set(self, x: FloatArray, bound: float, Gs: FloatArray, w: FloatArray, true_eps: Any,
+                    Ts: FloatArray | None = None, torque_limits: FloatArray | None = None
                     ) -> tuple[FloatArray, float] | None:
         """solvers.base.certified_optimum from the chosen plan x, then from every other answer of this
         tick's solves, as the solver gave it and projected onto equilibrium: the plan ranked best
         (lowest true eps) is not always on the optimum's active set (seen at 1 - 1e-4 of capacity:
         the best plan's bound 8.5% below the optimum, the re-solves that found the optimum's bound
-        leaving a beta = 0 contact 4e-8 N outside its cone; polished, they no longer converged)."""
-        found = certified_optimum(x, bound, Gs, w, self.layout, true_eps, deadline=self.deadline_at)
+        leaving a beta = 0 contact 4e-8 N outside its cone; polished, they no longer converged).  With a
+        hand (``Ts``, ``torque_limits``) its joint torques are rows of the set."""
+        found = certified_optimum(x, bound, Gs, w, self.layout, true_eps, deadline=self.deadline_at, Ts=Ts,
+                                  torque_limits=torque_limits)
         for z in self._answers if found is None else ():
             for project in (False, True):
                 self._time_left()
@@ -262,7 +265,7 @@ class ClarabelBackend(Backend):
                 if project:
                     project_equilibrium(xz, Gs, w)
                 found = certified_optimum(xz, float(z[self.i_t]), Gs, w, self.layout, true_eps,
-                                          deadline=self.deadline_at)
+                                          deadline=self.deadline_at, Ts=Ts, torque_limits=torque_limits)
                 if found is not None:
                     return found
         self._time_left()
@@ -429,9 +432,9 @@ class ClarabelBackend(Backend):
                     x1, eps = restored, float(true_eps(restored))
                     info["restored"] = True
                 found = None
-                if (not meets_bound(eps, bound) or status != OPTIMAL) and Ts is None:
+                if not meets_bound(eps, bound) or status != OPTIMAL:
                     # Newton's method on the active set's optimality conditions, certified by them
-                    found = self._active_set(x1, bound, Gs, w, true_eps)
+                    found = self._active_set(x1, bound, Gs, w, true_eps, Ts, torque_limits)
                 if found is not None:
                     x1, status = found[0], OPTIMAL
                     info.update(t=found[1], active_set=True, unique=False)
