@@ -43,7 +43,7 @@ def demo():
 
 
 def _build(demo, **kw):
-    return build_scene(demo.hand, demo.obj, mass=demo.mass, grasp=demo.grasp, q=demo.q0, **kw)
+    return build_scene(demo.hand, demo.obj, **{"mass": demo.mass, **kw}, grasp=demo.grasp, q=demo.q0)
 
 
 # --------------------------------------------------------------------------- the scene's new parameters
@@ -334,6 +334,105 @@ def test_a_sweep_record_is_the_direct_simulation(finished, demo):
     assert r["held"] == direct.held
     assert r["max_drift_m"] == pytest.approx(direct.max_drift, rel=1e-9, abs=1e-12)
     assert r["max_slip_m"] == pytest.approx(direct.max_slip, rel=1e-9, abs=1e-12)
+
+
+def _planning(scene):
+    """The hand with the controllers' planning limits and the object's weight (N), written out."""
+    from graspopt.physics.controllers import planning_limits
+
+    return scene.hand.with_torque_limits(planning_limits(scene)), np.r_[scene.mass * scene.gravity, np.zeros(3)]
+
+
+def test_a_sweep_record_carries_its_grasps_static_figures(finished, demo):
+    from graspopt import ForcePlanner, load_capacity, plan_forces
+    from graspopt.metrics import ferrari_canny, force_closure
+
+    _, out, _ = finished
+    records = read_results(out)
+    g = demo.grasp
+    eps = ferrari_canny(g, g.positions[None], g.normals[None], g.origin[None])[0]
+    for mass in (0.1, 0.3):
+        rs = [r for r in records if r["params"]["mass"] == mass]
+        assert len(rs) == 2 and rs[0]["figures"] == rs[1]["figures"]  # both controllers: one grasp
+        f = rs[0]["figures"]
+        assert rs[0]["figure_errors"] == {} and rs[0]["hand"] == demo.hand.name and rs[0]["figures_s"] >= 0.0
+        scene = demo if mass == 0.1 else _build(demo, mass=mass)
+        hand, weight = _planning(scene)
+        plan = ForcePlanner(scene.grasp, hand=hand, q=scene.q0).solve(weight)
+        assert f["weight_held"] is True
+        assert f["max_eps"] == pytest.approx(plan.objective, rel=1e-12)
+        reference = plan_forces(scene.grasp, weight, hand=hand, q=scene.q0)  # cvxpy, the modelling reference
+        assert f["max_eps"] == pytest.approx(reference.objective, rel=1e-5)
+        # the sinusoid acts along z only, its rms amplitude / sqrt(2): capacity along +z and -z over it
+        caps = {s: load_capacity(scene.grasp, [0, 0, s, 0, 0, 0], base_wrench=weight, hand=hand, q=scene.q0).capacity
+                for s in (1.0, -1.0)}
+        rms = 3.0 / math.sqrt(2.0)
+        assert f["disturbance_rms_n"] == pytest.approx(rms, rel=1e-12)
+        assert f["capacity_n"] == pytest.approx(min(caps.values()), rel=1e-9)
+        assert f["capacity_ratio"] == pytest.approx(min(caps.values()) / rms, rel=1e-9)
+        assert f["capacity_direction"] == ("+z" if caps[1.0] <= caps[-1.0] else "-z")
+        assert f["ferrari_canny"] == pytest.approx(eps, rel=1e-12)
+        assert f["force_closure"] is bool(force_closure(g, g.positions[None], g.normals[None], g.origin[None])[0])
+
+
+def test_the_capacity_ratio_of_the_random_wrench(demo):
+    from graspopt import load_capacity
+    from graspopt.physics import band_limited_wrench
+    from graspopt.physics.sweep import grasp_figures
+
+    figures, errors = grasp_figures(demo, band_limited_wrench(2.0, 0.02, duration=0.5))
+    hand, weight = _planning(demo)
+    ratios = []
+    for axis in range(3):  # each force axis, rms 2 N / sqrt(3) (the force vector's 2 N rms split evenly)
+        for sign in (1.0, -1.0):
+            d = np.zeros(6)
+            d[axis] = sign
+            ratios.append(load_capacity(demo.grasp, d, base_wrench=weight, hand=hand, q=demo.q0).capacity
+                          / (2.0 / math.sqrt(3.0)))
+    assert errors == {}
+    assert figures["disturbance_rms_n"] == pytest.approx(2.0 / math.sqrt(3.0), rel=1e-12)
+    assert figures["capacity_ratio"] == pytest.approx(min(ratios), rel=1e-9)
+
+
+def test_a_figure_that_fails_is_null_with_its_reason(demo, monkeypatch):
+    import importlib
+
+    import graspopt.capacity
+    import graspopt.metrics
+    from graspopt.physics import ObjectWrench
+    from graspopt.physics.sweep import FIGURES, grasp_figures, run_cell
+    from graspopt.sim import Constant
+
+    figures, errors = grasp_figures(demo, None)  # no disturbance: no ratio, the rest as always
+    assert figures["capacity_ratio"] is None and "no disturbance force" in errors["capacity_ratio"]
+    assert set(errors) == {"capacity_ratio"} and figures["max_eps"] > 0 and figures["force_closure"] is True
+    figures, errors = grasp_figures(demo, ObjectWrench({0: Constant(1.0)}))
+    assert figures["capacity_ratio"] is None and "type Constant: its rms is not known" in errors["capacity_ratio"]
+    # too heavy for the torque limits: no static plan, no capacity on top of the weight
+    figures, errors = grasp_figures(_build(demo, mass=2.0), vertical_sinusoid(3.0, 4.0))
+    assert figures["weight_held"] is False and figures["max_eps"] is None and figures["capacity_ratio"] is None
+    assert "does not hold" in errors["max_eps"] and errors["capacity_ratio"].startswith("InfeasibleGraspError")
+    assert figures["ferrari_canny"] > 0  # the geometry's figure does not depend on the load
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("qhull broke")
+
+    monkeypatch.setattr(graspopt.metrics, "ferrari_canny", broken)
+    figures, errors = grasp_figures(demo, vertical_sinusoid(3.0, 4.0))
+    assert figures["ferrari_canny"] is None and figures["force_closure"] is None
+    assert errors == {"ferrari_canny": "RuntimeError: qhull broke", "force_closure": "RuntimeError: qhull broke"}
+    assert figures["max_eps"] > 0 and figures["capacity_ratio"] > 0
+    # in a cell: the run goes on, its record says which figure failed and why
+    monkeypatch.setattr(graspopt.capacity, "load_capacity", broken)
+    sweep_module = importlib.import_module("graspopt.physics.sweep")  # graspopt.physics.sweep is also the function
+    monkeypatch.setattr(sweep_module, "_FIGURE_CACHE", {})
+    (cell,) = [c for c in expand(_spec(controllers=["graspopt"], axes={})) if c["design"] == "nominal"]
+    record = run_cell(cell, demo_scene_path("salisbury"))
+    assert record["error"] is None and isinstance(record["held"], bool)
+    assert {k for k in FIGURES if record["figures"][k] is None} == {"capacity_ratio", "ferrari_canny",
+                                                                     "force_closure"}
+    assert record["figure_errors"]["capacity_ratio"] == "RuntimeError: qhull broke"
+    json.dumps(record, allow_nan=False)
 
 
 def test_resume_runs_only_the_missing_cells(finished, tmp_path):

@@ -12,7 +12,9 @@ Needs the ``sim`` extra (``pip install 'graspopt[sim]'``: ``mujoco-core``, headl
 - :mod:`graspopt.physics.loop`: :func:`simulate`, the closed loop with its delay and
   disturbances, and its :class:`SimulationResult`;
 - :mod:`graspopt.physics.sweep`: the validation matrix, :func:`sweep` over a :class:`Sweep`
-  (:func:`load_sweep` from TOML) into JSON lines, :func:`summarize` and its table and heat map;
+  (:func:`load_sweep` from TOML) into JSON lines, :func:`summarize` and its table and heat map,
+  each record's static grasp figures (:func:`grasp_figures`) and how well they predict holding
+  (:func:`figure_auc`, :func:`plot_roc`);
 - :func:`compare`: every controller on one scene and disturbance.
 """
 
@@ -57,7 +59,10 @@ from graspopt.physics.scene import (
 )
 from graspopt.physics.sweep import (
     Sweep,
+    figure_auc,
+    grasp_figures,
     load_sweep,
+    plot_roc,
     plot_success_rates,
     read_results,
     summarize,
@@ -85,6 +90,8 @@ __all__ = [
     "build_scene",
     "compare",
     "constant_squeeze",
+    "figure_auc",
+    "grasp_figures",
     "hand_urdf_path",
     "load_physics_scene",
     "load_sweep",
@@ -92,6 +99,7 @@ __all__ = [
     "mujoco_available",
     "open_loop",
     "physics_scene_inputs",
+    "plot_roc",
     "plot_success_rates",
     "read_results",
     "simulate",

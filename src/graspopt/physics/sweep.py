@@ -11,7 +11,12 @@
   written and flushed (a killed sweep resumes where it stopped);
 - :func:`read_results`, :func:`summarize`, :func:`summary_table`, :func:`plot_success_rates`:
   success rates per controller and axis value with Wilson 95% intervals
-  (:func:`wilson_interval`), the drift and slip quantiles, a heat map.
+  (:func:`wilson_interval`), the drift and slip quantiles, a heat map;
+- does the paper's figure predict holding?  Each record carries its grasp's static figures
+  (:data:`FIGURES`, :func:`grasp_figures`: the static plan's max eps, the load-capacity ratio along
+  the disturbance, force closure, the Ferrari-Canny epsilon); :func:`figure_auc` is the ROC AUC of
+  each separating held from dropped runs (:func:`roc_auc`, the Mann-Whitney statistic with DeLong's
+  interval), :func:`plot_roc` its curves.
 
 Units: SI (kg, m, s, N, N*m).
 """
@@ -30,9 +35,10 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from graspopt._validate import RANGES, shown
 from graspopt.exceptions import SceneError
@@ -49,14 +55,22 @@ from graspopt.physics.scene import (
 
 __all__ = [
     "AXES",
+    "FIGURES",
     "NOMINAL",
+    "Figure",
     "Sweep",
     "SweepOutcome",
     "SweepScene",
+    "WORST_WHEN_UNHOLDABLE",
     "expand",
+    "figure_auc",
+    "grasp_figures",
     "load_sweep",
+    "plot_roc",
     "plot_success_rates",
     "read_results",
+    "roc_auc",
+    "roc_curve",
     "run_cell",
     "summarize",
     "summary_table",
@@ -446,11 +460,159 @@ def _plannable(scene: Any) -> bool:
     return bool(plan.is_held(torque_limits=limits))
 
 
+# --------------------------------------------------------------------------- the grasp's static figures
+
+
+class Figure(NamedTuple):
+    """One static figure of a cell's grasp: whether a higher value predicts holding, and what it is."""
+
+    higher_holds: bool
+    what: str
+
+
+#: The static figures each record carries (``record["figures"]``), computed by :func:`grasp_figures`
+#: from the cell's scene, and the sign convention of :func:`figure_auc` (``higher_holds``).
+FIGURES: dict[str, Figure] = {
+    "max_eps": Figure(False, "max eps (eq. 3) of the static plan: ForcePlanner on the planner's grasp, the object's "
+                             "weight, the planning torque limits (the hand's less the fingers' gravity torques); "
+                             "lower predicts holding (no plan: the worst)"),
+    "capacity_ratio": Figure(True, "the load capacity on top of the weight (load_capacity with the planning hand) "
+                                   "along each force axis the disturbance acts on, both signs, over the disturbance's "
+                                   "rms force along that axis: the smallest of these ratios; higher predicts holding "
+                                   "(the weight not holdable: the worst)"),
+    "ferrari_canny": Figure(True, "the Ferrari-Canny L1 epsilon of the planner's grasp (metrics.ferrari_canny, 8 "
+                                  "edges, torque scale its largest contact distance); higher predicts holding"),
+    "force_closure": Figure(True, "whether the planner's grasp is force closure (metrics.force_closure's rule: that "
+                                  "epsilon > 0); true predicts holding"),
+}
+
+_FORCE_AXES = ("x", "y", "z")
+#: The axes a cell's figures depend on (the rest change only MuJoCo or the loop): their cache key.
+_FIGURE_AXES = ("object", "mass", "mu", "planner_mu_scale", "link_length_error", "tip_mass_error",
+                "disturbance_scale")
+_FIGURE_CACHE: dict[str, tuple[dict[str, Any], dict[str, str]]] = {}
+
+
+def _rms(channel: Any) -> float:
+    """The rms of one disturbance channel over time (N or N*m): a sinusoid's sqrt(offset^2 + amplitude^2 / 2),
+    band-limited noise's sqrt(mean^2 + std^2)."""
+    from graspopt.sim import BandLimitedNoise, Sinusoid
+
+    if isinstance(channel, Sinusoid):
+        return math.hypot(channel.offset, channel.amplitude / math.sqrt(2.0))
+    if isinstance(channel, BandLimitedNoise):
+        return math.hypot(channel.mean, channel.std)
+    raise ValueError(f"a disturbance channel of type {type(channel).__name__}: its rms is not known "
+                     "(Sinusoid and BandLimitedNoise are)")
+
+
+def grasp_figures(scene: Any, disturbance: Any = None) -> tuple[dict[str, Any], dict[str, str]]:
+    """The static figures (:data:`FIGURES`) of a scene's grasp under its weight and a disturbance.
+
+    Everything is the controllers' view: the scene's ``grasp`` (the planner's mu, the believed
+    hand's contacts), its ``hand`` with :func:`~graspopt.physics.controllers.planning_limits`,
+    ``q0``, the static wrench (the object's weight, :func:`~graspopt.physics.controllers.static_wrench`).
+
+    - ``max_eps``: ``ForcePlanner(grasp, hand=planning hand, q=q0).solve(weight).objective``, the
+      min-max plan's max eps (eq. 3, dimensionless); None when that plan does not hold, and then
+      ``weight_held`` is False (True when it holds);
+    - ``capacity_ratio``: for each force axis a (x, y, z) on which ``disturbance`` (an
+      :class:`~graspopt.physics.ObjectWrench`) has a channel of rms r_a > 0 (N, over time) and each
+      sign, ``load_capacity(grasp, +-e_a, base_wrench=weight, hand=planning hand, q=q0).capacity`` / r_a;
+      the smallest (dimensionless: how many rms of the disturbance the worst direction takes on top of
+      the weight).  Also ``capacity_n`` (that capacity, N), ``capacity_direction`` (e.g. ``"-z"``) and
+      ``disturbance_rms_n`` (r_a).  The moment axes are left out.  Null without a disturbance force;
+    - ``ferrari_canny``: :func:`graspopt.metrics.ferrari_canny` (L1, 8 edges, the default torque
+      scale); ``force_closure``: that epsilon > 0 (:func:`graspopt.metrics.force_closure`'s rule).
+
+    Returns ``(figures, errors)``: every figure's value (None when it could not be computed) and, for
+    each None, why.  Never raises.
+    """
+    from graspopt.capacity import load_capacity
+    from graspopt.force_planner import ForcePlanner
+    from graspopt.metrics import ferrari_canny
+    from graspopt.physics.controllers import _planning_hand, static_wrench
+
+    values: dict[str, Any] = {name: None for name in FIGURES}
+    values.update(weight_held=None, capacity_n=None, capacity_direction=None, disturbance_rms_n=None)
+    errors: dict[str, str] = {}
+
+    def attempt(names: tuple[str, ...], compute: Any) -> None:
+        try:
+            values.update(compute())
+        except Exception as exc:  # noqa: BLE001 - a figure that fails is null with its reason
+            for name in names:
+                errors[name] = f"{type(exc).__name__}: {exc}"[:500]
+
+    def hand_and_weight() -> tuple[Any, NDArray[np.float64]]:
+        return _planning_hand(scene), static_wrench(scene)
+
+    def max_eps() -> dict[str, Any]:
+        hand, weight = hand_and_weight()
+        plan = ForcePlanner(scene.grasp, hand=hand, q=scene.q0).solve(weight)
+        held = plan.verdict(torque_limits=hand.torque_limits)
+        values["weight_held"] = held.held
+        if not held.held:
+            raise ValueError(f"the static plan (status {plan.status}) does not hold: {held}")
+        return {"max_eps": float(plan.objective)}
+
+    def capacity() -> dict[str, Any]:
+        channels = {} if disturbance is None else disturbance.channels
+        forces = [(a, _rms(ch)) for a, ch in sorted(channels.items()) if a < 3]
+        forces = [(a, r) for a, r in forces if r > 0.0]
+        if not forces:
+            raise ValueError("no disturbance force (kind 'none', a scale of 0 or moments only): "
+                             "the ratio needs an rms force > 0")
+        hand, weight = hand_and_weight()
+        worst: dict[str, Any] = {}
+        for a, r in forces:
+            for sign in (1.0, -1.0):
+                direction = np.zeros(6)
+                direction[a] = sign
+                cap = load_capacity(scene.grasp, direction, base_wrench=weight, hand=hand, q=scene.q0).capacity
+                if not worst or cap / r < worst["capacity_ratio"]:
+                    worst = {"capacity_ratio": cap / r, "capacity_n": cap, "disturbance_rms_n": r,
+                             "capacity_direction": f"{'+' if sign > 0 else '-'}{_FORCE_AXES[a]}"}
+        return worst
+
+    def epsilon() -> dict[str, Any]:
+        g = scene.grasp
+        eps = float(ferrari_canny(g, g.positions[None], g.normals[None], np.asarray(g.origin)[None])[0])
+        return {"ferrari_canny": eps, "force_closure": eps > 0.0}
+
+    attempt(("max_eps",), max_eps)
+    attempt(("capacity_ratio",), capacity)
+    attempt(("ferrari_canny", "force_closure"), epsilon)
+    return values, errors
+
+
+def _cell_figures(cell: dict[str, Any], path: str | Path, scene: Any) -> tuple[dict[str, Any], dict[str, str]]:
+    """:func:`grasp_figures` of a cell, once per process for the cells that share its grasp and disturbance."""
+    key = json.dumps([str(path), cell["disturbance"], [cell["params"][a] for a in _FIGURE_AXES]])
+    if key not in _FIGURE_CACHE:
+        if len(_FIGURE_CACHE) >= 10_000:
+            _FIGURE_CACHE.clear()
+        try:
+            disturbance = _disturbance(cell, cell["params"]["disturbance_scale"])
+        except Exception as exc:  # noqa: BLE001 - never let a figure crash a cell
+            figures, errors = grasp_figures(scene, None)
+            errors["capacity_ratio"] = f"{type(exc).__name__}: {exc}"[:500]
+        else:
+            figures, errors = grasp_figures(scene, disturbance)
+        _FIGURE_CACHE[key] = (figures, errors)
+    figures, errors = _FIGURE_CACHE[key]
+    return dict(figures), dict(errors)
+
+
 def run_cell(cell: dict[str, Any], path: str | Path) -> dict[str, Any]:
     """Run one cell (its scene file at ``path``); its record: the cell, then ``held``, ``dropped``,
     ``drop_time_s``, ``max_drift_m`` (None when dropped), ``max_slip_m``, ``max_torque_use``,
     ``plannable``, ``flags``, ``simulated_s``, ``wall_s``, ``error`` (None, or the exception's
-    type and message; ``error_kind`` ``"input"`` for a ValueError, else ``"internal"``).  Never raises.
+    type and message; ``error_kind`` ``"input"`` for a ValueError, else ``"internal"``); and the
+    grasp's static figures, computed before the run (:func:`grasp_figures`; once per process for
+    the cells that differ only in controller, seed or what MuJoCo and the loop do): ``hand`` (its
+    name), ``figures``, ``figure_errors`` (why a figure is None), ``figures_s`` (their wall time in
+    this cell, s; about 0 when reused).  Never raises.
     """
     from graspopt.physics import make_controller, physics_scene_inputs, simulate
     from graspopt.physics.scene import build_scene
@@ -458,7 +620,9 @@ def run_cell(cell: dict[str, Any], path: str | Path) -> dict[str, Any]:
     start = time.perf_counter()
     record: dict[str, Any] = {**cell, "held": None, "dropped": None, "drop_time_s": None, "max_drift_m": None,
                               "max_slip_m": None, "max_torque_use": None, "plannable": None, "flags": [],
-                              "simulated_s": None, "wall_s": None, "error": None, "error_kind": None}
+                              "simulated_s": None, "wall_s": None, "error": None, "error_kind": None,
+                              "hand": None, "figures": {name: None for name in FIGURES}, "figure_errors": {},
+                              "figures_s": None}
     try:
         key = str(path)
         if key not in _SCENE_CACHE:
@@ -472,6 +636,10 @@ def run_cell(cell: dict[str, Any], path: str | Path) -> dict[str, Any]:
                             impratio=p["impratio"], cone=p["cone"], condim=p["condim"],
                             planner_mu_scale=p["planner_mu_scale"], link_length_error=p["link_length_error"],
                             tip_mass_error=p["tip_mass_error"])
+        started = time.perf_counter()
+        figures, figure_errors = _cell_figures(cell, path, scene)
+        record.update(hand=scene.hand.name, figures=figures, figure_errors=figure_errors,
+                      figures_s=time.perf_counter() - started)
         kwargs: dict[str, Any] = {}
         if any(p["ft_noise"]) or any(p["ft_bias"]):
             kwargs = {"ft_noise": tuple(p["ft_noise"]), "ft_bias": tuple(p["ft_bias"]), "noise_seed": cell["seed"]}
@@ -683,6 +851,8 @@ def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
       ``plannable`` (the share of the row's cells with a static plan within 0.8 x the limits);
     - ``distributions``: per scene and controller, the quantiles :data:`QUANTILES` of the held
       runs' max drift (m) and of every run's max slip (m; a dropped run's until the drop);
+    - ``auc``: :func:`figure_auc`'s rows of every figure of :data:`FIGURES` (all runs, each hand,
+      each controller overall and on each hand);
     - ``runs``, ``failed``: records counted, records with an ``error`` (left out of the rest).
     """
     records = list(records)
@@ -727,7 +897,9 @@ def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
 
         distributions.append({"scene": scene, "controller": controller, "runs": len(rs),
                               "held": sum(bool(r["held"]) for r in rs), "drift_m": q(drift), "slip_m": q(slip)})
-    return {"runs": len(records), "failed": len(records) - len(ok), "rates": rates, "distributions": distributions}
+    auc = [row for figure in FIGURES for row in figure_auc(ok, figure)]
+    return {"runs": len(records), "failed": len(records) - len(ok), "rates": rates, "distributions": distributions,
+            "auc": auc}
 
 
 def summary_table(summary: dict[str, Any]) -> str:
@@ -754,7 +926,42 @@ def summary_table(summary: dict[str, Any]) -> str:
         for d in summary["distributions"]:
             lines.append(f"{d['scene']:<10} {d['controller']:<14} {d['held']:>4}/{d['runs']:<5}  "
                          f"{mm(d['drift_m'])} {mm(d['slip_m'])}")
+    lines += _auc_table(summary.get("auc", []))
     return "\n".join(line.rstrip() for line in lines)
+
+
+def _auc_table(rows: list[dict[str, Any]]) -> list[str]:
+    """The AUC rows of :func:`summarize` as a table: one line per hand and controller, one column per figure."""
+    if not rows:
+        return []
+    figures = list(dict.fromkeys(r["figure"] for r in rows))
+    by_key = {(r["hand"], r["controller"], r["figure"]): r for r in rows}
+    groups = list(dict.fromkeys((r["hand"], r["controller"]) for r in rows))
+    lines = ["", "does a static figure predict holding? ROC AUC of held against dropped runs (1: always, "
+             "0.5: chance), DeLong 95% interval",
+             "(higher predicts holding: " + ", ".join(f for f in figures if FIGURES[f].higher_holds)
+             + "; lower: " + ", ".join(f for f in figures if not FIGURES[f].higher_holds) + ")",
+             f"{'hand':<20} {'controller':<14} {'held/dropped':>12}  " + " ".join(f"{f:<19}" for f in figures)]
+
+    def cell(r: dict[str, Any]) -> str:
+        if r["auc"] is None:
+            return "-"
+        ci = "" if r["low"] is None else f" [{r['low']:.2f},{r['high']:.2f}]"
+        return f"{r['auc']:.2f}{ci}"
+
+    for hand, controller in groups:
+        most = min((by_key[hand, controller, f] for f in figures), key=lambda r: r["missing"])
+        counts = f"{most['held']}/{most['dropped']}"
+        lines.append(f"{hand:<20} {controller:<14} {counts:>12}  "
+                     + " ".join(f"{cell(by_key[hand, controller, f]):<19}" for f in figures))
+    overall = [by_key["all", "all", f] for f in figures if ("all", "all", f) in by_key]
+    if any(r["unholdable"] for r in overall):
+        lines.append("runs whose grasp cannot hold its weight (ranked worst): "
+                     + ", ".join(f"{r['figure']} {r['unholdable']}" for r in overall if r["unholdable"]))
+    if any(r["missing"] for r in overall):
+        lines.append("runs without the figure (left out; their figure_errors say why): "
+                     + ", ".join(f"{r['figure']} {r['missing']}" for r in overall if r["missing"]))
+    return lines
 
 
 def plot_success_rates(ax: Any, summary: dict[str, Any], *, design: str = "one_at_a_time",
@@ -777,3 +984,161 @@ def plot_success_rates(ax: Any, summary: dict[str, Any], *, design: str = "one_a
     ax.set_title(f"success rate ({design.replace('_', ' ')})")
     ax.figure.colorbar(image, ax=ax, label="held / runs")
     return image
+
+
+# --------------------------------------------------------------------------- does a figure predict holding?
+
+
+def _scores(values: Any, name: str) -> NDArray[np.float64]:
+    x = np.asarray(values, dtype=float).reshape(-1)
+    if np.isnan(x).any():
+        raise ValueError(f"{name}={shown(values)}: must be numbers, not NaN (-inf: the worst score)")
+    return x
+
+
+def roc_auc(held: Any, dropped: Any, z: float = Z95) -> tuple[float, float | None, float | None]:
+    """The ROC AUC of scores separating held runs from dropped ones, with DeLong's interval.
+
+    AUC = U / (m n), U the Mann-Whitney statistic of the m held scores against the n dropped ones:
+    the number of (held, dropped) pairs in which the held run scores higher, a tie counting 1/2;
+    so 1 when every held run scores above every dropped one, 0 when below, 1/2 for identical
+    scores.  From midranks: V_i = (R_i - r_i) / n for held run i (R_i its rank among all scores,
+    r_i among the held ones: the share of dropped runs it beats), W_j = 1 - (R_j - r_j) / m for
+    dropped run j; AUC = mean V.  DeLong, DeLong & Clarke-Pearson (1988), Biometrics 44: var =
+    s_V^2 / m + s_W^2 / n (sample variances); the interval AUC -+ z sqrt(var), clipped to [0, 1]
+    (None, None with fewer than 2 runs of either kind; [1, 1] at perfect separation).
+    """
+    from scipy.stats import rankdata
+
+    x, y = _scores(held, "held"), _scores(dropped, "dropped")
+    m, n = len(x), len(y)
+    if m == 0 or n == 0:
+        raise ValueError(f"held: {m} scores, dropped: {n}: the AUC needs at least one of each")
+    ranks = rankdata(np.concatenate([x, y]))
+    v = (ranks[:m] - rankdata(x)) / n
+    w = 1.0 - (ranks[m:] - rankdata(y)) / m
+    auc = float(v.mean())
+    if m < 2 or n < 2:
+        return auc, None, None
+    half = z * math.sqrt(float(v.var(ddof=1)) / m + float(w.var(ddof=1)) / n)
+    return auc, max(0.0, auc - half), min(1.0, auc + half)
+
+
+def roc_curve(held: Any, dropped: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ROC curve of scores, held runs the positives: (false-positive rate, true-positive rate) at
+    each threshold t (a run is predicted to hold when its score >= t), t from above the largest score
+    down to the smallest, from (0, 0) to (1, 1); its trapezoid area is :func:`roc_auc`'s AUC."""
+    x, y = _scores(held, "held"), _scores(dropped, "dropped")
+    thresholds = np.unique(np.concatenate([x, y]))[::-1]
+
+    def share_at_or_above(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        if not len(v):
+            return np.zeros(len(thresholds) + 1)
+        above = len(v) - np.searchsorted(np.sort(v), thresholds, side="left")
+        return np.concatenate([[0.0], above / len(v)])
+
+    return share_at_or_above(y), share_at_or_above(x)
+
+
+#: The figures that rank a grasp unable to hold its own weight (``weight_held`` False: no static plan,
+#: so eps is infinite and no load can be added) below every other grasp, instead of leaving it out.
+WORST_WHEN_UNHOLDABLE = ("max_eps", "capacity_ratio")
+
+
+def _figure_scores(records: Iterable[dict[str, Any]], figure: str) -> tuple[list[tuple[dict[str, Any], float]], int]:
+    """(record, score) of the records that ran and have ``figure``, the score oriented so that higher
+    predicts holding (-inf: a grasp that cannot hold its weight, :data:`WORST_WHEN_UNHOLDABLE`); and how
+    many ran without it."""
+    if figure not in FIGURES:
+        raise ValueError(f"figure={shown(figure)}: must be one of {', '.join(FIGURES)}")
+    sign = 1.0 if FIGURES[figure].higher_holds else -1.0
+    out, missing = [], 0
+    for r in records:
+        if r.get("error") is not None or not isinstance(r.get("held"), bool):
+            continue
+        figures = r.get("figures") or {}
+        value = figures.get(figure)
+        if isinstance(value, bool | int | float) and math.isfinite(value):
+            out.append((r, sign * float(value)))
+        elif figure in WORST_WHEN_UNHOLDABLE and figures.get("weight_held") is False:
+            out.append((r, -math.inf))
+        else:
+            missing += 1
+    return out, missing
+
+
+def figure_auc(records: Iterable[dict[str, Any]], figure: str, *, per_controller: bool = True,
+               z: float = Z95) -> list[dict[str, Any]]:
+    """How well one static figure (:data:`FIGURES`) separates the held runs from the dropped ones.
+
+    The AUC (:func:`roc_auc`: the chance that a held run's figure is better than a dropped run's, ties
+    1/2) with the figure oriented by ``FIGURES[figure].higher_holds``: a higher capacity ratio,
+    Ferrari-Canny epsilon or force closure, a lower max eps counts as better.  So 1: the figure ranks
+    every held run above every dropped one; 1/2: no better than chance; below 1/2: the wrong way.
+
+    Returns JSON-ready rows: every run (``hand`` and ``controller`` ``"all"``), each hand (``hand``:
+    the record's hand name), and with ``per_controller`` each controller overall and on each hand.
+    Each row: ``figure``, ``higher_holds``, ``hand``, ``controller``, ``held``, ``dropped`` (runs with
+    the figure), ``unholdable`` (of those, the runs whose grasp cannot hold its weight, ranked worst on
+    :data:`WORST_WHEN_UNHOLDABLE`), ``missing`` (runs without the figure: their ``figure_errors`` say
+    why), ``auc`` and DeLong's
+    ``low``, ``high`` (None where there are too few runs of either kind).  Records with an ``error``
+    are left out.
+    """
+    records = list(records)
+    scored, _ = _figure_scores(records, figure)
+    keys: list[tuple[str, str]] = [("all", "all")]
+    hands = sorted({str(r.get("hand")) for r in records if r.get("error") is None and r.get("hand") is not None})
+    controllers = sorted({str(r["controller"]) for r in records if r.get("error") is None})
+    keys += [(h, "all") for h in hands]
+    if per_controller:
+        keys += [(h, c) for c in controllers for h in ["all", *hands]]
+    rows = []
+    for hand, controller in keys:
+        def inside(r: dict[str, Any], hand: str = hand, controller: str = controller) -> bool:
+            return (hand == "all" or r.get("hand") == hand) and (controller == "all" or r["controller"] == controller)
+
+        group = [(r, s) for r, s in scored if inside(r)]
+        missing = _figure_scores([r for r in records if inside(r)], figure)[1]
+        held = [s for r, s in group if r["held"]]
+        dropped = [s for r, s in group if not r["held"]]
+        auc = low = high = None
+        if held and dropped:
+            auc, low, high = roc_auc(held, dropped, z)
+        rows.append({"figure": figure, "higher_holds": FIGURES[figure].higher_holds, "hand": hand,
+                     "controller": controller, "held": len(held), "dropped": len(dropped),
+                     "unholdable": sum(math.isinf(s) for _, s in group), "missing": missing,
+                     "auc": auc, "low": low, "high": high})
+    return rows
+
+
+def plot_roc(ax: Any, records: Iterable[dict[str, Any]], figures: Sequence[str] | None = None, *,
+             hand: str = "all", controller: str = "all") -> list[Any]:
+    """The ROC curve of each static figure (default all of :data:`FIGURES`) on ``ax``, held runs the
+    positives, each labelled with its AUC (:func:`figure_auc`), and the chance diagonal.  Only the runs
+    of ``hand`` and ``controller`` (``"all"``: every one).  Only ``ax``'s methods are called; returns the
+    curves' lines."""
+    records = [r for r in records if (hand == "all" or r.get("hand") == hand)
+               and (controller == "all" or r.get("controller") == controller)]
+    lines = []
+    for figure in FIGURES if figures is None else figures:
+        scored, _ = _figure_scores(records, figure)
+        held = [s for r, s in scored if r["held"]]
+        dropped = [s for r, s in scored if not r["held"]]
+        if not (held and dropped):
+            continue
+        fpr, tpr = roc_curve(held, dropped)
+        auc, low, high = roc_auc(held, dropped)
+        ci = "" if low is None or high is None else f" [{low:.2f}, {high:.2f}]"
+        (line,) = ax.plot(fpr, tpr, drawstyle="default", marker=".", ms=3,
+                          label=f"{figure}: AUC {auc:.2f}{ci} ({len(held)} held, {len(dropped)} dropped)")
+        lines.append(line)
+    ax.plot([0.0, 1.0], [0.0, 1.0], color="0.6", lw=0.8, ls="--", label="chance")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("dropped runs the figure calls held (false-positive rate) [-]")
+    ax.set_ylabel("held runs the figure calls held (true-positive rate) [-]")
+    where = "every run" if hand == controller == "all" else f"hand {hand}, controller {controller}"
+    ax.set_title(f"does the static figure predict holding? ({where})")
+    ax.legend(fontsize=7, loc="lower right")
+    return lines
