@@ -981,8 +981,10 @@ def plot_success_rates(ax: Any, summary: dict[str, Any], *, design: str = "one_a
     image = ax.imshow(grid, cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
     ax.set_xticks(range(len(controllers)), controllers, rotation=30, ha="right", fontsize=8)
     ax.set_yticks(range(len(labels)), labels, fontsize=7)
+    ax.set_xlabel("controller")
+    ax.set_ylabel("scene: axis = value")
     ax.set_title(f"success rate ({design.replace('_', ' ')})")
-    ax.figure.colorbar(image, ax=ax, label="held / runs")
+    ax.figure.colorbar(image, ax=ax, label="success rate, held / runs [-]")
     return image
 
 
@@ -1130,7 +1132,7 @@ def plot_roc(ax: Any, records: Iterable[dict[str, Any]], figures: Sequence[str] 
         fpr, tpr = roc_curve(held, dropped)
         auc, low, high = roc_auc(held, dropped)
         ci = "" if low is None or high is None else f" [{low:.2f}, {high:.2f}]"
-        (line,) = ax.plot(fpr, tpr, drawstyle="default", marker=".", ms=3,
+        (line,) = ax.plot(fpr, tpr, marker=".", ms=3,
                           label=f"{figure}: AUC {auc:.2f}{ci} ({len(held)} held, {len(dropped)} dropped)")
         lines.append(line)
     ax.plot([0.0, 1.0], [0.0, 1.0], color="0.6", lw=0.8, ls="--", label="chance")
@@ -1139,6 +1141,6 @@ def plot_roc(ax: Any, records: Iterable[dict[str, Any]], figures: Sequence[str] 
     ax.set_xlabel("dropped runs the figure calls held (false-positive rate) [-]")
     ax.set_ylabel("held runs the figure calls held (true-positive rate) [-]")
     where = "every run" if hand == controller == "all" else f"hand {hand}, controller {controller}"
-    ax.set_title(f"does the static figure predict holding? ({where})")
+    ax.set_title(f"ROC of the static figures ({where})", fontsize=9)
     ax.legend(fontsize=7, loc="lower right")
     return lines
