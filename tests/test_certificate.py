@@ -239,9 +239,11 @@ def test_the_independent_optimum_lies_between_the_bound_and_the_plan(seed):
 SECOND_OPINIONS = [
     # 14 contacts at 1 - 1e-3 of capacity: the tie-break's solves 1.6e-4 above the optimum; the pure min-max
     # program's active set is proven
-    ("certificate_battery_23", "native"), ("certificate_battery_23", "clarabel"),
+    # (14 and 15 contacts: their cvxpy references take ~5-15 s, so in the long run)
+    pytest.param("certificate_battery_23", "native", marks=pytest.mark.long),
+    pytest.param("certificate_battery_23", "clarabel", marks=pytest.mark.long),
     # the native kernel's bound t 2.6e-6 (450) and 2.5e-7 (871) above the optimum, met by its plan: Clarabel's
-    ("certificate_battery_450", "native"), ("certificate_battery_871", "native"),
+    ("certificate_battery_450", "native"), pytest.param("certificate_battery_871", "native", marks=pytest.mark.long),
     # a contact at F_crush with 9e-7 N of slip slack (eps 3.4e5): the active set's optimum breaks a second
     # contact's F_crush by 9%; that limit joins the set (and Newton's method ends at |h| ~ 1e-15 only with a
     # least-norm feasibility step, free of the multipliers ~1e9)
