@@ -400,9 +400,11 @@ def independent_optimum(grasp, w, jac=None, limits=None, balance=None) -> tuple[
     Returns (t*, the reference's own uncertainty, relative): t* is the solver's objective, and the
     uncertainty the larger of (a) the relative difference between t* and max eps evaluated literally at
     the reference's own solution and (b) sum_j |lambda_j| |residual_j| / t*, the first-order move of the
-    optimum that the solution's equilibrium residuals (dual values lambda_j, per N or N*m) account for.
-    ``balance``: the slacks to balance with (e.g. a plan's, helpers.slip_distances times each contact's
-    norm), one solve at 1e-10; a reformulation that leaves the optimum where it is."""
+    optimum that the solution's equilibrium residuals (dual values lambda_j, per N or N*m) account for;
+    infinite (no reference) when Clarabel calls the solve inaccurate or the solution's own forces leave a
+    slip floor by more than FLOOR_RTOL.  ``balance``: the slacks to balance with (e.g. a plan's,
+    helpers.slip_distances times each contact's norm), one solve at 1e-10; a reformulation that leaves the
+    optimum where it is."""
     k = len(grasp)
     scale = np.ones(k) if balance is None else np.maximum(np.asarray(balance, dtype=float), 1e-12)
     floors = Layout.from_grasp(grasp).floor  # the program's slip floors (MARGIN_FLOOR mu F_crush, in distances)
@@ -425,6 +427,12 @@ def independent_optimum(grasp, w, jac=None, limits=None, balance=None) -> tuple[
         # a solve Clarabel itself calls inaccurate is no reference (seen: equilibrium missed by 2e-7 to 1e-5 N and
         # slip slacks of -4e-7 N at 1 - 1e-4, its value 2x-300x below plans whose certificates prove them)
         inaccurate = np.inf if problem.status != "optimal" else 0.0
+        # ...and neither is a solution whose own forces leave a slip floor (seen: Clarabel "optimal", a contact's
+        # margin -1.2e-9 N, 8 floors below its own, the value 2.8e-6 below a plan whose certificate proves it)
+        local = np.concatenate([np.append(grasp.frames[i].T @ f.value[i], [m.value[i]] if c.is_soft else [])
+                                for i, c in enumerate(grasp.contacts)])
+        if np.any(slip_distances(grasp, local) < (1.0 - FLOOR_RTOL) * floors):
+            inaccurate = np.inf
         found = value, max(abs(literal - value) / value, moved / value, inaccurate)
     return found
 
@@ -666,22 +674,27 @@ def test_a_one_internal_force_vertex_far_from_the_solver_is_the_exact_optimum() 
         assert abs(max_eps(grasp, plan) - optimum) <= rtol * optimum, (backend, max_eps(grasp, plan), optimum)
 
 
-@pytest.mark.parametrize("seed", [20004, 20005, 20008, 20009, 20014, 20015, 20020])
+@pytest.mark.parametrize("seed", [20004, 20005, 20007, 20008, 20009, 20010, 20014, 20015, 20018, 20020])
 def test_a_hand_grasp_near_its_torque_limits_is_proven(seed: int) -> None:
     """Hand grasps of the battery (random mixed contacts on the Salisbury hand, one or two joint limits at
     0.6-0.9 of the free plan's torque) at 1 - 1e-4 of capacity, that both SOCP backends flagged: the
     active set's Newton steps knew no torque rows (Clarabel's plans 2% to 4x above its bound t, or not
     proven: gaps -5e-6 and 1.1e-6).  With the binding joint torques in the set, in the tick (Clarabel's
     answers) or as the second opinion (from the plan), each plan is optimal, holds every limit and agrees
-    with the independent optimum where that is sound."""
+    with the independent optimum where that is sound.  plan_forces flagged 8 of them ("checks_failed",
+    "bound_missed", "not_certified"): its direct rescue now runs for every unproven min-max plan, the active
+    set from the plan first."""
     grasp, _d, cap, hand, q = _hand_case(seed)
     w = near_limit_wrench(cap, BATTERY_GAP)
     jac = hand.contact_jacobians(q, grasp.positions)
     limits = np.asarray(hand.torque_limits)
     optimum, uncertainty = independent_optimum(grasp, w, jac, limits)
-    for backend in ("native", "clarabel"):
-        plan = ForcePlanner(grasp, backend=backend, hand=hand, q=q).solve(w)
-        assert plan.status == "optimal", plan.info
+    for backend in ("native", "clarabel", "plan_forces"):
+        if backend == "plan_forces":
+            plan = plan_forces(grasp, w, hand=hand, q=q)
+        else:
+            plan = ForcePlanner(grasp, backend=backend, hand=hand, q=q).solve(w)
+        assert plan.status == "optimal", (backend, plan.info)
         assert plan.certificate.proven and plan.certificate.check()
         assert plan_defects(plan, grasp, w) == []
         assert np.all(np.abs(hand.torque_map(q, grasp) @ plan.contact_vector) <= limits * (1 + 1e-9))

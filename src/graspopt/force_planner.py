@@ -33,7 +33,7 @@ from graspopt.layout import ContactFigures, Layout
 from graspopt.problem import build_program
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers import make_backend
-from graspopt.solvers.base import certified_optimum
+from graspopt.solvers.base import SECOND_OPINION_ROUNDS, certified_optimum
 from graspopt.solvers.qp import DEFAULT_FACETS
 from graspopt.status import (
     ACCEPTED,
@@ -61,10 +61,6 @@ DEADLINE_PER_CONTACT = 0.75e-3
 #: the fraction of the deadline left for the work after the solver's last run (the polish, the
 #: checks, the plan and its verdict): the solver's runs are budgeted to end by (1 - this) * deadline
 DEADLINE_RESERVE = 0.2
-
-
-#: Newton rounds an active set for the second opinion's active-set step (ForcePlanner._second_opinion)
-SECOND_OPINION_ROUNDS = 40
 
 
 def default_deadline(k: int) -> float:

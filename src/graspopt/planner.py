@@ -52,7 +52,9 @@ from graspopt.problem import (  # noqa: F401 - re-exported: the formulation's co
 from graspopt.socp import Model, build_model, solve_problem, value_of
 from graspopt.solution import ForcePlan, verdict
 from graspopt.solvers.base import (
+    SECOND_OPINION_ROUNDS,
     active_set_optimum,
+    certified_optimum,
     project_equilibrium,
     restore_bound,
     slack_weights,
@@ -323,21 +325,28 @@ def _checked_plan(
         info["checks"] = list(checked.reasons)
         info.setdefault("reason", "checks_failed")
         plan = replace(plan, status=OPTIMAL_INACCURATE)
+    layout = Layout.from_grasp(grasp)
+    cert = None
     if checked.held:
         # graspopt's own proof: "optimal" only with a checked lower bound within CERTIFY_RTOL of the plan
-        layout = Layout.from_grasp(grasp)
         certifier = Certifier(build_program(layout, objective, n_torque=0 if torque_map is None else len(torque_map)))
         certifier.fill(grasp.G * layout.scale, w, None if torque_map is None else torque_map * layout.scale,
                        torque_limits)
         cert = certifier.optimal(plan.contact_vector)
-        if plan.status == OPTIMAL and not cert.proven and rescue and objective == "minmax":
-            rescued = _direct_plan(layout, grasp.G * layout.scale, w, torque_map, torque_limits)
-            if rescued is not None:
-                rescue_info = {**info, **rescued[1], "certified": "direct", "not_certified_gap": cert.relative_gap}
-                direct = _checked_plan(grasp, w, layout.scale * rescued[0], OPTIMAL, rescue_info, objective,
-                                       torque_map, torque_limits, start, rescue=False)
-                if direct.status == OPTIMAL:
-                    return direct
+    if rescue and objective == "minmax" and plan.status in (OPTIMAL, OPTIMAL_INACCURATE) and \
+            not (plan.status == OPTIMAL and cert is not None and cert.proven):
+        # a min-max plan not proven (or failing its checks, or its stage-two bound missed: seen near the load
+        # limit with a hand's torque limits binding) is replaced by the direct-Clarabel backend's if that is proven
+        rescued = _direct_plan(layout, grasp.G * layout.scale, w, torque_map, torque_limits, plan.contact_vector)
+        if rescued is not None:
+            kept = {key: v for key, v in info.items() if key not in ("reason", "checks")}
+            rescue_info = {**kept, **rescued[1], "certified": "direct", "first_reason": info.get("reason"),
+                           "not_certified_gap": cert.relative_gap if cert is not None else None}
+            direct = _checked_plan(grasp, w, layout.scale * rescued[0], OPTIMAL, rescue_info, objective,
+                                   torque_map, torque_limits, start, rescue=False)
+            if direct.status == OPTIMAL:
+                return direct
+    if cert is not None:
         if plan.status == OPTIMAL and not cert.proven:
             info.update(reason="not_certified", certificate_gap=cert.relative_gap)
             plan = replace(plan, status=OPTIMAL_INACCURATE)
@@ -436,27 +445,39 @@ def _strict_max_eps(layout: Layout, x: NDArray[np.float64]) -> float:
 
 def _direct_plan(layout: Layout, Gs: NDArray[np.float64], w: NDArray[np.float64],
                  torque_map: NDArray[np.float64] | None = None, torque_limits: NDArray[np.float64] | None = None,
+                 start: NDArray[np.float64] | None = None,
                  ) -> tuple[NDArray[np.float64], dict[str, object]] | None:
-    """The min-max plan from the direct-Clarabel backend (the same program, with the hand's torque rows
-    T(q) and limits when given; its re-solves and, bare, the active set's KKT certificate:
-    solvers.clarabel_conic), when it certifies one; (scaled x, {"stage_one": its t, "unique": ...}) or None.
+    """The min-max plan of ForcePlanner's second opinion (the same program, with the hand's torque rows T(q)
+    and limits when given): the active set's Newton steps from the plan ``start`` (a contact vector, N,
+    N*m), then the direct-Clarabel backend with its tie-break and without (its re-solves and the active
+    set's KKT certificate: solvers.clarabel_conic), the first that certifies one; (scaled x,
+    {"stage_one": its t, "unique": ...}) or None.
 
     plan_forces' last resort near the load limit, where the cvxpy model's solves stall (seen at
     1 - 1e-4 of capacity: stage one 8% below the optimum, its plan 1e3 times above it, or Clarabel
     failing outright), before it flags or refuses."""
     from graspopt.solvers.clarabel_conic import ClarabelBackend  # the backend, only on this path
 
-    try:
-        with np.errstate(over="ignore", invalid="ignore"):
-            n_torque = 0 if torque_map is None else torque_map.shape[0]
-            Ts = None if torque_map is None else torque_map * layout.scale
-            result = ClarabelBackend(layout, "minmax", n_torque=n_torque, Gs=Gs).solve(
-                Gs, w, Ts, torque_limits, true_eps=partial(_strict_max_eps, layout))
-    except Exception:  # noqa: BLE001 - a last resort: its failure leaves plan_forces' own verdict
-        return None
-    if result.status != OPTIMAL or result.x is None:
-        return None
-    return result.x, {"stage_one": float(result.info["t"]), "unique": bool(result.info.get("unique"))}  # type: ignore[arg-type]
+    n_torque = 0 if torque_map is None else torque_map.shape[0]
+    Ts = None if torque_map is None else torque_map * layout.scale
+    true_eps = partial(_strict_max_eps, layout)
+    if start is not None and np.all(np.isfinite(start)):
+        x0 = start / layout.scale
+        found = certified_optimum(x0, true_eps(x0), Gs, w, layout, true_eps, rounds=SECOND_OPINION_ROUNDS, Ts=Ts,
+                                  torque_limits=torque_limits)
+        if found is not None:
+            return found[0], {"stage_one": found[1], "unique": False, "active_set": True}
+    for tie_break in (True, False):  # then the pure min-max program (ForcePlanner's second opinion)
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                result = ClarabelBackend(layout, "minmax", n_torque=n_torque, Gs=Gs, tie_break=tie_break).solve(
+                    Gs, w, Ts, torque_limits, true_eps=true_eps)
+        except Exception:  # noqa: BLE001 - a last resort: its failure leaves plan_forces' own verdict
+            continue
+        if result.status == OPTIMAL and result.x is not None:
+            return result.x, {"stage_one": float(result.info["t"]),  # type: ignore[arg-type]
+                              "unique": bool(result.info.get("unique"))}
+    return None
 
 
 def _explain_flag(grasp: Grasp, w: NDArray[np.float64], info: dict[str, object], bare: bool) -> None:

@@ -719,6 +719,11 @@ def _active_set_optimum_near(x: FloatArray, t: float, Gs: FloatArray, w: FloatAr
 
 
 
+#: Newton rounds an active set when the active set is a second opinion (ForcePlanner's, plan_forces'): a
+#: limit the set's optimum breaks joins the set, and the method starts again from that infeasible point
+SECOND_OPINION_ROUNDS = 40
+
+
 def certified_optimum(x: FloatArray, t: float, Gs: FloatArray, w: FloatArray, layout: Layout, true_eps: Any,
                       deadline: float | None = None, rounds: int = 12, Ts: FloatArray | None = None,
                       torque_limits: FloatArray | None = None) -> tuple[FloatArray, float] | None:
