@@ -251,6 +251,14 @@ def nonnegative(name: str, value: Any, unit: str = "") -> float:
     return out
 
 
+def whole_number(name: str, value: Any, low: int = 0, unit: str = "") -> int:
+    """An integer >= ``low`` (not a bool); ``unit`` (e.g. ``"ticks"``) goes into the message."""
+    if not (isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= low):
+        raise ValueError(f"{name}={shown(value)}: must be a whole number" + (f" of {unit}" if unit else "")
+                         + f" >= {low}")
+    return int(value)
+
+
 def finite_vector(name: str, value: ArrayLike, size: int, rule: str) -> NDArray[np.float64]:
     """``size`` finite numbers as a new flat float array; ValueError "<name>=<value>: must be <rule>"
     (or "must be real numbers, not ..." for bools, complex numbers, strings: :func:`real_or_why`)."""

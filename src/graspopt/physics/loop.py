@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import nonnegative, positive, shown
+from graspopt._validate import nonnegative, positive, shown, whole_number
 from graspopt.physics.assets import mujoco_warnings
 from graspopt.sim import BandLimitedNoise, Disturbance, Sinusoid
 
@@ -332,6 +332,15 @@ def _sensing_errors(scene: Any, q: FloatArray, forces: FloatArray, moments: Floa
     return pe, fe, te
 
 
+def _pair(name: str, value: Any) -> tuple[float, float]:
+    """(force N, moment N*m), each finite and >= 0 (simulate's ft_noise, ft_bias)."""
+    try:
+        f, mo = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={shown(value)}: must be a pair (force N, moment N*m)") from None
+    return (nonnegative(f"{name}[0]", f, "N"), nonnegative(f"{name}[1]", mo, "N*m"))
+
+
 def simulate(
     scene: Any,
     controller: Any,
@@ -346,6 +355,9 @@ def simulate(
     progress: bool = False,
     sensing_error_every: int = 5,
     label: str | None = None,
+    ft_noise: tuple[float, float] = (0.0, 0.0),
+    ft_bias: tuple[float, float] = (0.0, 0.0),
+    noise_seed: int = 0,
 ) -> SimulationResult:
     """Run ``controller`` on ``scene`` in closed loop (module docstring).
 
@@ -374,6 +386,16 @@ def simulate(
         Compare the sensing estimate with MuJoCo's contacts every this many ticks.
     label : str, optional
         Scene label in the result.
+    ft_noise : (force_sd N, moment_sd N*m)
+        White Gaussian noise added to every axis of each fingertip F/T reading the controller
+        gets, every tick (acquisition included), standard deviations; (0, 0): exact readings.
+    ft_bias : (force_bias N, moment_bias N*m)
+        A constant offset of each sensor's readings: a random direction per sensor, drawn once
+        from ``noise_seed``, of these norms.
+    noise_seed : int
+        Seed of the noise and the bias directions (the same seed, the same readings).
+
+    The recorded sensing error (``estimate_*_error``) is that of the exact readings.
 
     Returns
     -------
@@ -391,6 +413,9 @@ def simulate(
             and sensing_error_every >= 0):
         raise ValueError(f"sensing_error_every={shown(sensing_error_every)}: must be an integer number of ticks "
                          ">= 0 (0: never)")
+    noise_sd = _pair("ft_noise", ft_noise)
+    bias_norm = _pair("ft_bias", ft_bias)
+    noise_seed = whole_number("noise_seed", noise_seed)
     dt = scene.timestep
     sub = int(round(1.0 / (control_rate * dt)))
     if sub < 1 or abs(sub * dt * control_rate - 1.0) > 1e-6:
@@ -404,6 +429,11 @@ def simulate(
     k, nv = scene.n_fingers, hand.nv
     limits = np.asarray(hand.torque_limits, dtype=float)
     dist = disturbance if disturbance is not None else (lambda t: np.zeros(6))
+    rng = np.random.default_rng(noise_seed)
+    bias_f, bias_m = (b * u / np.linalg.norm(u, axis=1, keepdims=True)
+                      for b, u in zip(bias_norm, (rng.standard_normal((k, 3)), rng.standard_normal((k, 3))),
+                                      strict=True))
+    noisy = bool(noise_sd[0] or noise_sd[1] or bias_norm[0] or bias_norm[1])
     history = None
     if isinstance(disturbance, ObjectWrench):  # the whole run's wrench at once (one call per step is slow)
         history = disturbance.sample(np.arange(n_ticks * sub) * dt)
@@ -449,6 +479,9 @@ def simulate(
             t = tick * period
             q, v = scene.hand_state()
             F, M = scene.sensor_readings()
+            if noisy:
+                F = F + bias_f + noise_sd[0] * rng.standard_normal((k, 3))
+                M = M + bias_m + noise_sd[1] * rng.standard_normal((k, 3))
             start = time.perf_counter()
             tau_c, tick_ok = controller.tick(q, v, F, M, acquiring)
             elapsed = time.perf_counter() - start
@@ -526,6 +559,7 @@ def simulate(
         estimate_torsion_error=te[sl], in_contact=touching[sl], ok=ok[sl], tick_time=tick_time[sl],
         dropped=dropped, drop_time=drop_time, duration=float(duration),
         params={"control_rate_hz": float(control_rate), "physics_rate_hz": 1.0 / dt, "delay_ticks": delay,
-                "settle_s": float(settle), "disturbance": dist_label, "wall_s": wall},
+                "settle_s": float(settle), "disturbance": dist_label, "ft_noise": list(noise_sd),
+                "ft_bias": list(bias_norm), "noise_seed": noise_seed, "wall_s": wall},
         flags=[f"MuJoCo: {w}" for w in caught], stop_time=stop_time,
     )
