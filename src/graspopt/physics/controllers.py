@@ -47,10 +47,17 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from graspopt._validate import shown
+from graspopt._validate import nonnegative, positive, shown, whole_number
 from graspopt.baseline import analytic_law_plan
 from graspopt.grasp import Grasp
 from graspopt.layout import torsion_scale
+from graspopt.sensing.conditioning import (
+    BiasEstimate,
+    ContactHysteresis,
+    LowPassFilter,
+    first_order_gain,
+    inertial_wrench,
+)
 from graspopt.solution import ForcePlan
 from graspopt.status import CONVERGED, OPTIMAL, OPTIMAL_INACCURATE
 
@@ -291,6 +298,23 @@ def _kabsch(p0: FloatArray, p: FloatArray) -> FloatArray:
 _PLANNERS = ("minmax", "law", "least_squares")
 
 
+def _tip_inertia(scene: Any) -> FloatArray:
+    """Each fingertip body's rotational inertia about its centre of mass, (k, 3, 3), sensor frame, kg*m^2.
+
+    MuJoCo's principal inertia (``body_inertia``) in its inertial frame (``body_iquat``); the
+    sensor site sits at the body's origin without rotation, so the body frame is the sensor's.
+    """
+    import mujoco
+
+    out = np.empty((len(scene.tip_bodies), 3, 3))
+    R = np.empty(9)
+    for i, b in enumerate(scene.tip_bodies):
+        mujoco.mju_quat2Mat(R, scene.model.body_iquat[b])
+        Ri = R.reshape(3, 3)
+        out[i] = Ri @ np.diag(scene.model.body_inertia[b]) @ Ri.T
+    return out
+
+
 class PlannerController:
     """graspopt's closed loop: :class:`graspopt.control.GraspController` on a planner.
 
@@ -336,15 +360,68 @@ class PlannerController:
         None: GraspController's own wrench estimate only (pure force control).
     latency : int
         Ticks between a command and its effect (the loop's delay), for step 1.
+    control_rate : float
+        The rate the controller is ticked at, Hz (:func:`graspopt.physics.simulate`'s
+        ``control_rate``): the filter's sample rate and the finite differences' step.
+    ft_cutoff : float or None
+        Cut-off of the first-order low-pass on every reading channel, Hz
+        (:class:`graspopt.sensing.conditioning.LowPassFilter`, below control_rate / 2); None:
+        the readings unfiltered.
+    contact_band : (on N, off N) or None
+        The contact test with hysteresis (:class:`graspopt.sensing.conditioning.ContactHysteresis`,
+        0 < off < on; default (0.15, 0.08)) on the conditioned force's norm; a finger out of contact gets a zero reading
+        (GraspController keeps its last contact geometry), and GraspController's threshold is at
+        most ``off``.  None: GraspController's ``threshold`` alone.
+    contact_dwell : int
+        Consecutive ticks the contact test's condition must hold before the state changes (>= 1).
+    tare_time : float
+        Seconds at the start of the acquisition (``round(tare_time * control_rate)`` ticks) with zero
+        contact torques, whose mean reading is each sensor's bias
+        (:class:`graspopt.sensing.conditioning.BiasEstimate`), subtracted from every later reading;
+        it must be shorter than the acquisition (simulate's ``settle``, 0.1 s by default), which
+        it shortens; 0 (the default): no tare.
+    inertia_compensation : bool
+        Add each fingertip's inertial wrench to its reading
+        (:func:`graspopt.sensing.conditioning.inertial_wrench`: the scene's fingertip mass, centre of
+        mass and inertia; the accelerations from Pinocchio's forward kinematics with the joint
+        accelerations as finite differences of v over one tick).
+
+    The readings are conditioned in this order: bias removed, inertia compensated, low-pass,
+    contact test; :attr:`readings` keeps the last tick's conditioned (forces, moments).
     """
 
     def __init__(self, name: str = "graspopt", *, beta: float | None = None, f_min: float | None = None,
                  backend: str | None = None, planner: str = "minmax", threshold: float = 0.05,
                  law_max_iter: int = 1000, squeeze: float = 0.0,
                  impedance: tuple[float, float, float, float] | None = DEFAULT_IMPEDANCE,
-                 latency: int = 1) -> None:
+                 latency: int = 1, control_rate: float = 500.0, ft_cutoff: float | None = None,
+                 contact_band: tuple[float, float] | None = (0.15, 0.08), contact_dwell: int = 1,
+                 tare_time: float = 0.0, inertia_compensation: bool = False) -> None:
         if planner not in _PLANNERS:
             raise ValueError(f"planner={planner!r}: must be one of {', '.join(_PLANNERS)}")
+        self.control_rate = positive("control_rate", control_rate, "Hz")
+        self.ft_cutoff = None if ft_cutoff is None else positive("ft_cutoff", ft_cutoff, "Hz")
+        if self.ft_cutoff is not None:
+            first_order_gain(self.ft_cutoff, self.control_rate)  # below the Nyquist frequency
+        self.contact_dwell = whole_number("contact_dwell", contact_dwell, 1, "ticks")
+        self.contact_band: tuple[float, float] | None = None
+        if contact_band is not None:
+            rule = "must be a pair (on N, off N) with 0 < off < on"
+            try:
+                on, off = contact_band
+            except (TypeError, ValueError):
+                raise ValueError(f"contact_band={shown(contact_band)}: {rule}") from None
+            try:
+                band = ContactHysteresis(on, off, self.contact_dwell)
+            except ValueError as exc:
+                raise ValueError(f"contact_band={shown(contact_band)}: {rule} ({exc})") from None
+            self.contact_band = (band.on, band.off)
+        self.tare_time = nonnegative("tare_time", tare_time, "s")
+        if not isinstance(inertia_compensation, bool):
+            raise ValueError(f"inertia_compensation={shown(inertia_compensation)}: must be True or False")
+        self.inertia_compensation = inertia_compensation
+        #: The last tick's conditioned readings (forces, moments), (k, 3) each, as GraspController got them.
+        self.readings: tuple[FloatArray, FloatArray] | None = None
         self.name = name
         self.beta = beta
         self.f_min = f_min
@@ -377,7 +454,24 @@ class PlannerController:
             planner = ForcePlanner(grasp, hand=hand, q=scene.q0, **kw)
         self.planner = planner
         self._hand = scene.hand
-        self._ctrl = GraspController(scene.hand, planner, threshold=self.threshold)
+        threshold = self.threshold if self.contact_band is None else min(self.threshold, self.contact_band[1])
+        self._ctrl = GraspController(scene.hand, planner, threshold=threshold)
+        self._lowpass = LowPassFilter(self.ft_cutoff, self.control_rate)
+        self._bias = BiasEstimate()
+        self._contact = None if self.contact_band is None else ContactHysteresis(*self.contact_band,
+                                                                                  self.contact_dwell)
+        self._tare_left = int(round(self.tare_time * self.control_rate))
+        self._conditioned = bool(self.ft_cutoff is not None or self.contact_band is not None or self._tare_left
+                                 or self.inertia_compensation)
+        self._v_prev: FloatArray | None = None
+        self.readings = None
+        if self.inertia_compensation:
+            import pinocchio as pin
+
+            self._pin = pin
+            self._pin_data = scene.hand.model.createData()
+            self._tip_inertial = (np.asarray(scene.tip_mass, dtype=float), np.asarray(scene.tip_com, dtype=float),
+                                  _tip_inertia(scene))
         self._w0 = static_wrench(scene)
         self._origin = np.array(grasp.origin)
         self._tips0 = scene.hand.fingertip_positions(scene.q0)
@@ -406,8 +500,48 @@ class PlannerController:
         omega = np.linalg.lstsq(A, (vel - xd).reshape(-1), rcond=None)[0]
         return np.concatenate([-(K * x + D * xd), -(Kr * theta + Dr * omega)])
 
+    def _inertial(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Each fingertip's inertial wrench (k, 6), sensor frame, from v's finite difference."""
+        pin, model, data = self._pin, self._hand.model, self._pin_data
+        a = np.zeros_like(v) if self._v_prev is None else (v - self._v_prev) * self.control_rate
+        pin.forwardKinematics(model, data, q, v, a)
+        acc, alpha, omega = (np.empty((self._hand.n_fingers, 3)) for _ in range(3))
+        for i, fid in enumerate(self._hand.fingertip_frame_ids):
+            acc[i] = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL).linear
+            alpha[i] = pin.getFrameAcceleration(model, data, fid, pin.LOCAL).angular
+            omega[i] = pin.getFrameVelocity(model, data, fid, pin.LOCAL).angular
+        return inertial_wrench(*self._tip_inertial, acc, alpha, omega)
+
+    def _condition(self, q: FloatArray, v: FloatArray, forces: FloatArray,
+                   moments: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The readings with the bias removed, the inertia compensated, filtered and contact-tested."""
+        x = self._bias.remove(np.concatenate([np.asarray(forces, dtype=float), np.asarray(moments, dtype=float)],
+                                             axis=1))
+        if self.inertia_compensation:
+            x += self._inertial(q, v)
+        x = self._lowpass(x)
+        if self._contact is not None:
+            on = self._contact(np.linalg.norm(x[:, :3], axis=1))
+            x[~on & np.all(np.isfinite(x), axis=1)] = 0.0  # (a non-finite reading goes on, to be flagged)
+        return x[:, :3], x[:, 3:]
+
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,
              acquiring: bool) -> tuple[FloatArray, bool]:
+        if self._tare_left > 0 and acquiring:  # taring: no contact torques, the readings' mean is the bias
+            self._tare_left -= 1
+            try:
+                self._bias.add(np.concatenate([forces, moments], axis=1))
+            except Exception:  # noqa: BLE001 - never raise in the loop: this reading is not counted
+                pass
+            self._v_prev = np.array(v, dtype=float)
+            return np.zeros(self._hand.nv), True
+        if self._conditioned:
+            try:
+                forces, moments = self._condition(q, v, forces, moments)
+                self.readings = (forces, moments)
+            except Exception:  # noqa: BLE001 - never raise in the loop: GraspController judges the raw readings
+                pass
+            self._v_prev = np.array(v, dtype=float)
         if acquiring:
             w = self._w0
         elif self.impedance is None:
@@ -516,7 +650,12 @@ def constant_squeeze(level: float | None = None, kp: float | None = None) -> Joi
 
 def make_controller(name: str, *, value: float | None = None, backend: str | None = None) -> Any:
     """A controller by name (:data:`CONTROLLERS`); ``value``: a baseline's main gain
-    (:data:`TUNING_GRID`), default its tuned value (:data:`TUNED`)."""
+    (:data:`TUNING_GRID`), default its tuned value (:data:`TUNED`).
+
+    The F/T baselines (``beta0``, ``analytic``, ``least_squares``) test contact as they were tuned, on
+    the single 0.05 N threshold (``contact_band=None``); ``graspopt`` has :class:`PlannerController`'s
+    defaults.
+    """
     if name not in CONTROLLERS:
         raise ValueError(f"controller={name!r}: must be one of {', '.join(CONTROLLERS)}")
     if name == "graspopt":
@@ -527,12 +666,12 @@ def make_controller(name: str, *, value: float | None = None, backend: str | Non
     impedance = tuple(x * k for k in DEFAULT_IMPEDANCE)
     if name == "beta0":
         threshold = PlannerController().threshold
-        return PlannerController("beta0", beta=0.0, f_min=threshold, backend=backend,
+        return PlannerController("beta0", beta=0.0, f_min=threshold, backend=backend, contact_band=None,
                                  impedance=impedance)  # type: ignore[arg-type]
     if name == "analytic":
-        return AnalyticLawController(impedance=impedance)
+        return AnalyticLawController(impedance=impedance, contact_band=None)
     if name == "least_squares":
-        return PlannerController("least_squares", planner="least_squares", squeeze=x)
+        return PlannerController("least_squares", planner="least_squares", squeeze=x, contact_band=None)
     if name == "open_loop":
         return open_loop(x)
     return constant_squeeze(x)
