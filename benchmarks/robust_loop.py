@@ -14,7 +14,7 @@ draws the noise); scene B: the Allegro demo under the band-limited random wrench
 rms, seeded).  Noise: ``ft_noise=(0.05 N, 0.5 mN*m)``, ``ft_bias=(0.02 N, 0.2 mN*m)``.  "planner mu
 +30%": MuJoCo's friction is the scene's mu / 1.3, the planner's the scene's.
 
-    python benchmarks/robust_loop.py                 # the whole table (132 runs, about 15 min of one core)
+    python benchmarks/robust_loop.py                 # the table: 132 runs, 16 min on a shared 2-core machine
     python benchmarks/robust_loop.py --cases A-noise --seeds 0
     python benchmarks/robust_loop.py --inertia        # the force reading's error, inertia compensated or not
 """

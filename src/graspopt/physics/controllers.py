@@ -369,9 +369,9 @@ class PlannerController:
         the readings unfiltered.
     contact_band : (on N, off N) or None
         The contact test with hysteresis (:class:`graspopt.sensing.conditioning.ContactHysteresis`,
-        0 < off < on; default (0.15, 0.08)) on the conditioned force's norm; a finger out of contact gets a zero reading
-        (GraspController keeps its last contact geometry), and GraspController's threshold is at
-        most ``off``.  None: GraspController's ``threshold`` alone.
+        0 < off < on; default (0.15, 0.08)) on the conditioned force's norm; a finger out of
+        contact gets a zero reading (GraspController keeps its last contact geometry), and
+        GraspController's threshold is at most ``off``.  None: GraspController's ``threshold`` alone.
     contact_dwell : int
         Consecutive ticks the contact test's condition must hold before the state changes (>= 1).
     tare_time : float
@@ -386,6 +386,8 @@ class PlannerController:
         mass and inertia; the accelerations from Pinocchio's forward kinematics with the joint
         accelerations as finite differences of v over one tick).
 
+    Notes
+    -----
     The readings are conditioned in this order: bias removed, inertia compensated, low-pass,
     contact test; :attr:`readings` keeps the last tick's conditioned (forces, moments).
     """

@@ -389,13 +389,12 @@ def simulate(
     ft_noise : (force_sd N, moment_sd N*m)
         White Gaussian noise added to every axis of each fingertip F/T reading the controller
         gets, every tick (acquisition included), standard deviations; (0, 0): exact readings.
+        The recorded sensing error (``estimate_*_error``) is that of the exact readings.
     ft_bias : (force_bias N, moment_bias N*m)
         A constant offset of each sensor's readings: a random direction per sensor, drawn once
         from ``noise_seed``, of these norms.
     noise_seed : int
         Seed of the noise and the bias directions (the same seed, the same readings).
-
-    The recorded sensing error (``estimate_*_error``) is that of the exact readings.
 
     Returns
     -------
