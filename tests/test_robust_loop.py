@@ -50,8 +50,8 @@ def test_low_pass_noise_variance_is_the_closed_form(rng):
 
 def test_low_pass_none_passes_through_and_bad_cutoffs_are_refused():
     lp = LowPassFilter(None, 500.0)
-    x = np.arange(6.0)
-    assert np.array_equal(lp(x), x) and np.array_equal(lp(2 * x), 2 * x)
+    x = np.array([0.1, 0.7, -0.3, 1e-9, 3.3, 2.0])
+    assert np.array_equal(lp(x), x) and np.array_equal(lp(3 * x), 3 * x)  # to the bit
     with pytest.raises(ValueError, match=r"cutoff=250.*Nyquist"):
         LowPassFilter(250.0, 500.0)
     with pytest.raises(ValueError, match=r"cutoff=-1"):

@@ -517,14 +517,19 @@ class PlannerController:
     def _condition(self, q: FloatArray, v: FloatArray, forces: FloatArray,
                    moments: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The readings with the bias removed, the inertia compensated, filtered and contact-tested."""
-        x = self._bias.remove(np.concatenate([np.asarray(forces, dtype=float), np.asarray(moments, dtype=float)],
-                                             axis=1))
+        x = np.concatenate([np.asarray(forces, dtype=float), np.asarray(moments, dtype=float)], axis=1)
+        bias = self._bias.bias
+        if bias.size:
+            x -= bias
         if self.inertia_compensation:
             x += self._inertial(q, v)
-        x = self._lowpass(x)
+        if self._lowpass.cutoff is not None:
+            x = self._lowpass(x)
         if self._contact is not None:
-            on = self._contact(np.linalg.norm(x[:, :3], axis=1))
-            x[~on & np.all(np.isfinite(x), axis=1)] = 0.0  # (a non-finite reading goes on, to be flagged)
+            f = x[:, :3]
+            on = self._contact(np.sqrt(np.einsum("ij,ij->i", f, f)))
+            if not on.all():
+                x[~on & np.isfinite(x).all(axis=1)] = 0.0  # (a non-finite reading goes on, to be flagged)
         return x[:, :3], x[:, 3:]
 
     def tick(self, q: FloatArray, v: FloatArray, forces: FloatArray, moments: FloatArray,

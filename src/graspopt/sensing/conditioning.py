@@ -24,6 +24,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from graspopt._linalg import cross
 from graspopt._validate import positive, shown, whole_number
 
 __all__ = ["BiasEstimate", "ContactHysteresis", "LowPassFilter", "first_order_gain", "inertial_wrench"]
@@ -67,6 +68,8 @@ class LowPassFilter:
     def __call__(self, x: ArrayLike) -> FloatArray:
         """The filtered value after sample ``x`` (any shape, the same every call)."""
         xs = np.asarray(x, dtype=float)
+        if self.cutoff is None:
+            return xs.copy()
         if self._y is None or self._y.shape != xs.shape or not np.all(np.isfinite(self._y)):
             self._y = xs.copy()
         else:
@@ -153,15 +156,15 @@ class ContactHysteresis:
         if self._state is None or self._state.shape != m.shape:
             self._state = np.zeros(m.shape, dtype=bool)
             self._run = np.zeros(m.shape, dtype=np.int64)
-        finite = np.isfinite(m)
-        with np.errstate(invalid="ignore"):
-            want = np.where(self._state, ~(m < self.off), m >= self.on)  # the state this tick's value asks for
-        change = finite & (want != self._state)
-        self._run = np.where(change, self._run + 1, 0)
+        state = self._state
+        with np.errstate(invalid="ignore"):  # (NaN compares False both ways: no change asked)
+            change = np.where(state, m < self.off, m >= self.on)  # this tick's value asks for the other state
+        self._run = (self._run + 1) * change
         flip = self._run >= self.dwell
-        self._state = np.where(flip, ~self._state, self._state)
-        self._run[flip] = 0
-        return self._state.copy()
+        if flip.any():
+            state ^= flip
+            self._run[flip] = 0
+        return state.copy()
 
 
 
@@ -182,7 +185,8 @@ def inertial_wrench(mass: ArrayLike, com: ArrayLike, inertia: ArrayLike, acceler
     r = np.asarray(com, dtype=float)
     eye = np.asarray(inertia, dtype=float)
     a, al, w = (np.asarray(x, dtype=float) for x in (acceleration, angular_acceleration, angular_velocity))
-    a_c = a + np.cross(al, r) + np.cross(w, np.cross(w, r))
-    f = m * a_c
-    moment = np.cross(r, f) + np.einsum("kij,kj->ki", eye, al) + np.cross(w, np.einsum("kij,kj->ki", eye, w))
-    return np.concatenate([f, moment], axis=1)
+    out = np.empty((len(m), 6))
+    out[:, :3] = m * (a + cross(al, r) + cross(w, cross(w, r)))  # m a_c
+    out[:, 3:] = (cross(r, out[:, :3]) + np.matmul(eye, al[:, :, None])[:, :, 0]
+                  + cross(w, np.matmul(eye, w[:, :, None])[:, :, 0]))
+    return out
