@@ -18,6 +18,10 @@ The candidate columns are never formed as a matrix: each is A's rows of its cone
 direction, so a column's product with a residual comes from one sparse product v = A (width * r) per
 iteration and the ray's (at most 3) numbers.  The mathematics is that of the reference functions
 (:mod:`graspopt.certificate`, whose tests compare the two).
+
+plan_batch's entry points: :func:`complete_compiled` (a plan's completion, :func:`graspopt.certificate.complete`
+to the bit) and :func:`certify_batch_compiled` (the fill, the balance at the plan, the certificate and the
+value's resolution of every plan of a batch, in parallel).
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ import numpy as np
 
 from graspopt._jit import njit, prange
 
-__all__ = ["CONE_CODES", "certify_compiled", "certify_many_compiled", "lower_bound_compiled", "project_dual_compiled"]
+__all__ = ["CONE_CODES", "certify_batch_compiled", "certify_compiled", "certify_many_compiled", "complete_compiled",
+           "lower_bound_compiled", "project_dual_compiled"]
 
 #: the integer code of each cone kind in the kernels' ``kinds`` array
 CONE_CODES = {"zero": 0, "nonneg": 1, "soc": 2}
@@ -564,3 +569,99 @@ def certify_many_compiled(indptr: np.ndarray, indices: np.ndarray, data: np.ndar
     for p in prange(z.shape[0]):
         bound[p] = certify_compiled(indptr, indices, data[p], b[p], q, kinds, starts, dims, z[p], lo[p], hi[p],
                                     pad, angles, n_circle, y[p])
+
+
+@njit(cache=True, error_model="numpy")
+def complete_compiled(c: np.ndarray, scale: np.ndarray, offsets: np.ndarray, soft: np.ndarray, mu: np.ndarray,
+                      beta: np.ndarray, c_delta: np.ndarray, alpha: np.ndarray, active: np.ndarray,
+                      f_nom: np.ndarray, i_s: np.ndarray, i_delta: np.ndarray, i_u: np.ndarray, i_e: np.ndarray,
+                      i_t: int, z: np.ndarray) -> None:
+    """:func:`graspopt.certificate.complete` of the contact vector c written into z, to the bit (the same
+    operations in the same order; ``c_delta``: Layout.slack_over_distance; a column index < 0: none)."""
+    z[:] = 0.0
+    nv = c.shape[0]
+    for j in range(nv):
+        z[j] = c[j] / scale[j]
+    top = -math.inf
+    counted = False
+    for i in range(offsets.shape[0]):
+        o = offsets[i]
+        f_n = z[o + 2]
+        load = np.hypot(z[o], z[o + 1])
+        s = abs(z[o + 3]) if soft[i] else 0.0
+        if i_s[i] >= 0:
+            z[i_s[i]] = s
+        slack = mu[i] * f_n - mu[i] * s - load
+        z[i_delta[i]] = slack
+        u = 0.0
+        if i_u[i] >= 0:
+            u = beta[i] * c_delta[i] / slack
+            z[i_u[i]] = u
+        err = abs(f_n - f_nom[i])
+        if i_e[i] >= 0:
+            z[i_e[i]] = err
+        if active[i] or i_u[i] >= 0:  # the max over the counted contacts, NaN kept (numpy's max)
+            eps = (alpha[i] * err if active[i] else 0.0) + u
+            if not counted:
+                top = eps
+            elif top == top and (eps > top or eps != eps):
+                top = eps
+            counted = True
+    if i_t >= 0:
+        z[i_t] = top if counted else 0.0
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def certify_batch_compiled(indptr: np.ndarray, indices: np.ndarray, data0: np.ndarray, b0: np.ndarray,
+                           q: np.ndarray, kinds: np.ndarray, starts: np.ndarray, dims: np.ndarray,
+                           g_pos: np.ndarray, g_row: np.ndarray, g_col: np.ndarray, Gs: np.ndarray, w: np.ndarray,
+                           z: np.ndarray, lo: np.ndarray, hi: np.ndarray, bal_pos: np.ndarray,
+                           bal_contacts: np.ndarray, i_u: np.ndarray, i_delta: np.ndarray, pad: float,
+                           angles: np.ndarray, n_circle: int, terms: np.ndarray, combine: int, base: float,
+                           y: np.ndarray, bound: np.ndarray, resolution: np.ndarray) -> None:
+    """plan_batch's certificates, in parallel over its plans: plan p's program filled with its scaled grip
+    transform ``Gs[p]`` and wrench ``w[p]``, its rotated cones balanced at its completion ``z[p]``
+    (``ConicProgram.balance_at``), :func:`certify_compiled`'s dual point (``y[p]``) and bound (``bound[p]``)
+    over the box ``lo[p]``, ``hi[p]``, and :func:`graspopt.certificate.value_resolution` (``resolution[p]``;
+    ``terms``: (u column, c delta column, cone row) a slip term, ``combine`` 0 none, 1 max, 2 sum,
+    ``base``: FORCE_RTOL times the objective's scale).  Every number is the one
+    :meth:`graspopt.certificate.Certifier.lower_bounds` computes before its exact-sum fallback (a test
+    checks it bit for bit); every row's z must be finite."""
+    for p in prange(z.shape[0]):
+        data = data0.copy()
+        for e in range(g_pos.shape[0]):
+            data[g_pos[e]] = Gs[p, g_row[e], g_col[e]]
+        b = b0.copy()
+        for r in range(6):
+            b[r] = -w[p, r]
+        zp = z[p]
+        for e in range(bal_contacts.shape[0]):
+            i = bal_contacts[e]
+            bal = 1.0
+            if i_u[i] >= 0:
+                bal = math.sqrt(max(zp[i_delta[i]], 1e-15) / max(zp[i_u[i]], 1e-15))
+            data[bal_pos[e, 0]] = -bal
+            data[bal_pos[e, 1]] = -1.0 / bal
+            data[bal_pos[e, 2]] = -bal
+            data[bal_pos[e, 3]] = 1.0 / bal
+        bound[p] = certify_compiled(indptr, indices, data, b, q, kinds, starts, dims, zp, lo[p], hi[p], pad, angles,
+                                    n_circle, y[p])
+        if combine == 0 or terms.shape[0] == 0:
+            resolution[p] = base
+            continue
+        each = np.empty(terms.shape[0])
+        for t in range(terms.shape[0]):
+            row = terms[t, 2]
+            size = 0.0
+            for kk in range(indptr[row], indptr[row + 1]):
+                size += abs(data[kk] * zp[indices[kk]])
+            u, slack = zp[terms[t, 0]], zp[terms[t, 1]]
+            each[t] = abs(u) * 4.0 * _U * size / slack if slack > 0 else math.inf
+        if combine == 1:
+            top = each[0]
+            for t in range(1, each.shape[0]):
+                if top == top and (each[t] > top or each[t] != each[t]):
+                    top = each[t]
+            resolution[p] = base + top
+        else:
+            resolution[p] = base + _pairwise_sum(each)

@@ -5,8 +5,11 @@ min-max eps of each (lower is more robust).  :func:`plan_batch` plans B grasps
 that share their contacts' parameters (mu, K', F_nom, F_crush, alpha, beta, ...)
 but not their geometry: it builds every grasp's tangent frames and grip
 transform and runs the native solver (:mod:`graspopt.solvers.ipm`) inside one
-compiled loop (numba ``prange``), then evaluates and checks all plans with the
-same code as a single plan (:class:`graspopt.solution.ContactArrays`).
+compiled loop (numba ``prange``); a second compiled loop tests each grip transform's
+rank, polishes each answer and completes it for its certificate; the plans are
+evaluated and checked with the same code as a single plan
+(:class:`graspopt.solution.ContactArrays`), and certified in a third compiled loop
+(:func:`graspopt._certificate_kernels.certify_batch_compiled`).
 
 Each grasp is planned as a fresh ``ForcePlanner(grasp, backend="native")``
 would plan it (the same kernel, the same tie-break weight rule), so the batch
@@ -17,6 +20,7 @@ is re-planned one at a time (with the Clarabel fallback) and counted in
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -24,16 +28,36 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from graspopt import problem
+from graspopt._certificate_kernels import certify_batch_compiled, complete_compiled
 from graspopt._jit import njit, prange
 from graspopt._validate import MAX_MAGNITUDE, float_array
-from graspopt.certificate import CERTIFY_ATOL, CERTIFY_RTOL, Certificate, Certifier
+from graspopt.certificate import (
+    _RAY_ANGLES,
+    CERTIFY_ATOL,
+    CERTIFY_RTOL,
+    CIRCLE_RAYS,
+    FORCE_RTOL,
+    WIDTH_PAD,
+    Certificate,
+    Certifier,
+    _cone_arrays,
+    box_bounds,
+    conic_of,
+)
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
-from graspopt.kernels import grip_transform_compiled
-from graspopt.problem import OBJECTIVES, Layout, TieBreakScale, build_program, meets_bound, tie_break_terms
+from graspopt.kernels import grip_transform_compiled, polish_compiled, singular_values_compiled
+from graspopt.problem import (
+    OBJECTIVES,
+    ConicProgram,
+    Layout,
+    TieBreakScale,
+    build_program,
+    meets_bound,
+    tie_break_terms,
+)
 from graspopt.solution import EQUILIBRIUM_RTOL, LIMIT_TOL, ContactArrays
 from graspopt.solvers import ipm
-from graspopt.solvers.base import polish
 from graspopt.solvers.native import STATUS_MAP, NativeBackend, calibration_vector, dual_certified
 from graspopt.status import BAD_INPUT, INFEASIBLE
 
@@ -163,6 +187,127 @@ def _batch_kernel(positions, normals, wrenches, origins, soft, offsets, scale, i
         info[g, 1] = its
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _finish_kernel(X, G, W, solved, x_cols, delta_cols, scale, rank_tol, offsets, soft, mu, target, f_min, f_crush,
+                   beta, c_delta, alpha, active, f_nom, i_s, i_delta, i_u, i_e, i_t, x_out, Gs_out, full_rank, Z):
+    """After the solves, per grasp (prange): the scaled grip transform Gs = G * scale, the answer x (the
+    kernel's columns ``x_cols``), the rank test (numpy.linalg.matrix_rank's rule: 6 singular values of Gs
+    above ``rank_tol``), the polish of a solved answer of full rank (polish_compiled, the slack from the
+    columns ``delta_cols``: solvers.base.polish's call) and the completion of the plan c = scale x
+    (certificate.complete, for its certificate)."""
+    B = X.shape[0]
+    k = offsets.shape[0]
+    nv = x_cols.shape[0]
+    for g in prange(B):
+        Gs = Gs_out[g]
+        for r in range(6):
+            for j in range(nv):
+                Gs[r, j] = G[g, r, j] * scale[j]
+        x = x_out[g]
+        for j in range(nv):
+            x[j] = X[g, x_cols[j]]
+        sv = np.empty(min(6, nv))
+        singular_values_compiled(Gs, sv)
+        rank = 0
+        for v in sv:
+            if v > rank_tol:
+                rank += 1
+        full_rank[g] = rank == 6
+        if solved[g] and rank == 6:
+            slack = np.empty(k)
+            for i in range(k):
+                slack[i] = X[g, delta_cols[i]]
+            polish_compiled(x, Gs, W[g], offsets, soft, mu, target, f_min, f_crush, slack)
+        c = np.empty(nv)
+        for j in range(nv):
+            c[j] = scale[j] * x[j]
+        complete_compiled(c, scale, offsets, soft, mu, beta, c_delta, alpha, active, f_nom, i_s, i_delta, i_u, i_e,
+                          i_t, Z[g])
+
+
+#: the kernel's status codes (ipm.STATUS) as BatchPlan statuses
+_STATUS_NAMES = np.array([STATUS_MAP[name] for name in ipm.STATUS], dtype=object)
+#: numpy.linalg.matrix_rank's tolerance for a grip transform of full rank (the polish needs rank 6)
+RANK_TOL = 1e-9
+
+
+def _finish(X: FloatArray, G: FloatArray, W: FloatArray, solved: NDArray[np.bool_], layout: Layout,
+            new_of: NDArray[np.int64], program: ConicProgram, cert_program: ConicProgram
+            ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray]:
+    """(x, Gs, full rank, completion) of every grasp from the kernel's answers X (:func:`_finish_kernel`)."""
+    nb, nv = X.shape[0], layout.n_vars
+    x = np.empty((nb, nv))
+    Gs = np.empty((nb, 6, nv))
+    full_rank = np.zeros(nb, dtype=bool)
+    Z = np.empty((nb, cert_program.n))
+    if nb:
+        target = layout.floor * layout.slack_over_distance() * (1.0 + 1e-6)  # polish's
+        L, cp = layout, cert_program
+        _finish_kernel(X, G, W, solved, new_of[:nv], new_of[program.i_delta], L.scale, RANK_TOL, L.offsets, L.soft,
+                       L.mu, target, L.f_min, L.f_crush, L.beta, L.slack_over_distance(), L.alpha, L.active,
+                       L.f_nom, cp.i_s, cp.i_delta, cp.i_u, cp.i_e, cp.i_t, x, Gs, full_rank, Z)
+    return x, Gs, full_rank, Z
+
+
+def _lower_bounds(program: ConicProgram, Gs: FloatArray, w: FloatArray, c: FloatArray, z: FloatArray
+                  ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:meth:`graspopt.certificate.Certifier.lower_bounds` of the plans c (their completions z), its numbers:
+    the compiled certificates of all plans in one parallel call (certify_batch_compiled), and
+    Certifier.lower_bounds itself for the plans that bound does not prove (its exact-sum bound)."""
+    B = len(c)
+    values = z @ program.q
+    lo0, hi0 = box_bounds(program, 0.0)
+    per_unit = box_bounds(program, 1.0)[1] - hi0  # the columns whose upper bound is the level (u, e, t)
+    top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
+    lo = np.repeat(lo0[None], B, axis=0)
+    hi = hi0[None] + top[:, None] * per_unit[None]
+    bounds = np.full(B, -math.inf)
+    resolution = np.full(B, math.inf)
+    rows = np.flatnonzero(np.isfinite(z).all(axis=1) & np.isfinite(values))
+    kinds, starts, dims, compiled = _cone_arrays(program.cones)
+    if not len(rows):
+        return bounds, values, resolution
+    if not compiled:  # (cones the kernels do not take: the reference throughout)
+        return Certifier(program).lower_bounds(Gs, w, c)
+    conic = conic_of(program, program.data, program.b)
+    combine = {"max": 1, "sum": 2}.get(conic.combine, 0)
+    y = np.empty((len(rows), program.m))
+    out, res = np.empty(len(rows)), np.empty(len(rows))
+    certify_batch_compiled(program.indptr, program.indices, program.data, program.b, program.q, kinds, starts, dims,
+                           program.g_pos, program.g_src[0], program.g_src[1], Gs[rows], w[rows], z[rows], lo[rows],
+                           hi[rows], program.bal_pos, program.bal_contacts, program.i_u, program.i_delta, WIDTH_PAD,
+                           _RAY_ANGLES, CIRCLE_RAYS, conic.slip_terms, combine,
+                           FORCE_RTOL * conic.objective_scale, y, out, res)
+    bounds[rows], resolution[rows] = out, res
+    # Certifier.lower_bounds' rule: a bound that does not prove its plan gets the exact sums of its point
+    unproven = rows[~(np.abs(values[rows] - out) - res <= CERTIFY_RTOL * np.abs(values[rows]) + CERTIFY_ATOL)]
+    if len(unproven):
+        bounds[unproven] = Certifier(program).lower_bounds(Gs[unproven], w[unproven], c[unproven])[0]
+    return bounds, values, resolution
+
+
+def _solve(P: FloatArray, N: FloatArray, W: FloatArray, origins: FloatArray, layout: Layout, backend: NativeBackend
+           ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """(X, frames, G, info): every grasp's kernel answer (the kernel's columns), contact frames, grip
+    transform and ipm info, from :func:`_batch_kernel` (rows already checked plannable)."""
+    kp, program = backend.kp, backend.program
+    nb, k = P.shape[0], layout.k
+    X = np.zeros((nb, program.n))
+    frames = np.zeros((nb, k, 3, 3))
+    G = np.zeros((nb, 6, layout.n_vars))
+    info = np.zeros((nb, ipm.N_INFO))
+    tb_q, tb_p = tie_break_terms(layout, 1.0)
+    _batch_kernel(
+        P, N, W, origins, layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
+        program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
+        kp.row_kind, kp.twin, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
+        int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
+        problem.TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale),
+        backend.settings, X, frames, G, info,
+    )
+    return X, frames, G, info
+
+
 def _check_shapes(positions: ArrayLike, normals: ArrayLike, wrenches: ArrayLike, k: int
                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
     out = []
@@ -246,32 +391,16 @@ def plan_batch(
             & (np.abs(origin_arr) <= MAX_MAGNITUDE).all(axis=1))
     idx = np.flatnonzero(good)
     nb = len(idx)
-    X = np.zeros((nb, program.n))
-    frames = np.zeros((nb, k, 3, 3))
-    G = np.zeros((nb, 6, layout.n_vars))
-    info = np.zeros((nb, ipm.N_INFO))
-    tb_q, tb_p = tie_break_terms(layout, 1.0)
-    _batch_kernel(
-        P[idx], N[idx], W[idx], origin_arr[idx], layout.soft, layout.offsets, layout.scale, program.indptr, kp.indices,
-        program.data, program.b, kp.q, kp.p_diag, kp.cone_type, kp.cone_start, kp.cone_dim, kp.blk_start,
-        kp.row_kind, kp.twin, kp.upos, program.g_pos, program.g_src[0], program.g_src[1], kp.x_new, tb_q, tb_p,
-        int(kp.new_of[program.i_t]) if program.i_t >= 0 else -1, TieBreakScale(layout).fallback,
-        problem.TIE_BREAK_WEIGHT, TieBreakScale.RESCALE, backend.tie_break, calibration_vector(backend.scale),
-        backend.settings, X, frames, G, info,
-    )
-    Gs = G * layout.scale
-    z = X[:, kp.new_of]
-    x = z[:, : layout.n_vars].copy()
+    X, frames, G, info = _solve(P[idx], N[idx], W[idx], origin_arr[idx], layout, backend)
     codes = info[:, 0].astype(np.int64)
     # solved, or almost solved with a gap and dual residual that still prove it optimal
     # (NativeBackend's rule): the checks below decide
     solved = (codes == 0) | ((codes == 1) & dual_certified(info))
-    # each answer polished as a single native call polishes it (solvers.base.polish:
-    # equilibrium exactly, contacts back on their slip floor), then checked by the same rules
-    rank = np.linalg.matrix_rank(Gs, tol=1e-9) if nb else np.zeros(0, dtype=int)
-    ok_rank = rank == 6
-    for g in np.flatnonzero(solved & ok_rank):
-        polish(x[g], Gs[g], W[idx[g]], layout, z[g, program.i_delta])
+    # each answer polished as a single native call polishes it (solvers.base.polish: equilibrium
+    # exactly, contacts back on their slip floor) where its grip transform has rank 6, and completed
+    # for its certificate: one compiled call per grasp, in parallel
+    cert_program = build_program(layout, objective)
+    x, Gs, ok_rank, zc = _finish(X, G, W[idx], solved, layout, kp.new_of, program, cert_program)
     c = layout.scale * x
     arrays = ContactArrays.from_grasp(template)
     f_n, f_t, m, margins, eps = arrays.figures(c)
@@ -286,18 +415,15 @@ def plan_batch(
               & (residual <= EQUILIBRIUM_RTOL * scale_w)
               & np.isfinite(c).all(axis=1) & np.isfinite(active_eps).all(axis=1))
     if objective == "minmax" and layout.active.any():
-        t = z[:, program.i_t]
-        within &= np.array([meets_bound(float(e), float(tt)) for e, tt in zip(objective_values, t, strict=True)],
-                           dtype=bool)
-    kernel_status = np.array([STATUS_MAP[ipm.STATUS[ci]] for ci in codes], dtype=object)
+        within &= np.vectorize(meets_bound, otypes=[bool])(objective_values, X[:, kp.new_of[program.i_t]])
+    kernel_status = _STATUS_NAMES[codes]
     # a kernel answer that fails a check is not a solution: flagged (and re-planned below)
     status_good = np.where(solved & within & ok_rank, "optimal",
-                           np.where(solved, "optimal_inaccurate", kernel_status))
+                           np.where(solved, "optimal_inaccurate", kernel_status)).astype(object)
     # graspopt's own proof of each plan (graspopt.certificate): a checked lower bound on the optimum
     lower = np.full(nb, np.nan)
     sure = np.flatnonzero(status_good == "optimal")
-    bounds, values, resolution = Certifier(build_program(layout, objective)).lower_bounds(Gs[sure], W[idx[sure]],
-                                                                                         c[sure])
+    bounds, values, resolution = _lower_bounds(cert_program, Gs[sure], W[idx[sure]], c[sure], zc[sure])
     lower[sure] = bounds
     # (the rule of Certificate.proven; a NaN gap: unproven)
     proven = np.abs(values - bounds) - resolution <= CERTIFY_RTOL * np.abs(values) + CERTIFY_ATOL

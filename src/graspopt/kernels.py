@@ -10,6 +10,8 @@
   documents the rule; every backend and plan_batch call it).
 - :func:`contact_figures_compiled`: one plan's per-contact figures (slip margins, eps), the
   arithmetic of :mod:`graspopt.analytic` to the bit (:meth:`graspopt.layout.Layout.figures`).
+- :func:`singular_values_compiled`: a small matrix's singular values (one-sided Jacobi): plan_batch's
+  full-rank test of each grip transform.
 - :func:`torque_map_compiled`: a hand's torque map T from its fingertip Jacobians
   (:meth:`graspopt.robot.HandState.torque_map`).
 - :func:`plan_rule_compiled`, :func:`equilibrium_residual_compiled`: the numbers the one rule
@@ -29,7 +31,8 @@ from graspopt.contact import unit_frame
 __all__ = [
     "contact_figures_compiled", "equilibrium_residual_compiled", "force_limits_missed_compiled",
     "grip_transform_compiled", "max_eps_compiled", "moved_beyond", "plan_rule_compiled", "polish_compiled",
-    "project_equilibrium_compiled", "slack_weights_compiled", "slip_slack_compiled", "tick_input_figures",
+    "project_equilibrium_compiled", "singular_values_compiled", "slack_weights_compiled", "slip_slack_compiled",
+    "tick_input_figures",
     "torque_limits_missed_compiled", "torque_map_compiled", "world_wrenches_compiled",
 ]
 
@@ -461,3 +464,61 @@ def world_wrenches_compiled(frames: np.ndarray, f_t: np.ndarray, f_n: np.ndarray
         for a in range(3):
             forces[i, a] = frames[i, a, 0] * f_t[i, 0] + frames[i, a, 1] * f_t[i, 1] + frames[i, a, 2] * f_n[i]
             moments[i, a] = m[i] * frames[i, a, 2]
+
+
+@njit(cache=True, error_model="numpy")
+def singular_values_compiled(A: np.ndarray, out: np.ndarray) -> None:
+    """Write the singular values of A (m x n) into ``out`` (min(m, n),), largest first: one-sided
+    (Hestenes) Jacobi rotations of the shorter side's vectors until every pair is orthogonal to
+    within double precision, the values then being their norms.
+
+    The rank rule of :func:`numpy.linalg.matrix_rank` (``S > tol``) decided on these is
+    plan_batch's full-rank test of each grip transform, compiled; the values agree with LAPACK's
+    (``numpy.linalg.svd``) to a few units of rounding of the largest (a test checks both).
+    """
+    m, n = A.shape
+    rows = m <= n
+    p = m if rows else n
+    length = n if rows else m
+    U = np.empty((p, length))
+    for i in range(p):
+        for j in range(length):
+            U[i, j] = A[i, j] if rows else A[j, i]
+    tiny = np.finfo(np.float64).eps
+    for _sweep in range(64):
+        rotated = False
+        for i in range(p - 1):
+            for k in range(i + 1, p):
+                a = 0.0
+                b = 0.0
+                g = 0.0
+                for j in range(length):
+                    a += U[i, j] * U[i, j]
+                    b += U[k, j] * U[k, j]
+                    g += U[i, j] * U[k, j]
+                if g == 0.0 or abs(g) <= tiny * math.sqrt(a) * math.sqrt(b):
+                    continue
+                rotated = True
+                zeta = (b - a) / (2.0 * g)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta)) \
+                    if abs(zeta) < 1e150 else 0.5 / zeta
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = cs * t
+                for j in range(length):
+                    ui, uk = U[i, j], U[k, j]
+                    U[i, j] = cs * ui - sn * uk
+                    U[k, j] = sn * ui + cs * uk
+        if not rotated:
+            break
+    for i in range(p):
+        acc = 0.0
+        for j in range(length):
+            acc += U[i, j] * U[i, j]
+        out[i] = math.sqrt(acc)
+    for i in range(1, p):  # largest first (insertion sort: p <= 6 here)
+        v = out[i]
+        j = i - 1
+        while j >= 0 and out[j] < v:
+            out[j + 1] = out[j]
+            j -= 1
+        out[j + 1] = v
