@@ -531,17 +531,18 @@ def _battery_plan(backend: str, grasp, w, hand, q) -> tuple[ForcePlan | None, st
     return plan, ""
 
 
-#: Not met yet (strict; measured with the default 240 + 24 seeds, 246 cases): grasps still flagged at
-#: 1 - 1e-4 (bare: seeds 10008, 10052, 10144, 10166 for native, clarabel and plan_batch, 10166 for
-#: plan_forces; with the hand's torque limits, which the active set does not know: 6 of 22 per backend),
-#: and independent_optimum is itself not exact enough there: its uncertainty exceeds 1e-6 on ~60% of the
-#: cases and on ~8 it lies far below plans on which all four backends agree (seed 10048: 1859 against 11889).
-BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: 4 bare and 6 hand grasps flagged per backend, and the independent "
-                   "reference is not reliable there (see BATTERY_NOT_YET's comment)")
+#: Not met yet (strict; measured with the default 240 + 24 seeds, 246 cases): seed 10147 (8 contacts, six at
+#: F_crush or f_min, three on their slip floors) at 1 - 1e-4 stays "optimal_inaccurate" on the native and
+#: Clarabel backends and plan_batch: the active set's Newton steps reach its KKT point (t* 2450.247075561, the
+#: plan 2450.247075572), but the certificate's dual point from the plan bounds it only at 2447.907 (gap 9.5e-4):
+#: the plan is not proven.  plan_forces plans every case of the battery exactly.
+BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: seed 10147's plan is not proven (the certificate's dual point bounds "
+                   "it 9.5e-4 below; see BATTERY_NOT_YET's comment)")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=BATTERY_NOT_YET)
-@pytest.mark.parametrize("backend", SOCP)
+@pytest.mark.parametrize("backend", [
+    pytest.param(b, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=BATTERY_NOT_YET))
+    if b != "plan_forces" else b for b in SOCP])
 def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
     """At 1 - 1e-4 of its capacity every grasp of the battery gets an optimal plan that holds (plan_defects,
     the joint torques within their limits), proven by its certificate (graspopt.certificate: "optimal" means

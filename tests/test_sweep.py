@@ -31,7 +31,15 @@ from graspopt.physics import (  # noqa: E402
     vertical_sinusoid,
     wilson_interval,
 )
-from graspopt.physics.sweep import NOMINAL, _object_variant, cell_id, expand, load_sweep  # noqa: E402
+from graspopt.physics.sweep import (  # noqa: E402
+    NOMINAL,
+    _object_variant,
+    cell_id,
+    expand,
+    load_sweep,
+    met_targets,
+    summary_table,
+)
 from graspopt.scene import demo_scene_path  # noqa: E402
 
 Z = 1.959963984540054
@@ -298,6 +306,22 @@ def test_summary_counts_rates_and_quantiles():
     assert d["slip_m"]["q90"] == pytest.approx(np.quantile(slips, 0.9))
     assert d["slip_m"]["q100"] == pytest.approx(max(slips))
     json.dumps(s, allow_nan=False)
+
+
+def test_the_targets_count_drift_and_slip_too():
+    """A run meets the targets when it held with drift < 2 mm and slip < 1 mm: a held run over either limit
+    does not; the totals count met runs per scene and controller, among all and among plannable cells."""
+    assert met_targets(_record("A", "g", "nominal", None, {}, True, 1.9e-3, 0.9e-3))
+    assert not met_targets(_record("A", "g", "nominal", None, {}, True, 2.1e-3, 0.1e-3))
+    assert not met_targets(_record("A", "g", "nominal", None, {}, True, 1e-4, 1.1e-3))
+    assert not met_targets(_record("A", "g", "nominal", None, {}, False, 1e-4, 1e-4))
+    recs = [_record("A", "g", "one_at_a_time", "mass", {"mass": m}, True, drift, 1e-4)
+            for m, drift in ((0.1, 1e-4), (0.2, 3e-3), (0.3, 5e-4))]
+    recs[2]["plannable"] = False
+    (total,) = summarize(recs)["totals"]
+    assert (total["n"], total["held"], total["met"], total["plannable_n"], total["plannable_met"]) == (3, 3, 2, 2, 1)
+    assert (total["low"], total["high"]) == wilson_interval(2, 3)
+    assert "met the targets" in summary_table(summarize(recs))
 
 
 # --------------------------------------------------------------------------- the sweep, end to end

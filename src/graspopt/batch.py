@@ -103,9 +103,11 @@ class BatchPlan:
     lower_bound : (B,) ndarray
         graspopt's checked lower bound on each grasp's optimum (:mod:`graspopt.certificate`; NaN
         without a plan): an ``"optimal"`` grasp's objective is within 1e-6 (relative) of it, and
-        a plan whose bound does not prove that is ``"optimal_inaccurate"`` with reason ``"not_certified"``.
+        a plan whose bound does not prove that is re-planned by ForcePlanner (its second opinions), and
+        ``"optimal_inaccurate"`` with reason ``"not_certified"`` if that one is not proven either.
     replanned : int
-        Grasps re-planned one at a time because the kernel could not certify them.
+        Grasps re-planned one at a time because the kernel could not certify them or the certificate
+        could not prove them.
     """
 
     objective: FloatArray
@@ -444,9 +446,9 @@ def plan_batch(
                         ("epsilon", eps), ("margins", margins), ("equilibrium_residual", residual),
                         ("objective", objective_values)):
         out[name][idx] = value
-    # a kernel answer that is not certified (and not a certificate of infeasibility): one at a time
-    replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")
-                                  & (status_good != "not_certified")]]
+    # a kernel answer that is not certified or not proven (and not a certificate of infeasibility): one at a
+    # time, by ForcePlanner with its second opinions (rare away from the load limit)
+    replan = [int(i) for i in idx[(status_good != "optimal") & (status_good != "infeasible")]]
     if replan:
         _replan(out, replan, template, objective, tie_break, P, N, W, origin_arr)
     bad = out["status"] != "optimal"

@@ -575,7 +575,8 @@ class ForcePlanner:
         answer checked by the same verdict and certificate: the active set's Newton steps from the plan
         itself (solvers.base.certified_optimum, with the hand's torque rows; min-max), then the backend's
         second opinions (Backend.second_opinions: the native backend's Clarabel fallback, the pure min-max
-        program without the tie-break).  The first proven plan is returned (``info["second_opinion"]`` names it,
+        program without the tie-break), then, without a deadline, plan_forces.  The first proven plan is
+        returned (``info["second_opinion"]`` names it,
         ``info["first_opinion"]`` keeps the first answer's status and gap), else the first plan, flagged as it
         was.  Near the load limit only: a solver's bound t above the optimum, or the tie-break's thin level
         set, leaves a plan that meets its own bound but not the optimum.  Within the deadline, if any."""
@@ -621,8 +622,30 @@ class ForcePlanner:
             elif proven := accepted(result.x, result.info, name):
                 self._last_c = proven.contact_vector
                 return proven
+        if deadline_at is None and self.objective == "minmax":
+            # last, without a deadline only: plan_forces' cvxpy model (10-50 ms warm; seen near the load limit:
+            # its plan proven where the active set's KKT point of the same optimum was not, 1.2e-9 apart)
+            x = self._plan_forces_opinion(grasp, w)
+            if x is None:
+                tried.append("plan_forces")
+            elif proven := accepted(x, {"unique": False}, "plan_forces"):
+                self._last_c = proven.contact_vector
+                return proven
         plan.info["second_opinions"] = tried
         return plan
+
+    def _plan_forces_opinion(self, grasp: Grasp, w: FloatArray) -> FloatArray | None:
+        """plan_forces' proven min-max plan of this tick (scaled x), or None (it raised, or is not proven)."""
+        from graspopt.planner import plan_forces  # cvxpy: only on this path
+
+        try:
+            with np.errstate(all="ignore"):
+                answer = plan_forces(grasp, w, hand=self._hand, q=self._q)  # type: ignore[arg-type]
+        except Exception:  # noqa: BLE001 - never raise in the loop: the plan stays flagged without it
+            return None
+        if answer.status != OPTIMAL:
+            return None
+        return answer.contact_vector / self.layout.scale
 
     def _proof_of_optimality(self, plan: ForcePlan, Gs: FloatArray, w: FloatArray, Ts: FloatArray | None
                              ) -> ForcePlan:

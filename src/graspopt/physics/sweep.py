@@ -55,6 +55,8 @@ from graspopt.physics.scene import (
 
 __all__ = [
     "AXES",
+    "DRIFT_TARGET",
+    "SLIP_TARGET",
     "FIGURES",
     "NOMINAL",
     "Figure",
@@ -66,6 +68,7 @@ __all__ = [
     "figure_auc",
     "grasp_figures",
     "load_sweep",
+    "met_targets",
     "plot_roc",
     "plot_success_rates",
     "read_results",
@@ -840,6 +843,19 @@ def _value_label(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
+#: the validation's targets for a run (docs/physics.md): held, max drift below this (m) ...
+DRIFT_TARGET = 2e-3
+#: ... and every contact's slip below this (m)
+SLIP_TARGET = 1e-3
+
+
+def met_targets(record: dict[str, Any]) -> bool:
+    """A run that held with its max drift below DRIFT_TARGET and every contact's slip below SLIP_TARGET."""
+    drift, slip = record.get("max_drift_m"), record.get("max_slip_m")
+    return bool(record.get("held")) and drift is not None and drift < DRIFT_TARGET and \
+        slip is not None and slip < SLIP_TARGET
+
+
 def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
     """Success rates and distributions of a sweep's records (:func:`read_results`).
 
@@ -847,8 +863,11 @@ def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
 
     - ``rates``: one row per design (``"one_at_a_time"``: the nominal cell and the cells varying
       that axis; ``"random"``: every random cell with that value), scene, axis, value and
-      controller: ``n``, ``held``, ``rate`` and Wilson's 95% interval ``low``, ``high``, and
-      ``plannable`` (the share of the row's cells with a static plan within 0.8 x the limits);
+      controller: ``n``, ``held``, ``rate`` and Wilson's 95% interval ``low``, ``high``, ``met`` (runs
+      that met the targets: :func:`met_targets`) and ``plannable`` (the share of the row's cells with a
+      static plan within 0.8 x the limits);
+    - ``totals``: per scene and controller, ``n``, ``held``, ``met`` and ``met`` among the plannable
+      cells (``plannable_n``, ``plannable_met``), with Wilson's interval of the met rate;
     - ``distributions``: per scene and controller, the quantiles :data:`QUANTILES` of the held
       runs' max drift (m) and of every run's max slip (m; a dropped run's until the drop);
     - ``auc``: :func:`figure_auc`'s rows of every figure of :data:`FIGURES` (all runs, each hand,
@@ -882,7 +901,7 @@ def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
         plannable = [bool(r["plannable"]) for r in rs if r.get("plannable") is not None]
         rates.append({"design": design, "scene": scene, "axis": axis, "value": json.loads(value),
                       "label": _value_label(json.loads(value)), "controller": controller, "n": n, "held": k,
-                      "rate": k / n, "low": low, "high": high,
+                      "rate": k / n, "low": low, "high": high, "met": sum(map(met_targets, rs)),
                       "plannable": sum(plannable) / len(plannable) if plannable else None})
     distributions = []
     by_sc: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -897,9 +916,17 @@ def summarize(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
 
         distributions.append({"scene": scene, "controller": controller, "runs": len(rs),
                               "held": sum(bool(r["held"]) for r in rs), "drift_m": q(drift), "slip_m": q(slip)})
+    totals = []
+    for (scene, controller), rs in sorted(by_sc.items()):
+        met = sum(map(met_targets, rs))
+        planned = [r for r in rs if r.get("plannable")]
+        low, high = wilson_interval(met, len(rs))
+        totals.append({"scene": scene, "controller": controller, "n": len(rs), "held": sum(bool(r["held"]) for r in rs),
+                       "met": met, "low": low, "high": high, "plannable_n": len(planned),
+                       "plannable_met": sum(map(met_targets, planned))})
     auc = [row for figure in FIGURES for row in figure_auc(ok, figure)]
-    return {"runs": len(records), "failed": len(records) - len(ok), "rates": rates, "distributions": distributions,
-            "auc": auc}
+    return {"runs": len(records), "failed": len(records) - len(ok), "rates": rates, "totals": totals,
+            "distributions": distributions, "auc": auc}
 
 
 def summary_table(summary: dict[str, Any]) -> str:
@@ -916,6 +943,15 @@ def summary_table(summary: dict[str, Any]) -> str:
             pl = "-" if r["plannable"] is None else f"{r['plannable']:.0%}"
             lines.append(f"{r['scene']:<10} {r['axis']:<18} {r['label']:<14} {r['controller']:<14} "
                          f"{r['held']:>3}/{r['n']:<4} {r['rate']:>6.0%} [{r['low']:5.1%}, {r['high']:5.1%}] {pl:>9}")
+    if summary.get("totals"):
+        lines += ["", f"runs that met the targets (held, drift < {DRIFT_TARGET * 1e3:g} mm, slip < "
+                      f"{SLIP_TARGET * 1e3:g} mm), Wilson 95% interval",
+                  f"{'scene':<10} {'controller':<14} {'met/n':>8} {'95% interval':>15} {'held':>5} "
+                  f"{'plannable met/n':>16}"]
+        for r in summary["totals"]:
+            lines.append(f"{r['scene']:<10} {r['controller']:<14} {r['met']:>3}/{r['n']:<4} "
+                         f"[{r['low']:5.1%}, {r['high']:5.1%}] {r['held']:>5} "
+                         f"{r['plannable_met']:>7}/{r['plannable_n']:<8}")
     if summary["distributions"]:
         lines += ["", "max drift of held runs / max slip of all runs, mm: median, 90%, 99%, max",
                   f"{'scene':<10} {'controller':<14} {'held/runs':>10}  {'drift':<31} {'slip':<31}"]
