@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import warnings
 from functools import cached_property
 from typing import Any, Literal
 
@@ -639,7 +640,8 @@ class ForcePlanner:
         from graspopt.planner import plan_forces  # cvxpy: only on this path
 
         try:
-            with np.errstate(all="ignore"):
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # (nothing reaches the console from a control loop)
                 answer = plan_forces(grasp, w, hand=self._hand, q=self._q)  # type: ignore[arg-type]
         except Exception:  # noqa: BLE001 - never raise in the loop: the plan stays flagged without it
             return None
