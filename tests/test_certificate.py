@@ -248,6 +248,9 @@ SECOND_OPINIONS = [
     # contact's F_crush by 9%; that limit joins the set (and Newton's method ends at |h| ~ 1e-15 only with a
     # least-norm feasibility step, free of the multipliers ~1e9)
     ("certificate_battery_945", "native"), ("certificate_battery_945", "clarabel"),
+    # 3 contacts, two at F_crush, a soft one with its moment at 0 (gap 1.29e-6): no active set converges and
+    # Clarabel at 1e-11 ends AlmostSolved; plan_forces' plan is proven (the last second opinion)
+    ("certificate_battery_629", "native"), ("certificate_battery_629", "clarabel"),
 ]
 
 

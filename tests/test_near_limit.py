@@ -701,3 +701,20 @@ def test_a_hand_grasp_near_its_torque_limits_is_proven(seed: int) -> None:
         assert np.all(np.abs(hand.torque_map(q, grasp) @ plan.contact_vector) <= limits * (1 + 1e-9))
         if uncertainty <= EPS_RTOL:
             assert abs(max_eps(grasp, plan) - optimum) <= (EPS_RTOL + uncertainty) * optimum
+
+
+def test_a_kkt_point_the_certificate_cannot_bound_gets_plan_forces_opinion() -> None:
+    """Seed 10147 of random_mixed_grasp (8 contacts, six at F_crush or f_min, three on their slip floors) at
+    1 - 1e-4: the active set's Newton steps reach its KKT point, but the certificate's dual point from that
+    plan bounds it 9.5e-4 below, so the native and Clarabel backends and plan_batch flagged it
+    "not_certified"; plan_forces' plan of the same optimum (1.2e-9 away) is proven, and is now the last
+    second opinion (without a deadline) and plan_batch's re-plan."""
+    grasp, _d, cap = _mixed_case(10147)
+    w = near_limit_wrench(cap, 1e-4)
+    for backend in ("native", "clarabel"):
+        plan = ForcePlanner(grasp, backend=backend).solve(w)
+        assert plan.status == "optimal" and plan.info["second_opinion"] == "plan_forces", plan.info
+        assert plan.certificate.proven and plan.certificate.check() and plan_defects(plan, grasp, w) == []
+    batch = plan_batch(grasp.positions[None], grasp.normals[None], w[None], grasp)
+    assert batch.status[0] == "optimal" and batch.replanned == 1
+    assert batch.objective[0] == pytest.approx(plan.objective, rel=1e-6)
