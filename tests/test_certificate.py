@@ -288,10 +288,6 @@ def test_two_thousand_grasps_bound_the_independent_optimum():
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "not yet: 2 of 2,100 plans stay unproven (one grasp, certificate_battery_629, on both backends: 3 contacts "
-    "near the load limit, two at F_crush, a soft one with its moment at 0; gap 1.29e-6, where no second "
-    "opinion converges and Clarabel at 1e-11 ends AlmostSolved); their plans are optimal_inaccurate"))
 def test_every_one_of_two_thousand_plans_is_proven_within_1e6():
     proven, checked, _compared = _battery()
     assert proven == checked, f"{checked - proven} of {checked} plans not proven within {CERTIFY_RTOL:g}"

@@ -531,18 +531,7 @@ def _battery_plan(backend: str, grasp, w, hand, q) -> tuple[ForcePlan | None, st
     return plan, ""
 
 
-#: Not met yet (strict; measured with the default 240 + 24 seeds, 246 cases): seed 10147 (8 contacts, six at
-#: F_crush or f_min, three on their slip floors) at 1 - 1e-4 stays "optimal_inaccurate" on the native and
-#: Clarabel backends and plan_batch: the active set's Newton steps reach its KKT point (t* 2450.247075561, the
-#: plan 2450.247075572), but the certificate's dual point from the plan bounds it only at 2447.907 (gap 9.5e-4):
-#: the plan is not proven.  plan_forces plans every case of the battery exactly.
-BATTERY_NOT_YET = ("not exact yet at 1 - 1e-4: seed 10147's plan is not proven (the certificate's dual point bounds "
-                   "it 9.5e-4 below; see BATTERY_NOT_YET's comment)")
-
-
-@pytest.mark.parametrize("backend", [
-    pytest.param(b, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=BATTERY_NOT_YET))
-    if b != "plan_forces" else b for b in SOCP])
+@pytest.mark.parametrize("backend", SOCP)
 def test_every_battery_plan_is_exact_at_1e4(battery, backend: str) -> None:
     """At 1 - 1e-4 of its capacity every grasp of the battery gets an optimal plan that holds (plan_defects,
     the joint torques within their limits), proven by its certificate (graspopt.certificate: "optimal" means
