@@ -26,7 +26,7 @@ LAYERS: dict[str, int] = {
     "sensing": 7,
     "control": 8,
     "sim": 9, "experiments": 9, "physics": 9,
-    "scene": 10, "dataset": 10, "ranking": 10, "cli": 10, "plotting": 10, "bench": 10, "testing": 10,
+    "scene": 10, "dataset": 10, "ranking": 10, "cli": 10, "compile": 10, "plotting": 10, "bench": 10, "testing": 10,
     "__init__": 10, "__main__": 10,
 }
 

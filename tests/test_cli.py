@@ -113,7 +113,7 @@ def test_missing_command_is_one_line(capsys):
     err = capsys.readouterr().err
     # was "graspopt: error: graspopt: the following arguments are required: COMMAND": the name twice
     assert err == f"graspopt: error: a command is required ({', '.join(cli.COMMANDS)}); see graspopt --help\n"
-    assert list(cli.COMMANDS) == ["demo", "plan", "bench", "simulate", "rank"]
+    assert list(cli.COMMANDS) == ["demo", "plan", "bench", "simulate", "rank", "compile"]
     assert main(["--bogus"]) == 2
     assert capsys.readouterr().err == "graspopt: error: unrecognized arguments: --bogus (see graspopt --help)\n"
     assert main(["plan"]) == 2  # a subcommand's error says which subcommand
@@ -279,6 +279,34 @@ def test_internal_errors_are_one_line_with_status_4(monkeypatch, capsys):
     assert main(["demo"]) == 4
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error: TypeError" in err and "Traceback" not in err
+
+
+def test_compile_reports_every_step_and_a_second_run_loads_from_the_cache():
+    """graspopt compile --json: exit 0, every step of compile_kernels reported with its seconds, a progress
+    line each on stderr; a second run in the same environment finds every kernel in numba's cache (no
+    compile event in any step), whether or not the first compiled."""
+    from importlib.util import find_spec
+
+    from graspopt.compile import STEPS
+
+    runs = [subprocess.run([sys.executable, "-m", "graspopt", "compile", "--json"], capture_output=True, text=True,
+                           check=False, timeout=900) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+        result = json.loads(run.stdout)
+        assert [s["name"] for s in result["steps"]] == [name for name, _, _ in STEPS]
+        assert all(s["seconds"] >= 0 and (s["skipped"] is None) == (requires is None or find_spec(requires) is not None)
+                   for s, (_, _, requires) in zip(result["steps"], STEPS, strict=True))
+        progress = [line for line in run.stderr.splitlines() if line.startswith("graspopt compile: ")]
+        assert len(progress) == len(STEPS), run.stderr
+    second = json.loads(runs[1].stdout)
+    assert [(s["name"], s["compiled"], s["functions"]) for s in second["steps"]] == [
+        (s["name"], False, 0) for s in second["steps"]]
+    assert second["compiled"] is False
+    quiet = subprocess.run([sys.executable, "-m", "graspopt", "compile", "--quiet"], capture_output=True, text=True,
+                           check=False, timeout=900)
+    assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
+    assert quiet.stdout.startswith("graspopt compile: ") and "loaded from numba's cache" in quiet.stdout
 
 
 def test_bench_out_unwritable(tmp_path):

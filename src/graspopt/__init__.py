@@ -59,6 +59,7 @@ _EXPORTS: dict[str, str] = {
     "Sphere": "graspopt.robot.shapes",
     "Verdict": "graspopt.solution",
     "candidates": "graspopt.sampling",
+    "compile_kernels": "graspopt.compile",
     "load_capacity": "graspopt.capacity",
     "plan_batch": "graspopt.batch",
     "plan_forces": "graspopt.planner",
@@ -92,6 +93,7 @@ __all__ = [
     "Verdict",
     "analytic",
     "candidates",
+    "compile_kernels",
     "control",
     "dataset",
     "experiments",
@@ -112,6 +114,7 @@ if TYPE_CHECKING:  # the static view of the same names, for type checkers and ID
     from graspopt import analytic, control, experiments, metrics, robot, sensing, sim
     from graspopt.batch import BatchPlan, plan_batch, plan_grasps
     from graspopt.capacity import load_capacity
+    from graspopt.compile import compile_kernels
     from graspopt.contact import Contact
     from graspopt.control import GraspController
     from graspopt.exceptions import GraspOptError, InfeasibleGraspError, SceneError, SolverError

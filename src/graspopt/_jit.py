@@ -32,7 +32,8 @@ logger = logging.getLogger("graspopt")
 
 #: What graspopt logs (and prints once on stderr) when numba starts compiling its kernels.
 COMPILE_NOTICE = ("graspopt: numba is compiling graspopt's kernels on their first use "
-                  "(once per installation, cached afterwards; about 80 s on a 2-core machine)...")
+                  "(once per installation, cached afterwards; about 80 s on a 2-core machine; "
+                  "run `graspopt compile` once after installing to do this up front)...")
 
 
 def _is_graspopt(ev: Any) -> str:

@@ -6,6 +6,7 @@
     graspopt simulate SCENE.toml [--controller NAME] [--duration S] [--json] [--plot FILE]
     graspopt simulate --sweep SWEEP.toml [--out FILE] [--workers N] [--json] [--plot FILE]
     graspopt rank DATASET --out RESULTS [--scheduler ADDRESS] [--workers N] [--metrics] [--json]
+    graspopt compile [--json] [--quiet]
     graspopt --version | --help
 
 Exit status (:data:`EXIT_STATUS`):
@@ -680,6 +681,31 @@ def _rank_cmd(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- compile
+
+
+def _compile_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the per-step seconds and cache use as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress line per step on stderr")
+
+
+def _compile_cmd(args: argparse.Namespace) -> int:
+    """Compile (or load from numba's cache) every kernel the planners use; exit 0 when each step ran."""
+    import json
+
+    from graspopt.compile import compile_kernels
+
+    result = compile_kernels(progress=not args.quiet)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        ran = [s for s in result["steps"] if s["skipped"] is None]
+        how = ("numba compiled " + str(sum(s["functions"] for s in ran)) + " functions" if result["compiled"]
+               else "every kernel loaded from numba's cache")
+        print(f"graspopt compile: {len(ran)} steps in {result['seconds']:.1f} s ({how})")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser, main
 
 #: name -> (help, add its arguments, run it); one entry per subcommand
@@ -689,6 +715,8 @@ COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Callab
     "bench": ("run the benchmark (accuracy, speed, quality)", _bench_args, _bench_cmd),
     "simulate": ("closed-loop physics of a hand scene in MuJoCo (graspopt[sim])", _simulate_args, _simulate_cmd),
     "rank": ("plan every grasp of a dataset on Dask (graspopt[rank])", _rank_args, _rank_cmd),
+    "compile": ("compile graspopt's numba kernels now (once per install; later runs load numba's cache)",
+                _compile_args, _compile_cmd),
 }
 
 
