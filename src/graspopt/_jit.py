@@ -1,7 +1,7 @@
 """numba's ``njit`` and ``prange`` for graspopt's compiled kernels, and a notice while numba compiles them.
 
 The first use of a compiled kernel after an install compiles it (the native solver and
-``plan_batch``: about 80 s on a 2-core machine, ``python benchmarks/compile_time.py --clean``;
+``plan_batch``: about 100 s on a 2-core machine, ``python benchmarks/compile_time.py --clean``;
 numba caches the result next to the sources, so later processes load it in well under a second).
 So that a first call does not sit silent, graspopt watches numba's compile events
 (``numba.core.event``, "numba:compile"; loading from the cache fires none) and, the first time
@@ -32,7 +32,7 @@ logger = logging.getLogger("graspopt")
 
 #: What graspopt logs (and prints once on stderr) when numba starts compiling its kernels.
 COMPILE_NOTICE = ("graspopt: numba is compiling graspopt's kernels on their first use "
-                  "(once per installation, cached afterwards; about 80 s on a 2-core machine; "
+                  "(once per installation, cached afterwards; about 100 s on a 2-core machine; "
                   "run `graspopt compile` once after installing to do this up front)...")
 
 
