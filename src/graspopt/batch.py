@@ -41,8 +41,8 @@ from graspopt.certificate import (
     Certificate,
     Certifier,
     _cone_arrays,
-    box_bounds,
     conic_of,
+    level_boxes,
 )
 from graspopt.contact import Contact
 from graspopt.grasp import Grasp
@@ -258,11 +258,7 @@ def _lower_bounds(program: ConicProgram, Gs: FloatArray, w: FloatArray, c: Float
     Certifier.lower_bounds itself for the plans that bound does not prove (its exact-sum bound)."""
     B = len(c)
     values = z @ program.q
-    lo0, hi0 = box_bounds(program, 0.0)
-    per_unit = box_bounds(program, 1.0)[1] - hi0  # the columns whose upper bound is the level (u, e, t)
-    top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
-    lo = np.repeat(lo0[None], B, axis=0)
-    hi = hi0[None] + top[:, None] * per_unit[None]
+    lo, hi = level_boxes(program, values)
     bounds = np.full(B, -math.inf)
     resolution = np.full(B, math.inf)
     rows = np.flatnonzero(np.isfinite(z).all(axis=1) & np.isfinite(values))

@@ -656,6 +656,15 @@ def _carriers(program: ConicProgram, y: FloatArray, share: float = 1e-3) -> tupl
     return tuple(out)
 
 
+def level_boxes(program: ConicProgram, values: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(lo, hi), each (B, n): :func:`box_bounds` of the level V (1 + CERTIFY_RTOL) + CERTIFY_ATOL for each of
+    B plan values V (a non-finite value: the level 0), from one pair of box_bounds calls."""
+    lo0, hi0 = box_bounds(program, 0.0)
+    per_unit = box_bounds(program, 1.0)[1] - hi0  # the columns whose upper bound is the level (u, e, t)
+    top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
+    return np.repeat(lo0[None], len(values), axis=0), hi0[None] + top[:, None] * per_unit[None]
+
+
 class Certifier:
     """The certificates of one contact layout's plans, tick after tick: its own copy of the cone program
     (:func:`graspopt.problem.build_program`), refilled with each tick's grip transform, wrench and torque
@@ -692,11 +701,7 @@ class Certifier:
         for row in range(B):  # each plan's rotated cones balanced at the plan (_balanced_at)
             data[row] = _balanced_at(program, data[row], z[row])
         values = z @ program.q
-        lo0, hi0 = box_bounds(program, 0.0)
-        per_unit = box_bounds(program, 1.0)[1] - hi0  # the columns whose upper bound is the level (u, e, t)
-        top = np.where(np.isfinite(values), values * (1.0 + CERTIFY_RTOL) + CERTIFY_ATOL, 0.0)
-        lo = np.repeat(lo0[None], B, axis=0)
-        hi = hi0[None] + top[:, None] * per_unit[None]
+        lo, hi = level_boxes(program, values)
         bounds = np.full(B, -math.inf)
         kinds, starts, dims, compiled = _cone_arrays(program.cones)
         good = np.isfinite(z).all(axis=1) & np.isfinite(values)

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from graspopt._validate import RANGES, shown
 from graspopt.exceptions import SceneError
+from graspopt.physics.loop import _jsonable
 from graspopt.physics.scene import (
     CONDIMS,
     CONES,
@@ -801,18 +802,6 @@ def sweep(spec: Sweep | str | Path, out: str | Path = "results.jsonl", *, worker
     return SweepOutcome(out=out, cells=len(cells), skipped=len(cells) - len(todo), ran=len(new),
                         failed=sum(r["error"] is not None for r in new), seconds=time.perf_counter() - start,
                         records=records)
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 # --------------------------------------------------------------------------- the summary
