@@ -257,14 +257,17 @@ SECOND_OPINIONS = [
 @pytest.mark.parametrize("name, backend", SECOND_OPINIONS)
 def test_an_unproven_answer_gets_a_second_opinion(name: str, backend: str) -> None:
     """These plans were "optimal_inaccurate" (gaps 1.3e-6 to 1.9e-3): now each is proven, holds, and
-    brackets the independent world-frame optimum with its bound."""
+    brackets the independent world-frame optimum with its bound (where that model solves)."""
     grasp, vectors = regression_case(name)
     w = vectors["w"]
     plan = ForcePlanner(grasp, backend=backend).solve(w)
     assert plan.status == "optimal", plan.info
     assert plan.info["first_opinion"]["certificate_gap"] > CERTIFY_RTOL  # the first answer was not proven
-    assert plan_defects(plan, grasp, w) == []
-    reference = independent_minmax(grasp, w, Layout.from_grasp(grasp).floor)
+    assert plan_defects(plan, grasp, w) == [] and plan.certificate.check()
+    try:
+        reference = independent_minmax(grasp, w, Layout.from_grasp(grasp).floor)
+    except cp.error.SolverError:  # (seen with the lowest declared cvxpy and Clarabel: no reference there)
+        return
     assert reference is not None
     _check_bound(plan, reference[0], reference_tolerance(plan, w), upper=reference[1])
 
