@@ -624,7 +624,7 @@ class ForcePlanner:
                 self._last_c = proven.contact_vector
                 return proven
         if deadline_at is None and self.objective == "minmax":
-            # last, without a deadline only: plan_forces' cvxpy model (10-50 ms warm; seen near the load limit:
+            # last, without a deadline only: plan_forces' cvxpy model (the slowest opinion; seen near the load limit:
             # its plan proven where the active set's KKT point of the same optimum was not, 1.2e-9 apart)
             x = self._plan_forces_opinion(grasp, w)
             if x is None:
